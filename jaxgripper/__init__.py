@@ -1,0 +1,1 @@
+"""jaxgripper: not built yet (see the issues)."""

@@ -1,0 +1,15 @@
+"""jaxtensegrity: the 2-DoF tensegrity robot joint of the joint paper, on JAX and MJX.
+
+Modules, one stage each:
+  params     - the parameter pytree, defaults, JSON load/save, validation
+  geometry   - sites, poses, tendon vectors, mass properties
+  forces     - smooth tendon, modulator, friction and central-tendon force laws
+  model      - the MJCF/MJX model and its step and rollout
+  statics    - the equilibrium solver (implicit gradients), Eq. (1) and Eq. (3)
+  sensors    - tension hinges, IMU, EM tracker, encoders
+  protocols  - the paper's experiments T1, T2
+"""
+
+from jaxtensegrity.params import JointParams, design, ideal, load, validate
+
+__all__ = ["JointParams", "design", "ideal", "load", "validate"]

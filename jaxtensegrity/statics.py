@@ -1,0 +1,186 @@
+"""Static equilibrium of the joint, the paper's force estimate and stiffness.
+
+The solver finds the distal pose at which tendon, bending, gravity and external
+loads balance, by damped Newton steps on the 6-D wrench. Gradients of the
+solution come from the implicit function theorem (`jax.lax.custom_root`), not
+from differentiating the iterations. Jit-compiled by the caller; vmappable.
+
+Variables: x = (B_o, r), the distal origin and the rotation vector of B_R_D;
+problems that also seek motor positions or a pusher force append them to x.
+"""
+
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from jaxtensegrity import forces, geometry
+from jaxtensegrity.params import JointParams
+
+MOMENT_SCALE = 0.03  # m; a moment divided by it weighs like a force in the merit function
+SLACK_TENSION = 0.05  # N; below this a tendon counts as slack
+PUSH_SCALE = 1e3  # N/m; weighs the pusher's position constraint like a force
+RESIDUAL_TOL = 1e-6  # merit norm (N) above which a solve counts as failed
+
+
+@struct.dataclass
+class Equilibrium:
+  """A solved static pose and everything the protocols read off it."""
+
+  B_o: jax.Array  # (3,) m, distal origin
+  rotvec: jax.Array  # (3,) rad, rotation vector of B_R_D
+  B_R_D: jax.Array  # (3, 3)
+  L: jax.Array  # (3, 4) m, tendon vectors (paper Eq. 3)
+  tension: jax.Array  # (4,) N, true tensions in the joint (actuation 1-3, central)
+  motor_tension: jax.Array  # (3,) N, tensions at the modulators
+  take_up: jax.Array  # (3,) m
+  motor_pos: jax.Array  # (3,) m
+  ext_force: jax.Array  # (3,) N, external force applied
+  wrench_residual: jax.Array  # (6,) N and N m, net force and moment left over
+  residual_norm: jax.Array  # () N, merit norm of the residual
+  bend: jax.Array  # () rad, angle between the distal and base axes
+  slack: jax.Array  # (4,) bool, tension below SLACK_TENSION
+  collapsed: jax.Array  # () bool, no equilibrium: unsolved, a tendon slack, or bent past range
+
+
+def pose(x: jax.Array):
+  return x[:3], geometry.rotvec_to_matrix(x[3:6])
+
+
+def net_wrench(p: JointParams, x, motor_pos, B_f_ext, D_point, rates):
+  """Net wrench on the distal frame at pose x (gravity included), and tendon state."""
+  B_o, B_R_D = pose(x)
+  # the statics pass the tendons' sliding velocities through B_v=0 and the friction sign below
+  ts = forces.tendon_state(p, B_o, B_R_D, jnp.zeros(3), jnp.zeros(3), motor_pos)
+  ts = _with_rates(p, ts, rates)
+  u = ts.L / ts.length
+  fs = (u * ts.tension).T
+  D_pts = jnp.concatenate([geometry.D_fixations(p), geometry.D_q(p)[None]], axis=0)
+  B_arm = D_pts @ B_R_D.T
+  f_bend, m_bend = forces.central_bending(p, B_R_D, ts.L[:, 3])
+  m, D_c, _ = geometry.mass_properties(p)
+  weight = m * jnp.asarray(p.gravity)
+  force = jnp.sum(fs, axis=0) + f_bend + B_f_ext + weight  # paper Eq. (2), gravity folded in
+  moment = (jnp.sum(jnp.cross(B_arm, fs), axis=0) + jnp.cross(B_arm[3], f_bend) + m_bend
+            + jnp.cross(B_R_D @ D_point, B_f_ext) + jnp.cross(B_R_D @ D_c, weight))
+  return jnp.concatenate([force, moment]), ts
+
+
+def _with_rates(p, ts, rates):
+  """Re-applies friction for prescribed quasi-static sliding rates (m/s) of the actuation tendons."""
+  t_joint = ts.motor_tension * jnp.exp(forces.capstan_exponent(p, rates[:3], ts.wrap_hole))
+  return ts.replace(rate=rates, tension=jnp.concatenate([t_joint, ts.tension[3:]]))
+
+
+def _merit(r):
+  scale = jnp.concatenate([jnp.ones(3), jnp.full(3, 1.0 / MOMENT_SCALE), jnp.ones(r.shape[0] - 6)])
+  return jnp.sqrt(jnp.sum((r * scale) ** 2))
+
+
+def newton_root(f: Callable, x0: jax.Array, iterations: int = 40) -> jax.Array:
+  """Root of f by Newton steps with a best-of line search; implicit gradients."""
+  alphas = jnp.array([1.0, 0.5, 0.25, 0.1, 0.03, 0.01])
+
+  def solve(f, x0):
+    def body(_, x):
+      r = f(x)
+      J = jax.jacfwd(f)(x)
+      dx = jnp.linalg.solve(J, -r)
+      dx = jnp.where(jnp.all(jnp.isfinite(dx)), dx, jnp.zeros_like(dx))
+      trial = x[None] + alphas[:, None] * dx[None]
+      merits = jax.vmap(lambda y: _merit(f(y)))(trial)
+      merits = jnp.where(jnp.isfinite(merits), merits, jnp.inf)
+      best = jnp.argmin(merits)
+      return jnp.where(merits[best] < _merit(r), trial[best], x)
+    return jax.lax.fori_loop(0, iterations, body, x0)
+
+  def tangent_solve(g, y):
+    return jnp.linalg.solve(jax.jacfwd(g)(y), y)
+
+  return jax.lax.custom_root(f, x0, solve, tangent_solve)
+
+
+def initial_guess(p: JointParams) -> jax.Array:
+  return jnp.concatenate([geometry.reference_origin(p), jnp.zeros(3)])
+
+
+def _package(p, x, motor_pos, f_ext, D_point, rates) -> Equilibrium:
+  r, ts = net_wrench(p, x[:6], motor_pos, f_ext, D_point, rates)
+  B_o, R = pose(x)
+  bend = jnp.arccos(jnp.clip(R[2, 2], -1.0, 1.0))
+  res = _merit(r)
+  slack = ts.tension < SLACK_TENSION
+  collapsed = (res > RESIDUAL_TOL) | jnp.any(slack) | (bend > p.max_bend) | ~jnp.all(jnp.isfinite(x))
+  return Equilibrium(B_o=B_o, rotvec=x[3:6], B_R_D=R, L=ts.L, tension=ts.tension,
+                     motor_tension=ts.motor_tension, take_up=ts.take_up, motor_pos=motor_pos,
+                     ext_force=f_ext, wrench_residual=r, residual_norm=res, bend=bend, slack=slack,
+                     collapsed=collapsed)
+
+
+def _defaults(p, f_ext, D_point, rates):
+  f_ext = jnp.zeros(3) if f_ext is None else jnp.asarray(f_ext)
+  D_point = geometry.D_holder(p) if D_point is None else jnp.asarray(D_point)
+  rates = jnp.zeros(4) if rates is None else jnp.asarray(rates)
+  return f_ext, D_point, rates
+
+
+def equilibrium(p: JointParams, motor_pos, f_ext=None, D_point=None, rates=None, x0=None,
+                iterations: int = 40) -> Equilibrium:
+  """Distal pose and all tensions for given motor positions and an external force.
+
+  rates: (4,) m/s, quasi-static sliding rates that set the friction direction
+  (zero: no friction acts, the frictionless equilibrium).
+  """
+  f_ext, D_point, rates = _defaults(p, f_ext, D_point, rates)
+  x0 = initial_guess(p) if x0 is None else x0
+  f = lambda x: net_wrench(p, x, motor_pos, f_ext, D_point, rates)[0]
+  x = newton_root(f, x0, iterations)
+  return _package(p, x, motor_pos, f_ext, D_point, rates)
+
+
+def pretension(p: JointParams, target, f_ext=None, D_point=None, iterations: int = 40) -> Equilibrium:
+  """Equilibrium with the motor positions that give joint-side tensions `target` (3,) N."""
+  f_ext, D_point, rates = _defaults(p, f_ext, D_point, None)
+  target = jnp.broadcast_to(jnp.asarray(target), (3,))
+
+  def f(y):
+    r, ts = net_wrench(p, y[:6], y[6:9], f_ext, D_point, rates)
+    return jnp.concatenate([r, ts.tension[:3] - target])
+  y0 = jnp.concatenate([initial_guess(p), jnp.zeros(3)])
+  y = newton_root(f, y0, iterations)
+  return _package(p, y[:6], y[6:9], f_ext, D_point, rates)
+
+
+def pushed(p: JointParams, motor_pos, direction, delta, B_start, D_point=None, rates=None,
+           x0=None, iterations: int = 40):
+  """Displacement-controlled push: the point D_point is moved by `delta` (m) along
+  `direction` from B_start by a frictionless pusher (the UR5e of paper §3.1).
+
+  Returns (Equilibrium, pusher force magnitude along `direction` in N).
+  """
+  _, D_point, rates = _defaults(p, None, D_point, rates)
+  d = jnp.asarray(direction) / jnp.linalg.norm(jnp.asarray(direction))
+
+  def f(y):
+    r, _ = net_wrench(p, y[:6], motor_pos, y[6] * d, D_point, rates)
+    B_o, R = pose(y)
+    gap = jnp.dot(d, B_o + R @ D_point - B_start) - delta
+    return jnp.concatenate([r, (PUSH_SCALE * gap)[None]])
+  y0 = jnp.concatenate([initial_guess(p) if x0 is None else x0, jnp.zeros(1)])
+  y = newton_root(f, y0, iterations)
+  return _package(p, y[:6], motor_pos, y[6] * d, D_point, rates), y[6]
+
+
+def estimate_force(L: jax.Array, F_t: jax.Array) -> jax.Array:
+  """Paper Eq. (3): F_hat_e = -[L1/|L1|, ..., L4/|L4|] F_t, (3,) N."""
+  return -(L / jnp.linalg.norm(L, axis=0)) @ F_t
+
+
+def stiffness(delta_force: jax.Array, delta_z: jax.Array) -> jax.Array:
+  """Paper Eq. (1): K_hat = |dF_e| / |dz|, N/m."""
+  return jnp.linalg.norm(delta_force, axis=-1) / jnp.linalg.norm(delta_z, axis=-1)
+
+
+def holder_position(p: JointParams, eq: Equilibrium, extension=0.0) -> jax.Array:
+  return eq.B_o + eq.B_R_D @ geometry.D_holder(p, extension)

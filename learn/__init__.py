@@ -1,0 +1,1 @@
+"""learn: not built yet (see the issues)."""

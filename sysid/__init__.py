@@ -1,0 +1,1 @@
+"""sysid: not built yet (see the issues)."""
