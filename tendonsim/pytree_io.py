@@ -106,15 +106,9 @@ def read_json(path: str, what: str) -> Any:
   except OSError as e:
     raise InputError(f"{what} '{path}': cannot read ({e.strerror})") from None
   try:
-    return json.loads(text, parse_constant=_reject_constant)
+    return json.loads(text)  # NaN/Infinity parse, so that field validation can name the field
   except json.JSONDecodeError as e:
     raise InputError(f"{what} '{path}': not valid JSON (line {e.lineno}, column {e.colno}: {e.msg})") from None
-  except ValueError as e:
-    raise InputError(f"{what} '{path}': {e}") from None
-
-
-def _reject_constant(token: str):
-  raise ValueError(f"non-finite number {token} is not allowed")
 
 
 def write_atomic(path: str, text: str, overwrite: bool = False) -> None:

@@ -1,0 +1,60 @@
+"""The paper's protocols: T2's bandwidth read-off, determinism by seed, and `tendonsim reproduce`."""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxtensegrity import model, protocols
+from scripts import cli
+
+
+def test_bandwidth_of_first_order_lowpass():
+  fc = 7.0
+  f = jnp.asarray(protocols.T2_FREQS)
+  db = -10 * jnp.log10(1 + (f / fc) ** 2) + 10 * jnp.log10(1 + (f[0] / fc) ** 2)
+  bw = float(protocols.bandwidth_3db(f, db))
+  assert abs(bw - fc) / fc < 0.01, f"-3 dB read-off {bw:.3f} Hz for a {fc} Hz first-order low-pass"
+  assert np.isnan(float(protocols.bandwidth_3db(f, 0 * db))), "a flat response has no -3 dB crossing"
+
+
+def test_t2_same_seed_same_numbers(design):
+  p = protocols.t2_params(design)
+  m = model.put_model(p)
+  run = jax.jit(lambda key: protocols.t2_magnitude(p, m, key, jnp.array([2.0, 9.0]), 2.0, settle=1.0))
+  a, b, c = run(jax.random.PRNGKey(3)), run(jax.random.PRNGKey(3)), run(jax.random.PRNGKey(4))
+  np.testing.assert_array_equal(np.asarray(a[0]), np.asarray(b[0]), err_msg="same seed, same magnitudes")
+  assert not np.array_equal(np.asarray(a[0]), np.asarray(c[0])), "another seed draws other EM noise"
+  assert np.all(np.asarray(a[1]) > 0.5), "no tendon goes slack at 2 N pretension and 1 mm amplitude"
+
+
+@pytest.fixture(scope="module")
+def reproduced(tmp_path_factory):
+  out = tmp_path_factory.mktemp("rep") / "out"
+  rc = cli.main(["reproduce", "--mechanism", "tensegrity", "--out", str(out), "--no-progress", "--seed", "1"])
+  assert rc == 0
+  return out
+
+
+def test_reproduce_writes_figures(reproduced):
+  doc = json.loads((reproduced / "figures.json").read_text())
+  meta = doc["meta"]
+  for key in ("version", "git_commit", "params", "seed", "wall_time_s"):
+    assert key in meta, f"meta.{key}"
+  assert meta["params"]["name"] == "design" and len(meta["params"]["hash"]) == 16 and meta["seed"] == 1
+  assert set(meta["wall_time_s"]) >= {"T1", "T2"}
+  figs = {f["id"]: f for f in doc["figures"]}
+  for f in figs.values():
+    assert set(f) >= {"id", "quantity", "units", "paper", "sim", "rel_diff", "params", "note"}, f["id"]
+  t1 = figs["T1"]
+  assert t1["x"]["values"] == [3.0, 6.0, 9.0, 12.0] and t1["paper"][0] == 0.2873 and t1["paper"][3] == 0.3554
+  assert all(0.05 < k < 5.0 for k in t1["sim"]), f"T1 stiffness in a physical range (N/mm): {t1['sim']}"
+  assert np.all(np.diff(t1["sim"]) > 0), "stiffness rises with tension (paper §3.1)"
+  assert abs(t1["rel_diff"][0] - (t1["sim"][0] - 0.2873) / 0.2873) < 1e-12
+  assert figs["T2"]["paper"] == 11.0 and figs["T2"]["sim"] is not None and 1.0 < figs["T2"]["sim"] < 15.0
+  for png in ("t1_force_deflection.png", "t2_bode.png"):
+    assert (reproduced / png).stat().st_size > 10_000, png
+  report = (reproduced / "report.md").read_text()
+  assert "0.2873" in report and "11 Hz" in report and "Why the gap" in report

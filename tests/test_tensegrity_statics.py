@@ -1,0 +1,117 @@
+"""Equilibrium solver, Eq. (3) force estimate and implicit gradients of the joint."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxtensegrity import geometry, params, sensors, statics
+
+LOADS = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, -1.5, 0.5], [0.7, 0.7, -1.0], [-2.0, 0.5, 0.0]])
+
+
+@pytest.fixture(scope="module")
+def solve():
+  """Jitted equilibrium under a load at the holder, for motor positions giving a pretension."""
+  def f(p, tension, load):
+    eq0 = statics.pretension(p, tension)
+    return statics.equilibrium(p, eq0.motor_pos, f_ext=load)
+  return jax.jit(jax.vmap(f, in_axes=(None, None, 0)))
+
+
+def test_residual_below_1e9(design, solve):
+  for tension in (2.0, 3.0, 12.0):
+    eq = solve(design, tension, jnp.asarray(LOADS))
+    wrench = np.abs(np.asarray(eq.wrench_residual))
+    assert wrench[:, :3].max() < 1e-9, f"residual force {wrench[:, :3].max():.2e} N at {tension} N pretension"
+    assert wrench[:, 3:].max() < 1e-9, f"residual moment {wrench[:, 3:].max():.2e} N m at {tension} N pretension"
+    assert not np.any(np.asarray(eq.collapsed)), f"unexpected collapse at {tension} N pretension"
+
+
+def test_pretension_hits_targets(design):
+  eq = jax.jit(lambda p: statics.pretension(p, jnp.array([3.0, 4.0, 5.0])))(design)
+  np.testing.assert_allclose(eq.tension[:3], [3.0, 4.0, 5.0], atol=1e-9, err_msg="joint-side tensions vs targets (N)")
+  m, _, _ = geometry.mass_properties(design)
+  # straight-ish pose: central tendon carries the sum less the weight along the axis (paper §2)
+  assert abs(float(eq.tension[3]) - (12.0 - float(m) * 9.81)) < 0.2, "central tension vs sum of actuation tensions"
+
+
+def _eq3_error(p, solve, load):
+  """Relative error of Eq. (3) (gravity removed) against the applied load, sensors on a rising tension."""
+  eq = solve(p, 3.0, jnp.asarray(load)[None])
+  L, t = eq.L[0], eq.tension[0]
+  read = sensors.tensions(p, t, jnp.ones(4), jax.random.PRNGKey(0), quantize=False)  # rising tension, noise 0 in ideal sets
+  m, _, _ = geometry.mass_properties(p)
+  f_hat = statics.estimate_force(L, read) - m * jnp.asarray(p.gravity)  # Eq. (3) folds gravity in
+  return float(jnp.linalg.norm(f_hat - load) / jnp.linalg.norm(load))
+
+
+def test_eq3_exact_for_ideal_joint(design, solve):
+  ideal = params.ideal(design)
+  for load in LOADS[1:]:
+    err = _eq3_error(ideal, solve, load)
+    assert err < 1e-6, f"Eq. (3) relative error {err:.2e} for load {load} with ideal sensors, no friction, no bending"
+
+
+def test_eq3_error_grows_with_bending_and_friction(design, solve):
+  ideal = params.ideal(design)
+  load = np.array([1.0, 0.5, 0.0])
+  bend = [_eq3_error(ideal.replace(central_bend=np.float64(k)), solve, load) for k in (0.0, 0.02, 0.05)]
+  assert bend[0] < 1e-6 < bend[1] < bend[2], f"Eq. (3) error vs central_bend 0, 0.02, 0.05 N m/rad: {bend}"
+  fric = [_eq3_error(ideal.replace(hinge_friction=np.full(4, h)), solve, load) for h in (0.0, 0.02, 0.05)]
+  assert fric[0] < 1e-6 < fric[1] < fric[2], f"Eq. (3) error vs hinge_friction 0, 0.02, 0.05: {fric}"
+
+
+def test_collapse_at_low_tension(design, solve):
+  eq = solve(design, 0.3, jnp.array([[2.5, 0.0, 0.0]]))
+  assert bool(eq.collapsed[0]), "a 2.5 N side load at 0.3 N pretension should slacken a tendon / lose equilibrium"
+  eq = solve(design, 3.0, jnp.array([[0.5, 0.0, 0.0]]))
+  assert not bool(eq.collapsed[0]), "0.5 N at 3 N pretension is a normal operating point"
+
+
+GRAD_FIELDS = ("spring_k", "central_bend", "d_fix", "distal_mass", "mu_hole")
+
+
+@pytest.mark.parametrize("field", GRAD_FIELDS)
+def test_implicit_gradient_matches_central_differences(design, field):
+  """d(holder x under load)/d(scale of field) by custom_root vs central finite differences."""
+  load = jnp.array([1.0, 0.3, 0.2])
+  rates = jnp.array([1e-3, -1e-3, 5e-4, 0.0])  # quasi-static sliding so that friction acts
+  motor = statics.pretension(design, 3.0).motor_pos
+
+  def out(scale):
+    v = jnp.asarray(getattr(design, field))
+    p = design.replace(**{field: v * scale})
+    eq = statics.equilibrium(p, motor, f_ext=load, rates=rates)
+    return statics.holder_position(p, eq)[0] * 1e3 + eq.tension[0]  # mm + N: pose and tension both checked
+
+  g = float(jax.jit(jax.grad(out))(1.0))
+  f = jax.jit(out)
+  h = 1e-4
+  fd = (float(f(1.0 + h)) - float(f(1.0 - h))) / (2 * h)
+  assert abs(g - fd) <= 1e-5 * max(abs(fd), 1e-3), f"d/d{field}: implicit {g:.10g} vs central FD {fd:.10g}"
+
+
+def test_linear_stiffness_matches_push_slope(design):
+  """T1's slope at small deflection equals the compliance from the autodiff stiffness matrix."""
+  p = params.ideal(design)
+  eq0 = statics.pretension(p, 3.0)
+  x0 = jnp.concatenate([eq0.B_o, eq0.rotvec])
+  d = jnp.array([1.0, 0.0, 0.0])
+  D_h = geometry.D_holder(p)
+  zero = jnp.zeros(3)
+
+  def point_disp(f):  # holder displacement under a small force at the holder, through the linearised statics
+    def wrench(x):
+      return statics.net_wrench(p, x, eq0.motor_pos, zero, D_h, jnp.zeros(4))[0]
+    J = jax.jacfwd(wrench)(x0)
+    B_o, R = statics.pose(x0)
+    g = jnp.concatenate([f, jnp.cross(R @ D_h, f)])
+    dx = jnp.linalg.solve(J, -g)
+    return jax.jvp(lambda x: statics.pose(x)[0] + statics.pose(x)[1] @ D_h, (x0,), (dx,))[1]
+
+  k_lin = 1.0 / float(jnp.dot(d, point_disp(d)))
+  start = statics.holder_position(p, eq0)
+  _, force = jax.jit(lambda p: statics.pushed(p, eq0.motor_pos, d, 1e-5, start, x0=x0))(p)
+  k_push = float(force) / 1e-5
+  assert abs(k_push - k_lin) / k_lin < 1e-3, f"push slope {k_push:.6g} N/m vs linearised {k_lin:.6g} N/m"
