@@ -56,15 +56,24 @@ def modulator_tension(p: JointParams, take_up: jax.Array) -> jax.Array:
   return (1.0 - p.locked) * free + p.locked * locked
 
 
-def capstan_exponent(p: JointParams, rate: jax.Array, wrap_hole: jax.Array) -> jax.Array:
-  """Signed capstan exponent mu*psi*sgn(v) of sheath plus hole, with a Stribeck stiction excess.
+def friction_mu_psi(p: JointParams, wrap_hole: jax.Array) -> jax.Array:
+  """Capstan exponent magnitude mu*psi of sheath plus proximal hole (Euler-Eytelwein), (3,)."""
+  return p.mu_sheath * p.wrap_sheath + p.mu_hole * wrap_hole
 
-  T_joint = T_motor * exp(exponent): paying out (rate > 0, the joint pulls the
-  line) the joint side carries more; reeling in, less (capstan, Euler-Eytelwein).
-  """
-  mu_psi = p.mu_sheath * p.wrap_sheath + p.mu_hole * wrap_hole
+
+def friction_activation(p: JointParams, rate: jax.Array) -> jax.Array:
+  """Smooth sign of the sliding rate with a Stribeck stiction excess at low speed, (3,)."""
   stiction = 1.0 + (p.stiction_ratio - 1.0) * jnp.exp(-(rate / p.stribeck_velocity) ** 2)
-  return mu_psi * stiction * smooth.sign(rate, p.friction_velocity)
+  return stiction * smooth.sign(rate, p.friction_velocity)
+
+
+def capstan_exponent(p: JointParams, rate: jax.Array, wrap_hole: jax.Array) -> jax.Array:
+  """Signed capstan exponent: T_joint = T_motor * exp(exponent).
+
+  Paying out (rate > 0, the joint pulls the line) the joint side carries more;
+  reeling in, less.
+  """
+  return friction_mu_psi(p, wrap_hole) * friction_activation(p, rate)
 
 
 def tendon_state(p: JointParams, B_o, B_R_D, B_v, B_w, motor_pos) -> TendonState:

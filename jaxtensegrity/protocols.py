@@ -22,6 +22,7 @@ from jaxtensegrity.params import JointParams
 
 T1_TENSIONS = (3.0, 6.0, 9.0, 12.0)  # N, paper §3.1
 T1_DEFLECTION = 0.005  # m, paper §3.1
+T1_FIT_FROM = 0.001  # m, the least-squares fit spans 1-5 mm (paper Fig. 6 caption)
 T2_FREQS = (0.1, 0.2, 0.5, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0, 12.0, 13.0, 14.0, 15.0)  # Hz
 
 
@@ -38,34 +39,34 @@ class T1Result:
   collapsed: jax.Array  # (n,) bool
 
 
-def t1_push(p: JointParams, tension, direction, deflections, push_speed):
+def t1_push(p: JointParams, tension, direction, deflections):
   """One load-deflection curve at a set tension; quasi-static with friction.
 
-  The friction direction of each tendon follows its sliding along the push:
-  a frictionless pass gives dL/d(deflection), times the pusher speed.
+  Friction is mobilised by each tendon's sliding since the push began (Dahl-like,
+  `statics.presliding`): a frictionless pass gives the tendon lengths along the
+  push, so the curve starts at zero force and is stiffer while friction builds.
+  The slope is fitted over 1-5 mm, as the paper's UR5e moved "within 1 to 5 mm".
   """
   eq0 = statics.pretension(p, tension)
   start = statics.holder_position(p, eq0)
   x0 = jnp.concatenate([eq0.B_o, eq0.rotvec])
 
-  def solve(rates_of_delta):
-    def one(delta, rates):
-      eq, force = statics.pushed(p, eq0.motor_pos, direction, delta, start, rates=rates, x0=x0)
-      return eq, force
-    return jax.vmap(one)(deflections, rates_of_delta)
+  def solve(slide):
+    def one(delta, s):
+      return statics.pushed(p, eq0.motor_pos, direction, delta, start, slide=s, x0=x0)
+    return jax.vmap(one)(deflections, slide)
 
-  zero = jnp.zeros((deflections.shape[0], 4))
-  eq_free, _ = solve(zero)
+  eq_free, _ = solve(jnp.zeros((deflections.shape[0], 4)))
   lengths = jnp.linalg.norm(eq_free.L, axis=1)  # (m, 4)
-  rates = jnp.gradient(lengths, deflections, axis=0) * push_speed
-  eq, force = solve(rates)
-  A = jnp.stack([deflections, jnp.ones_like(deflections)], axis=1)
-  slope, icpt = jnp.linalg.lstsq(A, force)[0]
+  slide = statics.presliding(p, eq0, lengths - lengths[0])
+  eq, force = solve(jnp.concatenate([slide, jnp.zeros_like(slide[:, :1])], axis=1))
+  fit = (deflections >= T1_FIT_FROM - 1e-12).astype(force.dtype)  # paper Fig. 6: "within 1 to 5 mm"
+  A = jnp.stack([deflections, jnp.ones_like(deflections)], axis=1) * fit[:, None]
+  slope, icpt = jnp.linalg.lstsq(A, force * fit)[0]
   return force, slope, icpt, eq
 
 
-def t1(p: JointParams, tensions=T1_TENSIONS, direction=(1.0, 0.0, 0.0), n_points: int = 21,
-       push_speed: float = 0.002) -> T1Result:
+def t1(p: JointParams, tensions=T1_TENSIONS, direction=(1.0, 0.0, 0.0), n_points: int = 21) -> T1Result:
   """T1: stiffness at each tension. direction: push direction in the base frame.
 
   The paper's "upward" is the UR5e's; in the joint it must be transverse: along
@@ -73,7 +74,7 @@ def t1(p: JointParams, tensions=T1_TENSIONS, direction=(1.0, 0.0, 0.0), n_points
   """
   d = jnp.asarray(direction)
   deflections = jnp.linspace(0.0, T1_DEFLECTION, n_points)
-  run = lambda t: t1_push(p, t, d, deflections, push_speed)
+  run = lambda t: t1_push(p, t, d, deflections)
   force, slope, icpt, eq = jax.lax.map(run, jnp.asarray(tensions))
   return T1Result(tensions=jnp.asarray(tensions), deflection=deflections, force=force, stiffness=slope,
                   intercept=icpt, bend=eq.bend, min_tension=jnp.min(eq.tension[..., :3], axis=(1, 2)),

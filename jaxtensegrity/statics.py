@@ -48,12 +48,15 @@ def pose(x: jax.Array):
   return x[:3], geometry.rotvec_to_matrix(x[3:6])
 
 
-def net_wrench(p: JointParams, x, motor_pos, B_f_ext, D_point, rates):
-  """Net wrench on the distal frame at pose x (gravity included), and tendon state."""
+def net_wrench(p: JointParams, x, motor_pos, B_f_ext, D_point, slide):
+  """Net wrench on the distal frame at pose x (gravity included), and tendon state.
+
+  slide: (4,) in [-1, 1], how far each actuation tendon's friction is mobilised
+  and in which direction (+1: fully sliding, paying out); the 4th entry is unused.
+  """
   B_o, B_R_D = pose(x)
-  # the statics pass the tendons' sliding velocities through B_v=0 and the friction sign below
   ts = forces.tendon_state(p, B_o, B_R_D, jnp.zeros(3), jnp.zeros(3), motor_pos)
-  ts = _with_rates(p, ts, rates)
+  ts = _with_slide(p, ts, slide)
   u = ts.L / ts.length
   fs = (u * ts.tension).T
   D_pts = jnp.concatenate([geometry.D_fixations(p), geometry.D_q(p)[None]], axis=0)
@@ -67,10 +70,22 @@ def net_wrench(p: JointParams, x, motor_pos, B_f_ext, D_point, rates):
   return jnp.concatenate([force, moment]), ts
 
 
-def _with_rates(p, ts, rates):
-  """Re-applies friction for prescribed quasi-static sliding rates (m/s) of the actuation tendons."""
-  t_joint = ts.motor_tension * jnp.exp(forces.capstan_exponent(p, rates[:3], ts.wrap_hole))
-  return ts.replace(rate=rates, tension=jnp.concatenate([t_joint, ts.tension[3:]]))
+def _with_slide(p, ts, slide):
+  """Applies quasi-static friction, mobilised by `slide`, to the actuation tendons."""
+  t_joint = ts.motor_tension * jnp.exp(forces.friction_mu_psi(p, ts.wrap_hole) * slide[:3])
+  return ts.replace(tension=jnp.concatenate([t_joint, ts.tension[3:]]))
+
+
+def presliding(p: JointParams, eq: "Equilibrium", sliding: jax.Array) -> jax.Array:
+  """Friction mobilisation after each tendon has slid by `sliding` (m) from rest at eq, (3,).
+
+  Dahl-like: tanh(s / s0). Capstan friction along an elastic line is fully
+  mobilised once the line has slipped by its stretch difference over the
+  route, s0 = mu psi T / (EA / l) = mu psi T / cable_k (plus the slack width).
+  """
+  ts = forces.tendon_state(p, eq.B_o, eq.B_R_D, jnp.zeros(3), jnp.zeros(3), eq.motor_pos)
+  s0 = forces.friction_mu_psi(p, ts.wrap_hole) * ts.motor_tension / p.cable_k + p.slack_width
+  return jnp.tanh(sliding[..., :3] / s0)
 
 
 def _merit(r):
@@ -105,8 +120,8 @@ def initial_guess(p: JointParams) -> jax.Array:
   return jnp.concatenate([geometry.reference_origin(p), jnp.zeros(3)])
 
 
-def _package(p, x, motor_pos, f_ext, D_point, rates) -> Equilibrium:
-  r, ts = net_wrench(p, x[:6], motor_pos, f_ext, D_point, rates)
+def _package(p, x, motor_pos, f_ext, D_point, slide) -> Equilibrium:
+  r, ts = net_wrench(p, x[:6], motor_pos, f_ext, D_point, slide)
   B_o, R = pose(x)
   bend = jnp.arccos(jnp.clip(R[2, 2], -1.0, 1.0))
   res = _merit(r)
@@ -118,58 +133,58 @@ def _package(p, x, motor_pos, f_ext, D_point, rates) -> Equilibrium:
                      collapsed=collapsed)
 
 
-def _defaults(p, f_ext, D_point, rates):
+def _defaults(p, f_ext, D_point, slide):
   f_ext = jnp.zeros(3) if f_ext is None else jnp.asarray(f_ext)
   D_point = geometry.D_holder(p) if D_point is None else jnp.asarray(D_point)
-  rates = jnp.zeros(4) if rates is None else jnp.asarray(rates)
-  return f_ext, D_point, rates
+  slide = jnp.zeros(4) if slide is None else jnp.asarray(slide)
+  return f_ext, D_point, slide
 
 
-def equilibrium(p: JointParams, motor_pos, f_ext=None, D_point=None, rates=None, x0=None,
+def equilibrium(p: JointParams, motor_pos, f_ext=None, D_point=None, slide=None, x0=None,
                 iterations: int = 40) -> Equilibrium:
   """Distal pose and all tensions for given motor positions and an external force.
 
-  rates: (4,) m/s, quasi-static sliding rates that set the friction direction
-  (zero: no friction acts, the frictionless equilibrium).
+  slide: (4,) in [-1, 1], mobilised friction of each tendon (see `net_wrench`;
+  zero: the frictionless equilibrium, the rest state after settling).
   """
-  f_ext, D_point, rates = _defaults(p, f_ext, D_point, rates)
+  f_ext, D_point, slide = _defaults(p, f_ext, D_point, slide)
   x0 = initial_guess(p) if x0 is None else x0
-  f = lambda x: net_wrench(p, x, motor_pos, f_ext, D_point, rates)[0]
+  f = lambda x: net_wrench(p, x, motor_pos, f_ext, D_point, slide)[0]
   x = newton_root(f, x0, iterations)
-  return _package(p, x, motor_pos, f_ext, D_point, rates)
+  return _package(p, x, motor_pos, f_ext, D_point, slide)
 
 
 def pretension(p: JointParams, target, f_ext=None, D_point=None, iterations: int = 40) -> Equilibrium:
   """Equilibrium with the motor positions that give joint-side tensions `target` (3,) N."""
-  f_ext, D_point, rates = _defaults(p, f_ext, D_point, None)
+  f_ext, D_point, slide = _defaults(p, f_ext, D_point, None)
   target = jnp.broadcast_to(jnp.asarray(target), (3,))
 
   def f(y):
-    r, ts = net_wrench(p, y[:6], y[6:9], f_ext, D_point, rates)
+    r, ts = net_wrench(p, y[:6], y[6:9], f_ext, D_point, slide)
     return jnp.concatenate([r, ts.tension[:3] - target])
   y0 = jnp.concatenate([initial_guess(p), jnp.zeros(3)])
   y = newton_root(f, y0, iterations)
-  return _package(p, y[:6], y[6:9], f_ext, D_point, rates)
+  return _package(p, y[:6], y[6:9], f_ext, D_point, slide)
 
 
-def pushed(p: JointParams, motor_pos, direction, delta, B_start, D_point=None, rates=None,
+def pushed(p: JointParams, motor_pos, direction, delta, B_start, D_point=None, slide=None,
            x0=None, iterations: int = 40):
   """Displacement-controlled push: the point D_point is moved by `delta` (m) along
   `direction` from B_start by a frictionless pusher (the UR5e of paper §3.1).
 
   Returns (Equilibrium, pusher force magnitude along `direction` in N).
   """
-  _, D_point, rates = _defaults(p, None, D_point, rates)
+  _, D_point, slide = _defaults(p, None, D_point, slide)
   d = jnp.asarray(direction) / jnp.linalg.norm(jnp.asarray(direction))
 
   def f(y):
-    r, _ = net_wrench(p, y[:6], motor_pos, y[6] * d, D_point, rates)
+    r, _ = net_wrench(p, y[:6], motor_pos, y[6] * d, D_point, slide)
     B_o, R = pose(y)
     gap = jnp.dot(d, B_o + R @ D_point - B_start) - delta
     return jnp.concatenate([r, (PUSH_SCALE * gap)[None]])
   y0 = jnp.concatenate([initial_guess(p) if x0 is None else x0, jnp.zeros(1)])
   y = newton_root(f, y0, iterations)
-  return _package(p, y[:6], motor_pos, y[6] * d, D_point, rates), y[6]
+  return _package(p, y[:6], motor_pos, y[6] * d, D_point, slide), y[6]
 
 
 def estimate_force(L: jax.Array, F_t: jax.Array) -> jax.Array:

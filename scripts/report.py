@@ -33,6 +33,7 @@ def figure_table(figures) -> str:
 def tensegrity_section(figures, raw, set_name) -> str:
   t1, t2 = raw["T1"], raw["T2"]
   k = np.array(t1["stiffness"]) / 1e3
+  k0 = np.array(t1["stiffness_frictionless"]) / 1e3
   sens = t1["sensitivity_3N"]
   sens_line = ", ".join(f"`{n}` {100 * v:+.1f} %" for n, v in sorted(sens.items(), key=lambda kv: -abs(kv[1])))
   out = [f"## Tensegrity joint ({set_name} parameters)", "", figure_table(figures), ""]
@@ -51,10 +52,14 @@ def tensegrity_section(figures, raw, set_name) -> str:
           f"{', '.join(f'{v:.2f}' for v in t1['bend_deg'])} deg.",
           "",
           "Why the gap: the design set's numbers are argued from hardware, not fitted (calibration is the "
-          "system-identification issue). The stiffness at 3 N is dominated by the modulator springs in series "
-          "with the line; moving each parameter by +10 % changes K(3 N) by: " + sens_line + ". "
-          "The elastic part (springs, line, fixation radius) sets the level; the tension-dependent part "
-          "(geometric stiffness of the tendons below the apex, `d_fix`) sets the slope.",
+          "system-identification issue). Moving each parameter by +10 % changes K(3 N) by: " + sens_line + ". "
+          f"Without sheath and hole friction the same set gives {k0[0]:.4f} -> {k0[-1]:.4f} N/mm "
+          f"({100 * (k0[-1] / k0[0] - 1):.1f} % rise): friction adds {100 * (k[0] / k0[0] - 1):+.1f} % at 3 N and "
+          f"{100 * (k[-1] / k0[-1] - 1):+.1f} % at 12 N, since the capstan band grows with tension. The elastic "
+          "part (springs in series with the line, fixation radius) sets the level, the geometric stiffness of "
+          "tendons fixed below the apex (`d_fix`) and the friction set the rise with tension. Friction also gives "
+          "each curve a knee in its first millimetre, where the friction is being mobilised; the fit spans "
+          "1-5 mm as in the paper.",
           ""]
   bw = t2["bandwidth"]
   out += ["### T2 frequency response", "",
@@ -63,11 +68,14 @@ def tensegrity_section(figures, raw, set_name) -> str:
           + f"Resonant peak {t2['peak_db']:+.2f} dB at {t2['peak_hz']:g} Hz; smallest actuation tension during "
           f"the runs {min(t2['min_tension']):.2f} N (no slack).",
           "",
-          "Why the gap: the bandwidth comes from the motor servo (`motor_bandwidth`, 20 Hz design) in series "
-          "with the mode of the distal frame and the 100 mm extension on the modulator springs; neither the "
-          "servo nor the extension's mass is given in the paper. The simulated curve is resonant where the "
-          "paper's (Fig. 5) rolls off smoothly, which points to more damping in the real sheaths than the "
-          "design set's friction and `tendon_damping` give.",
+          "Why the gap: the bandwidth comes from the motor servo (`motor_bandwidth`, "
+          f"{raw['motor_bandwidth_hz']:g} Hz in this set) in series with the mode of the distal frame and the "
+          "100 mm extension on the modulator springs; the paper gives neither the servo's bandwidth nor the "
+          "extension's mass. "
+          + (f"The simulated curve peaks by {t2['peak_db']:.1f} dB at {t2['peak_hz']:g} Hz before it rolls off; the "
+             "paper reports only the -3 dB point, so its text does not say whether the real joint is this lightly "
+             "damped (`tendon_damping`, friction)." if t2["peak_db"] > 1.0 else
+             "The simulated curve has no resonant peak above 1 dB."),
           ""]
   return "\n".join(out)
 

@@ -28,7 +28,7 @@ def run(p: JointParams, seed: int, progress) -> tuple[list[dict], dict, dict]:
   t0 = time.perf_counter()
   direction = jnp.array([1.0, 0.0, 0.0])
   deflections = jnp.linspace(0.0, protocols.T1_DEFLECTION, 21)
-  push = jax.jit(lambda p, t: protocols.t1_push(p, t, direction, deflections, 0.002))
+  push = jax.jit(lambda p, t: protocols.t1_push(p, t, direction, deflections))
   rows = []
   bar = progress(total=len(protocols.T1_TENSIONS), desc="T1 load-deflection", unit="tension")
   for tension in protocols.T1_TENSIONS:
@@ -55,7 +55,7 @@ def run(p: JointParams, seed: int, progress) -> tuple[list[dict], dict, dict]:
       "x": {"name": "tendon tension", "units": "N", "values": list(protocols.T1_TENSIONS)},
       "paper": paper, "sim": sim, "rel_diff": [_rel(s, q) for s, q in zip(sim, paper)],
       "params": {"push_direction_base": [1.0, 0.0, 0.0], "deflection_m": protocols.T1_DEFLECTION,
-                 "points": 21, "push_speed_m_s": 0.002, "friction": "quasi-static, direction of the push"},
+                 "points": 21, "fit_range_m": [protocols.T1_FIT_FROM, protocols.T1_DEFLECTION], "friction": "quasi-static, mobilised by sliding since the push began"},
       "note": "paper gives the end points only (0.2873 at 3 N, 0.3554 at 12 N)"})
   gain_paper = (PAPER["T1"][12.0] - PAPER["T1"][3.0]) / 9.0
   figures.append({
@@ -74,6 +74,8 @@ def run(p: JointParams, seed: int, progress) -> tuple[list[dict], dict, dict]:
     bar.update(1)
   bar.close()
   t1["sensitivity_3N"] = sens
+  no_friction = p.replace(mu_sheath=np.zeros(3), mu_hole=np.zeros(3))
+  t1["stiffness_frictionless"] = [float(push(no_friction, t)[1]) for t in protocols.T1_TENSIONS]
   timings["T1"] = time.perf_counter() - t0
 
   # --- T2 ---
@@ -101,6 +103,7 @@ def run(p: JointParams, seed: int, progress) -> tuple[list[dict], dict, dict]:
         "min_tension": np.asarray(r2.min_tension).tolist(), "diverged": np.asarray(r2.diverged).tolist(),
         "peak_db": float(np.max(r2.magnitude_db)), "peak_hz": float(freqs[int(np.argmax(r2.magnitude_db))])}
   raw["T2"] = t2
+  raw["motor_bandwidth_hz"] = float(p.motor_bandwidth)
   figures.append({
       "id": "T2", "quantity": "-3 dB bandwidth of the tip position", "units": "Hz",
       "paper": PAPER["T2"], "sim": bw if np.isfinite(bw) else None,

@@ -76,13 +76,13 @@ GRAD_FIELDS = ("spring_k", "central_bend", "d_fix", "distal_mass", "mu_hole")
 def test_implicit_gradient_matches_central_differences(design, field):
   """d(holder x under load)/d(scale of field) by custom_root vs central finite differences."""
   load = jnp.array([1.0, 0.3, 0.2])
-  rates = jnp.array([1e-3, -1e-3, 5e-4, 0.0])  # quasi-static sliding so that friction acts
+  slide = jnp.array([0.8, -0.6, 0.3, 0.0])  # quasi-static sliding so that friction acts
   motor = statics.pretension(design, 3.0).motor_pos
 
   def out(scale):
     v = jnp.asarray(getattr(design, field))
     p = design.replace(**{field: v * scale})
-    eq = statics.equilibrium(p, motor, f_ext=load, rates=rates)
+    eq = statics.equilibrium(p, motor, f_ext=load, slide=slide)
     return statics.holder_position(p, eq)[0] * 1e3 + eq.tension[0]  # mm + N: pose and tension both checked
 
   g = float(jax.jit(jax.grad(out))(1.0))
