@@ -196,6 +196,11 @@ def load(path: str) -> JointParams:
   return validate(p)
 
 
+def save(p: JointParams, path: str, overwrite: bool = False) -> None:
+  """Writes p as JSON, atomically; an existing file is kept unless overwrite."""
+  pytree_io.write_atomic(path, to_json(validate(p)), overwrite=overwrite)
+
+
 def to_json(p: JointParams) -> str:
   return pytree_io.dumps({"mechanism": "tensegrity", "units": pytree_io.units(JointParams),
                           "params": pytree_io.to_dict(p)})

@@ -199,3 +199,11 @@ def stiffness(delta_force: jax.Array, delta_z: jax.Array) -> jax.Array:
 
 def holder_position(p: JointParams, eq: Equilibrium, extension=0.0) -> jax.Array:
   return eq.B_o + eq.B_R_D @ geometry.D_holder(p, extension)
+
+
+def lock_at(p: JointParams, eq: Equilibrium) -> JointParams:
+  """Clamps all three modulators at the state of eq (paper Fig. 2c): tensions carry on unchanged,
+  but from here only the line stretches (the spring is bypassed)."""
+  # locked law T = k_c * ramp(e - lock_compression): continuous at e = take_up when lock_compression = e - T/k_c
+  lock = eq.take_up - eq.motor_tension / p.cable_k
+  return p.replace(locked=jnp.ones(3), lock_compression=lock)

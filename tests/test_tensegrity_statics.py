@@ -115,3 +115,43 @@ def test_linear_stiffness_matches_push_slope(design):
   _, force = jax.jit(lambda p: statics.pushed(p, eq0.motor_pos, d, 1e-5, start, x0=x0))(p)
   k_push = float(force) / 1e-5
   assert abs(k_push - k_lin) / k_lin < 1e-3, f"push slope {k_push:.6g} N/m vs linearised {k_lin:.6g} N/m"
+
+
+def test_lock_keeps_equilibrium_and_stiffens(design):
+  """Clamping the springs (paper Fig. 2c) changes no tension at the lock, then makes the joint far stiffer."""
+  p = params.ideal(design)
+  eq0 = statics.pretension(p, 3.0)
+  locked = statics.lock_at(p, eq0)
+  eq1 = statics.equilibrium(locked, eq0.motor_pos)
+  np.testing.assert_allclose(np.asarray(eq1.tension), np.asarray(eq0.tension), atol=1e-6,
+                             err_msg="tensions just after locking (N)")
+  start = statics.holder_position(p, eq0)
+  x0 = jnp.concatenate([eq0.B_o, eq0.rotvec])
+  push = jax.jit(lambda q: statics.pushed(q, eq0.motor_pos, jnp.array([1.0, 0, 0]), 5e-4, start, x0=x0)[1])
+  k_free, k_locked = float(push(p)) / 5e-4, float(push(locked)) / 5e-4
+  assert k_locked > 2.0 * k_free, f"locked stiffness {k_locked:.1f} N/m vs free {k_free:.1f} N/m"
+  rigid_spring = p.replace(spring_k=np.full(3, 1e9), spring_travel=np.full(3, 1.0))  # same line, spring never yields
+  eq_r = statics.pretension(rigid_spring, 3.0)
+  start_r = statics.holder_position(rigid_spring, eq_r)
+  k_rigid = float(statics.pushed(rigid_spring, eq_r.motor_pos, jnp.array([1.0, 0, 0]), 5e-4, start_r,
+                                 x0=jnp.concatenate([eq_r.B_o, eq_r.rotvec]))[1]) / 5e-4
+  assert abs(k_locked - k_rigid) / k_rigid < 1e-3, f"locked {k_locked:.2f} N/m vs infinitely stiff spring {k_rigid:.2f} N/m"
+
+
+def test_sensor_models(design):
+  t = jnp.array([3.0, 4.0, 5.0, 9.0])
+  key = jax.random.PRNGKey(0)
+  clean = design.replace(tension_noise=np.float64(0.0), hinge_friction=np.zeros(4),
+                         tension_cal_error=np.array([0.02, 0.0, -0.01, 0.0]))
+  read = sensors.tensions(clean, t, jnp.zeros(4), key, quantize=False)
+  np.testing.assert_allclose(np.asarray(read), np.asarray(t) / np.array([1.02, 1.0, 0.99, 1.0]), rtol=1e-12,
+                             err_msg="calibration error of the lever ratio scales the reading by 1/(1+e)")
+  q = sensors.tensions(clean.replace(tension_cal_error=np.zeros(4)), t + 0.0012, jnp.zeros(4), key)
+  np.testing.assert_allclose(np.asarray(q) / float(design.tension_resolution),
+                             np.round(np.asarray(q) / float(design.tension_resolution)), atol=1e-9,
+                             err_msg="readings are multiples of the resolution")
+  many = jax.vmap(lambda k: sensors.tensions(design, t, jnp.zeros(4), k, quantize=False))(jax.random.split(key, 4000))
+  assert abs(float(jnp.std(many[:, 0])) - float(design.tension_noise)) < 0.1 * float(design.tension_noise), "noise std"
+  R = geometry.euler_zyx_to_matrix(jnp.array([0.1, -0.2, 0.3]))
+  e = sensors.imu(design.replace(imu_noise=np.float64(0.0)), R, key)
+  np.testing.assert_allclose(np.asarray(e), [0.1, -0.2, 0.3], atol=1e-12, err_msg="IMU Euler angles (rad)")
