@@ -1,0 +1,169 @@
+"""The gripper as an MJX model: MJCF built from the parameters, and a step.
+
+Two fingers of two hinges each (q > 0 closes) and an object on two slides, in
+the vertical plane. The three tendons are fixed tendons of the MJCF, per finger
+and, through the differential, per carrier (the mean of the two fingers'
+branches); the motors are integrator actuators on the carriers with zero gain,
+so their activation is the motor angle theta and their control the velocity
+setpoint. All forces (springs, routing friction, joint stops, contact) are
+smooth custom laws applied as `qfrc_applied` from the state of the same step;
+there are no MuJoCo contacts, limits or equality constraints (nefc == 0).
+"""
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import mjx
+
+from jaxgripper import contact, friction, kinematics, springs
+from jaxgripper.params import GripperParams
+from tendonsim import smooth
+
+QA, QB, QOBJ = slice(0, 2), slice(2, 4), slice(4, 6)
+OBJECT_BODY = 5
+
+
+def _v(x):
+  return " ".join(f"{float(t):.12g}" for t in np.ravel(np.asarray(x, dtype=np.float64)))
+
+
+def mjcf(p: GripperParams, object_y: float | None = None) -> str:
+  L0, L1, L2, W = (float(t) for t in (p.L0, p.L1, p.L2, p.width))
+  m1, m2 = (float(t) for t in np.asarray(p.phalanx_mass))
+  R = float(p.object_radius)
+  oy = -(L1 + 0.5 * L2) if object_y is None else object_y
+  J = np.asarray(kinematics.tendon_jacobian(p))
+
+  def finger(name, x, axis):
+    return f"""    <body name="{name}_proximal" pos="{x:.12g} 0 0">
+      <joint name="{name}_q1" type="hinge" axis="0 0 {axis}"/>
+      <inertial pos="0 {-L1 / 2:.12g} 0" mass="{m1:.12g}" diaginertia="{_v([m1 * L1**2 / 12, m1 * W**2 / 6, m1 * L1**2 / 12])}"/>
+      <geom type="box" pos="0 {-L1 / 2:.12g} 0" size="{W / 2:.12g} {L1 / 2:.12g} {W / 2:.12g}" rgba="0.3 0.5 0.9 1"/>
+      <body name="{name}_distal" pos="0 {-L1:.12g} 0">
+        <joint name="{name}_q2" type="hinge" axis="0 0 {axis}"/>
+        <inertial pos="0 {-L2 / 2:.12g} 0" mass="{m2:.12g}" diaginertia="{_v([m2 * L2**2 / 12, m2 * W**2 / 6, m2 * L2**2 / 12])}"/>
+        <geom type="box" pos="0 {-L2 / 2:.12g} 0" size="{W / 2:.12g} {L2 / 2:.12g} {W / 2:.12g}" rgba="0.3 0.7 0.9 1"/>
+        <geom type="cylinder" pos="0 {-L2:.12g} 0" size="{W / 2:.12g} {W / 2:.12g}" rgba="0.3 0.7 0.9 1"/>
+      </body>
+    </body>"""
+
+  tendons = []
+  for f in ("A", "B"):
+    for i in range(3):
+      c1, c2 = J[i]
+      terms = f'<joint joint="{f}_q1" coef="{c1:.12g}"/>' + (f'<joint joint="{f}_q2" coef="{c2:.12g}"/>' if c2 else "")
+      tendons.append(f'    <fixed name="t{i + 1}{f}">{terms}</fixed>')
+  for i in range(3):
+    c1, c2 = J[i] / 2
+    terms = "".join(f'<joint joint="{f}_q1" coef="{c1:.12g}"/>' + (f'<joint joint="{f}_q2" coef="{c2:.12g}"/>' if c2 else "")
+                    for f in ("A", "B"))
+    tendons.append(f'    <fixed name="carrier{i + 1}">{terms}</fixed>')
+  vmax = float(p.motor_speed_max)
+  motors = "\n".join(f'    <general name="motor{i + 1}" tendon="carrier{i + 1}" dyntype="integrator" gainprm="0" '
+                     f'biasprm="0 0 0" ctrlrange="{-vmax:.12g} {vmax:.12g}"/>' for i in range(3))
+  return f"""<mujoco model="tendon_gripper">
+  <compiler angle="radian" autolimits="true"/>
+  <option timestep="{p.timestep:.12g}" gravity="{_v(np.append(np.asarray(p.gravity), 0.0))}" integrator="Euler">
+    <flag contact="disable"/>
+  </option>
+  <default><geom contype="0" conaffinity="0"/></default>
+  <worldbody>
+    <light pos="0 0.2 0.5" dir="0 0 -1"/>
+    <geom name="palm" type="box" pos="0 0.01 0" size="{L0 / 2 + W:.12g} 0.01 {W / 2:.12g}" rgba="0.5 0.5 0.5 1"/>
+{finger("A", -L0 / 2, 1)}
+{finger("B", L0 / 2, -1)}
+    <body name="object" pos="0 {oy:.12g} 0">
+      <joint name="object_x" type="slide" axis="1 0 0"/>
+      <joint name="object_y" type="slide" axis="0 1 0"/>
+      <inertial pos="0 0 0" mass="{float(p.object_mass):.12g}" diaginertia="{_v([0.4 * float(p.object_mass) * R**2] * 3)}"/>
+      <geom type="cylinder" size="{R:.12g} {W:.12g}" rgba="0.9 0.6 0.2 0.6"/>
+    </body>
+  </worldbody>
+  <tendon>
+{chr(10).join(tendons)}
+  </tendon>
+  <actuator>
+{motors}
+  </actuator>
+</mujoco>
+"""
+
+
+def mj_model(p: GripperParams, object_y=None) -> mujoco.MjModel:
+  return mujoco.MjModel.from_xml_string(mjcf(p, object_y))
+
+
+def put_model(p: GripperParams, object_y=None) -> mjx.Model:
+  return mjx.put_model(mj_model(p, object_y))
+
+
+def apply_params(m: mjx.Model, p: GripperParams) -> mjx.Model:
+  """Writes masses and gravity of p into the traced model fields (gradients reach them)."""
+  mass = m.body_mass.at[jnp.array([1, 2, 3, 4])].set(jnp.tile(jnp.asarray(p.phalanx_mass), 2))
+  mass = mass.at[OBJECT_BODY].set(p.object_mass)
+  g = jnp.concatenate([jnp.asarray(p.gravity), jnp.zeros(1)]).astype(m.opt.gravity.dtype)
+  return m.replace(body_mass=mass, opt=m.opt.replace(gravity=g))
+
+
+def spring_state(p: GripperParams, theta, qA, qB, qdA, qdB):
+  """Spring deflections (3,) through the differential (mean of both branches) and the line speeds (3,)."""
+  J = kinematics.tendon_jacobian(p)
+  x = theta * p.r_a + J @ (0.5 * (qA + qB))
+  return x, J @ (0.5 * (qdA + qdB))
+
+
+def finger_torques(p: GripperParams, F, q, qd, line_speed):
+  """Actuation (Eq. 6 with the routing efficiencies), joint stops, bushing drag, for one finger."""
+  e1 = friction.joint2_efficiency(p, q[0], -line_speed[0])  # hauling in (line moving to the spring) loses tension
+  e2 = friction.joint2_efficiency(p, q[0], -line_speed[1])
+  tau = kinematics.torques(p, F, (e1, e2))
+  stop = p.limit_k * (smooth.ramp(p.q_min - q, p.limit_width) - smooth.ramp(q - p.q_max, p.limit_width))
+  drag = -p.joint_damping * qd - p.joint_friction * smooth.sign(qd, 1e-2)
+  return tau + stop + drag
+
+
+ANCHOR_K, ANCHOR_C = 1e4, 20.0  # N/m, N s/m: the fixture that holds a supported object (Exp. 4)
+
+
+def generalized_forces(p: GripperParams, d: mjx.Data, anchor=None, f_object=None):
+  """qfrc_applied (6,) from the current state, and a dict of what the protocols read.
+
+  anchor: (2,) position at which a fixture holds the object (Exp. 4's object
+  rests in the set-up); None leaves the object free under gravity.
+  """
+  qA, qB, c = d.qpos[QA], d.qpos[QB], d.qpos[QOBJ]
+  vA, vB, vc = d.qvel[QA], d.qvel[QB], d.qvel[QOBJ]
+  x, xdot = spring_state(p, d.act, qA, qB, vA, vB)
+  F = springs.force(p, x)
+  tA = finger_torques(p, F, qA, vA, xdot)
+  tB = finger_torques(p, F, qB, vB, xdot)
+  cA, fA, sqA = contact.finger_object(p, qA, -1, c, vA, vc)
+  cB, fB, sqB = contact.finger_object(p, qB, 1, c, vB, vc)
+  f_obj = fA + fB
+  if anchor is not None:  # a stiff fixture carries the object's weight and holds it in place
+    f_obj = f_obj - p.object_mass * jnp.asarray(p.gravity) - ANCHOR_K * (c - anchor) - ANCHOR_C * vc
+  if f_object is not None:
+    f_obj = f_obj + f_object
+  qfrc = jnp.concatenate([tA + cA, tB + cB, f_obj])
+  info = {"x": x, "F": F, "contact_A": jnp.linalg.norm(fA), "contact_B": jnp.linalg.norm(fB),
+          "squeeze": jnp.concatenate([sqA, sqB])}
+  return qfrc, info
+
+
+def step(p: GripperParams, m: mjx.Model, d: mjx.Data, ctrl, anchor=None, f_object=None):
+  qfrc, info = generalized_forces(p, d, anchor, f_object)
+  d = d.replace(ctrl=ctrl, qfrc_applied=qfrc.astype(d.qpos.dtype))
+  return mjx.step(m, d), info
+
+
+def make_data(p: GripperParams, m: mjx.Model, qA=None, qB=None, obj=None, theta=None) -> mjx.Data:
+  d = mjx.make_data(m)
+  dt = d.qpos.dtype
+  qA = jnp.zeros(2) if qA is None else qA
+  qB = qA if qB is None else qB
+  obj = jnp.zeros(2) if obj is None else obj
+  theta = jnp.zeros(3) if theta is None else theta
+  d = d.replace(qpos=jnp.concatenate([qA, qB, obj]).astype(dt), act=jnp.asarray(theta, dt))
+  shapes = jax.eval_shape(lambda d: mjx.step(m, d), d)
+  return jax.tree_util.tree_map(lambda x, s: x.astype(s.dtype) if hasattr(x, "astype") else x, d, shapes)

@@ -1,0 +1,151 @@
+"""Parameters of the underactuated two-finger gripper: one typed pytree, SI units.
+
+Table I of the gripper thesis gives the geometry (actuator and joint radii
+7.5 mm, base 40 mm, phalanges 47.5 mm, widths 10 mm); §V gives the cam
+spring (c = 1 N, a = 2 N/cm^2, spring 3 with (2a, 2b, 2c); b is zero for the
+cam design, Eq. 23 has no linear term); §VI the routing (four bearing pulleys
+per tendon in the wrist, 0.25 pi each; bushing pulleys in the phalanges).
+Every other number is a named parameter whose default is argued in its
+comment; these are what system identification fits. None is tuned to the
+thesis's figures.
+
+Plane: x across the palm (finger A at x = -L0/2, B at +L0/2), y along the
+fingers, which point down (-y); joint angles q > 0 close a finger.
+"""
+
+import numpy as np
+from flax import struct
+
+from tendonsim import pytree_io
+from tendonsim.errors import InputError
+from tendonsim.pytree_io import param
+
+
+@struct.dataclass
+class GripperParams:
+  """Gripper parameters (see the module docstring for the plane and signs)."""
+
+  # --- geometry (thesis Table I) ---
+  r_a: np.ndarray = param("m", 0.0, lo_open=True)  # actuator pulley radius, 7.5 mm
+  r1: np.ndarray = param("m", 0.0, lo_open=True)  # joint-1 pulley radius, 7.5 mm
+  r2: np.ndarray = param("m", 0.0, lo_open=True)  # joint-2 pulley radius, 7.5 mm
+  r4: np.ndarray = param("m", 0.0, lo_open=True)  # differential pulley radius (Eq. 12-13 assume r4 = r1 = r2)
+  L0: np.ndarray = param("m", 0.0, lo_open=True)  # base length between the joints 1, 40 mm
+  L1: np.ndarray = param("m", 0.0, lo_open=True)  # proximal phalanx, 47.5 mm
+  L2: np.ndarray = param("m", 0.0, lo_open=True)  # middle phalanx, 47.5 mm (the distal quarter circle follows)
+  width: np.ndarray = param("m", 0.0, lo_open=True)  # phalanx width W1 = W2 = W3, 10 mm; radius of the distal quarter circle
+  q_min: np.ndarray = param("rad", shape=(2,))  # joint limits (opening) of joints 1, 2
+  q_max: np.ndarray = param("rad", shape=(2,))  # joint limits (closing): 90 deg each
+  limit_k: np.ndarray = param("N m/rad", 0.0, lo_open=True)  # stiffness of the smooth joint stops (printed end stops)
+  limit_width: np.ndarray = param("rad", 0.0, lo_open=True)  # smoothing width of the joint stops
+  phalanx_mass: np.ndarray = param("kg", 0.0, lo_open=True, shape=(2,))  # PLA 10x10x47.5 mm at 100 % infill ~6 g, plus rods and pulleys
+  joint_damping: np.ndarray = param("N m s/rad", 0.0, shape=(2,))  # bushing viscous drag of joints 1, 2
+  joint_friction: np.ndarray = param("N m", 0.0, shape=(2,))  # bushing Coulomb torque of joints 1, 2 (G1 ignores it)
+  gravity: np.ndarray = param("m/s^2", shape=(2,))  # in the gripper plane; fingers point down
+
+  # --- non-linear springs (thesis Eq. 7, §V) ---
+  spring_a: np.ndarray = param("N/m^2", 0.0)  # a = 2 N/cm^2 (springs 1, 2; spring 3 has 2a)
+  spring_b: np.ndarray = param("N/m", 0.0)  # b = 0: Eq. (23) designs the cam for a x^2 + c
+  spring_c: np.ndarray = param("N", 0.0)  # c = 1 N
+  spring_x0: np.ndarray = param("m")  # deflection offset of Eq. (7); 0 for the cam design
+  spring_travel: np.ndarray = param("m", 0.0, lo_open=True)  # cam contour length: the linear springs reach 8 cm at most (thesis §4.1)
+  tendon_k: np.ndarray = param("N/m", 0.0, lo_open=True)  # multi-strand PE fishing line, ~0.5 m per route (thesis §VIII: it stretches)
+
+  # --- friction along each tendon (thesis Eq. 14-15, Exp. 2) ---
+  wrist_wrap: np.ndarray = param("rad", 0.0, shape=(4,))  # the four bearing pulleys in the wrist: 0.25 pi each; double winding adds 2 pi on the last two
+  bearing_fd: np.ndarray = param("1", 0.0)  # rolling-bearing friction-moment coefficient f_d, deep-groove ball bearing ~0.0015
+  bearing_d: np.ndarray = param("m", 0.0, lo_open=True)  # bearing diameter d (3 x 10 mm bearings: mean 6.5 mm)
+  pulley_r: np.ndarray = param("m", 0.0, lo_open=True)  # radius r_p of the wrist pulleys, 7.5 mm
+  bushing_mu: np.ndarray = param("1", 0.0)  # Igus plastic bushing on a 2 mm aluminium rod, mu ~0.15
+  bushing_rj: np.ndarray = param("m", 0.0, lo_open=True)  # journal radius r_j: the 2 mm rods, 1 mm
+  pin_mu: np.ndarray = param("1", 0.0)  # line slipping over a printed routing pin (Eq. 14), ~0.15
+  pin_wrap: np.ndarray = param("rad", 0.0)  # wrap at each routing pin in the phalanges: 30 deg (alternating pins)
+  constant_loss: np.ndarray = param("N", 0.0)  # Coulomb-like loss per wrist pulley; the thesis's model has none (Exp. 2 shows one)
+  friction_velocity: np.ndarray = param("m/s", 0.0, lo_open=True)  # smooth-sign width of the sliding velocity
+  relax_fraction: np.ndarray = param("1", 0.0, 1.0)  # viscoelastic relaxation of line tension at a pause (Exp. 2), fraction
+  relax_time: np.ndarray = param("s", 0.0, lo_open=True)  # its time constant
+
+  # --- differential and remote sensing (thesis §III-D, §VIII-C) ---
+  outlet_angle: np.ndarray = param("rad", -0.5, 0.5)  # non-parallel differential outlet: about 7 deg in the prototype
+  encoder_resolution: np.ndarray = param("rad", 0.0)  # AMS AS5048A, 14 bit
+
+  # --- motors and control (thesis §IV, §VIII-C) ---
+  motor_speed_max: np.ndarray = param("rad/s", 0.0, lo_open=True)  # Dynamixel MX-64 no-load speed, 63 rpm
+  motor_tau: np.ndarray = param("s", 0.0, lo_open=True)  # low-level velocity loop lag
+  kp1: np.ndarray = param("rad/(m s)", 0.0)  # inner loop on spring deflection: 0.2 s time constant
+  kp2: np.ndarray = param("1/s", 0.0)  # outer loop on q2, kept below the inner loop (K1 e1 > K2 e2)
+
+  # --- object (thesis §III-F, Exp. 4-5) ---
+  object_radius: np.ndarray = param("m", 0.0125, 0.0325)  # 25-65 mm across
+  object_mass: np.ndarray = param("kg", 0.0, lo_open=True)  # 100-400 g
+  object_a: np.ndarray = param("N/m^2", 0.0)  # contact spring F = a d^2 + b d (thesis §6)
+  object_b: np.ndarray = param("N/m", 0.0)  # ECOFLEX 20 cylinder: about 120 N/m
+  object_damping: np.ndarray = param("N s/m", 0.0)  # contact damping of the soft object
+  contact_width: np.ndarray = param("m", 0.0, lo_open=True)  # smoothing width of contact onset
+
+  control_period: float = struct.field(pytree_node=False, default=0.0324)  # s, the thesis's controller cycle
+  timestep: float = struct.field(pytree_node=False, default=6e-4)  # s; 54 steps per controller cycle
+
+
+def design() -> GripperParams:
+  f = lambda x: np.asarray(x, dtype=np.float64)
+  p = GripperParams(
+      r_a=f(0.0075), r1=f(0.0075), r2=f(0.0075), r4=f(0.0075), L0=f(0.040), L1=f(0.0475), L2=f(0.0475),
+      width=f(0.010), q_min=f([-0.2, 0.0]), q_max=f([np.pi / 2, np.pi / 2]), limit_k=f(2.0), limit_width=f(0.01),
+      phalanx_mass=f([0.010, 0.012]), joint_damping=f([2e-3, 2e-3]), joint_friction=f([0.0, 0.0]),
+      gravity=f([0.0, -9.81]),
+      spring_a=f(2e4), spring_b=f(0.0), spring_c=f(1.0), spring_x0=f(0.0), spring_travel=f(0.08),
+      tendon_k=f(2e4),
+      wrist_wrap=f([0.25 * np.pi, 0.25 * np.pi, 0.25 * np.pi + 2 * np.pi, 0.25 * np.pi + 2 * np.pi]),
+      bearing_fd=f(0.0015), bearing_d=f(0.0065), pulley_r=f(0.0075), bushing_mu=f(0.15), bushing_rj=f(0.001),
+      pin_mu=f(0.15), pin_wrap=f(np.deg2rad(30.0)), constant_loss=f(0.0), friction_velocity=f(1e-3),
+      relax_fraction=f(0.05), relax_time=f(1.0),
+      outlet_angle=f(np.deg2rad(7.0)), encoder_resolution=f(2 * np.pi / 2**14),
+      motor_speed_max=f(63 * 2 * np.pi / 60), motor_tau=f(0.01), kp1=f(1.0 / (0.2 * 0.0075)), kp2=f(2.0),
+      object_radius=f(0.025), object_mass=f(0.2), object_a=f(0.0), object_b=f(120.0), object_damping=f(0.5),
+      contact_width=f(2e-4),
+  )
+  return validate(p)
+
+
+def validate(p: GripperParams) -> GripperParams:
+  for fld in pytree_io.array_fields(GripperParams):
+    pytree_io.check_field(fld.name, getattr(p, fld.name), fld.metadata)
+  if np.any(np.asarray(p.q_min) >= np.asarray(p.q_max)):
+    raise InputError(f"parameter 'q_min': {np.asarray(p.q_min).tolist()} must lie below q_max {np.asarray(p.q_max).tolist()}")
+  opening = max_opening(p)
+  if 2 * float(p.object_radius) >= opening:
+    raise InputError(f"parameter 'object_radius': a {2e3 * float(p.object_radius):.0f} mm object is wider than the "
+                     f"{1e3 * opening:.0f} mm opening of the fully opened fingers")
+  if not (isinstance(p.timestep, float) and 0 < p.timestep <= p.control_period):
+    raise InputError(f"parameter 'timestep': must be a float in (0, control_period], got {p.timestep!r}")
+  return p
+
+
+def max_opening(p: GripperParams) -> float:
+  """Gap between the fingertips' inner faces with both joints 1 at q_min (m)."""
+  return float(p.L0) - float(p.width) + 2 * (float(p.L1) + float(p.L2)) * np.sin(-float(p.q_min[0]))
+
+
+def load(path: str) -> GripperParams:
+  data = pytree_io.read_json(path, "parameter file")
+  if isinstance(data, dict) and "params" in data:
+    if data.get("mechanism", "gripper") != "gripper":
+      raise InputError(f"parameter file '{path}': mechanism is '{data.get('mechanism')}', expected 'gripper'")
+    data = data["params"]
+  for key in ("timestep", "control_period"):
+    if isinstance(data, dict) and key in data:
+      try:
+        data = dict(data, **{key: float(data[key])})
+      except (TypeError, ValueError):
+        raise InputError(f"parameter '{key}': expected a number, got {data[key]!r}") from None
+  return validate(pytree_io.from_dict(GripperParams, data, f"parameter file '{path}'"))
+
+
+def to_json(p: GripperParams) -> str:
+  return pytree_io.dumps({"mechanism": "gripper", "units": pytree_io.units(GripperParams),
+                          "params": pytree_io.to_dict(p)})
+
+
+def save(p: GripperParams, path: str, overwrite: bool = False) -> None:
+  pytree_io.write_atomic(path, to_json(validate(p)), overwrite=overwrite)
