@@ -1,11 +1,16 @@
 """Contact between the fingers and a soft round object (thesis §III-F, Eq. 16-19).
 
-A few contact points sit on each phalanx's inner surface; each is joined to
-the object's centre by a fictitious spring, F = a d^2 + b d with squeeze
-d = R - |p - c| (thesis §6: stiffening with squeeze), onset smoothed with
-`contact_width`. The force pushes the point away from the centre. Joint torques
-are moment arm times the perpendicular force component (Eq. 16-18), summed
-per joint (Eq. 19); the object takes the opposite forces.
+Each finger has three contact features on its inner surface: the proximal
+phalanx, the middle phalanx and the distal quarter circle. On each, the contact
+point is the surface point nearest the object's centre (so the object cannot
+slip between fixed points), joined to the centre by a fictitious spring,
+F = a d^2 + b d with squeeze d = R - |p - c| (thesis §6: stiffening with
+squeeze), onset smoothed with `contact_width`. The force pushes the point away
+from the centre. Beyond the thesis's model, a regularised Coulomb friction
+(`contact_mu`, zero reproduces the thesis) acts along the surface; the object's
+rotation is not modelled. Joint torques are moment arm times the perpendicular force
+component (Eq. 16-18), summed per joint (Eq. 19); the object takes the
+opposite forces.
 """
 
 import jax
@@ -14,15 +19,13 @@ import jax.numpy as jnp
 from jaxgripper.params import GripperParams
 from tendonsim import smooth
 
-PROXIMAL_S = (0.25, 0.5, 0.75)  # fractions of L1
-MIDDLE_S = (1.0 / 3.0, 2.0 / 3.0)  # fractions of L2
-DISTAL_BETA = (jnp.pi / 6, jnp.pi / 3)  # positions on the distal quarter circle
-N_POINTS = len(PROXIMAL_S) + len(MIDDLE_S) + len(DISTAL_BETA)
-DOMINANT = (1, len(PROXIMAL_S) + len(MIDDLE_S))  # the controller's C = 2 points: mid proximal, first distal (thesis §IV)
+N_FEATURES = 3  # proximal, middle, distal
+ON_JOINT2 = jnp.array([0.0, 1.0, 1.0])  # middle and distal contacts load joint 2 (and joint 1)
+DOMINANT = ((0, 0.5), (2, 1.0 / 3.0))  # the controller's C = 2 points: mid proximal, distal at 30 deg (thesis §IV)
 
 
 def finger_frame(p: GripperParams, side: int):
-  """Joint-1 position and the x-mirror of a finger: side -1 is finger A (left), +1 finger B."""
+  """Joint-1 position and the inward x-direction of a finger: side -1 is finger A (left), +1 finger B."""
   return jnp.stack([side * 0.5 * p.L0, 0.0 * p.L0]), -side
 
 
@@ -32,71 +35,101 @@ def _dirs(phi, inward):
   return d, n
 
 
-def points(p: GripperParams, q, side: int):
-  """Contact points (N_POINTS, 2) in the plane, their outward normals, and per point which joints they load.
-
-  Also returns the joint positions (2, 2) for the moment arms.
-  """
+def frames(p: GripperParams, q, side: int):
+  """Joint positions (2, 2) and the phalanx directions and normals."""
   j1, inward = finger_frame(p, side)
   d1, n1 = _dirs(q[0], inward)
   j2 = j1 + p.L1 * d1
   d2, n2 = _dirs(q[0] + q[1], inward)
+  return jnp.stack([j1, j2]), (d1, n1), (d2, n2)
+
+
+def surface_point(p: GripperParams, q, side: int, feature: int, s):
+  """Material point and outward normal of a feature at parameter s in [0, 1]."""
+  joints, (d1, n1), (d2, n2) = frames(p, q, side)
   half = 0.5 * p.width
-  prox = [j1 + s * p.L1 * d1 + half * n1 for s in PROXIMAL_S]
-  mid = [j2 + s * p.L2 * d2 + half * n2 for s in MIDDLE_S]
-  centre = j2 + p.L2 * d2 - half * n2  # O_circ of the distal quarter circle
-  dist = [centre + p.width * (jnp.cos(b) * n2 + jnp.sin(b) * d2) for b in DISTAL_BETA]
-  normals = [n1] * len(PROXIMAL_S) + [n2] * len(MIDDLE_S) + [jnp.cos(b) * n2 + jnp.sin(b) * d2 for b in DISTAL_BETA]
-  on_j2 = jnp.array([0.0] * len(PROXIMAL_S) + [1.0] * (len(MIDDLE_S) + len(DISTAL_BETA)))
-  return jnp.stack(prox + mid + dist), jnp.stack(normals), on_j2, jnp.stack([j1, j2])
+  if feature == 0:
+    return joints[0] + s * p.L1 * d1 + half * n1, n1
+  if feature == 1:
+    return joints[1] + s * p.L2 * d2 + half * n2, n2
+  beta = s * 0.5 * jnp.pi
+  centre = joints[1] + p.L2 * d2 - half * n2  # O_circ of the distal quarter circle
+  radial = jnp.cos(beta) * n2 + jnp.sin(beta) * d2
+  return centre + p.width * radial, radial
 
 
-def spring_forces(p: GripperParams, pts, centre, centre_vel=None, pts_vel=None):
+def nearest_params(p: GripperParams, q, side: int, c):
+  """Parameters s (3,) of the surface points nearest the object centre c on each feature."""
+  joints, (d1, n1), (d2, n2) = frames(p, q, side)
+  half = 0.5 * p.width
+  s0 = jnp.clip(jnp.dot(c - joints[0] - half * n1, d1) / p.L1, 0.0, 1.0)
+  s1 = jnp.clip(jnp.dot(c - joints[1] - half * n2, d2) / p.L2, 0.0, 1.0)
+  o = joints[1] + p.L2 * d2 - half * n2
+  rel = c - o
+  s2 = jnp.clip(jnp.arctan2(jnp.dot(rel, d2), jnp.dot(rel, n2)) / (0.5 * jnp.pi), 0.0, 1.0)
+  return jnp.stack([s0, s1, s2])
+
+
+def contact_points(p: GripperParams, q, side: int, s):
+  return jnp.stack([surface_point(p, q, side, i, s[i])[0] for i in range(N_FEATURES)])
+
+
+def spring_forces(p: GripperParams, pts, centre, rel_vel=None):
   """Fictitious-spring force vectors on the finger points (n, 2) N, and squeezes (n,) m."""
   rel = pts - centre
   dist = jnp.sqrt(jnp.sum(rel**2, axis=1) + 1e-18)
   u = rel / dist[:, None]
   sq = smooth.ramp(p.object_radius - dist, p.contact_width)
   mag = p.object_a * sq**2 + p.object_b * sq  # thesis §6: F = a (x - x0)^2 + b (x - x0)
-  if centre_vel is not None:
-    closing = -jnp.sum((pts_vel - centre_vel) * u, axis=1)
-    mag = mag + p.object_damping * closing * smooth.gate(p.object_radius - dist, p.contact_width)
-  return mag[:, None] * u, sq
+  if rel_vel is None:
+    return mag[:, None] * u, sq
+  closing = -jnp.sum(rel_vel * u, axis=1)
+  normal = mag + p.object_damping * closing * smooth.gate(p.object_radius - dist, p.contact_width)
+  tangent = jnp.stack([-u[:, 1], u[:, 0]], axis=1)
+  slip = jnp.sum(rel_vel * tangent, axis=1)
+  friction = -p.contact_mu * mag * smooth.sign(slip, p.contact_slip)  # regularised Coulomb, opposing the finger's slip
+  return normal[:, None] * u + friction[:, None] * tangent, sq
 
 
 def _cross(a, b):
   return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
 
 
-def joint_torques(p: GripperParams, q, side: int, forces):
+def joint_torques(p: GripperParams, q, side: int, pts, forces):
   """Thesis Eq. (16)-(19): net contact torque (2,) on joints 1, 2 of a finger, closing positive.
 
   The planar moment (r x f) is the moment arm times the perpendicular force
   component; a closing rotation of finger A is counter-clockwise, of B clockwise.
   """
-  pts, _, on_j2, joints = points(p, q, side)
+  joints, _, _ = frames(p, q, side)
   _, inward = finger_frame(p, side)
-  t1 = jnp.sum(_cross(pts - joints[0], forces))  # every point loads joint 1 (Eq. 16, 18)
-  t2 = jnp.sum(on_j2 * _cross(pts - joints[1], forces))  # middle and distal points load joint 2 (Eq. 17)
+  t1 = jnp.sum(_cross(pts - joints[0], forces))  # every contact loads joint 1 (Eq. 16, 18)
+  t2 = jnp.sum(ON_JOINT2 * _cross(pts - joints[1], forces))  # middle and distal contacts load joint 2 (Eq. 17)
   return inward * jnp.stack([t1, t2])  # Eq. (19)
 
 
 def finger_object(p: GripperParams, q, side: int, centre, qdot=None, centre_vel=None):
-  """Contact of one finger: (joint torques (2,), force on the object (2,), squeezes (n,))."""
-  pts, _, _, _ = points(p, q, side)
-  pts_vel = None
+  """Contact of one finger: (joint torques (2,), force on the object (2,), squeezes (3,))."""
+  s = nearest_params(p, q, side, centre)
+  pts = contact_points(p, q, side, s)
+  rel_vel = None
   if qdot is not None:
-    pts_vel = jax.jvp(lambda qq: points(p, qq, side)[0], (q,), (qdot,))[1]
-  f, sq = spring_forces(p, pts, centre, centre_vel, pts_vel)
-  return joint_torques(p, q, side, f), -jnp.sum(f, axis=0), sq
+    rel_vel = jax.jvp(lambda qq: contact_points(p, qq, side, s), (q,), (qdot,))[1] - centre_vel
+  f, sq = spring_forces(p, pts, centre, rel_vel)
+  return joint_torques(p, q, side, pts, f), -jnp.sum(f, axis=0), sq
 
 
 def contact_jacobian(p: GripperParams, q, side: int):
-  """J_c (2, 2): inward normal speed of the two dominant points (mid proximal, first distal) per joint speed."""
-  def normal_speed(qq):
-    pts, normals, _, _ = points(p, qq, side)
-    return pts[jnp.array(DOMINANT)]
-  J = jax.jacfwd(normal_speed)(q)  # (2 points, 2 coords, 2 joints)
-  _, normals, _, _ = points(p, q, side)
-  n = normals[jnp.array(DOMINANT)]
-  return jnp.einsum("pc,pcj->pj", n, J)
+  """J_c (2, 2): inward normal speed of the two dominant points per joint speed (thesis §IV)."""
+  rows = []
+  for feature, s in DOMINANT:
+    J = jax.jacfwd(lambda qq: surface_point(p, qq, side, feature, s)[0])(q)  # (2 coords, 2 joints)
+    n = surface_point(p, q, side, feature, s)[1]
+    rows.append(n @ J)
+  return jnp.stack(rows)
+
+
+def palm_force(p: GripperParams, centre):
+  """Contact of the object with the palm, the plane y = 0 between the joints 1: force on the object (2,)."""
+  sq = smooth.ramp(centre[1] + p.object_radius, p.contact_width)
+  return jnp.stack([0.0 * sq, -(p.object_a * sq**2 + p.object_b * sq)])

@@ -45,7 +45,7 @@ def actuator_setpoint(p: GripperParams, q, sp: Setpoint):
 def velocity_command(p: GripperParams, x_meas, q_meas, sp: Setpoint):
   """Motor velocity setpoints (3,) rad/s from the (delayed) measurements, saturated at the motor speed."""
   f_star = actuator_setpoint(p, q_meas, sp)
-  x_star = springs.deflection_for(p, jnp.maximum(f_star, springs.SPRING_SCALE * p.spring_c))
+  x_star = springs.deflection_for(p, f_star)  # f_star >= c by the lift in actuator_setpoint
   e1 = x_star - x_meas
   q2_star = jnp.where(jnp.isnan(sp.q2), -q_meas[0], sp.q2)
   e2 = q_meas[1] - q2_star

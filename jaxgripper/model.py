@@ -140,7 +140,7 @@ def generalized_forces(p: GripperParams, d: mjx.Data, anchor=None, f_object=None
   tB = finger_torques(p, F, qB, vB, xdot)
   cA, fA, sqA = contact.finger_object(p, qA, -1, c, vA, vc)
   cB, fB, sqB = contact.finger_object(p, qB, 1, c, vB, vc)
-  f_obj = fA + fB
+  f_obj = fA + fB + contact.palm_force(p, c)
   if anchor is not None:  # a stiff fixture carries the object's weight and holds it in place
     f_obj = f_obj - p.object_mass * jnp.asarray(p.gravity) - ANCHOR_K * (c - anchor) - ANCHOR_C * vc
   if f_object is not None:

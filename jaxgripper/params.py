@@ -82,6 +82,8 @@ class GripperParams:
   object_b: np.ndarray = param("N/m", 0.0)  # ECOFLEX 20 cylinder: about 120 N/m
   object_damping: np.ndarray = param("N s/m", 0.0)  # contact damping of the soft object
   contact_width: np.ndarray = param("m", 0.0, lo_open=True)  # smoothing width of contact onset
+  contact_mu: np.ndarray = param("1", 0.0)  # tangential friction at the contacts; not in the thesis's model (0 = its model); silicone on PLA ~0.8
+  contact_slip: np.ndarray = param("m/s", 0.0, lo_open=True)  # regularising slip speed of that friction (creep below it)
 
   control_period: float = struct.field(pytree_node=False, default=0.0324)  # s, the thesis's controller cycle
   timestep: float = struct.field(pytree_node=False, default=6e-4)  # s; 54 steps per controller cycle
@@ -103,7 +105,7 @@ def design() -> GripperParams:
       outlet_angle=f(np.deg2rad(7.0)), encoder_resolution=f(2 * np.pi / 2**14),
       motor_speed_max=f(63 * 2 * np.pi / 60), motor_tau=f(0.01), kp1=f(1.0 / (0.2 * 0.0075)), kp2=f(2.0),
       object_radius=f(0.025), object_mass=f(0.2), object_a=f(0.0), object_b=f(120.0), object_damping=f(0.5),
-      contact_width=f(2e-4),
+      contact_width=f(2e-4), contact_mu=f(0.8), contact_slip=f(1e-3),
   )
   return validate(p)
 

@@ -99,3 +99,108 @@ def closed_loop(p: GripperParams, m, d0, setpoints, anchor=None, f_object=None):
   (dN, _), (qA, qB, obj, F, con, k) = jax.lax.scan(cycle, (d0, measure(d0)), (setpoints, f_object))
   t = p.control_period * jnp.arange(1, n + 1)
   return dN, Trace(t=t, qA=qA, qB=qB, obj=obj, F=F, contact=con, k=k)
+
+
+G4_OBJECT = {"object_radius": 0.025, "object_a": 2e5, "object_b": 1000.0}  # 50 mm foam ball, ~1 N/mm, stiffening
+G4_START, G4_STOP, G4_END = 15.0, 25.0, 30.0  # s, thesis Exp. 4
+
+
+def g4_params(p: GripperParams) -> GripperParams:
+  """Exp. 4's object: the thesis names only 'a deformable object'; a 50 mm foam ball (~1 N/mm,
+  stiffening) lets a 10 N pinch squeeze it by a few millimetres."""
+  return p.replace(**{k: jnp.asarray(v) for k, v in G4_OBJECT.items()})
+
+
+def g4_object_y(p: GripperParams) -> float:
+  """Object centre at the first distal contact point of the straight fingers (a fingertip pinch)."""
+  return -(p.L1 + p.L2) - 0.5 * p.width * (1 - jnp.cos(jnp.pi / 6))
+
+
+def g4_setpoints(p: GripperParams, force: float = 10.0, f_st_end: float = 25.0, end: float = G4_END):
+  """Pinch at `force` on the distal point; co-contraction ramped 0 -> f_st_end over 15-25 s."""
+  n = int(round(end / p.control_period))
+  t = p.control_period * jnp.arange(n)
+  ramp = jnp.clip((t - G4_START) / (G4_STOP - G4_START), 0.0, 1.0) * f_st_end
+  return control.Setpoint(contact_force=jnp.tile(jnp.array([0.0, force]), (n, 1)), f_st=ramp,
+                          q2=jnp.full(n, jnp.nan))
+
+
+def g4_start(p: GripperParams, m, object_y):
+  d0 = model.make_data(p, m, jnp.array([-0.15, 0.0]), None, jnp.array([0.0, object_y]),
+                       kinematics.theta_for_cocontraction(p, 2.0))
+  return d0
+
+
+def g4_metrics(tr: Trace):
+  """Contact force at t = 15 s, its largest change while stiffening, q2 deviation, stiffness factor."""
+  i0 = jnp.argmin(jnp.abs(tr.t - G4_START))
+  f = jnp.mean(tr.contact, axis=1)
+  after = tr.t >= G4_START
+  df = jnp.max(jnp.where(after, jnp.abs(f - f[i0]), 0.0))
+  q2 = 0.5 * (tr.qA[:, 1] + tr.qB[:, 1])
+  dq = jnp.max(jnp.where(after, jnp.abs(q2 - q2[i0]), 0.0))
+  return {"force_at_15s": f[i0], "force_change": df, "force_change_rel": df / f[i0], "q2_deviation": dq,
+          "k2_factor": tr.k[-1, 1] / tr.k[i0, 1], "k2_start": tr.k[i0, 1], "k2_end": tr.k[-1, 1],
+          "force_final": f[-1]}
+
+
+G5_OBJECT = {"object_radius": 0.025, "object_a": 0.0, "object_b": 120.0}  # thesis Exp. 5: 50 mm ECOFLEX 20, 120 N/m
+G5_MASSES = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8)  # kg
+
+
+def g5_setpoints(p: GripperParams, n: int, force: float = 2.0, q2: float = jnp.nan):
+  """Fingertip pinch at `force` on the distal point (q2 nan: parallel distal phalanges)."""
+  return control.Setpoint(contact_force=jnp.tile(jnp.array([0.0, force]), (n, 1)), f_st=jnp.zeros(n),
+                          q2=jnp.full(n, q2))
+
+
+def g5_hold(p: GripperParams, m, mass, grasp_time: float = 3.0, hold_time: float = 3.0, force: float = 2.0,
+            object_y: float | None = None, q2: float = jnp.nan):
+  """Fingertip grasp of the object (held by the set-up for grasp_time), then let go: does it stay?
+
+  Contact friction (`contact_mu`) carries the weight; with the thesis's
+  frictionless model only geometry could. Held: it drops less than 10 mm in
+  hold_time and stays in contact.
+  Returns (held, drop in m, final contact force in N, time to loss in s (inf if kept), traces).
+  """
+  p = p.replace(**{k: jnp.asarray(v) for k, v in G5_OBJECT.items()}, object_mass=mass)
+  y0 = g4_object_y(p) if object_y is None else object_y
+  d0 = model.make_data(p, m, jnp.array([-0.15, 0.0]), None, jnp.array([0.0, y0]),
+                       kinematics.theta_for_cocontraction(p, 2.0))
+  n1 = int(round(grasp_time / p.control_period))
+  n2 = int(round(hold_time / p.control_period))
+  sp = g5_setpoints(p, n1 + n2, force, q2)
+  first = jax.tree_util.tree_map(lambda x: x[:n1], sp)
+  second = jax.tree_util.tree_map(lambda x: x[n1:], sp)
+  d1, tr1 = closed_loop(p, m, d0, first, anchor=jnp.array([0.0, y0]))
+  d2, tr2 = closed_loop(p, m, d1, second)
+  sag = tr1.obj[-1, 1] - tr2.obj[-1, 1]  # > 0: the object dropped after release
+  contact_f = jnp.mean(tr2.contact[-1])
+  held = (sag < 0.01) & (contact_f > 0.05) & jnp.all(jnp.isfinite(tr2.obj))
+  lost = (tr1.obj[-1, 1] - tr2.obj[:, 1] > 0.01) | (jnp.mean(tr2.contact, axis=1) < 0.05)
+  lost_after = jnp.where(jnp.any(lost), tr2.t[jnp.argmax(lost)], jnp.inf)  # s after release
+  return held, sag, contact_f, lost_after, (tr1, tr2)
+
+
+def g6(p: GripperParams, period: float, tension: float = 40.0, duration: float = 10.0):
+  """Remote sensing of q2 (thesis Eq. 13, Exp. 1): finger A moves joint 2 over its range, B is still.
+
+  The estimator uses the carrier displacement l1 one controller cycle old
+  (the thesis's one-cycle encoder delay), the encoders' quantisation, and the
+  parallel-outlet assumption of Eq. (12), while the true carrier moves by the
+  branches' mean over cos(outlet_angle). Returns the error trace (rad).
+  """
+  dt = p.control_period
+  t = dt * jnp.arange(int(round(duration / dt)))
+  q2 = 0.75 + 0.7 * jnp.sin(2 * jnp.pi * t / period)  # full range of joint 2
+  q1 = jnp.full_like(t, 0.2)
+  qA = jnp.stack([q1, q2], axis=1)
+  qB = jnp.tile(jnp.array([0.2, 0.75]), (t.shape[0], 1))
+  l1_par, q4 = jax.vmap(lambda a, b: kinematics.differential(p, a, b))(qA, qB)
+  l1 = l1_par / jnp.cos(p.outlet_angle) + tension / p.tendon_k  # true carrier: non-parallel outlet, line stretch
+  quant = lambda v, s: jnp.round(v / s) * s
+  res = p.encoder_resolution
+  l1_meas = jnp.concatenate([l1[:1], l1[:-1]]) - tension / p.tendon_k  # one cycle old; the static stretch is calibrated out
+  l1_meas = quant(l1_meas / p.r_a, res) * p.r_a
+  est = kinematics.remote_q2(p, quant(q1, res), l1_meas - (l1_par[0] / jnp.cos(p.outlet_angle) - l1_par[0]), quant(q4, res))
+  return t, est - q2

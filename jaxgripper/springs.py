@@ -36,9 +36,11 @@ def stiffness(p: GripperParams, x: jax.Array) -> jax.Array:
 def deflection_for(p: GripperParams, f: jax.Array) -> jax.Array:
   """Inverse of Eq. (7) on its rising branch: the deflections (3,) m giving forces f (3,) N."""
   a, b, c = p.spring_a * SPRING_SCALE, p.spring_b * SPRING_SCALE, p.spring_c * SPRING_SCALE
-  disc = jnp.maximum(b**2 + 4 * a * (f - c), 0.0)
+  disc = b**2 + 4 * a * (f - c)
+  pos = disc > 0
+  root = jnp.where(pos, jnp.sqrt(jnp.where(pos, disc, 1.0)), 0.0)  # finite gradient at the vertex
   linear = (f - c) / jnp.where(b > 0, b, 1.0)
-  quad = (-b + jnp.sqrt(disc)) / (2 * jnp.where(a > 0, a, 1.0))
+  quad = (-b + root) / (2 * jnp.where(a > 0, a, 1.0))
   return p.spring_x0 + jnp.maximum(jnp.where(a > 0, quad, linear), 0.0)
 
 
@@ -139,3 +141,15 @@ def cam_force_geometric(cam: CamDesign, x_c, y_c, x_r):
   y_r = jnp.max(jnp.where(jnp.abs(dx) <= cam.R, y_c[None, :] + cap, -jnp.inf), axis=1)
   F_s = 4 * cam.k * (y_r - cam.x0 / 2) + cam.F_p  # Eq. (22)
   return 2.0 * F_s * jnp.gradient(y_r, x_r)
+
+
+def require_travel(p: GripperParams, forces, what: str) -> None:
+  """Raises InputError if spring forces (3,) N would drive a spring past `spring_travel` (a set-up check)."""
+  import numpy as np
+
+  from tendonsim.errors import InputError
+  x = np.asarray(deflection_for(p, jnp.asarray(forces)))
+  worst = int(np.argmax(x))
+  if x[worst] > float(p.spring_travel):
+    raise InputError(f"parameter 'spring_travel': {what} drives spring {worst + 1} to {1e3 * x[worst]:.1f} mm, "
+                     f"past its {1e3 * float(p.spring_travel):.1f} mm travel")

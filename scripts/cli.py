@@ -16,7 +16,7 @@ import time
 
 from tendonsim.errors import InputError
 
-MECHANISMS = ("tensegrity",)
+MECHANISMS = ("tensegrity", "gripper")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -36,22 +36,25 @@ def _parser() -> argparse.ArgumentParser:
                      description="Write the MJCF generated from a parameter set.")
   e.add_argument("--mechanism", choices=MECHANISMS, default="tensegrity")
   e.add_argument("--params", default="design", help="design | calibrated | PATH (default: design)")
-  e.add_argument("--out", default="tensegrity.xml", help="output file (default: tensegrity.xml)")
+  e.add_argument("--out", default=None, help="output file (default: MECHANISM.xml)")
   e.add_argument("--seed", type=int, default=0, help="unused; accepted for uniformity")
   e.add_argument("--force", action="store_true", help="overwrite an existing file")
   return ap
 
 
-def load_params(spec: str):
-  """design | calibrated | a path: the tensegrity parameter set and its name."""
-  from jaxtensegrity import params
+def load_params(spec: str, mechanism: str = "tensegrity"):
+  """design | calibrated | a path: the mechanism's parameter set and its name."""
+  if mechanism == "tensegrity":
+    from jaxtensegrity import params
+  else:
+    from jaxgripper import params
   if spec == "design":
     return params.design(), "design"
   if spec == "calibrated":
     path = os.path.join(os.path.dirname(params.__file__), "data", "calibrated.json")
     if not os.path.exists(path):
-      raise InputError("parameter set 'calibrated' is not shipped yet: it comes from `tendonsim sysid --target paper`; "
-                       "use --params design or a file")
+      raise InputError(f"parameter set 'calibrated' for the {mechanism} is not shipped yet: it comes from "
+                       "`tendonsim sysid --target paper`; use --params design or a file")
     return params.load(path), "calibrated"
   return params.load(spec), os.path.abspath(spec)
 
@@ -75,28 +78,53 @@ def cmd_reproduce(args) -> int:
   out = os.path.abspath(args.out)
   if os.path.exists(out) and not args.force:
     raise InputError(f"output directory '{args.out}' exists; pass --force to replace it")
+  mechanisms = MECHANISMS if args.mechanism == "all" else (args.mechanism,)
+  if args.params not in ("design", "calibrated") and len(mechanisms) > 1:
+    raise InputError("--params PATH holds one mechanism's parameters: pass --mechanism tensegrity or gripper with it")
   runtime.setup(x64=True)
   with runtime.quiet_stdout():
     import jax
-    from scripts import plots, report, tensegrity_figures
+    from scripts import plots, report
     from tendonsim import __version__, pytree_io
-  p, name = load_params(args.params)
+  sets = {m: load_params(args.params, m) for m in mechanisms}  # validate every input before any work
   parent = os.path.dirname(out)
   os.makedirs(parent, exist_ok=True)
   work = tempfile.mkdtemp(dir=parent, prefix=".tmp-reproduce-")
   try:
     progress = _progress(args.no_progress)
-    figures, raw, timings = tensegrity_figures.run(p, args.seed, progress)
+    figures, sections, timings, param_meta = [], [], {}, {}
+    if "tensegrity" in mechanisms:
+      from scripts import tensegrity_figures as tf
+      p, name = sets["tensegrity"]
+      figs, raw, t = tf.run(p, args.seed, progress)
+      raw["T1"]["set"] = name
+      plots.t1_curves(os.path.join(work, "t1_force_deflection.png"), raw["T1"], tf.PAPER["T1"])
+      plots.t2_bode(os.path.join(work, "t2_bode.png"), raw["T2"], tf.PAPER["T2"])
+      sections.append(report.tensegrity_section(figs, raw, name))
+      figures += figs
+      timings.update(t)
+      param_meta["tensegrity"] = {"name": name, "hash": pytree_io.content_hash(p)}
+    if "gripper" in mechanisms:
+      from scripts import gripper_figures as gf
+      p, name = sets["gripper"]
+      figs, raw, t = gf.run(p, args.seed, progress)
+      plots.cam(os.path.join(work, "cam_spring.png"), raw["cam"])
+      plots.g1_family(os.path.join(work, "g1_torque_deflection.png"), raw["G1"])
+      plots.g3_route(os.path.join(work, "g3_tension_route.png"), raw["G3"], gf.PAPER["G3"])
+      plots.g4_traces(os.path.join(work, "g4_stiffening.png"), raw["G4"])
+      plots.grasp(os.path.join(work, "g5_grasp.png"), raw["G5"]["outlines"], raw["G5"]["obj"], raw["G5"]["radius"],
+                  "G5: pinch of the 50 mm, 120 N/m cylinder before release")
+      sections.append(report.gripper_section(figs, raw, name))
+      figures += figs
+      timings.update(t)
+      param_meta["gripper"] = {"name": name, "hash": pytree_io.content_hash(p)}
+    first = next(iter(param_meta.values()))
     meta = {"version": __version__, "git_commit": _git_commit(),
-            "params": {"name": name, "hash": pytree_io.content_hash(p)}, "seed": args.seed,
-            "mechanisms": ["tensegrity"], "wall_time_s": timings, "jax": jax.__version__,
+            "params": dict(first, by_mechanism=param_meta), "seed": args.seed,
+            "mechanisms": list(mechanisms), "wall_time_s": timings, "jax": jax.__version__,
             "device": str(jax.devices()[0].device_kind), "x64": bool(jax.config.jax_enable_x64)}
     pytree_io.write_atomic(os.path.join(work, "figures.json"), pytree_io.dumps({"meta": meta, "figures": figures}))
-    raw["T1"]["set"] = name
-    plots.t1_curves(os.path.join(work, "t1_force_deflection.png"), raw["T1"], tensegrity_figures.PAPER["T1"])
-    plots.t2_bode(os.path.join(work, "t2_bode.png"), raw["T2"], tensegrity_figures.PAPER["T2"])
-    section = report.tensegrity_section(figures, raw, name)
-    pytree_io.write_atomic(os.path.join(work, "report.md"), report.report(meta, [section]))
+    pytree_io.write_atomic(os.path.join(work, "report.md"), report.report(meta, sections))
     if os.path.exists(out):
       old = out + ".old-" + str(os.getpid())
       os.rename(out, old)
@@ -114,11 +142,15 @@ def cmd_reproduce(args) -> int:
 def cmd_export_mjcf(args) -> int:
   from scripts import runtime
   from tendonsim import pytree_io
+  args.out = args.out or f"{args.mechanism}.xml"
   if os.path.exists(args.out) and not args.force:
     raise InputError(f"output '{args.out}' exists; pass --force to overwrite it")
   with runtime.quiet_stdout():
-    from jaxtensegrity import model
-  p, _ = load_params(args.params)
+    if args.mechanism == "tensegrity":
+      from jaxtensegrity import model
+    else:
+      from jaxgripper import model
+  p, _ = load_params(args.params, args.mechanism)
   text = model.mjcf(p)
   model.mj_model(p)  # fails loudly here, not in the viewer, if the MJCF is bad
   pytree_io.write_atomic(args.out, text, overwrite=True)

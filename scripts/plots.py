@@ -52,3 +52,71 @@ def t2_bode(path, t2, paper_bw):
   ax.legend(fontsize=7)
   ax.grid(alpha=0.3, which="both")
   _save(fig, path)
+
+
+def cam(path, cams):
+  """Cam contours (Eq. 23) and their recovered force curves against the desired quadratic."""
+  fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+  for a, branches in cams.items():
+    for i, b in enumerate(branches):
+      ls = "-" if i == 0 else "--"
+      axes[0].plot(1e2 * np.asarray(b["x_c"]), 1e2 * np.asarray(b["y_c"]), ls, label=f"a = {a:g} N/cm^2, branch {i + 1}")
+      axes[1].plot(1e2 * np.asarray(b["x_r"]), b["force"], ls, label=f"a = {a:g}, branch {i + 1}")
+    axes[1].plot(1e2 * np.asarray(branches[0]["x_r"]), branches[0]["desired"], "k:", lw=1)
+  axes[0].set_xlabel("x_c (cm)"); axes[0].set_ylabel("contour y_c (cm)"); axes[0].set_title("cam contour, Eq. (23)")
+  axes[1].set_xlabel("deflection x_r (cm)"); axes[1].set_ylabel("force (N)")
+  axes[1].set_title("recovered force (lines) vs desired a x^2 + c (dotted)")
+  for ax in axes:
+    ax.grid(alpha=0.3); ax.legend(fontsize=7)
+  _save(fig, path)
+
+
+def g1_family(path, g1):
+  fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+  dq = np.asarray(g1["dq"])
+  for i, f in enumerate(g1["forces"]):
+    axes[0].plot(dq, -np.asarray(g1["tau1"][i]), label=f"{f:g} N: k1 = {g1['k1'][i]:.3f}")
+    axes[1].plot(dq, -np.asarray(g1["tau2"][i]), label=f"{f:g} N: k2 = {g1['k2'][i]:.3f}")
+  for ax, j in zip(axes, (1, 2)):
+    ax.set_xlabel(f"deflection q{j} (rad)"); ax.set_ylabel(f"restoring torque -tau{j} (N m)")
+    ax.set_title(f"G1 joint {j} torque-deflection (stiffness N m/rad)"); ax.grid(alpha=0.3); ax.legend(fontsize=7)
+  _save(fig, path)
+
+
+def g3_route(path, g3, paper):
+  fig, ax = plt.subplots(figsize=(6, 4))
+  for t, col in ((20.0, "C0"), (90.0, "C1")):
+    along = [t] + list(g3["along"][t])
+    ax.plot(range(len(along)), np.asarray(along) / t, "o-", color=col, label=f"sim, spring at {t:g} N")
+    ax.plot([0, 2, 4, 8], [1.0] + list(paper[t]), "s--", color=col, mfc="none", label=f"thesis Exp. 2, {t:g} N")
+  ax.set_xticks(range(9))
+  ax.set_xticklabels(["spring", "wp1", "wp2", "wp3", "wp4", "diff", "pin", "J1", "pin"], fontsize=7)
+  ax.set_ylabel("tension / spring tension"); ax.set_title("G3 tension along tendon 1"); ax.grid(alpha=0.3)
+  ax.legend(fontsize=7)
+  _save(fig, path)
+
+
+def g4_traces(path, g4):
+  fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
+  t = np.asarray(g4["t"])
+  axes[0].plot(t, g4["contact"]); axes[0].axhline(10.0, color="k", ls=":", lw=1); axes[0].set_ylabel("contact force (N)")
+  axes[1].plot(t, np.asarray(g4["q2"]) - np.asarray(g4["q2"])[np.argmin(np.abs(t - 15.0))])
+  axes[1].set_ylabel("q2 - q2(15 s) (rad)")
+  axes[2].plot(t, g4["k2"]); axes[2].set_ylabel("k2, Eq. (11) (N m/rad)"); axes[2].set_xlabel("time (s)")
+  for ax in axes:
+    ax.axvspan(15.0, 25.0, color="gray", alpha=0.15); ax.grid(alpha=0.3)
+  axes[0].set_title("G4 pinch at 10 N, co-contraction ramp 15-25 s")
+  _save(fig, path)
+
+
+def grasp(path, outlines, obj, radius, title):
+  """Draws the fingers (list of polylines, m) and the object (circle) in the gripper plane."""
+  fig, ax = plt.subplots(figsize=(4.5, 5))
+  for line in outlines:
+    line = 1e3 * np.asarray(line)
+    ax.plot(line[:, 0], line[:, 1], "-", color="C0", lw=6, solid_capstyle="round")
+  ax.add_patch(plt.Circle(1e3 * np.asarray(obj), 1e3 * radius, color="C1", alpha=0.5))
+  ax.axhline(0.0, color="gray", lw=3)
+  ax.set_aspect("equal"); ax.set_xlabel("x (mm)"); ax.set_ylabel("y (mm)"); ax.set_title(title, fontsize=9)
+  ax.grid(alpha=0.3)
+  _save(fig, path)

@@ -83,8 +83,75 @@ def tensegrity_section(figures, raw, set_name) -> str:
 def report(meta, sections) -> str:
   head = ["# tendonsim reproduce", "",
           f"- version {meta['version']}, commit {meta['git_commit']}",
-          f"- parameter set `{meta['params']['name']}` (hash {meta['params']['hash']}), seed {meta['seed']}",
+          "- parameter sets: " + ", ".join(f"{m} `{v['name']}` (hash {v['hash']})" for m, v in meta["params"]["by_mechanism"].items())
+          + f", seed {meta['seed']}",
           f"- JAX {meta['jax']} on {meta['device']}, float64: {meta['x64']}",
           "- wall time: " + ", ".join(f"{k} {v:.1f} s" for k, v in meta["wall_time_s"].items()),
           ""]
   return "\n".join(head + sections) + "\n"
+
+
+def gripper_section(figures, raw, set_name) -> str:
+  g1, g3, g4, g5, g6 = raw["G1"], raw["G3"], raw["G4"], raw["G5"], raw["G6"]
+  k1, k2 = np.array(g1["k1"]), np.array(g1["k2"])
+  cam = raw["cam"]
+  out = [f"## Gripper ({set_name} parameters)", "", figure_table(figures), ""]
+  b = cam[2.0]
+  out += ["### Cam-follower spring (Eq. 21-23)", "",
+          f"Eq. (23) with the thesis's k, x0, F_p, R, c and a = 2 N/cm^2 has {len(b)} roots with positive slope at the "
+          f"start (slopes {', '.join('%.3f' % br['start_slope'] for br in b)}); both branches were integrated. The force "
+          "recovered from each contour by roller geometry and virtual work (not by re-using Eq. 21) deviates from "
+          f"a x^2 + c by at most {100 * b[0]['max_rel_err']:.2f} % (branch 1) over 0.2-80 mm"
+          + (f"; branch 2 deviates by {100 * b[1]['max_rel_err_beyond_2mm']:.2f} % beyond 2 mm, but its steep start "
+             f"({100 * b[1]['max_rel_err']:.0f} % below 2 mm) is narrower than the 7.9 mm roller can follow." if len(b) > 1 else "."),
+          ""]
+  e11 = np.array(g1["eq11"])
+  out += ["### G1 torque-deflection", "",
+          f"With the stated a = 2 N/cm^2, b = 0, c = 1 N and radii of 7.5 mm, co-contraction at 10-110 N gives "
+          f"k1 = {k1.min():.3f}-{k1.max():.3f} N m/rad and k2 = {k2.min():.3f}-{k2.max():.3f} N m/rad "
+          f"(thesis 0.46-1.39 and 0.25-0.72). Eq. (11) gives the same numbers ({e11[0, 1]:.4f}-{e11[-1, 1]:.4f} for k2), "
+          "so the gap is not numerical: with b = 0, k2 = 4 a r^2 x = 4 r^2 sqrt(a (F - c)), which at 110 N is "
+          f"{k2.max():.3f} N m/rad. Reaching 0.72 N m/rad would need a about "
+          f"{2e-4 * (0.72 / k2.max())**2 * 1e4:.1f} N/cm^2, or a linear term b; and the thesis's range ratio "
+          f"0.72/0.25 = 2.88 is below this law's sqrt(109/9) = {np.sqrt(109 / 9):.2f}, which also points to b > 0. "
+          f"The ratio k1/k2 is {np.mean(k1 / k2):.3f} (thesis 1.84-1.93): Eq. (11) gives exactly 2 at q1 = 0.",
+          ""]
+  eta = np.array(g3["eta"])
+  out += ["### G3 tension efficiency", "",
+          f"Design set, positions 2/3/4: {', '.join(f'{v:.3f}' for v in eta[0])} at 20 N and "
+          f"{', '.join(f'{v:.3f}' for v in eta[1])} at 90 N (thesis 0.72/0.61/0.54 and 0.95/0.92/0.90). Eq. (15) "
+          "with ball-bearing pulleys (f_d = 0.0015) loses almost nothing, and a proportional loss gives the same "
+          "efficiency at both tensions; the thesis's losses are nearly constant in newtons (about 9 N at position 4). "
+          "The model has a constant loss per element for that (`constant_loss`), zero in the design set because the "
+          "thesis's model has none; system identification fits it.", ""]
+  off = abs(g4["force_at_15s"] - 10.0) / 10.0
+  out += ["### G4 stiffening while pinching", "",
+          f"Contact force at 15 s: {g4['force_at_15s']:.2f} N at the 10 N setpoint"
+          + (" (the controller maps the setpoint through the Jacobian of one dominant contact point; the real "
+             "contact sits elsewhere on the distal arc)" if off > 0.05 else " (the thesis's simulation also holds 10 N)")
+          + f". While co-contracting from 15 to 25 s the force changes by at most {g4['force_change']:.2f} N "
+          f"({100 * g4['force_change_rel']:.1f} %), q2 by {g4['q2_deviation']:.4f} rad, and k2 (Eq. 11) grows "
+          f"{g4['k2_factor']:.2f}x ({g4['k2_start']:.3f} -> {g4['k2_end']:.3f} N m/rad). At the end of the ramp the "
+          f"spring deflections are {', '.join('%.1f' % (1e3 * v) for v in g4['x_end'])} mm of the "
+          f"{1e3 * g4['travel']:.0f} mm travel: with b = 0, k2 grows with x1 + x2, so tripling it from the pinch's "
+          "starting deflections would take spring 2 past its travel.", ""]
+  lost = [v for v in g5["lost_after_s"] if np.isfinite(v)]
+  out += ["### G5 grasp", "",
+          "Fingertip pinch of the 50 mm, 120 N/m cylinder at a 2 N setpoint, held by the set-up for 3 s, then released. "
+          f"Contact force before release {g5['grasp_force']:.2f} N; contact friction mu = {g5['contact_mu']:g} "
+          "(an addition: the thesis's contact model is frictionless). Held after release: "
+          + ", ".join(f"{m:g} kg {'yes' if h else 'no'}" for m, h in zip(g5["masses"], g5["held"]))
+          + f". Heaviest held: {g5['heaviest'] if g5['heaviest'] is not None else 'none of these'} "
+          "(thesis prototype: 400 g). "
+          + (f"The grasp is lost {min(lost):.2f}-{max(lost):.2f} s after release: the controller regulates spring "
+             "deflections, not contact forces, at a 32.4 ms cycle with a 0.2 s inner-loop time constant; when the "
+             "object slips along the distal arcs the contact geometry changes faster than the loop reacts, and both "
+             "joints close to their stops. The thesis's value is the prototype's, where the silicone object also "
+             "deforms around the fingertips; the simulation, like the thesis's, does not deform the object."
+             if lost else ""), ""]
+  out += ["### G6 remote sensing of q2", "",
+          f"Largest error {g6['slow']['max_deg']:.2f} deg slow, {g6['fast']['max_deg']:.2f} deg fast; mean "
+          f"{g6['slow']['mean_deg']:.2f} deg (thesis prototype +-5, +-10, about 3). The modelled sources (7 deg outlet, "
+          "one-cycle delay, encoder quantisation) account for the growth with speed; the thesis attributes the rest "
+          "to plate bending and line stretch that vary during motion, which this model does not have.", ""]
+  return "\n".join(out)
