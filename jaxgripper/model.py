@@ -19,6 +19,7 @@ from mujoco import mjx
 from jaxgripper import contact, friction, kinematics, springs
 from jaxgripper.params import GripperParams
 from tendonsim import smooth
+from tendonsim.mjx_data import match_step_dtypes
 
 QA, QB, QOBJ = slice(0, 2), slice(2, 4), slice(4, 6)
 OBJECT_BODY = 5
@@ -165,5 +166,4 @@ def make_data(p: GripperParams, m: mjx.Model, qA=None, qB=None, obj=None, theta=
   obj = jnp.zeros(2) if obj is None else obj
   theta = jnp.zeros(3) if theta is None else theta
   d = d.replace(qpos=jnp.concatenate([qA, qB, obj]).astype(dt), act=jnp.asarray(theta, dt))
-  shapes = jax.eval_shape(lambda d: mjx.step(m, d), d)
-  return jax.tree_util.tree_map(lambda x, s: x.astype(s.dtype) if hasattr(x, "astype") else x, d, shapes)
+  return match_step_dtypes(m, d)

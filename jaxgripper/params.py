@@ -130,18 +130,8 @@ def max_opening(p: GripperParams) -> float:
 
 
 def load(path: str) -> GripperParams:
-  data = pytree_io.read_json(path, "parameter file")
-  if isinstance(data, dict) and "params" in data:
-    if data.get("mechanism", "gripper") != "gripper":
-      raise InputError(f"parameter file '{path}': mechanism is '{data.get('mechanism')}', expected 'gripper'")
-    data = data["params"]
-  for key in ("timestep", "control_period"):
-    if isinstance(data, dict) and key in data:
-      try:
-        data = dict(data, **{key: float(data[key])})
-      except (TypeError, ValueError):
-        raise InputError(f"parameter '{key}': expected a number, got {data[key]!r}") from None
-  return validate(pytree_io.from_dict(GripperParams, data, f"parameter file '{path}'"))
+  """Reads and validates a parameter file written by `save`."""
+  return validate(pytree_io.load_file(GripperParams, path, "gripper", static=("timestep", "control_period")))
 
 
 def to_json(p: GripperParams) -> str:

@@ -21,6 +21,7 @@ from mujoco import mjx
 
 from jaxtensegrity import forces, geometry
 from jaxtensegrity.params import JointParams
+from tendonsim.mjx_data import match_step_dtypes
 
 DISTAL_BODY = 1  # body id of the distal frame
 
@@ -160,9 +161,7 @@ def make_data(p: JointParams, m: mjx.Model, B_o=None, rotvec=None, motor_pos=Non
   dt = d.qpos.dtype
   d = d.replace(qpos=jnp.concatenate([B_o, quat]).astype(dt), act=jnp.asarray(motor_pos, dt),
                 ctrl=jnp.asarray(motor_pos, dt))
-  # under x64 some integer fields come out of mjx.step wider than make_data made them: match them
-  shapes = jax.eval_shape(lambda d: mjx.step(m, d), d)
-  return jax.tree_util.tree_map(lambda x, s: x.astype(s.dtype) if hasattr(x, "astype") else x, d, shapes)
+  return match_step_dtypes(m, d)
 
 
 def rotvec_to_quat(r: jax.Array) -> jax.Array:

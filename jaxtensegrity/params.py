@@ -182,18 +182,7 @@ def clearance(p: JointParams) -> dict[str, float]:
 
 def load(path: str) -> JointParams:
   """Reads and validates a parameter file written by `save`."""
-  data = pytree_io.read_json(path, "parameter file")
-  if isinstance(data, dict) and "params" in data:
-    if data.get("mechanism", "tensegrity") != "tensegrity":
-      raise InputError(f"parameter file '{path}': mechanism is '{data.get('mechanism')}', expected 'tensegrity'")
-    data = data["params"]
-  if isinstance(data, dict) and "timestep" in data:
-    try:
-      data = dict(data, timestep=float(data["timestep"]))
-    except (TypeError, ValueError):
-      raise InputError(f"parameter 'timestep': expected a number, got {data['timestep']!r}") from None
-  p = pytree_io.from_dict(JointParams, data, f"parameter file '{path}'")
-  return validate(p)
+  return validate(pytree_io.load_file(JointParams, path, "tensegrity", static=("timestep",)))
 
 
 def save(p: JointParams, path: str, overwrite: bool = False) -> None:

@@ -145,3 +145,22 @@ def _finite(obj):
   if isinstance(obj, np.ndarray):
     return _finite(obj.tolist())
   return obj
+
+
+def load_file(cls: type[T], path: str, mechanism: str, static: tuple[str, ...] = ()) -> T:
+  """Reads a parameter file written by a mechanism's `to_json` (or a bare dict of parameters).
+
+  static: non-array fields (floats) converted here; validation of values is the caller's.
+  """
+  data = read_json(path, "parameter file")
+  if isinstance(data, dict) and "params" in data:
+    if data.get("mechanism", mechanism) != mechanism:
+      raise InputError(f"parameter file '{path}': mechanism is '{data.get('mechanism')}', expected '{mechanism}'")
+    data = data["params"]
+  for key in static:
+    if isinstance(data, dict) and key in data:
+      try:
+        data = dict(data, **{key: float(data[key])})
+      except (TypeError, ValueError):
+        raise InputError(f"parameter '{key}': expected a number, got {data[key]!r}") from None
+  return from_dict(cls, data, f"parameter file '{path}'")
