@@ -76,10 +76,11 @@ def along_route(p: GripperParams, tension, q1, direction=1.0):
   """Tension after each element of the route (8,), hauling in by default."""
   etas = route_etas(p, q1)
 
-  def body(t, eta):
-    t1 = pass_on(t, eta, p.constant_loss, direction)
+  def body(t, el):
+    eta, loss = el
+    t1 = pass_on(t, eta, loss, direction)
     return t1, t1
-  _, out = jax.lax.scan(body, tension, etas)
+  _, out = jax.lax.scan(body, tension, (etas, jnp.broadcast_to(p.constant_loss, etas.shape)))
   return out
 
 

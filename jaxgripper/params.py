@@ -60,7 +60,7 @@ class GripperParams:
   bushing_rj: np.ndarray = param("m", 0.0, lo_open=True)  # journal radius r_j: the 2 mm rods, 1 mm
   pin_mu: np.ndarray = param("1", 0.0)  # line slipping over a printed routing pin (Eq. 14), ~0.15
   pin_wrap: np.ndarray = param("rad", 0.0)  # wrap at each routing pin in the phalanges: 30 deg (alternating pins)
-  constant_loss: np.ndarray = param("N", 0.0)  # Coulomb-like loss per wrist pulley; the thesis's model has none (Exp. 2 shows one)
+  constant_loss: np.ndarray = param("N", 0.0, shape=(8,))  # Coulomb-like loss per route element (friction.route_etas order); the thesis's model has none (Exp. 2 shows one)
   friction_velocity: np.ndarray = param("m/s", 0.0, lo_open=True)  # smooth-sign width of the sliding velocity
   relax_fraction: np.ndarray = param("1", 0.0, 1.0)  # viscoelastic relaxation of line tension at a pause (Exp. 2), fraction
   relax_time: np.ndarray = param("s", 0.0, lo_open=True)  # its time constant
@@ -100,7 +100,7 @@ def design() -> GripperParams:
       tendon_k=f(2e4),
       wrist_wrap=f([0.25 * np.pi, 0.25 * np.pi, 0.25 * np.pi + 2 * np.pi, 0.25 * np.pi + 2 * np.pi]),
       bearing_fd=f(0.0015), bearing_d=f(0.0065), pulley_r=f(0.0075), bushing_mu=f(0.15), bushing_rj=f(0.001),
-      pin_mu=f(0.15), pin_wrap=f(np.deg2rad(30.0)), constant_loss=f(0.0), friction_velocity=f(1e-3),
+      pin_mu=f(0.15), pin_wrap=f(np.deg2rad(30.0)), constant_loss=np.zeros(8), friction_velocity=f(1e-3),
       relax_fraction=f(0.05), relax_time=f(1.0),
       outlet_angle=f(np.deg2rad(7.0)), encoder_resolution=f(2 * np.pi / 2**14),
       motor_speed_max=f(63 * 2 * np.pi / 60), motor_tau=f(0.01), kp1=f(1.0 / (0.2 * 0.0075)), kp2=f(2.0),

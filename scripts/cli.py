@@ -39,6 +39,22 @@ def _parser() -> argparse.ArgumentParser:
   e.add_argument("--out", default=None, help="output file (default: MECHANISM.xml)")
   e.add_argument("--seed", type=int, default=0, help="unused; accepted for uniformity")
   e.add_argument("--force", action="store_true", help="overwrite an existing file")
+  s = sub.add_parser("sysid", help="identify parameters (now: --target paper, the documents' figures)",
+                     description="Fit parameters by Levenberg-Marquardt on the JAX Jacobian, float64, CPU.")
+  s.add_argument("--target", choices=("paper",), required=True, help="paper: fit T1 (tensegrity) and G1, G3 (gripper)")
+  s.add_argument("--out", default="sysid-out", help="output directory (default: sysid-out)")
+  s.add_argument("--seed", type=int, default=0, help="unused by --target paper (deterministic); accepted for uniformity")
+  s.add_argument("--force", action="store_true", help="replace an existing output directory")
+  s.add_argument("--no-progress", action="store_true")
+
+  pp = sub.add_parser("params", help="print or write a full parameter file",
+                      description="Print or write a full parameter file (design defaults, optionally changed).")
+  pp.add_argument("--mechanism", choices=MECHANISMS, required=True)
+  pp.add_argument("--params", default="design", help="design | calibrated | PATH (default: design)")
+  pp.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="change a parameter (JSON value)")
+  pp.add_argument("--out", default=None, help="write here instead of printing")
+  pp.add_argument("--seed", type=int, default=0, help="unused; accepted for uniformity")
+  pp.add_argument("--force", action="store_true", help="overwrite an existing file")
   return ap
 
 
@@ -158,9 +174,53 @@ def cmd_export_mjcf(args) -> int:
   return 0
 
 
+def cmd_sysid(args) -> int:
+  from scripts import runtime
+  out = os.path.abspath(args.out)
+  if os.path.exists(out) and not args.force:
+    raise InputError(f"output directory '{args.out}' exists; pass --force to replace it")
+  runtime.setup(x64=True)
+  with runtime.quiet_stdout():
+    from scripts import sysid_paper
+    from tendonsim import pytree_io
+  os.makedirs(out, exist_ok=True)
+  results = sysid_paper.run(out, _progress(args.no_progress))
+  pytree_io.write_atomic(os.path.join(out, "fit.json"), pytree_io.dumps(results), overwrite=True)
+  pytree_io.write_atomic(os.path.join(out, "report.md"), sysid_paper.report(results), overwrite=True)
+  print(f"wrote {out}/tensegrity.json, gripper.json, fit.json, report.md", file=sys.stderr)
+  return 0
+
+
+def cmd_params(args) -> int:
+  import json
+
+  from scripts import runtime
+  from tendonsim import pytree_io
+  with runtime.quiet_stdout():
+    p, _ = load_params(args.params, args.mechanism)
+  mod = __import__("jaxtensegrity.params" if args.mechanism == "tensegrity" else "jaxgripper.params", fromlist=["x"])
+  data = pytree_io.to_dict(p)
+  for item in args.set:
+    name, sep, value = item.partition("=")
+    if not sep or name not in data:
+      raise InputError(f"--set: expected NAME=VALUE with a known parameter name, got '{item}'")
+    try:
+      data[name] = json.loads(value)
+    except json.JSONDecodeError:
+      raise InputError(f"--set {name}: value '{value}' is not a number or JSON list") from None
+  q = mod.validate(pytree_io.from_dict(type(p), data, "--set"))
+  text = mod.to_json(q)
+  if args.out:
+    pytree_io.write_atomic(args.out, text, overwrite=args.force)
+    print(f"wrote {args.out}", file=sys.stderr)
+  else:
+    sys.stdout.write(text)
+  return 0
+
+
 def main(argv=None) -> int:
   args = _parser().parse_args(argv)
-  handlers = {"reproduce": cmd_reproduce, "export-mjcf": cmd_export_mjcf}
+  handlers = {"reproduce": cmd_reproduce, "export-mjcf": cmd_export_mjcf, "sysid": cmd_sysid, "params": cmd_params}
   try:
     return handlers[args.command](args)
   except InputError as e:

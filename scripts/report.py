@@ -51,8 +51,10 @@ def tensegrity_section(figures, raw, set_name) -> str:
           f"along the pushes: {', '.join(f'{v:.2f}' for v in t1['min_tension'])} N; bend at 5 mm: "
           f"{', '.join(f'{v:.2f}' for v in t1['bend_deg'])} deg.",
           "",
-          "Why the gap: the design set's numbers are argued from hardware, not fitted (calibration is the "
-          "system-identification issue). Moving each parameter by +10 % changes K(3 N) by: " + sens_line + ". "
+          ("Why the gap: the design set's numbers are argued from hardware, not fitted (the `calibrated` set is "
+           "fitted to T1 by `tendonsim sysid --target paper`). " if set_name == "design" else
+           f"The `{set_name}` set is used as given ({'fitted to T1 by `tendonsim sysid --target paper`' if set_name == 'calibrated' else 'a user file'}). ")
+          + "Moving each parameter by +10 % changes K(3 N) by: " + sens_line + ". "
           f"Without sheath and hole friction the same set gives {k0[0]:.4f} -> {k0[-1]:.4f} N/mm "
           f"({100 * (k0[-1] / k0[0] - 1):.1f} % rise): friction adds {100 * (k[0] / k0[0] - 1):+.1f} % at 3 N and "
           f"{100 * (k[-1] / k0[-1] - 1):+.1f} % at 12 N, since the capstan band grows with tension. The elastic "
@@ -68,7 +70,7 @@ def tensegrity_section(figures, raw, set_name) -> str:
           + f"Resonant peak {t2['peak_db']:+.2f} dB at {t2['peak_hz']:g} Hz; smallest actuation tension during "
           f"the runs {min(t2['min_tension']):.2f} N (no slack).",
           "",
-          "Why the gap: the bandwidth comes from the motor servo (`motor_bandwidth`, "
+          ("Why the gap: " if set_name == "design" else "What sets it: ") + "the bandwidth comes from the motor servo (`motor_bandwidth`, "
           f"{raw['motor_bandwidth_hz']:g} Hz in this set) in series with the mode of the distal frame and the "
           "100 mm extension on the modulator springs; the paper gives neither the servo's bandwidth nor the "
           "extension's mass. "

@@ -52,10 +52,10 @@ def test_capstan_and_pulley_efficiency():
 
 
 def test_constant_loss_and_direction(gp):
-  p = gp.replace(constant_loss=np.float64(2.0))
+  p = gp.replace(constant_loss=np.full(8, 2.0))
   t_in = 20.0
-  haul = float(friction.pass_on(t_in, 0.9, p.constant_loss, 1.0))
-  pay = float(friction.pass_on(t_in, 0.9, p.constant_loss, -1.0))
+  haul = float(friction.pass_on(t_in, 0.9, 2.0, 1.0))
+  pay = float(friction.pass_on(t_in, 0.9, 2.0, -1.0))
   np.testing.assert_allclose([haul, pay], [0.9 * 20 - 2, 20 / 0.9 + 2], rtol=1e-14, err_msg="hauling vs paying out")
   lo, hi = (np.asarray(protocols.g3(p))[:, 2])
   assert lo < hi, "a constant loss costs more efficiency at 20 N than at 90 N (thesis Exp. 2)"

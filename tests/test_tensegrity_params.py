@@ -88,6 +88,6 @@ def test_export_mjcf_loads_in_mujoco(tmp_path):
   assert not any(f.startswith(".tmp-") for f in os.listdir(tmp_path)), "no temporary file left behind"
 
 
-def test_calibrated_missing_is_a_clear_error(tmp_path, capsys):
-  rc = cli.main(["export-mjcf", "--params", "calibrated", "--out", str(tmp_path / "x.xml")])
-  assert rc == 2 and "calibrated" in capsys.readouterr().err
+def test_calibrated_set_is_shipped(tmp_path):
+  assert cli.main(["export-mjcf", "--params", "calibrated", "--out", str(tmp_path / "x.xml")]) == 0
+  assert cli.main(["export-mjcf", "--mechanism", "gripper", "--params", "calibrated", "--out", str(tmp_path / "g.xml")]) == 0
