@@ -39,13 +39,28 @@ def _parser() -> argparse.ArgumentParser:
   e.add_argument("--out", default=None, help="output file (default: MECHANISM.xml)")
   e.add_argument("--seed", type=int, default=0, help="unused; accepted for uniformity")
   e.add_argument("--force", action="store_true", help="overwrite an existing file")
-  s = sub.add_parser("sysid", help="identify parameters (now: --target paper, the documents' figures)",
-                     description="Fit parameters by Levenberg-Marquardt on the JAX Jacobian, float64, CPU.")
-  s.add_argument("--target", choices=("paper",), required=True, help="paper: fit T1 (tensegrity) and G1, G3 (gripper)")
-  s.add_argument("--out", default="sysid-out", help="output directory (default: sysid-out)")
+  s = sub.add_parser("sysid", help="identify parameters from bench logs, or from the documents' figures",
+                     description="Fit parameters by Levenberg-Marquardt on the JAX Jacobian, float64, CPU. "
+                                 "Either LOG.csv files (each with its LOG.csv.json sidecar) or --target paper.")
+  s.add_argument("logs", nargs="*", help="bench logs (CSV with a JSON sidecar)")
+  s.add_argument("--target", choices=("paper",), default=None, help="paper: fit T1 (tensegrity) and G1, G3 (gripper)")
+  s.add_argument("--mechanism", choices=MECHANISMS, default=None, help="mechanism of the logs")
+  s.add_argument("--fit", default=None, help="comma-separated parameters to identify, e.g. spring_a,constant_loss[0:2]")
+  s.add_argument("--init", default=None, help="starting parameter file (default: design); also resumes a fit")
+  s.add_argument("--out", default="sysid-out", help="output directory (--target paper) or parameter file (logs)")
   s.add_argument("--seed", type=int, default=0, help="unused by --target paper (deterministic); accepted for uniformity")
   s.add_argument("--force", action="store_true", help="replace an existing output directory")
   s.add_argument("--no-progress", action="store_true")
+
+  sm = sub.add_parser("simulate", help="run a protocol and write a bench log with the set's sensor noise",
+                      description="Simulate a protocol and write LOG.csv with its JSON sidecar.")
+  sm.add_argument("--mechanism", choices=MECHANISMS, required=True)
+  sm.add_argument("--protocol", required=True, help="tensegrity: load_deflection; gripper: spring_force_deflection, "
+                                                      "tension_route, torque_deflection")
+  sm.add_argument("--params", default="design", help="design | calibrated | PATH (default: design)")
+  sm.add_argument("--seed", type=int, default=0, help="noise seed (default: 0)")
+  sm.add_argument("--out", required=True, help="LOG.csv to write (LOG.csv.json beside it)")
+  sm.add_argument("--force", action="store_true", help="overwrite an existing log")
 
   pp = sub.add_parser("params", help="print or write a full parameter file",
                       description="Print or write a full parameter file (design defaults, optionally changed).")
@@ -174,8 +189,80 @@ def cmd_export_mjcf(args) -> int:
   return 0
 
 
+def cmd_simulate(args) -> int:
+  from scripts import runtime
+  runtime.setup(x64=True)
+  with runtime.quiet_stdout():
+    import jax
+    from sysid import experiments, logs
+  if args.protocol not in experiments.SIMULATED[args.mechanism]:
+    raise InputError(f"--protocol: '{args.protocol}' is not simulated for the {args.mechanism} "
+                     f"(choose from {', '.join(experiments.SIMULATED[args.mechanism])})")
+  if os.path.exists(args.out) and not args.force:
+    raise InputError(f"output '{args.out}' exists; pass --force to overwrite it")
+  p, name = load_params(args.params, args.mechanism)
+  cols, noise = experiments.simulate(p, args.mechanism, args.protocol, jax.random.PRNGKey(args.seed))
+  logs.write(args.out, args.mechanism, args.protocol, cols, noise,
+             {"simulated": True, "params": name, "seed": args.seed}, overwrite=True)
+  print(f"wrote {args.out} and {args.out}.json", file=sys.stderr)
+  return 0
+
+
+def cmd_sysid_logs(args) -> int:
+  from scripts import runtime
+  if not args.mechanism or not args.fit:
+    raise InputError("sysid with logs needs --mechanism and --fit NAME[,NAME...]")
+  if os.path.exists(args.out) and not args.force and not args.init == args.out:
+    raise InputError(f"output '{args.out}' exists; pass --force to overwrite it (or --init it to resume)")
+  runtime.setup(x64=True)
+  with runtime.quiet_stdout():
+    import jax.numpy as jnp
+    from sysid import experiments, fit, logs
+    from tendonsim import pytree_io
+  loaded = [logs.load(pth) for pth in args.logs]  # every log validated before any work
+  for lg in loaded:
+    if lg.mechanism != args.mechanism:
+      raise InputError(f"log '{lg.path}': mechanism '{lg.mechanism}', expected '{args.mechanism}'")
+    if lg.protocol not in experiments.SIMULATED[args.mechanism]:
+      raise InputError(f"log '{lg.path}': protocol '{lg.protocol}' cannot be fitted yet")
+  p, _ = load_params(args.init or "design", args.mechanism)
+  mod = __import__("jaxtensegrity.params" if args.mechanism == "tensegrity" else "jaxgripper.params", fromlist=["x"])
+  items = fit.parse(type(p), [n for n in args.fit.split(",") if n])
+  theta0 = fit.start_inside(items, fit.values(p, items))
+  res = experiments.log_residual(p, loaded, items, fit.apply)
+  import jax
+  bar = _progress(args.no_progress)(total=60, desc="sysid", unit="step")
+  np_tree = lambda q: jax.tree_util.tree_map(lambda x: __import__("numpy").asarray(x, dtype="float64"), q)
+
+  def checkpoint(k, z, cost):
+    bar.set_postfix(cost=f"{cost:.5g}")
+    bar.update(1)
+    mod.save(np_tree(fit.apply(p, items, fit.decode(items, z))), args.out, overwrite=True)  # last good, atomically
+
+  try:
+    z, hist = fit.levenberg_marquardt(lambda z: res(fit.decode(items, z)), fit.encode(items, jnp.asarray(theta0)),
+                                      iterations=60, callback=checkpoint)
+  finally:
+    bar.close()
+  theta = fit.decode(items, z)
+  mod.save(np_tree(fit.apply(p, items, theta)), args.out, overwrite=True)
+  st = fit.statistics(res, theta)
+  summary = {"fit": [it.name for it in items], "initial": fit.values(p, items).tolist(),
+             "fitted": [float(v) for v in theta], "ci95": st["ci95"].tolist(), "corr": st["corr"].tolist(),
+             "cost": hist, "logs": args.logs}
+  pytree_io.write_atomic(args.out + ".fit.json", pytree_io.dumps(summary), overwrite=True)
+  for n, v, c in zip(summary["fit"], summary["fitted"], summary["ci95"]):
+    print(f"{n} = {v:.6g} +- {c:.3g} (95 %)", file=sys.stderr)
+  print(f"wrote {args.out} and {args.out}.fit.json", file=sys.stderr)
+  return 0
+
+
 def cmd_sysid(args) -> int:
   from scripts import runtime
+  if args.target is None:
+    if not args.logs:
+      raise InputError("sysid needs bench logs or --target paper")
+    return cmd_sysid_logs(args)
   out = os.path.abspath(args.out)
   if os.path.exists(out) and not args.force:
     raise InputError(f"output directory '{args.out}' exists; pass --force to replace it")
@@ -220,7 +307,8 @@ def cmd_params(args) -> int:
 
 def main(argv=None) -> int:
   args = _parser().parse_args(argv)
-  handlers = {"reproduce": cmd_reproduce, "export-mjcf": cmd_export_mjcf, "sysid": cmd_sysid, "params": cmd_params}
+  handlers = {"reproduce": cmd_reproduce, "export-mjcf": cmd_export_mjcf, "sysid": cmd_sysid, "params": cmd_params,
+              "simulate": cmd_simulate}
   try:
     return handlers[args.command](args)
   except InputError as e:
