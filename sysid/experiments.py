@@ -55,12 +55,11 @@ def predict(p, protocol, inputs):
       return -gkin.actuation_torque(p, theta, jnp.stack([0.0 * q2, q2]))[1]
     return {"torque": jax.vmap(one)(jnp.asarray(inputs["f_st"]), jnp.asarray(inputs["q2"]))}
   if protocol == "load_deflection":
-    tensions = np.unique(np.asarray(inputs["tension_set"]))
-    defl = jnp.asarray(np.unique(np.asarray(inputs["deflection"])))
+    t_in, d_in = np.asarray(inputs["tension_set"]), np.asarray(inputs["deflection"])
+    tensions, defl = np.unique(t_in), np.unique(d_in)
+    ti, di = np.searchsorted(tensions, t_in), np.searchsorted(defl, d_in)
     d = jnp.array([1.0, 0.0, 0.0])
-    force = jax.vmap(lambda t: tprot.t1_push(p, t, d, defl)[0])(jnp.asarray(tensions))  # (n_t, n_d)
-    ti = np.searchsorted(tensions, np.asarray(inputs["tension_set"]))
-    di = np.searchsorted(np.asarray(defl), np.asarray(inputs["deflection"]))
+    force = jax.vmap(lambda t: tprot.t1_push(p, t, d, jnp.asarray(defl))[0])(jnp.asarray(tensions))  # (n_t, n_d)
     return {"force": force[ti, di]}
   raise KeyError(protocol)
 

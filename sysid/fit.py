@@ -116,40 +116,48 @@ def check_inside(items, theta):
 
 
 def levenberg_marquardt(residual: Callable, z0, iterations: int = 30, lam: float = 1e-3, tol: float = 1e-12,
-                        callback: Callable | None = None):
+                        callback: Callable | None = None, residual_and_jacobian: Callable | None = None):
   """Minimises |residual(z)|^2 by Levenberg-Marquardt with the forward-mode Jacobian.
 
   residual must be jit-able. callback(k, z, cost) is called after each
   accepted or rejected step (progress, checkpoints); it may raise
-  KeyboardInterrupt to stop. Returns (z, cost history).
+  KeyboardInterrupt to stop. residual_and_jacobian: an already jitted
+  z -> (r, dr/dz), to reuse a compilation. Returns (z, cost history).
   """
-  rj = jax.jit(lambda z: (residual(z), jax.jacfwd(residual)(z)))
-  z = jnp.asarray(z0)
+  rj_jax = residual_and_jacobian or jax.jit(lambda z: (residual(z), jax.jacfwd(residual)(z)))
+  dtype = jnp.asarray(z0).dtype
+
+  def rj(z):  # the step's small linear algebra runs in NumPy: no eager JAX dispatch per operation
+    r, J = rj_jax(jnp.asarray(z, dtype))
+    return np.asarray(r), np.asarray(J)
+
+  z = np.asarray(z0, dtype=np.float64)
   r, J = rj(z)
-  cost = float(jnp.sum(r**2))
+  cost = float(r @ r)
   history = [cost]
   for k in range(iterations):
     A = J.T @ J
     g = J.T @ r
-    step = jnp.linalg.solve(A + lam * jnp.diag(jnp.diag(A) + 1e-12), -g)
+    step = np.linalg.solve(A + lam * np.diag(np.diag(A) + 1e-12), -g)
     z_new = z + step
     r_new, J_new = rj(z_new)
-    new_cost = float(jnp.sum(r_new**2))
+    new_cost = float(r_new @ r_new)
     if math.isfinite(new_cost) and new_cost < cost:
       rel = (cost - new_cost) / max(cost, 1e-300)
       z, r, J, cost = z_new, r_new, J_new, new_cost
       lam = max(lam / 3.0, 1e-12)
       history.append(cost)
       if callback:
-        callback(k, z, cost)
+        callback(k, jnp.asarray(z, dtype), cost)
       if rel < tol:
         break
     else:
       lam = min(lam * 10.0, 1e12)
       if callback:
-        callback(k, z, cost)
+        callback(k, jnp.asarray(z, dtype), cost)
       if lam >= 1e12:
         break
+  z = jnp.asarray(z, dtype)
   return z, history
 
 
