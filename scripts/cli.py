@@ -315,7 +315,7 @@ def main(argv=None) -> int:
     print(f"error: {e}", file=sys.stderr)
     return 2
   except KeyboardInterrupt:
-    print("interrupted; nothing was written", file=sys.stderr)
+    print("interrupted: finished outputs are complete; a fit keeps its last good parameter file (resume with --init)", file=sys.stderr)
     return 130
 
 

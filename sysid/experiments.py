@@ -11,14 +11,21 @@ import numpy as np
 from jaxgripper import friction as gfriction
 from jaxgripper import kinematics as gkin
 from jaxgripper import springs as gsprings
+from jaxtensegrity import geometry as tgeom
 from jaxtensegrity import protocols as tprot
+from jaxtensegrity import sensors as tsens
+from jaxtensegrity import statics as tstat
 
 SIMULATED = {
-    "tensegrity": ("load_deflection",),
+    "tensegrity": ("load_deflection", "static_loads"),
     "gripper": ("spring_force_deflection", "tension_route", "torque_deflection"),
 }
+STATIC_PRETENSION = 3.0  # N, the tendon tension the static-load runs are held at
+
 DEFAULT_NOISE = {  # std of the measured columns, SI (the bench's reference sensors)
     "load_deflection": {"force": 0.02},  # UR5e wrist F/T after averaging
+    "static_loads": {"t1": 0.01, "t2": 0.01, "t3": 0.01, "t4": 0.01,  # load cells, averaged over the static hold
+                     "roll": 3e-4, "pitch": 3e-4, "yaw": 3e-4},  # IMU, averaged
     "spring_force_deflection": {"force": 0.02},  # ATI Mini-40 (0.01 N resolution), averaged
     "tension_route": {"pos2": 0.05, "pos3": 0.05, "pos4": 0.05},
     "torque_deflection": {"torque": 0.002},
@@ -30,6 +37,10 @@ def default_inputs(mechanism, protocol):
   if protocol == "load_deflection":
     t, d = np.meshgrid(np.asarray(tprot.T1_TENSIONS), np.linspace(0.0, tprot.T1_DEFLECTION, 11), indexing="ij")
     return {"tension_set": t.ravel(), "deflection": d.ravel()}
+  if protocol == "static_loads":  # paper §2.3: 0.5-5 N in 8 directions in the plane of the frame
+    ang = np.repeat(np.arange(8) * np.pi / 4, 3)
+    mag = np.tile(np.array([0.5, 2.5, 5.0]), 8)
+    return {"fx": mag * np.cos(ang), "fy": mag * np.sin(ang), "fz": np.zeros_like(mag)}
   if protocol == "spring_force_deflection":
     return {"deflection": np.linspace(0.005, 0.075, 30)}
   if protocol == "tension_route":
@@ -54,6 +65,19 @@ def predict(p, protocol, inputs):
       theta = gkin.theta_for_cocontraction(p, f)
       return -gkin.actuation_torque(p, theta, jnp.stack([0.0 * q2, q2]))[1]
     return {"torque": jax.vmap(one)(jnp.asarray(inputs["f_st"]), jnp.asarray(inputs["q2"]))}
+  if protocol == "static_loads":
+    eq0 = tstat.pretension(p, STATIC_PRETENSION)
+    x0 = jnp.concatenate([eq0.B_o, eq0.rotvec])
+    loads = jnp.stack([jnp.asarray(inputs[c]) for c in ("fx", "fy", "fz")], axis=1)
+
+    def one(f):
+      eq = tstat.equilibrium(p, eq0.motor_pos, f_ext=f, x0=x0)
+      clean = p.replace(tension_noise=jnp.zeros_like(jnp.asarray(p.tension_noise)))  # the log's noise is added by `simulate`
+      t = tsens.tensions(clean, eq.tension, jnp.zeros(4), jax.random.PRNGKey(0), quantize=False)
+      e = tgeom.matrix_to_euler_zyx(eq.B_R_D) + p.imu_bias
+      return t, e
+    t, e = jax.vmap(one)(loads)
+    return {"t1": t[:, 0], "t2": t[:, 1], "t3": t[:, 2], "t4": t[:, 3], "roll": e[:, 0], "pitch": e[:, 1], "yaw": e[:, 2]}
   if protocol == "load_deflection":
     t_in, d_in = np.asarray(inputs["tension_set"]), np.asarray(inputs["deflection"])
     tensions, defl = np.unique(t_in), np.unique(d_in)

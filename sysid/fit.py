@@ -141,7 +141,8 @@ def levenberg_marquardt(residual: Callable, z0, iterations: int = 30, lam: float
     step = np.linalg.solve(A + lam * np.diag(np.diag(A) + 1e-12), -g)
     z_new = z + step
     r_new, J_new = rj(z_new)
-    new_cost = float(r_new @ r_new)
+    with np.errstate(over="ignore", invalid="ignore"):  # a wild trial step may overflow: it is then rejected
+      new_cost = float(r_new @ r_new)
     if math.isfinite(new_cost) and new_cost < cost:
       rel = (cost - new_cost) / max(cost, 1e-300)
       z, r, J, cost = z_new, r_new, J_new, new_cost

@@ -76,3 +76,64 @@ def test_missing_sidecar(tmp_path):
   path.write_text("a\n1\n")
   with pytest.raises(InputError, match="no sidecar"):
     logs.load(str(path))
+
+
+T_RECOVER = ("spring_k", "mu_sheath", "central_bend", "tension_cal_error[0]", "d_fix", "imu_bias[0]")
+T_BOUNDS = {"spring_k": (100.0, 5000.0), "mu_sheath": (0.0, 0.3), "central_bend": (0.0, 0.2),
+            "tension_cal_error[0]": (-0.5, 0.5), "d_fix": (0.02, 0.045), "imu_bias[0]": (None, None)}
+T_FACTORS = (0.7, 1.3, 1.4, 1.5, 0.8, 1.3)
+
+
+def test_recover_tensegrity_parameters_from_logs():
+  """A modulator spring, a friction coefficient, the central tendon's bending stiffness, a tension-sensor gain,
+  the fixation depth and an IMU bias, from a load-deflection and a static-load log with their sensor noise."""
+  from jaxtensegrity import params as tparams
+  base = tparams.design()
+  items = fit.parse(tparams.JointParams, list(T_RECOVER), T_BOUNDS)
+  b0 = fit.values(base, items)
+  b0[3], b0[5] = 0.02, 0.01  # a sensor gain error and an IMU bias to move (both zero in the design set)
+  base = fit.apply(base, items, jnp.asarray(b0))
+  truth = b0 * np.array(T_FACTORS)
+  p_true = fit.apply(base, items, jnp.asarray(truth))
+  loaded = []
+  for k, protocol in enumerate(("load_deflection", "static_loads")):
+    cols, noise = experiments.simulate(p_true, "tensegrity", protocol, jax.random.PRNGKey(20 + k))
+    loaded.append(logs.Log(protocol, {"mechanism": "tensegrity", "protocol": protocol, "noise": noise}, cols))
+  res = experiments.log_residual(base, loaded, items, fit.apply)
+  z0 = fit.encode(items, jnp.asarray(fit.start_inside(items, fit.values(base, items))))
+  z, _ = fit.levenberg_marquardt(lambda z: res(fit.decode(items, z)), z0, iterations=40)
+  theta = np.asarray(fit.decode(items, z))
+  st = fit.statistics(res, jnp.asarray(theta))
+  for name, got, want, ci in zip(T_RECOVER, theta, truth, st["ci95"]):
+    assert abs(got - want) / abs(want) < 0.02, f"{name}: fitted {got:.6g}, truth {want:.6g}"
+    assert abs(got - want) <= ci, f"{name}: truth {want:.6g} outside the 95 % interval {got:.6g} +- {ci:.3g}"
+
+
+def test_interrupted_fit_keeps_last_good_file_and_resumes(tmp_path, monkeypatch, capsys):
+  from scripts import cli
+  paths = []
+  for k, protocol in enumerate(("spring_force_deflection", "tension_route")):
+    path = str(tmp_path / f"{protocol}.csv")
+    assert cli.main(["simulate", "--mechanism", "gripper", "--protocol", protocol, "--seed", str(k), "--out", path]) == 0
+    paths.append(path)
+  out = str(tmp_path / "fitted.json")
+  real = fit.levenberg_marquardt
+
+  def interrupted(*args, callback=None, **kw):
+    calls = []
+
+    def cb(k, z, cost):
+      callback(k, z, cost)
+      calls.append(k)
+      if len(calls) == 2:
+        raise KeyboardInterrupt
+    return real(*args, callback=cb, **kw)
+  monkeypatch.setattr(fit, "levenberg_marquardt", interrupted)
+  args = ["sysid", "--mechanism", "gripper", *paths, "--fit", "spring_a,spring_b", "--out", out, "--no-progress"]
+  assert cli.main(args) == 130, "Ctrl-C ends with 130"
+  p_mid = gparams.load(out)  # the last good parameters, complete and valid
+  monkeypatch.setattr(fit, "levenberg_marquardt", real)
+  assert cli.main(args[:-3] + ["--init", out, "--out", out, "--no-progress"]) == 0, "resume from the saved file"
+  p_end = gparams.load(out)
+  assert float(p_end.spring_a) != float(p_mid.spring_a), "the resumed fit moved on"
+  assert abs(float(p_end.spring_a) - 2e4) / 2e4 < 0.02, "design a recovered from design-set logs"
