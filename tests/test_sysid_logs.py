@@ -33,15 +33,19 @@ def test_recover_gripper_parameters_from_logs(tmp_path):
     path = str(tmp_path / f"{protocol}.csv")
     logs.write(path, "gripper", protocol, cols, noise, {"truth": "test"})
     paths.append(path)
-  loaded = [logs.load(pth) for pth in paths]
+  _fit_and_check(base, items, [logs.load(pth) for pth in paths], truth, iterations=60)
+
+
+def _fit_and_check(base, items, loaded, truth, iterations):
+  """Fits items from base to the logs; each within 2 % of the truth and the truth inside its 95 % interval."""
   res = experiments.log_residual(base, loaded, items, fit.apply)
   z0 = fit.encode(items, jnp.asarray(fit.start_inside(items, fit.values(base, items))))
-  z, _ = fit.levenberg_marquardt(lambda z: res(fit.decode(items, z)), z0, iterations=60)
+  z, _ = fit.levenberg_marquardt(lambda z: res(fit.decode(items, z)), z0, iterations=iterations)
   theta = np.asarray(fit.decode(items, z))
   st = fit.statistics(res, jnp.asarray(theta))
-  for name, got, want, ci in zip(RECOVER, theta, truth, st["ci95"]):
-    assert abs(got - want) / want < 0.02, f"{name}: fitted {got:.6g}, truth {want:.6g}"
-    assert abs(got - want) <= ci, f"{name}: truth {want:.6g} outside the 95 % interval {got:.6g} +- {ci:.3g}"
+  for it, got, want, ci in zip(items, theta, truth, st["ci95"]):
+    assert abs(got - want) / abs(want) < 0.02, f"{it.name}: fitted {got:.6g}, truth {want:.6g}"
+    assert abs(got - want) <= ci, f"{it.name}: truth {want:.6g} outside the 95 % interval {got:.6g} +- {ci:.3g}"
 
 
 def _write(tmp_path, text, meta):
@@ -99,14 +103,7 @@ def test_recover_tensegrity_parameters_from_logs():
   for k, protocol in enumerate(("load_deflection", "static_loads")):
     cols, noise = experiments.simulate(p_true, "tensegrity", protocol, jax.random.PRNGKey(20 + k))
     loaded.append(logs.Log(protocol, {"mechanism": "tensegrity", "protocol": protocol, "noise": noise}, cols))
-  res = experiments.log_residual(base, loaded, items, fit.apply)
-  z0 = fit.encode(items, jnp.asarray(fit.start_inside(items, fit.values(base, items))))
-  z, _ = fit.levenberg_marquardt(lambda z: res(fit.decode(items, z)), z0, iterations=40)
-  theta = np.asarray(fit.decode(items, z))
-  st = fit.statistics(res, jnp.asarray(theta))
-  for name, got, want, ci in zip(T_RECOVER, theta, truth, st["ci95"]):
-    assert abs(got - want) / abs(want) < 0.02, f"{name}: fitted {got:.6g}, truth {want:.6g}"
-    assert abs(got - want) <= ci, f"{name}: truth {want:.6g} outside the 95 % interval {got:.6g} +- {ci:.3g}"
+  _fit_and_check(base, items, loaded, truth, iterations=40)
 
 
 def test_interrupted_fit_keeps_last_good_file_and_resumes(tmp_path, monkeypatch, capsys):
