@@ -73,12 +73,17 @@ def _parser() -> argparse.ArgumentParser:
   return ap
 
 
-def load_params(spec: str, mechanism: str = "tensegrity"):
-  """design | calibrated | a path: the mechanism's parameter set and its name."""
+def _params_module(mechanism: str):
   if mechanism == "tensegrity":
     from jaxtensegrity import params
   else:
     from jaxgripper import params
+  return params
+
+
+def load_params(spec: str, mechanism: str = "tensegrity"):
+  """design | calibrated | a path: the mechanism's parameter set and its name."""
+  params = _params_module(mechanism)
   if spec == "design":
     return params.design(), "design"
   if spec == "calibrated":
@@ -212,11 +217,13 @@ def cmd_sysid_logs(args) -> int:
   from scripts import runtime
   if not args.mechanism or not args.fit:
     raise InputError("sysid with logs needs --mechanism and --fit NAME[,NAME...]")
-  if os.path.exists(args.out) and not args.force and not args.init == args.out:
+  if os.path.exists(args.out) and not args.force and args.init != args.out:
     raise InputError(f"output '{args.out}' exists; pass --force to overwrite it (or --init it to resume)")
   runtime.setup(x64=True)
   with runtime.quiet_stdout():
+    import jax
     import jax.numpy as jnp
+    import numpy as np
     from sysid import experiments, fit, logs
     from tendonsim import pytree_io
   loaded = [logs.load(pth) for pth in args.logs]  # every log validated before any work
@@ -226,13 +233,12 @@ def cmd_sysid_logs(args) -> int:
     if lg.protocol not in experiments.SIMULATED[args.mechanism]:
       raise InputError(f"log '{lg.path}': protocol '{lg.protocol}' cannot be fitted yet")
   p, _ = load_params(args.init or "design", args.mechanism)
-  mod = __import__("jaxtensegrity.params" if args.mechanism == "tensegrity" else "jaxgripper.params", fromlist=["x"])
+  mod = _params_module(args.mechanism)
   items = fit.parse(type(p), [n for n in args.fit.split(",") if n])
   theta0 = fit.start_inside(items, fit.values(p, items))
   res = experiments.log_residual(p, loaded, items, fit.apply)
-  import jax
   bar = _progress(args.no_progress)(total=60, desc="sysid", unit="step")
-  np_tree = lambda q: jax.tree_util.tree_map(lambda x: __import__("numpy").asarray(x, dtype="float64"), q)
+  np_tree = lambda q: jax.tree_util.tree_map(lambda x: np.asarray(x, dtype=np.float64), q)
 
   def checkpoint(k, z, cost):
     bar.set_postfix(cost=f"{cost:.5g}")
@@ -285,7 +291,7 @@ def cmd_params(args) -> int:
   from tendonsim import pytree_io
   with runtime.quiet_stdout():
     p, _ = load_params(args.params, args.mechanism)
-  mod = __import__("jaxtensegrity.params" if args.mechanism == "tensegrity" else "jaxgripper.params", fromlist=["x"])
+  mod = _params_module(args.mechanism)
   data = pytree_io.to_dict(p)
   for item in args.set:
     name, sep, value = item.partition("=")
