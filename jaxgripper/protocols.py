@@ -30,10 +30,9 @@ def g1(p: GripperParams, forces=G1_FORCES, n: int = 21):
   dq = jnp.linspace(-G1_SPAN, G1_SPAN, n)
 
   def one(force):
-    theta = kinematics.theta_for_cocontraction(p, force)
-    e1 = friction.joint2_efficiency(p, 0.0)
-    tau1 = jax.vmap(lambda d: kinematics.actuation_torque(p, theta, jnp.stack([d, 0.0]), (e1, e1))[0])(dq)
-    tau2 = jax.vmap(lambda d: kinematics.actuation_torque(p, theta, jnp.stack([0.0, d]), (e1, e1))[1])(dq)
+    theta = kinematics.theta_for_cocontraction(p, force)  # routing and joint friction ignored (eta = 1), as in the thesis
+    tau1 = jax.vmap(lambda d: kinematics.actuation_torque(p, theta, jnp.stack([d, 0.0]))[0])(dq)
+    tau2 = jax.vmap(lambda d: kinematics.actuation_torque(p, theta, jnp.stack([0.0, d]))[1])(dq)
     A = jnp.stack([dq, jnp.ones_like(dq)], axis=1)
     k1 = -jnp.linalg.lstsq(A, tau1)[0][0]
     k2 = -jnp.linalg.lstsq(A, tau2)[0][0]

@@ -124,6 +124,20 @@ def central_bending(p: JointParams, B_R_D, L_central):
   return force, moment
 
 
+def wrench_from_tendons(p: JointParams, ts: TendonState, B_R_D, B_w, B_f_ext, D_ext_point):
+  """Force (N) and moment about the distal origin (N m) of the tendons in state ts, the central
+  tendon's bending, the external force at D_ext_point and the angular damping; base frame, no gravity."""
+  u = ts.L / ts.length
+  forces = (u * ts.tension).T  # (4, 3), paper Eq. (2)-(3): tendons pull along their axes
+  D_pts = jnp.concatenate([geometry.D_fixations(p), geometry.D_q(p)[None]], axis=0)
+  B_arm = D_pts @ B_R_D.T
+  f_bend, m_bend = central_bending(p, B_R_D, ts.L[:, 3])
+  force = jnp.sum(forces, axis=0) + f_bend + B_f_ext
+  moment = (jnp.sum(jnp.cross(B_arm, forces), axis=0) + jnp.cross(B_arm[3], f_bend) + m_bend
+            + jnp.cross(B_R_D @ D_ext_point, B_f_ext) - p.angular_damping * B_w)
+  return force, moment
+
+
 def distal_wrench(p: JointParams, B_o, B_R_D, B_v, B_w, motor_pos, B_f_ext, D_ext_point):
   """Net tendon + external force (N) and moment about the distal origin (N m), base frame.
 
@@ -131,13 +145,5 @@ def distal_wrench(p: JointParams, B_o, B_R_D, B_v, B_w, motor_pos, B_f_ext, D_ex
   B_f_ext: external force on the distal frame, applied at D_ext_point (distal frame).
   """
   ts = tendon_state(p, B_o, B_R_D, B_v, B_w, motor_pos)
-  u = ts.L / ts.length
-  forces = (u * ts.tension).T  # (4, 3), paper Eq. (2)-(3): tendons pull along their axes
-  D_pts = jnp.concatenate([geometry.D_fixations(p), geometry.D_q(p)[None]], axis=0)
-  B_arm = D_pts @ B_R_D.T
-  f_bend, m_bend = central_bending(p, B_R_D, ts.L[:, 3])
-  B_ext_arm = B_R_D @ D_ext_point
-  force = jnp.sum(forces, axis=0) + f_bend + B_f_ext
-  moment = (jnp.sum(jnp.cross(B_arm, forces), axis=0) + jnp.cross(B_arm[3], f_bend) + m_bend
-            + jnp.cross(B_ext_arm, B_f_ext) - p.angular_damping * B_w)
+  force, moment = wrench_from_tendons(p, ts, B_R_D, B_w, B_f_ext, D_ext_point)
   return force, moment, ts

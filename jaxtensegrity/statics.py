@@ -55,18 +55,13 @@ def net_wrench(p: JointParams, x, motor_pos, B_f_ext, D_point, slide):
   and in which direction (+1: fully sliding, paying out); the 4th entry is unused.
   """
   B_o, B_R_D = pose(x)
-  ts = forces.tendon_state(p, B_o, B_R_D, jnp.zeros(3), jnp.zeros(3), motor_pos)
-  ts = _with_slide(p, ts, slide)
-  u = ts.L / ts.length
-  fs = (u * ts.tension).T
-  D_pts = jnp.concatenate([geometry.D_fixations(p), geometry.D_q(p)[None]], axis=0)
-  B_arm = D_pts @ B_R_D.T
-  f_bend, m_bend = forces.central_bending(p, B_R_D, ts.L[:, 3])
+  zero = jnp.zeros(3)
+  ts = _with_slide(p, forces.tendon_state(p, B_o, B_R_D, zero, zero, motor_pos), slide)
+  force, moment = forces.wrench_from_tendons(p, ts, B_R_D, zero, B_f_ext, D_point)
   m, D_c, _ = geometry.mass_properties(p)
   weight = m * jnp.asarray(p.gravity)
-  force = jnp.sum(fs, axis=0) + f_bend + B_f_ext + weight  # paper Eq. (2), gravity folded in
-  moment = (jnp.sum(jnp.cross(B_arm, fs), axis=0) + jnp.cross(B_arm[3], f_bend) + m_bend
-            + jnp.cross(B_R_D @ D_point, B_f_ext) + jnp.cross(B_R_D @ D_c, weight))
+  force = force + weight  # paper Eq. (2), gravity folded in
+  moment = moment + jnp.cross(B_R_D @ D_c, weight)
   return jnp.concatenate([force, moment]), ts
 
 

@@ -127,6 +127,7 @@ def gripper_section(figures, raw, set_name) -> str:
           "The model has a constant loss per element for that (`constant_loss`), zero in the design set because the "
           "thesis's model has none; system identification fits it.", ""]
   off = abs(g4["force_at_15s"] - 10.0) / 10.0
+  need = 3.0 * (g4["x_end"][0] + g4["x_end"][1]) / g4["k2_factor"]  # x1 + x2 for k2 = 3 k2(15 s), m
   out += ["### G4 stiffening while pinching", "",
           f"Contact force at 15 s: {g4['force_at_15s']:.2f} N at the 10 N setpoint"
           + (" (the controller maps the setpoint through the Jacobian of one dominant contact point; the real "
@@ -135,8 +136,10 @@ def gripper_section(figures, raw, set_name) -> str:
           f"({100 * g4['force_change_rel']:.1f} %), q2 by {g4['q2_deviation']:.4f} rad, and k2 (Eq. 11) grows "
           f"{g4['k2_factor']:.2f}x ({g4['k2_start']:.3f} -> {g4['k2_end']:.3f} N m/rad). At the end of the ramp the "
           f"spring deflections are {', '.join('%.1f' % (1e3 * v) for v in g4['x_end'])} mm of the "
-          f"{1e3 * g4['travel']:.0f} mm travel: with b = 0, k2 grows with x1 + x2, so tripling it from the pinch's "
-          "starting deflections would take spring 2 past its travel.", ""]
+          f"{1e3 * g4['travel']:.0f} mm travel. k2 grows about with x1 + x2 (Eq. 11), so tripling it would need "
+          f"x1 + x2 of about {1e3 * need:.0f} mm, "
+          + ("more than two springs' travel allows." if need > 2 * g4["travel"] else
+             "within the travel: a longer co-contraction ramp would reach it."), ""]
   lost = [v for v in g5["lost_after_s"] if np.isfinite(v)]
   out += ["### G5 grasp", "",
           "Fingertip pinch of the 50 mm, 120 N/m cylinder at a 2 N setpoint, held by the set-up for 3 s, then released. "
