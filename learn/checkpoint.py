@@ -1,0 +1,177 @@
+"""Atomic, resumable checkpoints of an `MLP`: weights, normalisation, config and optimiser state.
+
+Layout: `directory/step_00000012/` holds `state/` (the whole nnx.state, by
+orbax), `opt_state/` (optional), `config.json` (NetConfig and `extra`) and the
+marker `COMPLETE`, written last. A checkpoint is built in a temporary sibling
+`directory/.tmp-step_00000012-<pid>`, synced, and renamed into place, so a
+crash mid-save leaves the earlier checkpoints as they were; a step directory
+without the marker is never loaded. Single-process (not for multi-host runs).
+"""
+
+import os
+import re
+import shutil
+from typing import Any
+
+import jax
+import numpy as np
+import orbax.checkpoint as ocp
+from flax import nnx
+
+from learn import nets
+from tendonsim import pytree_io
+from tendonsim.errors import InputError
+
+FORMAT = 1
+MARKER = "COMPLETE"
+_STEP = re.compile(r"^step_(\d{8,})$")
+
+
+def step_dir(directory: str, step: int) -> str:
+  return os.path.join(directory, f"step_{step:08d}")
+
+
+def save(directory: str, step: int, model: nets.MLP, config: nets.NetConfig,
+         extra: dict | None = None, keep: int = 3, opt_state: Any = None) -> str:
+  """Writes checkpoint `step` atomically, then keeps only the newest `keep` complete ones; returns its path.
+
+  extra: JSON-able (metrics, seeds, epochs done); opt_state: any pytree of
+  arrays, restored as its leaves by `restore_opt_state`. Saving a step that
+  exists replaces it.
+  """
+  if not isinstance(step, (int, np.integer)) or step < 0:
+    raise InputError(f"checkpoint step: expected an integer >= 0, got {step!r}")
+  if not isinstance(keep, int) or keep < 1:
+    raise InputError(f"checkpoint keep: expected an integer >= 1, got {keep!r}")
+  if config != model.config:
+    raise InputError(f"checkpoint: config '{config.name}' is not the model's config")
+  step = int(step)
+  directory = os.path.abspath(directory)
+  os.makedirs(directory, exist_ok=True)
+  final = step_dir(directory, step)
+  tmp = os.path.join(directory, f".tmp-{os.path.basename(final)}-{os.getpid()}")
+  shutil.rmtree(tmp, ignore_errors=True)  # our own leftover from an earlier failure
+  os.makedirs(tmp)
+  try:
+    with ocp.StandardCheckpointer() as ckptr:
+      ckptr.save(os.path.join(tmp, "state"), nnx.state(model))
+      if opt_state is not None:
+        leaves = _leaves(opt_state)
+        ckptr.save(os.path.join(tmp, "opt_state"), {f"{i:05d}": a for i, a in enumerate(leaves)})
+      ckptr.wait_until_finished()
+    meta = dict(format=FORMAT, step=step, config=config.to_dict(), extra=extra or {},
+                opt_state=None if opt_state is None else len(leaves))
+    _write(os.path.join(tmp, "config.json"), pytree_io.dumps(meta))
+    _sync_tree(tmp)
+    _write(os.path.join(tmp, MARKER), f"{step}\n")  # last: its presence means everything above is on disk
+    _sync_dir(tmp)
+    old = None
+    if os.path.exists(final):
+      old = os.path.join(directory, f".old-{os.path.basename(final)}-{os.getpid()}")
+      shutil.rmtree(old, ignore_errors=True)
+      os.rename(final, old)
+    os.rename(tmp, final)
+    _sync_dir(directory)
+  except BaseException:
+    shutil.rmtree(tmp, ignore_errors=True)
+    raise
+  if old is not None:
+    shutil.rmtree(old, ignore_errors=True)
+  for s in steps(directory)[:-keep]:
+    shutil.rmtree(step_dir(directory, s), ignore_errors=True)
+  return final
+
+
+def steps(directory: str) -> list[int]:
+  """The complete checkpoints in `directory`, oldest first ([] if there is no such directory)."""
+  if not os.path.isdir(directory):
+    return []
+  out = []
+  for name in os.listdir(directory):
+    m = _STEP.match(name)
+    path = os.path.join(directory, name)
+    if m and os.path.isfile(os.path.join(path, MARKER)) and os.path.isfile(os.path.join(path, "config.json")):
+      out.append(int(m.group(1)))
+  return sorted(out)
+
+
+def latest(directory: str) -> int | None:
+  """The newest complete step, or None (no such directory, or nothing complete in it)."""
+  s = steps(directory)
+  return s[-1] if s else None
+
+
+def restore(directory: str, step: int | None = None) -> tuple[nets.MLP, nets.NetConfig, dict]:
+  """(model, config, extra) of checkpoint `step` (default: the newest complete one); predictions bit-identical."""
+  path = _find(directory, step)
+  meta = _meta(path)
+  config = nets.NetConfig.from_dict(meta.get("config"))
+  graphdef, target = nnx.split(nets.abstract(config))
+  try:
+    with ocp.StandardCheckpointer() as ckptr:
+      state = ckptr.restore(os.path.join(path, "state"), target)
+  except (ValueError, KeyError, FileNotFoundError) as e:
+    raise InputError(f"checkpoint '{path}': weights do not match config.json ({type(e).__name__})") from None
+  return nnx.merge(graphdef, state), config, meta.get("extra") or {}
+
+
+def restore_opt_state(directory: str, step: int | None = None) -> list[np.ndarray] | None:
+  """The optimiser state's leaves saved with checkpoint `step` (None if it has none); `train.fit` takes them."""
+  path = _find(directory, step)
+  if _meta(path).get("opt_state") is None:
+    return None
+  with ocp.StandardCheckpointer() as ckptr:
+    raw = ckptr.restore(os.path.join(path, "opt_state"))
+  return [np.asarray(raw[k]) for k in sorted(raw)]
+
+
+def _find(directory: str, step: int | None) -> str:
+  if not os.path.isdir(directory):
+    raise InputError(f"checkpoint directory '{directory}': does not exist")
+  done = steps(directory)
+  if step is None:
+    if not done:
+      raise InputError(f"checkpoint directory '{directory}': no complete checkpoint")
+    step = done[-1]
+  elif step not in done:
+    raise InputError(f"checkpoint directory '{directory}': no complete checkpoint at step {step} "
+                     f"(complete: {done or 'none'})")
+  return step_dir(os.path.abspath(directory), step)
+
+
+def _meta(path: str) -> dict:
+  meta = pytree_io.read_json(os.path.join(path, "config.json"), "checkpoint config")
+  if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+    raise InputError(f"checkpoint '{path}': config.json is not checkpoint format {FORMAT}")
+  return meta
+
+
+def _leaves(tree) -> list[np.ndarray]:
+  return [np.asarray(a) for a in jax.tree.leaves(tree)]
+
+
+def _write(path: str, text: str) -> None:
+  with open(path, "w", encoding="utf-8") as fh:
+    fh.write(text)
+    fh.flush()
+    os.fsync(fh.fileno())
+
+
+def _sync_dir(path: str) -> None:
+  fd = os.open(path, os.O_RDONLY)
+  try:
+    os.fsync(fd)
+  finally:
+    os.close(fd)
+
+
+def _sync_tree(root: str) -> None:
+  """fsyncs every file and directory under root (orbax does not), deepest first."""
+  for here, _, files in os.walk(root, topdown=False):
+    for f in files:
+      fd = os.open(os.path.join(here, f), os.O_RDONLY)
+      try:
+        os.fsync(fd)
+      finally:
+        os.close(fd)
+    _sync_dir(here)

@@ -1,0 +1,196 @@
+"""learn core: the MLP, its training, its functional view and its checkpoints."""
+
+import os
+import shutil
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from flax import nnx
+
+from learn import checkpoint, nets, train
+from tendonsim.errors import InputError
+
+CFG = nets.NetConfig(in_dim=3, out_dim=3, hidden=32, layers=3, activation="tanh", name="smooth")
+FIT = dict(epochs=40, batch_size=32, lr=1e-2, seed=3)
+HELD_OUT_RMSE = 0.08  # physical units; outputs span about [-3, 3] and the mean predictor scores 0.8 here
+FD_RTOL = 1e-7  # central difference, h = 1e-6, float64 (observed 2e-9)
+
+
+def _data(n=400, seed=0):
+  x = np.random.default_rng(seed).uniform(-1.5, 1.5, (n, 3))
+  y = np.stack([np.sin(x[:, 0]) + x[:, 1] * x[:, 2], x[:, 0] ** 2 - 0.5 * x[:, 1], np.cos(x[:, 2]) * x[:, 1]], 1)
+  return x, y
+
+
+def _leaves(model, filt=nnx.Param):
+  return [np.asarray(a) for a in jax.tree.leaves(nnx.state(model, filt))]
+
+
+@pytest.fixture(scope="module")
+def trained():
+  x, y = _data()
+  model = nets.make(CFG, x, y, seed=0)
+  history = train.fit(model, x, y, **FIT)
+  return model, history, x, y
+
+
+def test_fit_reduces_loss_and_generalises(trained):
+  model, h, x, y = trained
+  assert len(h["train_loss"]) == FIT["epochs"] and h["n_val"] == 40
+  assert h["train_loss"][-1] < 0.05 * h["train_loss"][0], f"train loss {h['train_loss'][0]} -> {h['train_loss'][-1]}"
+  val = np.asarray(h["val_indices"])
+  err = train.evaluate(model, x[val], y[val])
+  baseline = float(np.sqrt(np.mean((y[val] - y.mean(0)) ** 2)))
+  assert err["rmse"] < HELD_OUT_RMSE, f"held-out RMSE {err['rmse']:.4f} (mean predictor {baseline:.3f})"
+  assert err["n"] == 40 and len(err["rmse_per_dim"]) == 3 and err["max_abs"] >= max(err["rmse_per_dim"])
+
+
+def test_same_seed_same_weights(trained):
+  model, h, x, y = trained
+  again = nets.make(CFG, x, y, seed=0)
+  h2 = train.fit(again, x, y, **FIT)
+  for a, b in zip(_leaves(model), _leaves(again)):
+    np.testing.assert_array_equal(a, b, err_msg="same seed, different weights")
+  assert h2["train_loss"] == h["train_loss"] and h2["val_indices"] == h["val_indices"]
+  other = nets.make(CFG, x, y, seed=0)
+  train.fit(other, x, y, **dict(FIT, seed=4, epochs=1))
+  assert not np.array_equal(_leaves(other)[0], _leaves(again)[0]), "the shuffle seed changed nothing"
+
+
+def test_restore_is_bit_identical(trained, tmp_path):
+  model, _, x, _ = trained
+  checkpoint.save(str(tmp_path), 40, model, CFG, extra={"val_rmse": 0.01, "seed": 3})
+  back, cfg, extra = checkpoint.restore(str(tmp_path))
+  assert cfg == CFG and extra == {"val_rmse": 0.01, "seed": 3}
+  np.testing.assert_array_equal(np.asarray(back(x)), np.asarray(model(x)), err_msg="restored predictions")
+  for a, b in zip(_leaves(model, ...), _leaves(back, ...)):
+    np.testing.assert_array_equal(a, b, err_msg="restored state (weights and normalisation)")
+
+
+def test_resume_from_checkpoint_continues_bit_for_bit(tmp_path):
+  x, y = _data(n=120, seed=1)
+  cfg = nets.NetConfig(3, 3, hidden=16, layers=2, name="resume")
+  run = dict(epochs=6, batch_size=16, lr=5e-3, seed=7)
+  straight = nets.make(cfg, x, y, seed=1)
+  train.fit(straight, x, y, **run)
+
+  class Killed(Exception):
+    pass
+
+  interrupted = nets.make(cfg, x, y, seed=1)
+
+  def on_epoch(epoch, opt_state):
+    checkpoint.save(str(tmp_path), epoch + 1, interrupted, cfg, {"epochs_done": epoch + 1}, opt_state=opt_state)
+    if epoch == 2:
+      raise Killed
+
+  with pytest.raises(Killed):
+    train.fit(interrupted, x, y, **run, on_epoch=on_epoch)
+  assert checkpoint.steps(str(tmp_path)) == [1, 2, 3]
+  model, _, extra = checkpoint.restore(str(tmp_path))
+  opt_state = checkpoint.restore_opt_state(str(tmp_path))
+  train.fit(model, x, y, **run, opt_state=opt_state, start_epoch=extra["epochs_done"])
+  for a, b in zip(_leaves(straight), _leaves(model)):
+    np.testing.assert_array_equal(a, b, err_msg="resumed run differs from the uninterrupted one")
+
+
+def test_interrupted_save_keeps_the_previous_checkpoint(trained, tmp_path, monkeypatch):
+  model, _, x, _ = trained
+  d = str(tmp_path)
+  checkpoint.save(d, 1, model, CFG)
+
+  def crash(root):
+    assert os.path.isdir(os.path.join(root, "state")), "weights should be written before the crash"
+    raise OSError("disk gone")
+
+  monkeypatch.setattr(checkpoint, "_sync_tree", crash)
+  with pytest.raises(OSError, match="disk gone"):
+    checkpoint.save(d, 2, model, CFG)
+  monkeypatch.undo()
+  assert checkpoint.latest(d) == 1 and not os.path.exists(checkpoint.step_dir(d, 2))
+  # a process killed mid-save: its temp dir, and a step dir that lost its marker
+  shutil.copytree(checkpoint.step_dir(d, 1), os.path.join(d, f".tmp-step_00000003-{os.getpid() + 1}"))
+  shutil.copytree(checkpoint.step_dir(d, 1), checkpoint.step_dir(d, 4))
+  os.remove(os.path.join(checkpoint.step_dir(d, 4), checkpoint.MARKER))
+  assert checkpoint.latest(d) == 1 and checkpoint.steps(d) == [1]
+  back, _, _ = checkpoint.restore(d)
+  np.testing.assert_array_equal(np.asarray(back(x)), np.asarray(model(x)))
+  with pytest.raises(InputError, match="no complete checkpoint at step 4"):
+    checkpoint.restore(d, step=4)
+
+
+def test_keep_prunes_and_errors_are_one_line(trained, tmp_path):
+  model, _, _, _ = trained
+  d = str(tmp_path / "ck")
+  assert checkpoint.latest(d) is None
+  with pytest.raises(InputError, match="does not exist"):
+    checkpoint.restore(d)
+  os.makedirs(d)
+  with pytest.raises(InputError, match="no complete checkpoint"):
+    checkpoint.restore(d)
+  for s in (1, 2, 3):
+    checkpoint.save(d, s, model, CFG, keep=2)
+  assert checkpoint.steps(d) == [2, 3]
+  assert not [n for n in os.listdir(d) if n.startswith(".")], "temporary directories left behind"
+
+
+def test_normalisation_is_not_trained(trained):
+  _, _, x, y = trained
+  model = nets.make(CFG, x, y, seed=5)
+  stats_before, params_before = _leaves(model, nets.Stat), _leaves(model)
+  _, params, rest = nnx.split(model, nnx.Param, ...)
+  assert set(params) == {"hidden", "out"} and set(rest) == {"x_mean", "x_std", "y_mean", "y_std"}
+  train.fit(model, x, y, epochs=1, batch_size=64, lr=1e-2, seed=0)
+  for a, b in zip(stats_before, _leaves(model, nets.Stat)):
+    np.testing.assert_array_equal(a, b, err_msg="a normalisation statistic moved in training")
+  assert not np.array_equal(params_before[0], _leaves(model)[0]), "training moved no weight"
+
+
+def test_constant_feature_gives_finite_output():
+  x, y = _data(n=50)
+  x[:, 1] = 2.0
+  y[:, 2] = -1.0
+  model = nets.make(CFG, x, y, seed=0)
+  assert float(model.x_std[...][1]) == 1.0 and float(model.y_std[...][2]) == 1.0
+  out = np.asarray(model(x + 0.1))
+  assert np.all(np.isfinite(out)), "a constant feature gave a non-finite output"
+
+
+def test_split_apply_matches_model_and_fd_gradient(trained):
+  model, _, x, _ = trained
+  apply, params, rest = nets.split(model)
+  xb = x[:10].reshape(2, 5, 3)
+  np.testing.assert_array_equal(np.asarray(apply(params, rest, xb)), np.asarray(model(xb)))
+  np.testing.assert_allclose(np.asarray(jax.jit(apply)(params, rest, xb)), np.asarray(model(xb)).reshape(2, 5, 3),
+                             rtol=1e-12, atol=1e-12, err_msg="jitted apply")
+  rebuilt = nets.merge(model, params, rest)
+  np.testing.assert_array_equal(np.asarray(rebuilt(xb)), np.asarray(model(xb)))
+
+  w = jnp.asarray(np.random.default_rng(2).normal(size=(10, 3)))
+  loss = lambda p: jnp.sum(w * apply(p, rest, x[:10]) ** 2)
+  g = jax.grad(loss)(params)
+  h, (i, j) = 1e-6, (3, 4)
+  kernel = params["hidden"][1]["kernel"][...]
+
+  def at(delta):
+    p = jax.tree.map(lambda a: a, params)
+    p["hidden"][1]["kernel"][...] = kernel.at[i, j].add(delta)
+    return float(loss(p))
+
+  fd = (at(h) - at(-h)) / (2 * h)
+  np.testing.assert_allclose(float(g["hidden"][1]["kernel"][...][i, j]), fd, rtol=FD_RTOL,
+                             err_msg="d loss / d hidden[1].kernel[3, 4]")
+
+
+def test_config_round_trip_and_validation():
+  assert nets.NetConfig.from_dict(CFG.to_dict()) == CFG
+  paper = nets.NetConfig(in_dim=19, out_dim=3, name="compensator")
+  assert (paper.hidden, paper.layers, paper.activation) == (100, 10, "tanh")
+  with pytest.raises(InputError, match="activation"):
+    nets.NetConfig(3, 3, activation="gelu")
+  with pytest.raises(InputError, match="unknown field 'width'"):
+    nets.NetConfig.from_dict(dict(CFG.to_dict(), width=3))
+  with pytest.raises(InputError, match=r"shape \[n, 3\]"):
+    nets.make(CFG, np.zeros((10, 2)), np.zeros((10, 3)), seed=0)
