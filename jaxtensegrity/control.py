@@ -1,0 +1,224 @@
+"""Hybrid closed-loop stiffness control of the joint (paper §2.3, Fig. 4), run in MJX.
+
+Every control period the controller samples the tension sensors and the IMU,
+estimates the applied force (Eq. 3, plus the compensator in mode 2, Eq. 4) and
+the holder position (pose map), and updates the stiffness estimate K_hat (Eq. 1)
+over a sliding window. The data-driven stiffness model (T1's regression,
+tension = a + b K) gives the feed-forward tension for the target; an integral
+(and optional proportional) term on K* - K_hat corrects it while the window is
+excited. The tension command becomes a common slider offset through the
+modulator rate, low-passed at the control bandwidth (paper §3.1: 2 Hz), and the
+sliders follow through the servo model of `model.py`.
+
+The disturbance is the UR5e of paper §3.2 moving the holder along a direction
+by a displacement profile, through a stiff bilateral coupling (the robot is
+position-controlled; its force sensor reads the coupling force).
+"""
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from jaxtensegrity import estimator, geometry, model, sensors
+from jaxtensegrity.params import JointParams
+
+
+@struct.dataclass
+class Gains:
+  """Stiffness-controller gains (what `tendonsim tune` adjusts)."""
+
+  ki: jax.Array  # N/(N/m)/s, integral gain: tension per stiffness error and second
+  kp: jax.Array  # N/(N/m), proportional gain
+  bandwidth: jax.Array  # Hz, low-pass of the slider command (paper §3.1: 2 Hz)
+  excitation: jax.Array  # m, RMS displacement over the window from which K_hat is trusted
+
+
+def default_gains() -> Gains:
+  # ki: a 0.03 N/mm stiffness error moves the tension ~1 N/s, a quarter of the T1 slope per second
+  return Gains(ki=jnp.asarray(0.03), kp=jnp.asarray(0.0), bandwidth=jnp.asarray(2.0),
+               excitation=jnp.asarray(1e-3))
+
+
+@struct.dataclass
+class StiffnessModel:
+  """The controller's data-driven stiffness model and the modulators' operating point."""
+
+  a: jax.Array  # N, paper §3.1 regression tension = a + b K
+  b: jax.Array  # N/(N/m)
+  tension0: jax.Array  # N, preload at the start (paper §3.2: 2 N)
+  slider0: jax.Array  # (3,) m, slider positions at the preload
+  k_modulator: jax.Array  # N/m, nominal slider-to-tension rate (spring and line in series)
+  t_min: jax.Array  # N, lowest tension commanded (springs must stay compressed, paper §2.1)
+  t_max: jax.Array  # N, highest tension commanded
+
+
+@struct.dataclass
+class Disturbance:
+  """Displacement of the holder by the robot arm along `direction`, m (paper §3.2)."""
+
+  amplitude: jax.Array  # m, peak-to-peak of the respiratory motion (paper: 0-8 mm)
+  frequency: jax.Array  # Hz (paper: 0.25)
+  phase: jax.Array  # rad; 0 starts at zero displacement
+  drift: jax.Array  # m/s, slow baseline drift
+  bump_time: jax.Array  # s, centre of an impulsive bump
+  bump_height: jax.Array  # m
+  bump_width: jax.Array  # s, Gaussian width of the bump
+  ramp: jax.Array  # s, smooth fade-in of the motion (0: none)
+  direction: jax.Array  # (3,) base frame; T1's push direction, transverse to the joint
+  coupling_k: jax.Array  # N/m, stiffness of the arm + coupling (a position-controlled UR5e)
+  coupling_c: jax.Array  # N s/m
+
+
+def t3_disturbance(amplitude: float = 0.008, frequency: float = 0.25) -> Disturbance:
+  f = lambda x: jnp.asarray(x, dtype=float)
+  return Disturbance(amplitude=f(amplitude), frequency=f(frequency), phase=f(0.0), drift=f(0.0),
+                     bump_time=f(0.0), bump_height=f(0.0), bump_width=f(0.1), ramp=f(0.0),
+                     direction=f([1.0, 0.0, 0.0]), coupling_k=f(2e4), coupling_c=f(40.0))
+
+
+def displacement(dist: Disturbance, t):
+  """Commanded displacement along the direction at time t, m."""
+  breath = 0.5 * dist.amplitude * (1.0 - jnp.cos(2.0 * jnp.pi * dist.frequency * t + dist.phase))
+  breath = breath - 0.5 * dist.amplitude * (1.0 - jnp.cos(dist.phase))  # starts from rest at zero
+  fade = jnp.where(dist.ramp > 0, jnp.clip(t / jnp.where(dist.ramp > 0, dist.ramp, 1.0), 0.0, 1.0), 1.0)
+  fade = fade * fade * (3.0 - 2.0 * fade)
+  bump = dist.bump_height * jnp.exp(-0.5 * ((t - dist.bump_time) / dist.bump_width) ** 2)
+  return fade * breath + dist.drift * t + bump
+
+
+@struct.dataclass
+class LoopConfig:
+  """Static shape of the loop (changing it recompiles)."""
+
+  control_period: float = struct.field(pytree_node=False, default=0.05)  # s, 20 Hz sensing (the servo rate)
+  window: int = struct.field(pytree_node=False, default=40)  # samples of the K_hat window (2 s: half a breath)
+  quantize: bool = struct.field(pytree_node=False, default=True)  # ADC steps on the tension readings
+
+
+@struct.dataclass
+class Record:
+  """What the loop keeps per control period (leading axis: periods)."""
+
+  t: jax.Array
+  push: jax.Array  # m, commanded displacement
+  deflection: jax.Array  # m, true holder displacement along the direction
+  force: jax.Array  # N, coupling force along the direction (the arm's force sensor)
+  k_hat: jax.Array  # N/m
+  trust: jax.Array  # weight of K_hat in the update (excitation gate)
+  k_target: jax.Array  # N/m
+  tension_cmd: jax.Array  # N
+  tension: jax.Array  # (4,) N, true joint-side tensions
+  F_e: jax.Array  # (3,) N, estimated applied force
+  z_err: jax.Array  # () m, pose-map error |z - z_true|
+  bend: jax.Array  # rad
+
+
+def targets_at(targets, segment: float, t):
+  i = jnp.clip(jnp.floor(t / segment).astype(jnp.int32), 0, targets.shape[0] - 1)
+  return targets[i]
+
+
+def _holder(p, d):
+  k = model.kinematics(d)
+  arm = k.B_R_D @ geometry.D_holder(p)
+  return k.B_o + arm, k.B_v + jnp.cross(k.B_w, arm), k.B_R_D
+
+
+def closed_loop(p: JointParams, p_ctrl: JointParams, m, d0, sm: StiffnessModel, gains: Gains,
+                dist: Disturbance, targets, segment: float, n_periods: int, key, nets, pose_fn, comp_fn,
+                use_compensator=0.0, cfg: LoopConfig = LoopConfig(), remat: bool = True):
+  """Runs the stiffness controller against the disturbance for n_periods control periods.
+
+  p: the plant; p_ctrl: the controller's geometry model. m: `model.put_model(p)`
+  (traced physics written in here). d0: start state (at rest, sliders at
+  sm.slider0). targets (n,) N/m switch every `segment` s. nets: pytree
+  {"pose": ..., "comp": ...} of network parameters; pose_fn(params, euler) -> z,
+  comp_fn(params, x) -> F_tilde (pure functions, e.g. from `learn.nets.split`).
+  Returns (final data, Record).
+  """
+  m = model.apply_params(m, p)
+  dt = p.timestep
+  sub = int(round(cfg.control_period / dt))
+  Tc = sub * dt
+  D_h = geometry.D_holder(p)
+  dirn = dist.direction / jnp.linalg.norm(dist.direction)
+  h0, _, _ = _holder(p, d0)
+  alpha = 1.0 - jnp.exp(-2.0 * jnp.pi * gains.bandwidth * Tc)  # first-order low-pass at the bandwidth
+  pose_map = lambda e: pose_fn(nets["pose"], e)
+  comp = lambda x: comp_fn(nets["comp"], x)
+
+  def sense(d, ts, k):
+    k1, k2 = jax.random.split(k)
+    _, _, R = _holder(p, d)
+    F_t = sensors.tensions(p, ts.tension, ts.rate, k1, quantize=cfg.quantize)
+    euler = sensors.imu(p, R, k2)
+    return estimator.estimate(p_ctrl, euler, F_t, pose_map, comp, use_compensator)
+
+  def push_force(d, t):
+    h, hv, _ = _holder(p, d)
+    gap = displacement(dist, t) - jnp.dot(dirn, h - h0)
+    return (dist.coupling_k * gap - dist.coupling_c * jnp.dot(dirn, hv)) * dirn
+
+  def physics(carry, j):
+    d, _, i = carry
+    t = (i * sub + j) * dt
+    f = push_force(d, t)
+    d, ts = model.step(p, m, d, d.ctrl, f, D_h)
+    return (d, ts, i), None
+
+  def period(carry, i):
+    d, ts, F_buf, z_buf, integ, s_f, key = carry
+    key, k = jax.random.split(key)
+    est = sense(d, ts, k)
+    F_buf = jnp.concatenate([F_buf[1:], est.F_e[None]])
+    z_buf = jnp.concatenate([z_buf[1:], est.z[None]])
+    k_hat, rms = estimator.window_stiffness(F_buf, z_buf)  # paper Eq. (1)
+    trust = jax.nn.sigmoid((rms - gains.excitation) / (0.25 * gains.excitation))
+    t = i * Tc
+    k_star = targets_at(targets, segment, t)
+    err = k_star - k_hat
+    span = sm.t_max - sm.t_min
+    integ = jnp.clip(integ + gains.ki * trust * err * Tc, -span, span)
+    t_cmd = jnp.clip(sm.a + sm.b * k_star + integ + gains.kp * trust * err, sm.t_min, sm.t_max)
+    s_f = s_f + alpha * ((t_cmd - sm.tension0) / sm.k_modulator - s_f)
+    d = d.replace(ctrl=(sm.slider0 + s_f).astype(d.ctrl.dtype))
+    (d, ts, _), _ = jax.lax.scan(physics, (d, ts, i), jnp.arange(sub))
+    h, _, R = _holder(p, d)
+    f = push_force(d, (i + 1) * Tc)
+    z_true = h
+    rec = Record(t=(i + 1) * Tc, push=displacement(dist, (i + 1) * Tc), deflection=jnp.dot(dirn, h - h0),
+                 force=jnp.dot(dirn, f), k_hat=k_hat, trust=trust, k_target=k_star, tension_cmd=t_cmd,
+                 tension=ts.tension, F_e=est.F_e, z_err=jnp.linalg.norm(est.z - z_true),
+                 bend=jnp.arccos(jnp.clip(R[2, 2], -1.0, 1.0)))
+    return (d, ts, F_buf, z_buf, integ, s_f, key), rec
+
+  body = jax.checkpoint(period) if remat else period
+  zero = jnp.zeros(3, d0.qpos.dtype)
+  d_init, ts0 = model.step(p, m, d0, d0.ctrl, zero, D_h)  # one step to have a tendon state to sense
+  est0 = sense(d_init, ts0, jax.random.fold_in(key, 1 << 20))
+  F_buf = jnp.broadcast_to(est0.F_e, (cfg.window, 3))
+  z_buf = jnp.broadcast_to(est0.z, (cfg.window, 3))
+  zf = jnp.zeros((), d0.qpos.dtype)
+  carry = (d_init, ts0, F_buf, z_buf, zf, zf, key)
+  (dN, *_), rec = jax.lax.scan(body, carry, jnp.arange(n_periods))
+  return dN, rec
+
+
+def cycle_stiffness(rec: Record, frequency: float, n_cycles: int, t0: float = 0.0):
+  """Ground-truth stiffness of each cycle: the least-squares slope of the arm's force over the
+  deflection during the cycle's first (loading) half (paper §3.2), (n_cycles,) N/m, and the
+  target at the cycle's middle."""
+  period = 1.0 / frequency
+  starts = t0 + period * jnp.arange(n_cycles)
+  t = rec.t - 0.5 * (rec.t[1] - rec.t[0])  # sample mid-times avoid edge ties
+  mask = ((t[None] >= starts[:, None]) & (t[None] < starts[:, None] + 0.5 * period)).astype(rec.force.dtype)
+
+  def slope(w):
+    x, y = rec.deflection, rec.force
+    n = jnp.sum(w)
+    xm, ym = jnp.sum(w * x) / n, jnp.sum(w * y) / n
+    return jnp.sum(w * (x - xm) * (y - ym)) / jnp.sum(w * (x - xm) ** 2)
+
+  k = jax.vmap(slope)(mask)
+  mid = jnp.clip(jnp.searchsorted(rec.t, starts + 0.5 * period), 0, rec.t.shape[0] - 1)
+  return k, rec.k_target[mid]

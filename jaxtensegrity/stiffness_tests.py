@@ -1,0 +1,144 @@
+"""The joint paper's closed-loop experiments T3-T5 (§3.2-3.3), computed as the paper computes them.
+
+T3: the arm moves the holder 0-8 mm at 0.25 Hz; the target stiffness steps
+through 0.28, 0.30, 0.32, 0.34 N/mm, three cycles (12 s) each, from a 2 N
+preload; the achieved stiffness of each cycle is the least-squares slope of
+the arm's force over displacement in the cycle's first half, and the RMSE over
+the cycles is the figure, for feedback mode 1 (Eq. 3 only) and mode 2 (with the
+compensator, Eq. 4).
+T4: the largest contact (arm) force over the T3 run; the paper keeps it under 6 N.
+T5: an impulsive disturbance (< 0.2 s) from the tissue under a probe held by
+the joint at 0.30 N/mm, against the probe rigidly held by an arm in free-drive
+(its apparent inertia and damping): the peak contact forces.
+"""
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from jaxtensegrity import control, model, statics
+from jaxtensegrity.params import JointParams
+
+T3_TARGETS = (280.0, 300.0, 320.0, 340.0)  # N/m, paper §3.2
+T3_SEGMENT = 12.0  # s, three 0.25 Hz cycles per target
+T3_PRELOAD = 2.0  # N per actuation tendon at the start
+T4_LIMIT = 6.0  # N, paper §3.2
+T5_TARGET = 300.0  # N/m, paper §3.3
+
+
+def stiffness_model(p: JointParams, k_of_t1, t1_tensions, tension0: float = T3_PRELOAD,
+                    t_min: float = 1.0, t_max: float = 14.0) -> control.StiffnessModel:
+  """The controller's model from a T1 run (paper §3.1): tension = a + b K, and the preload point."""
+  A = jnp.stack([k_of_t1, jnp.ones_like(k_of_t1)], axis=1)
+  b, a = jnp.linalg.lstsq(A, jnp.asarray(t1_tensions))[0]
+  eq = statics.pretension(p, tension0)
+  k_mod = p.spring_k * p.cable_k / (p.spring_k + p.cable_k)
+  return control.StiffnessModel(a=a, b=b, tension0=jnp.asarray(tension0), slider0=eq.motor_pos,
+                                k_modulator=jnp.mean(k_mod), t_min=jnp.asarray(t_min), t_max=jnp.asarray(t_max))
+
+
+def start_state(p: JointParams, m, tension0: float = T3_PRELOAD):
+  eq = statics.pretension(p, tension0)
+  return model.make_data(p, m, eq.B_o, eq.rotvec, eq.motor_pos)
+
+
+@struct.dataclass
+class T3Result:
+  cycle_stiffness: jax.Array  # (modes, cycles) N/m, ground truth per cycle
+  cycle_target: jax.Array  # (cycles,) N/m
+  target_stiffness: jax.Array  # (modes, targets) N/m, mean over each target's cycles
+  rmse: jax.Array  # (modes,) N/m
+  max_force: jax.Array  # (modes,) N, T4
+  diverged: jax.Array  # (modes,) bool
+  record: control.Record  # (modes, periods, ...)
+
+
+def t3_metrics(rec: control.Record, frequency: float, n_targets: int, cycles_per_target: int):
+  """Per-cycle ground truth, per-target means, RMSE, largest force, divergence of one run."""
+  n_cycles = n_targets * cycles_per_target
+  k, kt = control.cycle_stiffness(rec, frequency, n_cycles)
+  per_target = jnp.mean(k.reshape(n_targets, cycles_per_target), axis=1)
+  rmse = jnp.sqrt(jnp.mean((k - kt) ** 2))
+  bad = ~jnp.all(jnp.isfinite(rec.deflection)) | (jnp.max(jnp.abs(rec.deflection)) > 0.05)
+  return k, kt, per_target, rmse, jnp.max(jnp.abs(rec.force)), bad
+
+
+def t3(p: JointParams, p_ctrl: JointParams, m, sm: control.StiffnessModel, key, nets, pose_fn, comp_fn,
+       modes=(0.0, 1.0), gains=None, targets=T3_TARGETS, segment: float = T3_SEGMENT,
+       amplitude: float = 0.008, frequency: float = 0.25,
+       cfg: control.LoopConfig = control.LoopConfig()) -> T3Result:
+  """T3 and T4 for each feedback mode (0: model-based, 1: with compensator), in one vmap."""
+  gains = control.default_gains() if gains is None else gains
+  dist = control.t3_disturbance(amplitude, frequency)
+  targets = jnp.asarray(targets)
+  n_periods = int(round(segment * targets.shape[0] / cfg.control_period))
+  d0 = start_state(p, m)
+  per = int(round(segment * frequency))
+
+  def one(mode):
+    _, rec = control.closed_loop(p, p_ctrl, m, d0, sm, gains, dist, targets, segment, n_periods, key,
+                                 nets, pose_fn, comp_fn, mode, cfg, remat=False)
+    return rec, t3_metrics(rec, frequency, targets.shape[0], per)
+
+  rec, (k, kt, per_t, rmse, fmax, bad) = jax.vmap(one)(jnp.asarray(modes))
+  return T3Result(cycle_stiffness=k, cycle_target=kt[0], target_stiffness=per_t, rmse=rmse, max_force=fmax,
+                  diverged=bad, record=rec)
+
+
+@struct.dataclass
+class ImpulseSetup:
+  """The balloon test of paper §3.3 (Fig. 9-10); the paper gives only the 200 mL and < 0.2 s."""
+
+  tissue_k: jax.Array  # N/m, pork belly over the balloon, ~1 N/mm
+  tissue_c: jax.Array  # N s/m
+  height: jax.Array  # m, surface rise of a 200 mL balloon under the belly
+  width: jax.Array  # s, Gaussian width of the rise-and-fall (whole pulse ~4 widths < 0.2 s)
+  time: jax.Array  # s, pulse centre
+  arm_mass: jax.Array  # kg, apparent inertia of a UR5e at the flange in free-drive
+  arm_damping: jax.Array  # N s/m, free-drive's viscous resistance
+  duration: float = struct.field(pytree_node=False, default=1.5)  # s
+
+
+def impulse_setup() -> ImpulseSetup:
+  f = lambda x: jnp.asarray(x, dtype=float)
+  return ImpulseSetup(tissue_k=f(1000.0), tissue_c=f(5.0), height=f(0.010), width=f(0.04), time=f(0.5),
+                      arm_mass=f(6.0), arm_damping=f(30.0))
+
+
+def _pulse_disturbance(s: ImpulseSetup) -> control.Disturbance:
+  d = control.t3_disturbance(amplitude=0.0)
+  return d.replace(bump_time=s.time, bump_height=s.height, bump_width=s.width, coupling_k=s.tissue_k,
+                   coupling_c=s.tissue_c)
+
+
+def rigid_peak(s: ImpulseSetup, dt: float = 1e-4):
+  """Probe rigidly on a free-drive arm: M x'' = F - c x', F = k (y - x) + c_t (y' - x'); peak F, N."""
+  dist = _pulse_disturbance(s)
+  n = int(round(s.duration / dt))
+
+  def body(c, i):
+    x, v = c
+    t = i * dt
+    y = control.displacement(dist, t)
+    yv = (control.displacement(dist, t + 0.5 * dt) - control.displacement(dist, t - 0.5 * dt)) / dt
+    F = s.tissue_k * (y - x) + s.tissue_c * (yv - v)
+    v = v + dt * (F - s.arm_damping * v) / s.arm_mass  # semi-implicit Euler
+    return (x + dt * v, v), F
+  _, F = jax.lax.scan(body, (jnp.zeros(()), jnp.zeros(())), jnp.arange(n))
+  return jnp.max(F)
+
+
+def t5(p: JointParams, p_ctrl: JointParams, m, sm: control.StiffnessModel, key, nets, pose_fn, comp_fn,
+       setup: ImpulseSetup | None = None, mode: float = 1.0, gains=None,
+       cfg: control.LoopConfig = control.LoopConfig()):
+  """T5: peak contact force with the joint (closed loop at 0.30 N/mm, arm holding still) and with
+  the rigid free-drive arm. Returns (joint peak N, rigid peak N, record)."""
+  setup = impulse_setup() if setup is None else setup
+  gains = control.default_gains() if gains is None else gains
+  dist = _pulse_disturbance(setup)
+  n_periods = int(round(setup.duration / cfg.control_period))
+  d0 = start_state(p, m, float(sm.a + sm.b * T5_TARGET))  # settled at the model's tension for 0.30 N/mm
+  sm = sm.replace(tension0=sm.a + sm.b * T5_TARGET, slider0=d0.act)
+  _, rec = control.closed_loop(p, p_ctrl, m, d0, sm, gains, dist, jnp.asarray([T5_TARGET]), setup.duration,
+                               n_periods, key, nets, pose_fn, comp_fn, mode, cfg, remat=False)
+  return jnp.max(rec.force), rigid_peak(setup), rec
