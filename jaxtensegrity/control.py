@@ -21,6 +21,7 @@ from flax import struct
 
 from jaxtensegrity import estimator, geometry, model, sensors
 from jaxtensegrity.params import JointParams
+from tendonsim import smooth
 
 
 @struct.dataclass
@@ -113,6 +114,14 @@ class Record:
   bend: jax.Array  # rad
 
 
+SATURATION_WIDTH = 0.25  # N, smoothing of the tension limits (keeps a gradient at the limit)
+
+
+def soft_clip(x, lo, hi, width):
+  """Smooth clip of x to [lo, hi] (within ~0.7 width of the hard clip)."""
+  return lo + smooth.ramp(x - lo, width) - smooth.ramp(x - hi, width)
+
+
 def targets_at(targets, segment: float, t):
   i = jnp.clip(jnp.floor(t / segment).astype(jnp.int32), 0, targets.shape[0] - 1)
   return targets[i]
@@ -126,7 +135,8 @@ def _holder(p, d):
 
 def closed_loop(p: JointParams, p_ctrl: JointParams, m, d0, sm: StiffnessModel, gains: Gains,
                 dist: Disturbance, targets, segment: float, n_periods: int, key, nets, pose_fn, comp_fn,
-                use_compensator=0.0, cfg: LoopConfig = LoopConfig(), remat: bool = True):
+                use_compensator=0.0, cfg: LoopConfig = LoopConfig(), remat: bool = True,
+                truncate: bool = False):
   """Runs the stiffness controller against the disturbance for n_periods control periods.
 
   p: the plant; p_ctrl: the controller's geometry model. m: `model.put_model(p)`
@@ -134,6 +144,12 @@ def closed_loop(p: JointParams, p_ctrl: JointParams, m, d0, sm: StiffnessModel, 
   sm.slider0). targets (n,) N/m switch every `segment` s. nets: pytree
   {"pose": ..., "comp": ...} of network parameters; pose_fn(params, euler) -> z,
   comp_fn(params, x) -> F_tilde (pure functions, e.g. from `learn.nets.split`).
+  remat: `jax.checkpoint` each control period (memory ~ periods, not steps).
+  truncate: stop gradients through the plant's state at each period boundary
+  (truncated backpropagation: the controller's states keep theirs). The exact
+  gradient through many periods of the stiff, frictional plant grows without
+  bound; the truncated one keeps the quasi-static path command -> tension ->
+  force within each period.
   Returns (final data, Record).
   """
   m = model.apply_params(m, p)
@@ -168,6 +184,8 @@ def closed_loop(p: JointParams, p_ctrl: JointParams, m, d0, sm: StiffnessModel, 
 
   def period(carry, i):
     d, ts, F_buf, z_buf, integ, s_f, key = carry
+    if truncate:
+      d, ts = jax.lax.stop_gradient((d, ts))
     key, k = jax.random.split(key)
     est = sense(d, ts, k)
     F_buf = jnp.concatenate([F_buf[1:], est.F_e[None]])
@@ -178,8 +196,8 @@ def closed_loop(p: JointParams, p_ctrl: JointParams, m, d0, sm: StiffnessModel, 
     k_star = targets_at(targets, segment, t)
     err = k_star - k_hat
     span = sm.t_max - sm.t_min
-    integ = jnp.clip(integ + gains.ki * trust * err * Tc, -span, span)
-    t_cmd = jnp.clip(sm.a + sm.b * k_star + integ + gains.kp * trust * err, sm.t_min, sm.t_max)
+    integ = soft_clip(integ + gains.ki * trust * err * Tc, -span, span, SATURATION_WIDTH)
+    t_cmd = soft_clip(sm.a + sm.b * k_star + integ + gains.kp * trust * err, sm.t_min, sm.t_max, SATURATION_WIDTH)
     s_f = s_f + alpha * ((t_cmd - sm.tension0) / sm.k_modulator - s_f)
     d = d.replace(ctrl=(sm.slider0 + s_f).astype(d.ctrl.dtype))
     (d, ts, _), _ = jax.lax.scan(physics, (d, ts, i), jnp.arange(sub))
@@ -204,10 +222,16 @@ def closed_loop(p: JointParams, p_ctrl: JointParams, m, d0, sm: StiffnessModel, 
   return dN, rec
 
 
-def cycle_stiffness(rec: Record, frequency: float, n_cycles: int, t0: float = 0.0):
+def cycle_stiffness(rec: Record, frequency, n_cycles: int, t0=0.0, min_range: float = 1e-3):
   """Ground-truth stiffness of each cycle: the least-squares slope of the arm's force over the
-  deflection during the cycle's first (loading) half (paper §3.2), (n_cycles,) N/m, and the
-  target at the cycle's middle."""
+  deflection during the cycle's first (loading) half (paper §3.2), N/m.
+
+  Cycle k starts at t0 + k / frequency (frequency and t0 may be traced;
+  n_cycles is static). Returns (stiffness, target at mid-cycle, valid), each
+  (n_cycles,): valid when the half cycle ends inside the run and the deflection
+  spans at least min_range (otherwise the slope is noise). Invalid slopes stay
+  finite, so that masking them in a loss keeps its gradient finite.
+  """
   period = 1.0 / frequency
   starts = t0 + period * jnp.arange(n_cycles)
   t = rec.t - 0.5 * (rec.t[1] - rec.t[0])  # sample mid-times avoid edge ties
@@ -215,10 +239,13 @@ def cycle_stiffness(rec: Record, frequency: float, n_cycles: int, t0: float = 0.
 
   def slope(w):
     x, y = rec.deflection, rec.force
-    n = jnp.sum(w)
+    n = jnp.maximum(jnp.sum(w), 1.0)
     xm, ym = jnp.sum(w * x) / n, jnp.sum(w * y) / n
-    return jnp.sum(w * (x - xm) * (y - ym)) / jnp.sum(w * (x - xm) ** 2)
+    sxx = jnp.sum(w * (x - xm) ** 2)
+    span = jnp.max(jnp.where(w > 0, x, -jnp.inf)) - jnp.min(jnp.where(w > 0, x, jnp.inf))
+    return jnp.sum(w * (x - xm) * (y - ym)) / jnp.where(sxx > 0, sxx, 1.0), span
 
-  k = jax.vmap(slope)(mask)
+  k, span = jax.vmap(slope)(mask)
+  valid = (starts + 0.5 * period <= rec.t[-1] + 1e-9) & (span >= min_range)
   mid = jnp.clip(jnp.searchsorted(rec.t, starts + 0.5 * period), 0, rec.t.shape[0] - 1)
-  return k, rec.k_target[mid]
+  return k, rec.k_target[mid], valid

@@ -37,7 +37,7 @@ def stiffness_model(p: JointParams, k_of_t1, t1_tensions, tension0: float = T3_P
                                 k_modulator=jnp.mean(k_mod), t_min=jnp.asarray(t_min), t_max=jnp.asarray(t_max))
 
 
-def start_state(p: JointParams, m, tension0: float = T3_PRELOAD):
+def start_state(p: JointParams, m, tension0=T3_PRELOAD):
   eq = statics.pretension(p, tension0)
   return model.make_data(p, m, eq.B_o, eq.rotvec, eq.motor_pos)
 
@@ -56,7 +56,7 @@ class T3Result:
 def t3_metrics(rec: control.Record, frequency: float, n_targets: int, cycles_per_target: int):
   """Per-cycle ground truth, per-target means, RMSE, largest force, divergence of one run."""
   n_cycles = n_targets * cycles_per_target
-  k, kt = control.cycle_stiffness(rec, frequency, n_cycles)
+  k, kt, _ = control.cycle_stiffness(rec, frequency, n_cycles)
   per_target = jnp.mean(k.reshape(n_targets, cycles_per_target), axis=1)
   rmse = jnp.sqrt(jnp.mean((k - kt) ** 2))
   bad = ~jnp.all(jnp.isfinite(rec.deflection)) | (jnp.max(jnp.abs(rec.deflection)) > 0.05)
@@ -137,7 +137,7 @@ def t5(p: JointParams, p_ctrl: JointParams, m, sm: control.StiffnessModel, key, 
   gains = control.default_gains() if gains is None else gains
   dist = _pulse_disturbance(setup)
   n_periods = int(round(setup.duration / cfg.control_period))
-  d0 = start_state(p, m, float(sm.a + sm.b * T5_TARGET))  # settled at the model's tension for 0.30 N/mm
+  d0 = start_state(p, m, sm.a + sm.b * T5_TARGET)  # settled at the model's tension for 0.30 N/mm
   sm = sm.replace(tension0=sm.a + sm.b * T5_TARGET, slider0=d0.act)
   _, rec = control.closed_loop(p, p_ctrl, m, d0, sm, gains, dist, jnp.asarray([T5_TARGET]), setup.duration,
                                n_periods, key, nets, pose_fn, comp_fn, mode, cfg, remat=False)

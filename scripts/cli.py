@@ -31,6 +31,7 @@ def _parser() -> argparse.ArgumentParser:
   r.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default: 0)")
   r.add_argument("--force", action="store_true", help="replace an existing output directory")
   r.add_argument("--no-progress", action="store_true", help="no progress bars")
+  r.add_argument("--paper-size", action="store_true", help="T3-T5 with the paper's 10 x 100 networks (slower)")
 
   e = sub.add_parser("export-mjcf", help="write the generated MJCF (opens in `python -m mujoco.viewer`)",
                      description="Write the MJCF generated from a parameter set.")
@@ -70,6 +71,8 @@ def _parser() -> argparse.ArgumentParser:
   pp.add_argument("--out", default=None, help="write here instead of printing")
   pp.add_argument("--seed", type=int, default=0, help="unused; accepted for uniformity")
   pp.add_argument("--force", action="store_true", help="overwrite an existing file")
+  from scripts import train_cmd
+  train_cmd.add_arguments(sub)
   return ap
 
 
@@ -137,6 +140,15 @@ def cmd_reproduce(args) -> int:
       plots.t1_curves(os.path.join(work, "t1_force_deflection.png"), raw["T1"], tf.PAPER["T1"])
       plots.t2_bode(os.path.join(work, "t2_bode.png"), raw["T2"], tf.PAPER["T2"])
       sections.append(report.tensegrity_section(figs, raw, name))
+      figures += figs
+      timings.update(t)
+      from learn import tensegrity as lt
+      from scripts import control_figures as cf
+      settings = lt.TrainSettings.paper() if args.paper_size else lt.TrainSettings()
+      figs, raw, t = cf.run(p, args.seed, progress, os.path.join(work, "models"), settings)
+      plots.t3_control(os.path.join(work, "t3_stiffness_control.png"), raw["T3"])
+      plots.t5_impulse(os.path.join(work, "t5_impulse.png"), raw["T5"])
+      sections.append(report.control_section(figs, raw))
       figures += figs
       timings.update(t)
       param_meta["tensegrity"] = {"name": name, "hash": pytree_io.content_hash(p)}
@@ -311,10 +323,15 @@ def cmd_params(args) -> int:
   return 0
 
 
+def cmd_train(args) -> int:
+  from scripts import train_cmd
+  return train_cmd.cmd_train(args, load_params, _progress(args.no_progress))
+
+
 def main(argv=None) -> int:
   args = _parser().parse_args(argv)
   handlers = {"reproduce": cmd_reproduce, "export-mjcf": cmd_export_mjcf, "sysid": cmd_sysid, "params": cmd_params,
-              "simulate": cmd_simulate}
+              "simulate": cmd_simulate, "train": cmd_train}
   try:
     return handlers[args.command](args)
   except InputError as e:

@@ -120,3 +120,48 @@ def grasp(path, outlines, obj, radius, title):
   ax.set_aspect("equal"); ax.set_xlabel("x (mm)"); ax.set_ylabel("y (mm)"); ax.set_title(title, fontsize=9)
   ax.grid(alpha=0.3)
   _save(fig, path)
+
+
+def t3_control(path, t3):
+  """Paper Fig. 7-8: the arm's displacement and force, and the controlled stiffness per cycle, both modes."""
+  fig, axes = plt.subplots(3, 1, figsize=(8, 8.5), sharex=True)
+  t = np.asarray(t3["t"])
+  axes[0].plot(t, t3["push_mm"], color="k", lw=1)
+  axes[0].set_ylabel("displacement (mm)")
+  ax = axes[0].twinx()
+  for i in range(2):
+    ax.plot(t, t3["force"][i], lw=0.8, label=f"force, mode {i + 1}")
+  ax.set_ylabel("arm force (N)")
+  ax.legend(fontsize=7, loc="upper right")
+  axes[0].set_title("T3: 0.25 Hz, 0-8 mm disturbance; targets 0.28-0.34 N/mm, 12 s each")
+  period = 4.0
+  centres = period * (np.arange(len(t3["cycle_target"])) + 0.25)
+  for i in range(2):
+    axes[1].plot(centres, t3["cycles"][i], "o-", ms=4, label=f"mode {i + 1}: RMSE {t3['rmse'][i]:.4f} N/mm")
+    axes[1].plot(t, t3["k_hat"][i], lw=0.6, alpha=0.6, label=f"estimate K^, mode {i + 1}")
+  axes[1].step(centres, t3["cycle_target"], where="mid", color="k", lw=1.2, label="target")
+  axes[1].set_ylim(0.0, max(0.5, 1.2 * max(t3["cycle_target"])))
+  axes[1].set_ylabel("stiffness (N/mm)")
+  axes[1].legend(fontsize=7, ncol=2)
+  for i in range(2):
+    axes[2].plot(t, t3["tension_cmd"][i], lw=1, label=f"command, mode {i + 1}")
+    axes[2].plot(t, t3["tension"][i], lw=0.6, alpha=0.7, label=f"mean actuation tension, mode {i + 1}")
+  axes[2].set_xlabel("time (s)")
+  axes[2].set_ylabel("tension (N)")
+  axes[2].legend(fontsize=7, ncol=2)
+  for a in axes:
+    a.grid(alpha=0.3)
+  _save(fig, path)
+
+
+def t5_impulse(path, t5):
+  """Paper Fig. 10: contact force under the impulsive disturbance (joint; rigid peak marked)."""
+  fig, ax = plt.subplots(figsize=(6, 3.8))
+  ax.plot(t5["t"], t5["force"], label=f"tensegrity joint at 0.30 N/mm: peak {t5['joint_peak_N']:.2f} N")
+  ax.axhline(t5["rigid_peak_N"], color="C3", ls="--", label=f"rigid, free-drive arm: peak {t5['rigid_peak_N']:.2f} N")
+  ax.set_xlabel("time (s)")
+  ax.set_ylabel("contact force (N)")
+  ax.set_title("T5 impulsive disturbance")
+  ax.legend(fontsize=7)
+  ax.grid(alpha=0.3)
+  _save(fig, path)

@@ -160,3 +160,42 @@ def gripper_section(figures, raw, set_name) -> str:
           "one-cycle delay, encoder quantisation) account for the growth with speed; the thesis attributes the rest "
           "to plate bending and line stretch that vary during motion, which this model does not have.", ""]
   return "\n".join(out)
+
+
+def control_section(figures, raw) -> str:
+  t3, pm, cp, t5 = raw["T3"], raw["pose_map"], raw["compensator"], raw["T5"]
+  r1, r2 = t3["rmse"]
+  s = pm["settings"]
+  out = ["### T3-T5 closed-loop stiffness control", "", figure_table(figures), "",
+         f"Networks: {s['layers']} hidden layers of {s['hidden']} ({s['activation']}), {s['epochs']} epochs "
+         "(the paper's 10 x 100 is `tendonsim train ... --paper-size`). Pose map: "
+         f"{pm['samples']} two-step samples with the modulators locked, held-out error against the true holder "
+         f"position {1e3 * pm['held_out_rmse_3d_m']:.3f} mm RMS ({1e3 * pm['held_out_max_3d_m']:.3f} mm max). "
+         f"Compensator: {cp['samples']} static loads 0.5-5 N in 8 directions at 8 tensions; held-out force error "
+         f"{cp['eq3_force_error_rms_N']:.3f} N RMS with Eq. (3) alone (gravity included), "
+         f"{cp['eq4_force_error_rms_N']:.3f} N with Eq. (4).",
+         "",
+         f"Achieved stiffness per target (N/mm), mode 1: {', '.join(f'{v:.4f}' for v in t3['per_target'][0])}; "
+         f"mode 2: {', '.join(f'{v:.4f}' for v in t3['per_target'][1])} (targets "
+         f"{', '.join(f'{v:.2f}' for v in t3['targets'])}). RMSE {r1:.4f} -> {r2:.4f} N/mm "
+         f"({100 * t3['reduction']:.1f} % reduction; paper 0.0337 -> 0.0156, 53.7 %). Mean estimate K^ over the "
+         f"second half: mode 1 {t3['k_hat_mean_last_half'][0]:.3f}, mode 2 {t3['k_hat_mean_last_half'][1]:.3f} N/mm; "
+         f"largest pose-map error during the run {t3['pose_error_max_mm'][0]:.2f} / {t3['pose_error_max_mm'][1]:.2f} mm.",
+         "",
+         "Why mode 1 is far worse here than in the paper: Eq. (3) sums the four tendon forces along directions "
+         "computed from the pose map, and the central tendon (8 mm long, carrying about three times an actuation "
+         "tension) turns a pose error dz into a force error of roughly T4 dz / l4: at 0.5 mm and 20 N that is "
+         "1.2 N, as large as the load itself. The pose map is trained (as in the paper) on unloaded, locked poses; "
+         "under the arm's push the distal frame also translates as the rope swings about P, which R does not "
+         "show, so the error grows with the load and the Eq. (3) force can even fall as the push rises. The "
+         "compensator, trained on static loads, removes most of that force error, but the pose map still "
+         "under-reports the displacement, so mode 2's estimate runs high and its control settles below target.",
+         "",
+         f"T5: the pulse (a {1e3 * t5['setup']['height']:.0f} mm tissue rise, Gaussian width "
+         f"{1e3 * t5['setup']['width']:.0f} ms, tissue {t5['setup']['tissue_k'] / 1e3:.1f} N/mm) gives a peak of "
+         f"{t5['joint_peak_N']:.2f} N through the joint and {t5['rigid_peak_N']:.2f} N against the rigid probe on a "
+         f"free-drive arm ({t5['setup']['arm_mass']:g} kg apparent, {t5['setup']['arm_damping']:g} N s/m): "
+         f"{100 * (t5['rigid_peak_N'] / t5['joint_peak_N'] - 1):+.1f} % (paper +43.5 %). The arm's inertia and "
+         "the tissue's stiffness are assumptions (the paper gives neither).",
+         ""]
+  return "\n".join(out)

@@ -1,0 +1,118 @@
+"""Disturbance scenarios for the stiffness-controlled joint, batched (STYLE.md §4).
+
+A `Scenario` batch has a leading axis on every leaf; `in_axes()` says so for
+`jax.vmap`. One scenario: a respiratory displacement (amplitude 0-8 mm,
+0.15-0.4 Hz, phase), a baseline drift, an impulsive bump, the probe mass, a
+sequence of stiffness targets, a sensor-noise seed, and multiplicative
+perturbations of named plant parameters (drawn from the system-identification
+confidence intervals where a fit exists). `run` computes the per-scenario
+metrics of one closed-loop run; divergent or collapsing runs are flagged in
+their own row.
+"""
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from jaxtensegrity import control, stiffness_tests
+from jaxtensegrity.params import JointParams
+
+RANGES = {  # uniform draws, SI units
+    "amplitude": (0.0, 0.008),  # m, paper §3.2: 0-8 mm
+    "frequency": (0.15, 0.4),  # Hz, adult respiration around 0.25 Hz
+    "phase": (0.0, 2.0 * jnp.pi),
+    "drift": (-1e-4, 1e-4),  # m/s: up to 1.2 mm over 12 s
+    "bump_height": (-0.003, 0.003),  # m
+    "bump_width": (0.02, 0.06),  # s (whole bump ~4 widths < 0.25 s)
+    "probe_mass_scale": (0.8, 1.2),  # probe + holder mass, relative
+    "target": (260.0, 360.0),  # N/m, around the paper's 0.28-0.34 N/mm
+}
+SLACK = 0.2  # N, an actuation tension below this counts as slack
+DIVERGED = 0.05  # m, a deflection beyond this (or non-finite) counts as diverged
+
+
+@struct.dataclass
+class Scenario:
+  amplitude: jax.Array  # m
+  frequency: jax.Array  # Hz
+  phase: jax.Array  # rad
+  drift: jax.Array  # m/s
+  bump_time: jax.Array  # s
+  bump_height: jax.Array  # m
+  bump_width: jax.Array  # s
+  probe_mass_scale: jax.Array  # 1
+  targets: jax.Array  # (n_targets,) N/m
+  noise_key: jax.Array  # (2,) uint32 PRNG key of the sensor noise
+  perturb: jax.Array  # (n_perturb,) multiplicative factors of the perturbed parameters
+
+
+def in_axes(s: Scenario) -> Scenario:
+  return jax.tree.map(lambda _: 0, s)
+
+
+def draw(key, n: int, horizon: float, n_targets: int = 2, perturb_sigma=()) -> Scenario:
+  """n scenarios of `horizon` s. perturb_sigma: relative 1-sigma of each perturbed parameter
+  (factors 1 + sigma * N(0, 1), clipped to [0.5, 1.5])."""
+  ks = jax.random.split(key, 12)
+  u = lambda k, name: jax.random.uniform(k, (n,), minval=RANGES[name][0], maxval=RANGES[name][1])
+  sig = jnp.asarray(perturb_sigma, dtype=float).reshape(-1)
+  factors = jnp.clip(1.0 + sig * jax.random.normal(ks[10], (n, sig.shape[0])), 0.5, 1.5)
+  lo, hi = RANGES["target"]
+  return Scenario(
+      amplitude=u(ks[0], "amplitude"), frequency=u(ks[1], "frequency"), phase=u(ks[2], "phase"),
+      drift=u(ks[3], "drift"), bump_time=jax.random.uniform(ks[4], (n,), maxval=horizon),
+      bump_height=u(ks[5], "bump_height"), bump_width=u(ks[6], "bump_width"),
+      probe_mass_scale=u(ks[7], "probe_mass_scale"),
+      targets=jax.random.uniform(ks[8], (n, n_targets), minval=lo, maxval=hi),
+      noise_key=jax.random.split(ks[9], n), perturb=factors)
+
+
+def plant(p: JointParams, s: Scenario, perturb_names=()) -> JointParams:
+  """The plant of one scenario: probe mass and the perturbed parameters scaled."""
+  q = p.replace(probe_mass=p.probe_mass * s.probe_mass_scale)
+  for i, name in enumerate(perturb_names):
+    q = q.replace(**{name: getattr(q, name) * s.perturb[i]})
+  return q
+
+
+def disturbance(s: Scenario) -> control.Disturbance:
+  d = control.t3_disturbance(float(RANGES["amplitude"][1]))
+  return d.replace(amplitude=s.amplitude, frequency=s.frequency, phase=s.phase, drift=s.drift,
+                   bump_time=s.bump_time, bump_height=s.bump_height, bump_width=s.bump_width)
+
+
+def run(p: JointParams, p_ctrl: JointParams, m, sm, s: Scenario, nets, pose_fn, comp_fn, horizon: float,
+        mode=1.0, gains=None, perturb_names=(), cfg: control.LoopConfig = control.LoopConfig(),
+        max_cycles: int = 8, remat: bool = False, truncate: bool = False):
+  """One scenario's closed loop and its metrics (scalars). The stiffness error uses every
+  excited loading half cycle (`control.cycle_stiffness`); targets switch every horizon / n_targets s."""
+  gains = control.default_gains() if gains is None else gains
+  q = plant(p, s, perturb_names)
+  d0 = stiffness_tests.start_state(q, m)
+  dist = disturbance(s)
+  n_periods = int(round(horizon / cfg.control_period))
+  segment = horizon / s.targets.shape[0]
+  _, rec = control.closed_loop(q, p_ctrl, m, d0, sm, gains, dist, s.targets, segment, n_periods, s.noise_key,
+                               nets, pose_fn, comp_fn, mode, cfg, remat=remat, truncate=truncate)
+  t0 = jnp.mod(-s.phase / (2.0 * jnp.pi), 1.0) / s.frequency  # displacement minima: loading halves start there
+  k, kt, valid = control.cycle_stiffness(rec, s.frequency, max_cycles, t0)
+  n_valid = jnp.sum(valid)
+  sq = jnp.where(valid, ((k - kt) / kt) ** 2, 0.0)
+  rel_rmse = jnp.sqrt(jnp.sum(sq) / jnp.maximum(n_valid, 1))
+  rmse = jnp.sqrt(jnp.sum(jnp.where(valid, (k - kt) ** 2, 0.0)) / jnp.maximum(n_valid, 1))
+  finite = jnp.all(jnp.isfinite(rec.deflection)) & jnp.all(jnp.isfinite(rec.tension))
+  diverged = ~finite | (jnp.max(jnp.abs(jnp.where(finite, rec.deflection, 0.0))) > DIVERGED)
+  min_t = jnp.min(rec.tension[:, :3])
+  collapsed = (min_t < SLACK) | (jnp.max(rec.bend) > q.max_bend)
+  nan = jnp.asarray(jnp.nan, rmse.dtype)
+  return {
+      "stiffness_rmse": jnp.where(n_valid > 0, rmse, nan),  # N/m
+      "stiffness_rel_rmse": jnp.where(n_valid > 0, rel_rmse, nan),
+      "cycles": n_valid,
+      "max_force": jnp.max(jnp.abs(rec.force)),  # N, largest contact force (T4)
+      "max_bend": jnp.max(rec.bend),  # rad, largest joint deviation
+      "min_tension": min_t,  # N
+      "slack_or_collapse": collapsed,
+      "diverged": diverged,
+      "max_pose_error": jnp.max(rec.z_err),  # m, pose-map error
+  }

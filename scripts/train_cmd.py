@@ -1,0 +1,174 @@
+"""`tendonsim train pose-map|compensator`: the joint's two networks, with resumable checkpoints.
+
+  tendonsim train pose-map --out runs/pose [--params calibrated] [--paper-size] [--resume]
+  tendonsim train compensator --pose-map runs/pose --out runs/comp [--end-to-end] [--resume]
+
+Checkpoints (orbax) land in OUT/step_NNNNNNNN after every --save-every epochs
+(or end-to-end steps), atomically; --resume continues from the newest complete
+one with its optimiser state. OUT/report.json holds the metrics.
+"""
+
+import os
+import sys
+
+from tendonsim.errors import InputError
+
+
+def add_arguments(sub) -> None:
+  t = sub.add_parser("train", help="train the pose map or the compensator of the tensegrity joint",
+                     description="Train the joint paper's networks on simulator data (and end to end through the "
+                                 "closed loop), with atomic, resumable orbax checkpoints.")
+  t.add_argument("network", choices=("pose-map", "compensator"))
+  t.add_argument("--out", required=True, help="checkpoint directory")
+  t.add_argument("--params", default="calibrated", help="design | calibrated | PATH (default: calibrated)")
+  t.add_argument("--pose-map", default=None, help="compensator: directory of the trained pose map")
+  t.add_argument("--paper-size", action="store_true", help="10 hidden layers of 100 (default 4 x 64)")
+  t.add_argument("--epochs", type=int, default=None, help="epochs (default 300; 400 with --paper-size)")
+  t.add_argument("--save-every", type=int, default=50, help="epochs (or end-to-end steps) between checkpoints")
+  t.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in --out")
+  t.add_argument("--end-to-end", action="store_true",
+                 help="compensator: fine-tune through the closed loop from the supervised checkpoint in --out")
+  t.add_argument("--steps", type=int, default=12, help="end-to-end optimiser steps (default 12)")
+  t.add_argument("--batch", type=int, default=4, help="end-to-end scenarios per step (default 4)")
+  t.add_argument("--horizon", type=float, default=8.0, help="end-to-end scenario length, s (default 8)")
+  t.add_argument("--lr", type=float, default=None, help="learning rate (default 3e-3; end-to-end 1e-3)")
+  t.add_argument("--held-out", type=int, default=256, help="end-to-end: held-out scenarios (default 256)")
+  t.add_argument("--seed", type=int, default=0)
+  t.add_argument("--force", action="store_true", help="replace an existing --out")
+  t.add_argument("--no-progress", action="store_true")
+
+
+def _settings(args, lt):
+  s = lt.TrainSettings.paper() if args.paper_size else lt.TrainSettings()
+  if args.epochs is not None:
+    if args.epochs < 1:
+      raise InputError(f"--epochs: must be >= 1, got {args.epochs}")
+    s = s.__class__(**{**s.__dict__, "epochs": args.epochs})
+  if args.lr is not None and not args.end_to_end:
+    if not args.lr > 0:
+      raise InputError(f"--lr: must be > 0, got {args.lr}")
+    s = s.__class__(**{**s.__dict__, "lr": args.lr})
+  return s
+
+
+def _prepare_out(args, checkpoint):
+  if os.path.exists(args.out) and not (args.force or args.resume or args.end_to_end):
+    raise InputError(f"output directory '{args.out}' exists; pass --resume to continue or --force to replace it")
+  if args.force and os.path.exists(args.out) and not args.end_to_end:
+    import shutil
+    shutil.rmtree(args.out)
+  os.makedirs(args.out, exist_ok=True)
+
+
+def cmd_train(args, load_params, progress) -> int:
+  from scripts import runtime
+  if args.network == "compensator" and not args.pose_map:
+    raise InputError("train compensator needs --pose-map DIR (a trained pose map)")
+  if args.end_to_end and args.network != "compensator":
+    raise InputError("--end-to-end applies to the compensator only")
+  runtime.setup(x64=True)
+  with runtime.quiet_stdout():
+    import jax
+    from learn import checkpoint, nets, train
+    from learn import tensegrity as lt
+    from tendonsim import pytree_io
+  p, name = load_params(args.params, "tensegrity")
+  settings = _settings(args, lt)
+  _prepare_out(args, checkpoint)
+  if args.end_to_end:
+    return _end_to_end(args, p, checkpoint, lt, pytree_io, progress)
+
+  if args.network == "pose-map":
+    data = lt.pose_dataset(p, args.seed)
+    x, y = data.euler[data.ok], data.z[data.ok]
+    in_dim, out_dim = lt.POSE_IN, lt.POSE_OUT
+  else:
+    pose, _, _ = checkpoint.restore(args.pose_map)
+    data = lt.load_dataset(p, p, pose, args.seed)
+    x, y = data.features[data.ok], data.target[data.ok]
+    in_dim, out_dim = lt.COMP_IN, lt.COMP_OUT
+  cfg = nets.NetConfig(in_dim=in_dim, out_dim=out_dim, hidden=settings.hidden, layers=settings.layers,
+                       activation=settings.activation, name=args.network)
+  model = nets.make(cfg, x, y, seed=args.seed)
+  start, opt_state = 0, None
+  last = checkpoint.latest(args.out) if args.resume else None
+  if last is not None:
+    model, _, extra = checkpoint.restore(args.out, last)
+    opt_state = checkpoint.restore_opt_state(args.out, last)
+    start = int(extra["epochs_done"])
+    print(f"resuming from epoch {start}", file=sys.stderr)
+  bar = progress(total=settings.epochs, initial=start, desc=f"train {args.network}", unit="epoch")
+  meta = {"params": name, "seed": args.seed, "settings": settings.__dict__}
+
+  def on_epoch(epoch, state):
+    done = epoch + 1
+    if done % args.save_every == 0 or done == settings.epochs:
+      checkpoint.save(args.out, done, model, cfg, {"epochs_done": done, **meta}, opt_state=state)
+
+  try:
+    hist = train.fit(model, x, y, epochs=settings.epochs, batch_size=settings.batch_size, lr=settings.lr,
+                     seed=args.seed, weight_decay=settings.weight_decay, opt_state=opt_state, start_epoch=start,
+                     on_epoch=on_epoch, progress=lambda e, tl, vl: (bar.set_postfix(loss=f"{tl:.4g}", val=f"{vl:.4g}"),
+                                                                    bar.update(1)))
+  finally:
+    bar.close()
+  import numpy as np
+  val = np.asarray(hist["val_indices"], dtype=int)
+  if args.network == "pose-map":
+    truth = data.z_true[data.ok][val]
+    err = np.linalg.norm(np.asarray(model(jax.numpy.asarray(x[val]))) - truth, axis=1)
+    metrics = {"held_out_rmse_3d_m": float(np.sqrt(np.mean(err ** 2))), "held_out_max_3d_m": float(err.max())}
+  else:
+    metrics = train.evaluate(model, x[val], y[val])
+  report = {**meta, "network": args.network, "samples": int(x.shape[0]), "held_out": int(val.size),
+            "metrics": metrics, "final_train_loss": hist["train_loss"][-1] if hist["train_loss"] else None}
+  pytree_io.write_atomic(os.path.join(args.out, "report.json"), pytree_io.dumps(report), overwrite=True)
+  print(f"wrote {args.out} (checkpoint step {settings.epochs}) and report.json: "
+        + ", ".join(f"{k} {v:.4g}" for k, v in metrics.items() if isinstance(v, float)), file=sys.stderr)
+  return 0
+
+
+def _end_to_end(args, p, checkpoint, lt, pytree_io, progress) -> int:
+  import jax
+  import optax
+
+  from jaxtensegrity import model as jmodel
+  from jaxtensegrity import protocols
+  from jaxtensegrity import stiffness_tests as st
+  from learn import end_to_end as e2e
+  from learn import nets
+  if checkpoint.latest(args.out) is None:
+    raise InputError(f"--end-to-end starts from a supervised compensator: none in '{args.out}' "
+                     "(run `tendonsim train compensator` there first)")
+  pose, _, _ = checkpoint.restore(args.pose_map)
+  comp, cfg, extra = checkpoint.restore(args.out)
+  nets_, pose_fn, comp_fn = lt.estimator_fns(pose, comp)
+  m = jmodel.put_model(p)
+  t1 = protocols.t1(p)
+  sm = st.stiffness_model(p, t1.stiffness, t1.tensions)
+  held = e2e.training_batch(jax.random.PRNGKey(10_000 + args.seed), args.held_out, args.horizon)
+  bar = progress(total=args.steps, desc="end-to-end", unit="step")
+  lr = 1e-3 if args.lr is None else args.lr
+  params, hist = e2e.train(p, p, m, sm, nets_, pose_fn, comp_fn, jax.random.PRNGKey(args.seed), steps=args.steps,
+                           batch=args.batch, horizon=args.horizon, lr=lr,
+                           progress=lambda i, l, k, s: (bar.set_postfix(loss=f"{l:.4g}", kept=k), bar.update(1)))
+  bar.close()
+  tuned = nets.merge(comp, params, nets.split(comp)[2])
+  nets2, _, _ = lt.estimator_fns(pose, tuned)
+  before = e2e.evaluate(p, p, m, sm, nets_, pose_fn, comp_fn, held, args.horizon)
+  after = e2e.evaluate(p, p, m, sm, nets2, pose_fn, comp_fn, held, args.horizon)
+  step = checkpoint.latest(args.out) + args.steps
+  checkpoint.save(args.out, step, tuned, cfg, {**extra, "end_to_end": hist})
+  report = {"held_out_scenarios": args.held_out, "horizon_s": args.horizon, "steps": args.steps,
+            "batch": args.batch, "lr": lr, "history": hist,
+            "supervised": {"stiffness_rel_rmse": e2e.spread(before["stiffness_rel_rmse"]),
+                           "stiffness_rmse_N_per_m": e2e.spread(before["stiffness_rmse"])},
+            "end_to_end": {"stiffness_rel_rmse": e2e.spread(after["stiffness_rel_rmse"]),
+                           "stiffness_rmse_N_per_m": e2e.spread(after["stiffness_rmse"])},
+            "grad_norm_clip": 1e3, "optimizer": str(optax.adam.__name__)}
+  pytree_io.write_atomic(os.path.join(args.out, "end_to_end.json"), pytree_io.dumps(report), overwrite=True)
+  b, a = report["supervised"]["stiffness_rel_rmse"], report["end_to_end"]["stiffness_rel_rmse"]
+  print(f"held-out relative stiffness RMSE: supervised {b['mean']:.4f} +- {b['std']:.4f}, "
+        f"end-to-end {a['mean']:.4f} +- {a['std']:.4f} (n = {a['n']}); wrote {args.out}/end_to_end.json",
+        file=sys.stderr)
+  return 0

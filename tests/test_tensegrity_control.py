@@ -1,0 +1,140 @@
+"""Estimator, learned maps and the closed loop of the stiffness-controlled joint (paper §2.2-3.3)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxtensegrity import control, estimator, geometry, model, protocols, scenarios, statics
+from jaxtensegrity import stiffness_tests as st
+from learn import tensegrity as lt
+
+
+@pytest.fixture(scope="module")
+def calibrated():
+  import os
+
+  from jaxtensegrity import params
+  return params.load(os.path.join(os.path.dirname(params.__file__), "data", "calibrated.json"))
+
+
+@pytest.fixture(scope="module")
+def pose_map(calibrated):
+  return lt.train_pose_map(calibrated, seed=0, settings=lt.TrainSettings(layers=3, hidden=48, epochs=200))
+
+
+def test_estimator_with_true_pose_is_eq3(calibrated):
+  p = calibrated
+  eq = statics.equilibrium(p, statics.pretension(p, 5.0).motor_pos, f_ext=jnp.array([1.5, -0.5, 0.0]))
+  z = statics.holder_position(p, eq)
+  euler = geometry.matrix_to_euler_zyx(eq.B_R_D)
+  est = estimator.estimate(p, euler, eq.tension, lambda e: z)
+  np.testing.assert_allclose(est.L, eq.L, atol=1e-12, err_msg="tendon vectors rebuilt from (R, z)")
+  np.testing.assert_allclose(est.F_hat, statics.estimate_force(eq.L, eq.tension), atol=1e-12,
+                             err_msg="Eq. (3) force from the rebuilt tendon vectors")
+
+
+def test_window_stiffness_recovers_a_known_slope():
+  key = jax.random.PRNGKey(3)
+  z = jnp.linspace(0.0, 0.008, 40)[:, None] * jnp.array([1.0, 0.2, 0.0])
+  F = 300.0 * z + 0.02 * jax.random.normal(key, z.shape)  # 0.3 N/mm plus 20 mN noise
+  k, rms = estimator.window_stiffness(F, z)
+  assert abs(float(k) - 300.0) < 6.0, f"windowed Eq. (1) slope {float(k):.1f} N/m, expected 300 +- 6"
+  assert float(rms) > 1e-3
+
+
+def test_cycle_stiffness_matches_the_least_squares_slope():
+  t = 0.05 * jnp.arange(1, 161)  # 8 s at 20 Hz, 0.25 Hz: two cycles
+  x = 0.004 * (1 - jnp.cos(2 * jnp.pi * 0.25 * t))
+  k_true = jnp.where(t < 4.0, 280.0, 340.0)
+  rec = control.Record(t=t, push=x, deflection=x, force=k_true * x + 0.3, k_hat=0 * t, trust=0 * t,
+                       k_target=k_true, tension_cmd=0 * t, tension=jnp.zeros((160, 4)), F_e=jnp.zeros((160, 3)),
+                       z_err=0 * t, bend=0 * t)
+  k, kt, valid = control.cycle_stiffness(rec, 0.25, 3)
+  np.testing.assert_allclose(k[:2], [280.0, 340.0], rtol=1e-9, err_msg="per-cycle slope of an exact line")
+  np.testing.assert_array_equal(np.asarray(valid), [True, True, False])  # the third cycle is outside the run
+  np.testing.assert_allclose(kt[:2], [280.0, 340.0])
+
+
+def test_pose_map_held_out_error_under_half_a_millimetre(pose_map):
+  _, rep = pose_map
+  assert rep["samples"] == 1953 and rep["collapsed"] == 0
+  assert rep["held_out_rmse_3d_m"] < 5e-4, f"pose map held-out error {rep['held_out_rmse_3d_m'] * 1e3:.3f} mm RMS"
+
+
+def test_compensator_reduces_the_static_force_error(calibrated, pose_map):
+  pose, _ = pose_map
+  _, rep = lt.train_compensator(calibrated, calibrated, pose, seed=0,
+                                settings=lt.TrainSettings(layers=3, hidden=48, epochs=150))
+  assert rep["eq4_force_error_rms_N"] < 0.2 * rep["eq3_force_error_rms_N"], rep
+
+
+@pytest.fixture(scope="module")
+def short_loop(calibrated, pose_map):
+  """A 1 s closed loop under a 2 Hz, 4 mm disturbance, with a 10-sample window; the loss is the relative
+  error of the two loading half cycles' stiffness against the target."""
+  p = calibrated
+  pose, _ = pose_map
+  comp_cfg = lt.TrainSettings(layers=2, hidden=16, epochs=20)
+  comp, _ = lt.train_compensator(p, p, pose, seed=1, settings=comp_cfg)
+  nets, pose_fn, comp_fn = lt.estimator_fns(pose, comp)
+  m = model.put_model(p)
+  t1 = protocols.t1(p, n_points=6)
+  sm = st.stiffness_model(p, t1.stiffness, t1.tensions)
+  d0 = st.start_state(p, m, 4.0)
+  sm = sm.replace(tension0=jnp.asarray(4.0), slider0=d0.act)
+  dist = control.t3_disturbance(0.004, 2.0)
+  cfg = control.LoopConfig(window=10)
+  gains = control.default_gains().replace(ki=jnp.asarray(0.3))
+
+  def loss(bias):
+    prm, rest = nets["comp"]
+    prm = jax.tree.map(lambda x: x, prm)  # a copy: the fixture's state stays as it is
+    prm["out"]["bias"].value = prm["out"]["bias"].value + bias  # the output layer's bias
+    n2 = {"pose": nets["pose"], "comp": (prm, rest)}
+    _, rec = control.closed_loop(p, p, m, d0, sm, gains, dist, jnp.array([300.0]), 1.0, 20,
+                                 jax.random.PRNGKey(0), n2, pose_fn, comp_fn, 1.0, cfg)
+    k, kt, valid = control.cycle_stiffness(rec, 2.0, 2)
+    return jnp.sum(jnp.where(valid, ((k - kt) / kt) ** 2, 0.0)), rec
+  return jax.jit(loss), nets
+
+
+def test_closed_loop_runs_finite_and_excites_the_estimator(short_loop):
+  loss, nets = short_loop
+  n_out = nets["comp"][0]["out"]["bias"].value.shape
+  val, rec = loss(jnp.zeros(n_out))
+  assert np.isfinite(float(val))
+  assert np.all(np.isfinite(np.asarray(rec.force)))
+  assert float(np.max(rec.trust)) > 0.5, "the 4 mm disturbance must excite the K_hat window"
+  assert float(np.ptp(rec.tension_cmd)) > 0.0, "the controller must move the tension command"
+
+
+def test_closed_loop_gradient_matches_central_differences(short_loop):
+  loss, nets = short_loop
+  n_out = nets["comp"][0]["out"]["bias"].value.shape
+  b0 = jnp.zeros(n_out)
+  v = jnp.array([1.0, -0.5, 0.25])[: n_out[0]]
+  g = jax.jit(jax.grad(lambda b: loss(b)[0]))(b0)
+  assert np.all(np.isfinite(np.asarray(g))), "closed-loop gradient is not finite"
+  h = 1e-4  # in normalised output units of the compensator
+  fd = (float(loss(b0 + h * v)[0]) - float(loss(b0 - h * v)[0])) / (2 * h)
+  an = float(jnp.dot(g, v))
+  assert abs(an - fd) <= 1e-4 * max(abs(fd), 1e-3) + 1e-8, f"directional derivative {an:.6e} vs central FD {fd:.6e}"
+
+
+def test_scenarios_flag_rows_on_their_own(calibrated, pose_map):
+  """A scenario with an absurd (diverging) amplitude is flagged; its neighbours' metrics are bit-identical."""
+  p = calibrated
+  pose, _ = pose_map
+  comp, _ = lt.train_compensator(p, p, pose, seed=2, settings=lt.TrainSettings(layers=2, hidden=16, epochs=10))
+  nets, pose_fn, comp_fn = lt.estimator_fns(pose, comp)
+  m = model.put_model(p)
+  t1 = protocols.t1(p, n_points=6)
+  sm = st.stiffness_model(p, t1.stiffness, t1.tensions)
+  s = scenarios.draw(jax.random.PRNGKey(5), 3, 1.0)
+  run = jax.jit(jax.vmap(lambda s: scenarios.run(p, p, m, sm, s, nets, pose_fn, comp_fn, 1.0)))
+  clean = run(s)
+  bad = run(s.replace(amplitude=s.amplitude.at[1].set(jnp.nan)))
+  assert bool(bad["diverged"][1]) and not bool(clean["diverged"][1])
+  for k in clean:
+    np.testing.assert_array_equal(np.asarray(bad[k])[[0, 2]], np.asarray(clean[k])[[0, 2]], err_msg=k)
