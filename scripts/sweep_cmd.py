@@ -1,0 +1,152 @@
+"""`tendonsim sweep`: a robustness sweep over random scenarios, resumable, with a table, a summary and plots.
+
+  tendonsim sweep --mechanism gripper [--n 4096] [--chunk 256] [--horizon 3.5] [--seed 0] [--out DIR]
+                  [--params design|calibrated|PATH] [--supported] [--force] [--float32] [--no-progress]
+
+DIR gets scenarios.csv (one row per scenario: its parameters, then its
+metrics), summary.json (counts and statistics over the healthy rows, with the
+run's meta), PNG plots, and the runner's manifest.json and chunks/. Rerunning
+the same command after an interruption resumes from the finished chunks.
+"""
+
+import os
+import sys
+import time
+
+import numpy as np
+
+from tendonsim.errors import InputError
+
+GRIPPER_HISTOGRAMS = ("max_contact_force", "grasp_force", "final_force_error", "time_to_loss", "max_displacement",
+                      "q2_deviation")
+
+
+def add_arguments(parser) -> None:
+  """The sweep subcommand's options (the command line's `sweep` parser)."""
+  parser.add_argument("--mechanism", choices=("tensegrity", "gripper"), required=True)
+  parser.add_argument("--n", type=int, default=4096, help="number of scenarios (default: 4096)")
+  parser.add_argument("--chunk", type=int, default=256,
+                      help="scenarios per compiled call and per saved chunk (default: 256; rounded up to a "
+                           "multiple of the device count)")
+  parser.add_argument("--horizon", type=float, default=None,
+                      help="simulated seconds per scenario (gripper default: 3.5 = 1.5 s grasp + 2 s hold)")
+  parser.add_argument("--seed", type=int, default=0, help="seed of the scenario draws (default: 0)")
+  parser.add_argument("--out", default="sweep-out", help="output directory (default: sweep-out)")
+  parser.add_argument("--params", default="design", help="design | calibrated | PATH (default: design)")
+  parser.add_argument("--supported", action="store_true",
+                      help="gripper: the set-up keeps holding the object after the grasp (Exp. 4) instead of "
+                           "letting go (Exp. 5)")
+  parser.add_argument("--force", action="store_true", help="discard a sweep already in --out and start afresh")
+  parser.add_argument("--float32", action="store_true",
+                      help="single precision (default: float64; rows with a finger snapping off the object differ "
+                           "after it, see jaxgripper/sweep.py)")
+  parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def worst_row(rows) -> int | None:
+  """The healthy row that failed worst: the earliest grasp loss (ties: largest contact force); if none was lost,
+  the largest final force error. None if every row diverged."""
+  ok = ~np.asarray(rows["diverged"], bool)
+  if not ok.any():
+    return None
+  idx = np.flatnonzero(ok)
+  lost = np.asarray(rows["grasp_lost"], bool)[idx]
+  if lost.any():
+    idx = idx[lost]
+    order = np.lexsort((-np.asarray(rows["max_contact_force"])[idx], np.asarray(rows["time_to_loss"])[idx]))
+    return int(idx[order[0]])
+  return int(idx[np.argmax(np.abs(np.asarray(rows["final_force_error"])[idx]))])
+
+
+def _check_out(out: str, force: bool) -> None:
+  from tendonsim import sweep
+  if os.path.isdir(out) and os.listdir(out) and not force and not os.path.exists(os.path.join(out, sweep.MANIFEST)):
+    raise InputError(f"output directory '{out}' exists and holds no sweep; pass --force to write into it")
+  if os.path.exists(out) and not os.path.isdir(out):
+    raise InputError(f"output '{out}' exists and is not a directory")
+
+
+def run_gripper(args) -> int:
+  from scripts import runtime
+  if args.mechanism != "gripper":
+    raise InputError(f"--mechanism {args.mechanism}: run_gripper sweeps the gripper only")
+  if args.n < 1:
+    raise InputError(f"--n: must be >= 1, got {args.n}")
+  if args.chunk < 1:
+    raise InputError(f"--chunk: must be >= 1, got {args.chunk}")
+  out = os.path.abspath(args.out)
+  _check_out(out, args.force)
+  runtime.setup(x64=not args.float32)
+  with runtime.quiet_stdout():
+    import jax
+    from tqdm import tqdm
+
+    from jaxgripper import model
+    from jaxgripper import sweep as gsweep
+    from scripts import cli, sweep_plots
+    from tendonsim import __version__, pytree_io, sweep
+  horizon = gsweep.HORIZON_S if args.horizon is None else args.horizon
+  p, name = cli.load_params(args.params, "gripper")
+  base = gsweep.base_params(p)
+  release = not args.supported
+  dtype = "float32" if args.float32 else "float64"
+  gsweep.cycles(base, horizon)  # a bad horizon is an error before any work
+  scen = gsweep.scenarios(jax.random.PRNGKey(args.seed), args.n, base, horizon)
+  m = model.put_model(base)
+  fn = lambda s: gsweep.run_one(base, m, s, horizon, release)
+  config = {"mechanism": "gripper", "params": pytree_io.content_hash(p), "horizon_s": horizon, "seed": args.seed,
+            "release": release, "dtype": dtype, "version": __version__}
+  bar = tqdm(total=args.n, desc="gripper sweep", unit="scenario", disable=args.no_progress, file=sys.stderr,
+             dynamic_ncols=True)
+  info = {}
+  t0 = time.perf_counter()
+  try:
+    rows = sweep.run(fn, scen, chunk=args.chunk, out_dir=out, config=config,
+                     progress=lambda done, total, elapsed: bar.update(done - bar.n), in_axes=gsweep.IN_AXES,
+                     overwrite=args.force, info=info)
+  except KeyboardInterrupt:
+    bar.close()
+    print(f"interrupted: finished chunks are kept in {out}/chunks; rerun the same command to resume", file=sys.stderr)
+    raise
+  bar.close()
+  wall = time.perf_counter() - t0
+
+  table = {"scenario": np.arange(args.n), **rows}
+  sweep.write_table(os.path.join(out, "scenarios.csv"), table, overwrite=True)
+  summ = sweep.summary(rows)
+  worst = worst_row(rows)
+  meta = {"mechanism": "gripper", "version": __version__, "git_commit": cli._git_commit(), "params": name,
+          "params_hash": config["params"], "seed": args.seed, "n": args.n, "chunk": info["chunk"],
+          "horizon_s": horizon, "grasp_s": gsweep.grasp_time(horizon), "release": release, "dtype": dtype,
+          "wall_time_s": wall, "loaded": info["loaded"], "computed": info["computed"],
+          "first_chunk_s": info["first_chunk_s"], "steady_scenarios_per_s": info["steady_rows_per_s"],
+          "devices": info["devices"], "device_kind": str(jax.devices()[0].device_kind), "jax": jax.__version__,
+          "thresholds": {"contact_min_N": gsweep.CONTACT_MIN, "displacement_max_m": gsweep.DISPLACEMENT_MAX,
+                         "state_bound": gsweep.STATE_BOUND}, "ranges": gsweep.RANGES}
+  doc = {"meta": meta, "units": gsweep.UNITS, "summary": summ,
+         "worst_case": None if worst is None else {k: v[worst].item() for k, v in table.items()}}
+  pytree_io.write_atomic(os.path.join(out, "summary.json"), pytree_io.dumps(doc), overwrite=True)
+
+  mode = "released after the grasp" if release else "held by the set-up"
+  sweep_plots.histograms(os.path.join(out, "histograms.png"), rows, GRIPPER_HISTOGRAMS, gsweep.UNITS,
+                         f"gripper sweep: {args.n} scenarios, {horizon:g} s, object {mode}; "
+                         f"{summ['flags'].get('grasp_lost', 0)} lost, {summ['diverged']} diverged")
+  sweep_plots.scatter_map(os.path.join(out, "map_force_diameter_mass.png"), rows,
+                          ("diameter", 1e3, "object diameter (mm)"), ("mass", 1e3, "object mass (g)"),
+                          ("max_contact_force", 1.0, "largest contact force (N)"),
+                          "largest contact force over object diameter and mass (x: grasp lost)")
+  if worst is not None:
+    s = jax.tree_util.tree_map(lambda x: x[worst], scen)
+    tr, n1 = jax.jit(lambda s: gsweep.simulate(base, m, s, horizon, release))(s)
+    tr = {k: np.asarray(getattr(tr, k)) for k in ("t", "contact", "obj", "qA", "qB")}
+    start, dur = float(s.pulse_start), float(s.pulse_duration)
+    sweep_plots.trace(os.path.join(out, "worst_case.png"), tr, tr["t"][n1 - 1], float(s.force), (start, start + dur),
+                      f"worst case: scenario {worst} (d = {1e3 * float(s.diameter):.1f} mm, "
+                      f"m = {1e3 * float(s.mass):.0f} g, x0 = {1e3 * float(s.offset):+.1f} mm, "
+                      f"pulse {float(s.pulse_force):.2f} N at {np.degrees(float(s.pulse_angle)):.0f} deg)")
+  rate = info["steady_rows_per_s"]
+  print(f"wrote {out}/scenarios.csv, summary.json and plots: {args.n} scenarios ({info['computed']} computed, "
+        f"{info['loaded']} loaded from finished chunks) in {wall:.1f} s"
+        + (f", {rate:.1f} scenarios/s after compilation" if rate else "")
+        + f"; {summ['flags'].get('grasp_lost', 0)} grasps lost, {summ['diverged']} diverged", file=sys.stderr)
+  return 0

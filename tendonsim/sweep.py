@@ -1,0 +1,344 @@
+"""Chunked, resumable, sharded sweeps of a per-scenario metric function over a scenario batch.
+
+A sweep is `fn(scenario) -> {name: scalar}` mapped over a scenario batch (a
+pytree with a leading axis N plus an `in_axes` pytree, STYLE.md §4). `run`
+vmaps and jits `fn` once, feeds it fixed-size chunks sharded over every
+device, saves each finished chunk atomically so that an interrupted sweep
+resumes where it stopped, and returns the rows as NumPy arrays. Rows are
+independent (vmap has no cross-row data flow), so a scenario that diverges
+cannot change another's numbers; `flag_bad` marks it and `summary` reduces
+over the healthy rows only.
+
+Mechanism-agnostic: this module imports no mechanism package.
+"""
+
+import functools
+import glob
+import hashlib
+import json
+import os
+import tempfile
+import time
+import zipfile
+from collections.abc import Callable
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+from tendonsim import pytree_io
+from tendonsim.errors import InputError
+
+AXIS = "scenarios"  # name of the mesh axis the batch is split over
+MANIFEST = "manifest.json"
+CHUNKS = "chunks"
+FORMAT = "tendonsim.sweep/1"
+MIN_ROWS_PER_DEVICE = 2  # XLA compiles a batch axis of size 1 to different code (results differ by ~1e-14);
+# from 2 rows per device on, the gripper's rows came out bit-identical for every chunk size and device count tried
+
+
+def flag_bad(metrics: dict, state: Any, bound: float = 1e6) -> dict:
+  """Adds `diverged` (bool) to one scenario's metrics: a state leaf non-finite or beyond `bound`, or a metric NaN.
+
+  Call it inside `fn` on the trajectory (or final state) the metrics came
+  from. Infinite metrics are allowed (e.g. "time to loss: never"); NaN ones
+  are not. The row keeps its raw numbers; `summary` leaves flagged rows out.
+  """
+  bad = jnp.asarray(False)
+  for leaf in jax.tree_util.tree_leaves(state):
+    leaf = jnp.asarray(leaf)
+    if jnp.issubdtype(leaf.dtype, jnp.inexact):
+      bad = bad | ~jnp.all(jnp.isfinite(leaf)) | jnp.any(jnp.abs(leaf) > bound)
+  for v in metrics.values():
+    v = jnp.asarray(v)
+    if jnp.issubdtype(v.dtype, jnp.inexact):
+      bad = bad | jnp.any(jnp.isnan(v))
+  return dict(metrics, diverged=bad)
+
+
+def _batched_flags(scenarios, in_axes) -> list[bool]:
+  """Per flat leaf of `scenarios`: True if it carries the batch axis (in_axes 0), False if shared (None)."""
+  def expand(ax, sub):
+    if ax not in (0, None):
+      raise ValueError(f"sweep in_axes: only 0 (batched) or None (shared) are supported, got {ax!r}")
+    return jax.tree_util.tree_map(lambda _: ax == 0, sub)
+  return jax.tree_util.tree_leaves(jax.tree_util.tree_map(expand, in_axes, scenarios, is_leaf=lambda x: x is None))
+
+
+class _Batched:
+  """fn vmapped over the batched leaves and jitted once; remembers fn's metric names in their order."""
+
+  def __init__(self, fn, treedef, flags):
+    self.names: list[str] | None = None
+
+    def flat(*leaves):
+      out = fn(jax.tree_util.tree_unflatten(treedef, leaves))
+      for k, v in out.items():
+        if jnp.ndim(v) != 0:
+          raise ValueError(f"sweep: metric '{k}' of one scenario has shape {jnp.shape(v)}, expected a scalar")
+      self.names = list(out)  # at trace time: a jitted dict output would come back with sorted keys
+      return tuple(jnp.asarray(out[k]) for k in self.names)
+
+    self.call = jax.jit(jax.vmap(flat, in_axes=tuple(0 if b else None for b in flags)))
+
+
+@functools.lru_cache(maxsize=8)
+def _batched(fn, treedef, flags) -> _Batched:
+  return _Batched(fn, treedef, flags)
+
+
+def _hash(obj) -> str:
+  return hashlib.sha256(json.dumps(obj, sort_keys=True, default=repr).encode()).hexdigest()[:16]
+
+
+def _scenarios_hash(leaves) -> str:
+  h = hashlib.sha256()
+  for leaf in leaves:
+    a = np.ascontiguousarray(leaf)
+    h.update(f"{a.dtype.str}{a.shape}".encode())
+    h.update(a.tobytes())
+  return h.hexdigest()[:16]
+
+
+def _chunk_path(out_dir: str, k: int) -> str:
+  return os.path.join(out_dir, CHUNKS, f"chunk_{k:05d}.npz")
+
+
+def _open_store(out_dir: str, manifest: dict, overwrite: bool) -> None:
+  """Keeps out_dir's finished chunks if its manifest matches this sweep's; else refuses (overwrite: starts afresh)."""
+  path = os.path.join(out_dir, MANIFEST)
+  old_chunks = glob.glob(os.path.join(out_dir, CHUNKS, "chunk_*.npz"))
+  old = None
+  if os.path.exists(path):
+    try:
+      old = pytree_io.read_json(path, "sweep manifest")
+    except InputError:
+      old = {"format": "unreadable"}
+  keys = ("format", "config_hash", "n", "chunk", "scenarios_hash")
+  same = isinstance(old, dict) and all(old.get(k) == manifest[k] for k in keys)
+  if same and not overwrite:
+    return
+  if not overwrite and (old is not None or old_chunks):
+    what = ("chunks but no manifest" if old is None else
+            "; ".join(f"{k} {old.get(k)!r} there, {manifest[k]!r} now" for k in keys if old.get(k) != manifest[k]))
+    raise InputError(f"sweep directory '{out_dir}' holds a different sweep ({what}); pass --force to discard it")
+  for f in old_chunks + glob.glob(os.path.join(out_dir, CHUNKS, ".tmp-*")):
+    os.unlink(f)
+  os.makedirs(os.path.join(out_dir, CHUNKS), exist_ok=True)
+  pytree_io.write_atomic(path, pytree_io.dumps(manifest), overwrite=True)
+
+
+def _load_chunk(path: str, rows: int) -> dict[str, np.ndarray] | None:
+  """A finished chunk, or None if absent or unreadable (then it is recomputed)."""
+  if not os.path.exists(path):
+    return None
+  try:
+    with np.load(path, allow_pickle=False) as z:
+      out = {k: z[k] for k in z.files}
+  except (OSError, ValueError, KeyError, zipfile.BadZipFile):
+    return None
+  if not out or any(v.shape != (rows,) for v in out.values()):
+    return None
+  return out
+
+
+def _save_chunk(path: str, res: dict[str, np.ndarray]) -> None:
+  """np.savez through a temporary file and os.replace: a chunk file is whole or absent."""
+  fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path), prefix=".tmp-", suffix=".npz")
+  try:
+    with os.fdopen(fd, "wb") as fh:
+      np.savez(fh, **res)
+    os.replace(tmp, path)
+  except BaseException:
+    if os.path.exists(tmp):
+      os.unlink(tmp)
+    raise
+
+
+def _put(host: np.ndarray, sharding: NamedSharding) -> jax.Array:
+  """A global array from host data; with several processes each passes only the rows its devices hold."""
+  if jax.process_count() == 1:
+    return jax.device_put(host, sharding)
+  if host.ndim == 0 or sharding.is_fully_replicated:
+    return jax.make_array_from_process_local_data(sharding, host, host.shape)
+  rows = [ix[0] for ix in sharding.addressable_devices_indices_map(host.shape).values()]
+  lo = min(r.start or 0 for r in rows)
+  hi = max(host.shape[0] if r.stop is None else r.stop for r in rows)
+  return jax.make_array_from_process_local_data(sharding, host[lo:hi], host.shape)
+
+
+def _fetch(x: jax.Array) -> np.ndarray:
+  if jax.process_count() == 1:
+    return np.asarray(x)
+  from jax.experimental import multihost_utils
+  return np.asarray(multihost_utils.process_allgather(x, tiled=True))
+
+
+def _agree(mask: np.ndarray) -> np.ndarray:
+  """Process 0's view of which chunks are finished, on every process (they must run the same chunks)."""
+  if jax.process_count() == 1:
+    return mask
+  from jax.experimental import multihost_utils
+  return np.asarray(multihost_utils.broadcast_one_to_all(mask))
+
+
+def run(fn: Callable[[Any], dict], scenarios: Any, *, chunk: int, out_dir: str | None, config: dict,
+        progress: Callable[[int, int, float], None] | None = None, in_axes: Any = 0, overwrite: bool = False,
+        info: dict | None = None) -> dict[str, np.ndarray]:
+  """Evaluates fn on every scenario; returns {metric: (N,) array} in fn's key order.
+
+  scenarios: a pytree whose batched leaves (in_axes 0) share a leading axis N;
+  leaves with in_axes None are passed whole to every call. chunk: scenarios
+  per compiled call, rounded up to a multiple of the device count with at
+  least MIN_ROWS_PER_DEVICE rows per device; the last chunk is padded by
+  repeating its last row and the padding dropped. Each chunk is sharded along
+  its leading axis over `jax.devices()` (a 1-D mesh); one device works the
+  same way. A row's numbers do not depend on the chunk size or device count
+  (bit-identical in tests/test_sweep.py), only on fn, the row and the dtype.
+
+  out_dir: if given, each finished chunk is written atomically to
+  out_dir/chunks/chunk_00003.npz beside a manifest.json holding a hash of
+  `config` (what determines the results besides the scenarios: parameter set,
+  horizon, dtype, code version), N, the chunk size and a hash of the scenario
+  arrays. A rerun with the same manifest loads the finished chunks instead of
+  computing them; a different manifest is an InputError. `overwrite` discards
+  whatever out_dir holds and starts afresh. out_dir None keeps nothing.
+
+  progress(done, total, elapsed_s) is called once after finished chunks are
+  loaded (if any) and after each computed chunk; an exception it raises
+  (KeyboardInterrupt) stops the sweep with every finished chunk kept.
+  info, if a dict, receives: devices, chunk (as run), loaded and computed
+  row counts, first_chunk_s (includes compilation), steady_rows_per_s.
+
+  Several hosts: start every process with `jax.distributed.initialize()`
+  before this call; `jax.devices()` then spans all hosts, each process hands
+  only its devices' rows to `jax.make_array_from_process_local_data`, the
+  results are gathered with `multihost_utils.process_allgather`, process 0
+  alone checks the manifest and writes files (out_dir must be on a filesystem
+  all hosts share) and broadcasts which chunks are finished so that every
+  process runs the same chunks; an InputError on process 0 leaves the others
+  waiting, so check inputs before the call. Checked with two processes on one
+  machine (2 CPU devices each, `jax_cpu_collectives_implementation="gloo"`):
+  same rows, one writer, resume on both; not run on separate hosts.
+  """
+  if chunk < 1:
+    raise InputError(f"sweep chunk: must be >= 1, got {chunk}")
+  flags = _batched_flags(scenarios, in_axes)
+  leaves, treedef = jax.tree_util.tree_flatten(scenarios)
+  if not any(flags):
+    raise ValueError("sweep: no scenario leaf is batched (in_axes 0)")
+  sizes = {np.shape(leaf)[0] if np.ndim(leaf) else None for leaf, b in zip(leaves, flags) if b}
+  if len(sizes) != 1 or None in sizes:
+    raise ValueError(f"sweep: batched scenario leaves must share one leading axis, got sizes {sorted(map(str, sizes))}")
+  n = sizes.pop()
+  if n == 0:
+    raise InputError("sweep: no scenarios (N = 0)")
+  host = [np.asarray(leaf) for leaf in leaves]
+  devices = jax.devices()
+  chunk = max(-(-chunk // len(devices)), MIN_ROWS_PER_DEVICE) * len(devices)
+  mesh = Mesh(np.asarray(devices), (AXIS,))
+  rows_sharding, shared = NamedSharding(mesh, PartitionSpec(AXIS)), NamedSharding(mesh, PartitionSpec())
+  n_chunks = -(-n // chunk)
+  writer = out_dir is not None and jax.process_index() == 0
+  if writer:
+    manifest = {"format": FORMAT, "config_hash": _hash(config), "n": n, "chunk": chunk,
+                "scenarios_hash": _scenarios_hash(host), "config": config}
+    _open_store(out_dir, manifest, overwrite)
+
+  t0 = time.perf_counter()
+  results: list[dict | None] = [None] * n_chunks
+  if writer:
+    for k in range(n_chunks):
+      results[k] = _load_chunk(_chunk_path(out_dir, k), min(n, (k + 1) * chunk) - k * chunk)
+  done_mask = _agree(np.array([r is not None for r in results]))
+  if out_dir is not None and not writer:
+    for k in np.flatnonzero(done_mask):
+      results[k] = _load_chunk(_chunk_path(out_dir, k), min(n, (k + 1) * chunk) - k * chunk)
+  loaded = int(sum(len(next(iter(r.values()))) for r in results if r is not None))
+  stats = {"devices": [str(d) for d in devices], "chunk": chunk, "loaded": loaded, "computed": 0,
+           "first_chunk_s": None, "steady_rows_per_s": None}
+  if progress is not None and loaded:
+    progress(loaded, n, time.perf_counter() - t0)
+
+  batched = _batched(fn, treedef, tuple(flags))
+  done, steady_rows, steady_s = loaded, 0, 0.0
+  for k in map(int, np.flatnonzero(~done_mask)):
+    lo, hi = k * chunk, min(n, (k + 1) * chunk)
+    idx = np.minimum(np.arange(lo, lo + chunk), hi - 1)  # pad by repeating the last row
+    args = [_put(h[idx], rows_sharding) if b else _put(h, shared) for h, b in zip(host, flags)]
+    tc = time.perf_counter()
+    out = batched.call(*args)
+    res = {name: _fetch(v)[: hi - lo] for name, v in zip(batched.names, out)}
+    dt = time.perf_counter() - tc
+    if stats["first_chunk_s"] is None:
+      stats["first_chunk_s"] = dt
+    else:
+      steady_rows, steady_s = steady_rows + hi - lo, steady_s + dt
+    if writer:
+      _save_chunk(_chunk_path(out_dir, k), res)
+    results[k] = res
+    done += hi - lo
+    stats["computed"] += hi - lo
+    stats["steady_rows_per_s"] = steady_rows / steady_s if steady_s else None
+    if info is not None:
+      info.update(stats)
+    if progress is not None:
+      progress(done, n, time.perf_counter() - t0)
+  if info is not None:
+    info.update(stats)
+  names = list(results[0])
+  if any(list(r) != names for r in results):
+    raise InputError(f"sweep directory '{out_dir}': its chunks hold other metrics than this sweep's "
+                     f"({sorted(names)}); pass --force to discard them")
+  return {name: np.concatenate([r[name] for r in results]) for name in names}
+
+
+def _cell(v) -> str:
+  if isinstance(v, (bool, np.bool_)):
+    return "1" if v else "0"
+  if isinstance(v, (int, np.integer)):
+    return str(int(v))
+  return str(v)  # NumPy's shortest round-trip form for its float type: 0.1, 1e-05, nan, inf
+
+
+def write_table(path: str, rows: dict[str, np.ndarray], overwrite: bool = False) -> None:
+  """CSV of equal-length 1-D columns in dict order (bools as 0/1), written atomically; refuses to overwrite."""
+  cols = {k: np.asarray(v) for k, v in rows.items()}
+  lengths = {v.shape for v in cols.values()}
+  if len(lengths) != 1 or len(next(iter(lengths))) != 1:
+    raise ValueError(f"write_table: columns must be 1-D and of one length, got shapes {sorted(map(str, lengths))}")
+  for k in cols:
+    if "," in k or "\n" in k:
+      raise ValueError(f"write_table: column name {k!r} holds a comma or newline")
+  lines = [",".join(cols)]
+  for i in range(next(iter(lengths))[0]):
+    lines.append(",".join(_cell(v[i]) for v in cols.values()))
+  pytree_io.write_atomic(path, "\n".join(lines) + "\n", overwrite=overwrite)
+
+
+def summary(rows: dict[str, np.ndarray], flag: str = "diverged") -> dict:
+  """Counts and per-metric min / median / p95 / max over the rows not flagged `flag` and finite in that metric.
+
+  Boolean columns are counted (how many rows are True, flagged rows included);
+  numeric columns are summarised. Nothing from a flagged or non-finite row
+  enters a statistic.
+  """
+  cols = {k: np.asarray(v) for k, v in rows.items()}
+  n = len(next(iter(cols.values()))) if cols else 0
+  ok = ~cols[flag].astype(bool) if flag in cols else np.ones(n, bool)
+  out = {"count": n, flag: int(n - ok.sum()), "flags": {}, "metrics": {}}
+  for k, v in cols.items():
+    if k == flag:
+      continue
+    if v.dtype == bool:
+      out["flags"][k] = int(v.sum())
+      continue
+    good = v[ok & np.isfinite(v)].astype(np.float64)
+    stat = {"n": int(good.size)}
+    if good.size:
+      stat.update(min=float(good.min()), median=float(np.median(good)), p95=float(np.percentile(good, 95)),
+                  max=float(good.max()))
+    out["metrics"][k] = stat
+  return out
