@@ -105,6 +105,7 @@ class Record:
   deflection: jax.Array  # m, true holder displacement along the direction
   force: jax.Array  # N, coupling force along the direction (the arm's force sensor)
   k_hat: jax.Array  # N/m
+  k_true: jax.Array  # N/m, Eq. (1) over the same window from the arm's force and the true holder position
   trust: jax.Array  # weight of K_hat in the update (excitation gate)
   k_target: jax.Array  # N/m
   tension_cmd: jax.Array  # N
@@ -183,7 +184,7 @@ def closed_loop(p: JointParams, p_ctrl: JointParams, m, d0, sm: StiffnessModel, 
     return (d, ts, i), None
 
   def period(carry, i):
-    d, ts, F_buf, z_buf, integ, s_f, key = carry
+    d, ts, F_buf, z_buf, Fa_buf, za_buf, integ, s_f, key = carry
     if truncate:
       d, ts = jax.lax.stop_gradient((d, ts))
     key, k = jax.random.split(key)
@@ -191,6 +192,10 @@ def closed_loop(p: JointParams, p_ctrl: JointParams, m, d0, sm: StiffnessModel, 
     F_buf = jnp.concatenate([F_buf[1:], est.F_e[None]])
     z_buf = jnp.concatenate([z_buf[1:], est.z[None]])
     k_hat, rms = estimator.window_stiffness(F_buf, z_buf)  # paper Eq. (1)
+    h_now, _, _ = _holder(p, d)
+    Fa_buf = jnp.concatenate([Fa_buf[1:], push_force(d, i * Tc)[None]])
+    za_buf = jnp.concatenate([za_buf[1:], h_now[None]])
+    k_true, _ = estimator.window_stiffness(Fa_buf, za_buf)
     trust = jax.nn.sigmoid((rms - gains.excitation) / (0.25 * gains.excitation))
     t = i * Tc
     k_star = targets_at(targets, segment, t)
@@ -205,10 +210,10 @@ def closed_loop(p: JointParams, p_ctrl: JointParams, m, d0, sm: StiffnessModel, 
     f = push_force(d, (i + 1) * Tc)
     z_true = h
     rec = Record(t=(i + 1) * Tc, push=displacement(dist, (i + 1) * Tc), deflection=jnp.dot(dirn, h - h0),
-                 force=jnp.dot(dirn, f), k_hat=k_hat, trust=trust, k_target=k_star, tension_cmd=t_cmd,
+                 force=jnp.dot(dirn, f), k_hat=k_hat, k_true=k_true, trust=trust, k_target=k_star, tension_cmd=t_cmd,
                  tension=ts.tension, F_e=est.F_e, z_err=jnp.linalg.norm(est.z - z_true),
                  bend=jnp.arccos(jnp.clip(R[2, 2], -1.0, 1.0)))
-    return (d, ts, F_buf, z_buf, integ, s_f, key), rec
+    return (d, ts, F_buf, z_buf, Fa_buf, za_buf, integ, s_f, key), rec
 
   body = jax.checkpoint(period) if remat else period
   zero = jnp.zeros(3, d0.qpos.dtype)
@@ -217,7 +222,10 @@ def closed_loop(p: JointParams, p_ctrl: JointParams, m, d0, sm: StiffnessModel, 
   F_buf = jnp.broadcast_to(est0.F_e, (cfg.window, 3))
   z_buf = jnp.broadcast_to(est0.z, (cfg.window, 3))
   zf = jnp.zeros((), d0.qpos.dtype)
-  carry = (d_init, ts0, F_buf, z_buf, zf, zf, key)
+  h_init, _, _ = _holder(p, d_init)
+  Fa_buf = jnp.zeros((cfg.window, 3), d0.qpos.dtype)
+  za_buf = jnp.broadcast_to(h_init, (cfg.window, 3))
+  carry = (d_init, ts0, F_buf, z_buf, Fa_buf, za_buf, zf, zf, key)
   (dN, *_), rec = jax.lax.scan(body, carry, jnp.arange(n_periods))
   return dN, rec
 

@@ -54,16 +54,18 @@ def draw(key, n: int, horizon: float, n_targets: int = 2, perturb_sigma=()) -> S
   """n scenarios of `horizon` s. perturb_sigma: relative 1-sigma of each perturbed parameter
   (factors 1 + sigma * N(0, 1), clipped to [0.5, 1.5])."""
   ks = jax.random.split(key, 12)
-  u = lambda k, name: jax.random.uniform(k, (n,), minval=RANGES[name][0], maxval=RANGES[name][1])
-  sig = jnp.asarray(perturb_sigma, dtype=float).reshape(-1)
-  factors = jnp.clip(1.0 + sig * jax.random.normal(ks[10], (n, sig.shape[0])), 0.5, 1.5)
+  ft = jnp.result_type(float)  # draws in float32, cast: the same key gives the same scenarios in both precisions
+  unif = lambda k, shape, lo, hi: (lo + (hi - lo) * jax.random.uniform(k, shape, jnp.float32)).astype(ft)
+  u = lambda k, name: unif(k, (n,), RANGES[name][0], RANGES[name][1])
+  sig = jnp.asarray(perturb_sigma, dtype=ft).reshape(-1)
+  factors = jnp.clip(1.0 + sig * jax.random.normal(ks[10], (n, sig.shape[0]), jnp.float32).astype(ft), 0.5, 1.5)
   lo, hi = RANGES["target"]
   return Scenario(
       amplitude=u(ks[0], "amplitude"), frequency=u(ks[1], "frequency"), phase=u(ks[2], "phase"),
-      drift=u(ks[3], "drift"), bump_time=jax.random.uniform(ks[4], (n,), maxval=horizon),
+      drift=u(ks[3], "drift"), bump_time=unif(ks[4], (n,), 0.0, horizon),
       bump_height=u(ks[5], "bump_height"), bump_width=u(ks[6], "bump_width"),
       probe_mass_scale=u(ks[7], "probe_mass_scale"),
-      targets=jax.random.uniform(ks[8], (n, n_targets), minval=lo, maxval=hi),
+      targets=unif(ks[8], (n, n_targets), lo, hi),
       noise_key=jax.random.split(ks[9], n), perturb=factors)
 
 
@@ -103,6 +105,9 @@ def run(p: JointParams, p_ctrl: JointParams, m, sm, s: Scenario, nets, pose_fn, 
   finite = jnp.all(jnp.isfinite(rec.deflection)) & jnp.all(jnp.isfinite(rec.tension))
   diverged = ~finite | (jnp.max(jnp.abs(jnp.where(finite, rec.deflection, 0.0))) > DIVERGED)
   min_t = jnp.min(rec.tension[:, :3])
+  k_star = rec.k_target
+  w = rec.trust
+  est_err = jnp.sqrt(jnp.sum(w * ((rec.k_hat - rec.k_true) / k_star) ** 2) / jnp.maximum(jnp.sum(w), 1e-9))
   collapsed = (min_t < SLACK) | (jnp.max(rec.bend) > q.max_bend)
   nan = jnp.asarray(jnp.nan, rmse.dtype)
   return {
@@ -115,4 +120,5 @@ def run(p: JointParams, p_ctrl: JointParams, m, sm, s: Scenario, nets, pose_fn, 
       "slack_or_collapse": collapsed,
       "diverged": diverged,
       "max_pose_error": jnp.max(rec.z_err),  # m, pose-map error
+      "estimate_rel_error": est_err,  # RMS of (K_hat - K_true) / K* over the trusted periods
   }

@@ -13,6 +13,12 @@ from jaxtensegrity.params import JointParams
 from tendonsim import smooth
 
 
+def _normal(key, shape, dtype):
+  """Standard normal noise drawn in float32 and cast: the same key gives the same noise in float32 and
+  float64 runs, so the two precisions can be compared scenario by scenario."""
+  return jax.random.normal(key, shape, jnp.float32).astype(dtype)
+
+
 def _quantize(x, step, quantize):
   if not quantize:
     return x
@@ -30,19 +36,19 @@ def tensions(p: JointParams, tension, tension_rate, key, quantize: bool = True):
   friction = 1.0 - p.hinge_friction * smooth.sign(tension_rate, p.hinge_rate)
   cell = p.lever_ratio * tension * friction
   reading = cell / (p.lever_ratio * (1.0 + p.tension_cal_error))
-  reading = reading + p.tension_noise * jax.random.normal(key, reading.shape, reading.dtype)
+  reading = reading + p.tension_noise * _normal(key, reading.shape, reading.dtype)
   return _quantize(reading, p.tension_resolution, quantize)
 
 
 def imu(p: JointParams, B_R_D, key):
   """IMU orientation R as Euler angles (roll, pitch, yaw), rad, with bias and noise (paper §2.2)."""
   e = geometry.matrix_to_euler_zyx(B_R_D)
-  return e + p.imu_bias + p.imu_noise * jax.random.normal(key, (3,), e.dtype)
+  return e + p.imu_bias + p.imu_noise * _normal(key, (3,), e.dtype)
 
 
 def em_tracker(p: JointParams, B_point, key):
   """Position of the EM sensor on the holder (NDI Aurora, paper §2.2), m."""
-  return B_point + p.em_noise * jax.random.normal(key, (3,), B_point.dtype)
+  return B_point + p.em_noise * _normal(key, (3,), B_point.dtype)
 
 
 def encoders(p: JointParams, motor_pos, quantize: bool = True):

@@ -8,6 +8,7 @@ crash mid-save leaves the earlier checkpoints as they were; a step directory
 without the marker is never loaded. Single-process (not for multi-host runs).
 """
 
+import dataclasses
 import os
 import re
 import shutil
@@ -101,11 +102,16 @@ def latest(directory: str) -> int | None:
   return s[-1] if s else None
 
 
-def restore(directory: str, step: int | None = None) -> tuple[nets.MLP, nets.NetConfig, dict]:
-  """(model, config, extra) of checkpoint `step` (default: the newest complete one); predictions bit-identical."""
+def restore(directory: str, step: int | None = None, dtype: str | None = None) -> tuple[nets.MLP, nets.NetConfig, dict]:
+  """(model, config, extra) of checkpoint `step` (default: the newest complete one); predictions bit-identical.
+
+  dtype: restore into another precision ("float32" for a float32 sweep of float64-trained weights).
+  """
   path = _find(directory, step)
   meta = _meta(path)
   config = nets.NetConfig.from_dict(meta.get("config"))
+  if dtype is not None and dtype != config.dtype:
+    config = dataclasses.replace(config, dtype=dtype)
   graphdef, target = nnx.split(nets.abstract(config))
   try:
     with ocp.StandardCheckpointer() as ckptr:

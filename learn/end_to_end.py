@@ -20,13 +20,17 @@ from jaxtensegrity import scenarios
 
 
 def scenario_loss(comp_params, p, p_ctrl, m, sm, s, nets, pose_fn, comp_fn, horizon, gains=None,
-                  truncate: bool = True):
-  """One scenario's squared relative stiffness RMSE in mode 2 (0 when unexcited or flagged), and its metrics."""
+                  truncate: bool = True, estimate_weight: float = 1.0):
+  """One scenario's loss in mode 2 (0 when unexcited or flagged), and its metrics: the squared relative
+  stiffness RMSE of the control outcome plus estimate_weight times the squared relative error of the
+  closed-loop estimate K_hat against the window's true stiffness (the part of the outcome's error that
+  the compensator causes, with a gradient even while the tension sits at its limit)."""
   nets = {"pose": nets["pose"], "comp": (comp_params, nets["comp"][1])}
   met = scenarios.run(p, p_ctrl, m, sm, s, nets, pose_fn, comp_fn, horizon, 1.0, gains, remat=True,
                       truncate=truncate)
   ok = jnp.isfinite(met["stiffness_rel_rmse"]) & ~met["diverged"] & ~met["slack_or_collapse"]
-  return jnp.where(ok, met["stiffness_rel_rmse"], 0.0) ** 2, (met, ok)
+  loss = met["stiffness_rel_rmse"] ** 2 + estimate_weight * met["estimate_rel_error"] ** 2
+  return jnp.where(ok, loss, 0.0), (met, ok)
 
 
 def robust_mean(grads, ok, clip: float):
@@ -80,7 +84,7 @@ def train(p, p_ctrl, m, sm, nets, pose_fn, comp_fn, key, *, steps: int, batch: i
 def training_batch(key, n: int, horizon: float):
   """Respiratory disturbances of 3-8 mm at 0.15-0.4 Hz with random phase, targets and noise."""
   s = scenarios.draw(key, n, horizon)
-  amp = jax.random.uniform(jax.random.fold_in(key, 99), (n,), minval=0.003, maxval=0.008)
+  amp = 0.003 + 0.005 * jax.random.uniform(jax.random.fold_in(key, 99), (n,), jnp.float32).astype(s.amplitude.dtype)
   z = jnp.zeros(n)
   return s.replace(amplitude=amp, bump_height=z, drift=z)
 

@@ -71,8 +71,12 @@ def _parser() -> argparse.ArgumentParser:
   pp.add_argument("--out", default=None, help="write here instead of printing")
   pp.add_argument("--seed", type=int, default=0, help="unused; accepted for uniformity")
   pp.add_argument("--force", action="store_true", help="overwrite an existing file")
-  from scripts import train_cmd
+  from scripts import sweep_cmd, train_cmd
   train_cmd.add_arguments(sub)
+  sw = sub.add_parser("sweep", help="robustness sweep: thousands of closed-loop scenarios in one vmapped, sharded call",
+                      description="Run a batch of random disturbance scenarios through the closed loop, chunked, "
+                                  "sharded over every device and resumable; writes scenarios.csv, summary.json, plots.")
+  sweep_cmd.add_arguments(sw)
   return ap
 
 
@@ -323,6 +327,11 @@ def cmd_params(args) -> int:
   return 0
 
 
+def cmd_sweep(args) -> int:
+  from scripts import sweep_cmd
+  return sweep_cmd.run_tensegrity(args) if args.mechanism == "tensegrity" else sweep_cmd.run_gripper(args)
+
+
 def cmd_train(args) -> int:
   from scripts import train_cmd
   return train_cmd.cmd_train(args, load_params, _progress(args.no_progress))
@@ -331,7 +340,8 @@ def cmd_train(args) -> int:
 def main(argv=None) -> int:
   args = _parser().parse_args(argv)
   handlers = {"reproduce": cmd_reproduce, "export-mjcf": cmd_export_mjcf, "sysid": cmd_sysid, "params": cmd_params,
-              "simulate": cmd_simulate, "train": cmd_train}
+              "simulate": cmd_simulate, "train": cmd_train,
+              "sweep": cmd_sweep}
   try:
     return handlers[args.command](args)
   except InputError as e:

@@ -165,3 +165,22 @@ def t5_impulse(path, t5):
   ax.legend(fontsize=7)
   ax.grid(alpha=0.3)
   _save(fig, path)
+
+
+def tune_curves(path, doc):
+  """Minibatch loss over closed-loop evaluations for both tuners, and the held-out result per gain set."""
+  fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+  for key, label in (("gradient", "gradient (Adam, log-gains)"), ("random_search", "random search")):
+    h = doc["history"][key]
+    axes[0].plot(h["evaluations"], h["loss"], "o-", ms=3, label=label)
+  axes[0].set_xlabel("closed-loop scenario evaluations")
+  axes[0].set_ylabel("minibatch loss")
+  axes[0].legend(fontsize=7)
+  names = list(doc["held_out"])
+  means = [doc["held_out"][k]["stiffness_rel_rmse"]["mean"] for k in names]
+  stds = [doc["held_out"][k]["stiffness_rel_rmse"]["std"] for k in names]
+  axes[1].bar(names, means, yerr=stds, capsize=4, color=["gray", "C0", "C1"][:len(names)])
+  axes[1].set_ylabel("held-out relative stiffness RMSE")
+  for a in axes:
+    a.grid(alpha=0.3)
+  _save(fig, path)

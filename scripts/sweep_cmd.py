@@ -1,5 +1,6 @@
 """`tendonsim sweep`: a robustness sweep over random scenarios, resumable, with a table, a summary and plots.
 
+  tendonsim sweep --mechanism tensegrity [--n 4096] [--horizon 12] [--models DIR] [--mode 2] [--float32] ...
   tendonsim sweep --mechanism gripper [--n 4096] [--chunk 256] [--horizon 3.5] [--seed 0] [--out DIR]
                   [--params design|calibrated|PATH] [--supported] [--force] [--float32] [--no-progress]
 
@@ -40,6 +41,11 @@ def add_arguments(parser) -> None:
   parser.add_argument("--float32", action="store_true",
                       help="single precision (default: float64; rows with a finger snapping off the object differ "
                            "after it, see jaxgripper/sweep.py)")
+  parser.add_argument("--models", default=None,
+                      help="tensegrity: directory with pose_map/ and compensator/ checkpoints (e.g. a reproduce "
+                           "output's models/); default: train the small networks first")
+  parser.add_argument("--mode", type=int, choices=(1, 2), default=2,
+                      help="tensegrity feedback mode: 1 model-based, 2 with the compensator (default: 2)")
   parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -149,4 +155,151 @@ def run_gripper(args) -> int:
         f"{info['loaded']} loaded from finished chunks) in {wall:.1f} s"
         + (f", {rate:.1f} scenarios/s after compilation" if rate else "")
         + f"; {summ['flags'].get('grasp_lost', 0)} grasps lost, {summ['diverged']} diverged", file=sys.stderr)
+  return 0
+
+
+TENSEGRITY_HISTOGRAMS = ("stiffness_rmse", "stiffness_rel_rmse", "max_force", "max_bend", "min_tension",
+                         "max_pose_error")
+TENSEGRITY_UNITS = {"stiffness_rmse": "N/m", "stiffness_rel_rmse": "1", "max_force": "N", "max_bend": "rad",
+                    "min_tension": "N", "max_pose_error": "m", "amplitude": "m", "frequency": "Hz", "phase": "rad",
+                    "drift": "m/s", "bump_time": "s", "bump_height": "m", "bump_width": "s",
+                    "probe_mass_scale": "1", "target_1": "N/m", "target_2": "N/m"}
+PERTURBED = ("spring_k", "d_fix", "mu_sheath")  # the parameters `sysid --target paper` fitted
+
+
+def perturbation_sigmas(names=PERTURBED):
+  """Relative 1-sigma of each fitted parameter from the shipped fit's 95 % intervals (independent draws)."""
+  import json
+
+  from sysid import paper  # noqa: F401  (the fit's home; its data file sits beside it)
+  path = os.path.join(os.path.dirname(paper.__file__), "data", "paper_fit.json")
+  with open(path) as f:
+    fit = json.load(f)["tensegrity"]
+  sig = []
+  for n in names:
+    i = fit["names"].index(n)
+    sig.append(fit["ci95"][i] / 1.96 / abs(fit["fitted"][i]))
+  return tuple(sig)
+
+
+def tensegrity_estimators(args, p, progress):
+  """The pose map and compensator: restored from --models DIR (DIR/pose_map, DIR/compensator, as
+  `tendonsim reproduce` writes them under models/), else trained here (seeded, the small default size)."""
+  from learn import checkpoint
+  from learn import tensegrity as lt
+  dtype = "float32" if args.float32 else None
+  if args.models:
+    pose, _, _ = checkpoint.restore(os.path.join(args.models, "pose_map"), dtype=dtype)
+    comp, _, _ = checkpoint.restore(os.path.join(args.models, "compensator"), dtype=dtype)
+    return pose, comp, "restored from " + args.models
+  if args.float32:
+    raise InputError("--float32 for the tensegrity needs --models DIR (networks trained in float64, e.g. by "
+                     "`tendonsim reproduce`, under DIR/models)")
+  from scripts import control_figures
+  pose, comp, _, _ = control_figures.train_maps(p, args.seed, lt.TrainSettings(), None, progress)
+  return pose, comp, f"trained here (seed {args.seed}, {lt.TrainSettings().layers} x {lt.TrainSettings().hidden})"
+
+
+def run_tensegrity(args) -> int:
+  from scripts import runtime
+  if args.n < 1:
+    raise InputError(f"--n: must be >= 1, got {args.n}")
+  if args.chunk < 1:
+    raise InputError(f"--chunk: must be >= 1, got {args.chunk}")
+  horizon = 12.0 if args.horizon is None else args.horizon
+  if not 1.0 <= horizon <= 600.0:
+    raise InputError(f"--horizon: must be in [1, 600] s, got {horizon}")
+  out = os.path.abspath(args.out)
+  _check_out(out, args.force)
+  runtime.setup(x64=not args.float32)
+  with runtime.quiet_stdout():
+    import jax
+    import jax.numpy as jnp
+    from tqdm import tqdm
+
+    from jaxtensegrity import model, protocols, scenarios
+    from jaxtensegrity import stiffness_tests as st
+    from learn import tensegrity as lt
+    from scripts import cli, sweep_plots
+    from tendonsim import __version__, pytree_io, sweep
+  p, name = cli.load_params(args.params if args.params != "design" else "calibrated", "tensegrity")
+  progress = cli._progress(args.no_progress)
+  pose, comp, origin = tensegrity_estimators(args, p, progress)
+  nets, pose_fn, comp_fn = lt.estimator_fns(pose, comp)
+  m = model.put_model(p)
+  t1 = protocols.t1(p, n_points=11)
+  sm = st.stiffness_model(p, t1.stiffness, t1.tensions)
+  sig = perturbation_sigmas()
+  scen = scenarios.draw(jax.random.PRNGKey(args.seed), args.n, horizon, perturb_sigma=sig)
+  mode = 1.0 if args.mode == 2 else 0.0
+  fn = lambda s: scenarios.run(p, p, m, sm, s, nets, pose_fn, comp_fn, horizon, mode, perturb_names=PERTURBED)
+  dtype = "float32" if args.float32 else "float64"
+  config = {"mechanism": "tensegrity", "params": pytree_io.content_hash(p), "horizon_s": horizon, "seed": args.seed,
+            "mode": args.mode, "dtype": dtype, "version": __version__, "estimators": origin,
+            "weights": [float(jnp.sum(jnp.abs(x))) for x in jax.tree.leaves(nets)]}
+  bar = tqdm(total=args.n, desc="tensegrity sweep", unit="scenario", disable=args.no_progress, file=sys.stderr,
+             dynamic_ncols=True)
+  info = {}
+  t0 = time.perf_counter()
+  try:
+    rows = sweep.run(fn, scen, chunk=args.chunk, out_dir=out, config=config,
+                     progress=lambda done, total, elapsed: bar.update(done - bar.n), in_axes=0,
+                     overwrite=args.force, info=info)
+  except KeyboardInterrupt:
+    bar.close()
+    print(f"interrupted: finished chunks are kept in {out}/chunks; rerun the same command to resume", file=sys.stderr)
+    raise
+  bar.close()
+  wall = time.perf_counter() - t0
+  params = {k: np.asarray(getattr(scen, k)) for k in ("amplitude", "frequency", "phase", "drift", "bump_time",
+                                                       "bump_height", "bump_width", "probe_mass_scale")}
+  tg = np.asarray(scen.targets)
+  for j in range(tg.shape[1]):
+    params[f"target_{j + 1}"] = tg[:, j]
+  pert = np.asarray(scen.perturb)
+  for j, n in enumerate(PERTURBED):
+    params[f"{n}_factor"] = pert[:, j]
+  rows = {k: (np.asarray(v).astype(bool) if k in ("diverged", "slack_or_collapse") else v) for k, v in rows.items()}
+  table = {"scenario": np.arange(args.n), **params, **rows}
+  sweep.write_table(os.path.join(out, "scenarios.csv"), table, overwrite=True)
+  summ = sweep.summary(rows)
+  steps = args.n * int(round(horizon / p.timestep))
+  meta = {"mechanism": "tensegrity", "version": __version__, "git_commit": cli._git_commit(), "params": name,
+          "params_hash": config["params"], "seed": args.seed, "n": args.n, "chunk": info["chunk"],
+          "horizon_s": horizon, "feedback_mode": args.mode, "dtype": dtype, "estimators": origin,
+          "perturbed": dict(zip(PERTURBED, sig)), "wall_time_s": wall, "loaded": info["loaded"],
+          "computed": info["computed"], "first_chunk_s": info["first_chunk_s"],
+          "steady_scenarios_per_s": info["steady_rows_per_s"],
+          "world_steps_per_s_steady": (info["steady_rows_per_s"] or 0.0) * int(round(horizon / p.timestep)),
+          "world_steps": steps, "devices": info["devices"], "device_kind": str(jax.devices()[0].device_kind),
+          "jax": jax.__version__, "ranges": {k: list(map(float, v)) for k, v in scenarios.RANGES.items()}}
+  ok = ~np.asarray(rows["diverged"], bool)
+  rel = np.where(ok, np.asarray(rows["stiffness_rel_rmse"], float), np.nan)
+  worst = int(np.nanargmax(rel)) if np.isfinite(rel).any() else None
+  doc = {"meta": meta, "units": TENSEGRITY_UNITS, "summary": summ,
+         "worst_case": None if worst is None else {k: np.asarray(v)[worst].item() for k, v in table.items()}}
+  pytree_io.write_atomic(os.path.join(out, "summary.json"), pytree_io.dumps(doc), overwrite=True)
+  sweep_plots.histograms(os.path.join(out, "histograms.png"), rows, TENSEGRITY_HISTOGRAMS, TENSEGRITY_UNITS,
+                         f"tensegrity sweep: {args.n} scenarios, {horizon:g} s, mode {args.mode}; "
+                         f"{summ['flags'].get('slack_or_collapse', 0)} slack/collapse, {summ['diverged']} diverged")
+  sweep_plots.scatter_map(os.path.join(out, "map_rmse_amplitude_frequency.png"), {**rows, **params},
+                          ("amplitude", 1e3, "disturbance amplitude (mm)"), ("frequency", 1.0, "frequency (Hz)"),
+                          ("stiffness_rel_rmse", 1.0, "relative stiffness RMSE"),
+                          "relative stiffness error over the disturbance (x: slack or collapse)",
+                          mark="slack_or_collapse")
+  if worst is not None:
+    s = jax.tree_util.tree_map(lambda x: x[worst], scen)
+    from jaxtensegrity import control
+    q = scenarios.plant(p, s, PERTURBED)
+    d0 = st.start_state(q, m)
+    rec = jax.jit(lambda s: control.closed_loop(q, p, m, d0, sm, control.default_gains(), scenarios.disturbance(s),
+                                                s.targets, horizon / s.targets.shape[0], int(round(horizon / 0.05)),
+                                                s.noise_key, nets, pose_fn, comp_fn, mode)[1])(s)
+    sweep_plots.tensegrity_trace(os.path.join(out, "worst_case.png"), jax.tree.map(np.asarray, rec),
+                                 f"worst case: scenario {worst} (A = {1e3 * float(s.amplitude):.1f} mm, "
+                                 f"f = {float(s.frequency):.2f} Hz)")
+  rate = info["steady_rows_per_s"]
+  print(f"wrote {out}/scenarios.csv, summary.json and plots: {args.n} scenarios in {wall:.1f} s"
+        + (f", {rate:.1f} scenarios/s ({rate * horizon / p.timestep:.3g} world-steps/s) after compilation" if rate else "")
+        + f"; {summ['flags'].get('slack_or_collapse', 0)} slack/collapse, {summ['diverged']} diverged", file=sys.stderr)
   return 0

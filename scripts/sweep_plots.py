@@ -96,3 +96,23 @@ def trace(path, tr, release_t, setpoint, pulse, title):
     ax.legend(fontsize=7, loc="best")
   axes[0].set_title(title, fontsize=8)
   _save(fig, path)
+
+
+def tensegrity_trace(path, rec, title):
+  """One tensegrity scenario: displacement and force, estimated stiffness against target, tensions."""
+  fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+  axes[0].plot(rec.t, 1e3 * rec.push, "k", lw=1, label="arm displacement (mm)")
+  axes[0].plot(rec.t, rec.force, "C0", lw=0.8, label="arm force (N)")
+  axes[0].legend(fontsize=7)
+  axes[0].set_title(title)
+  axes[1].plot(rec.t, rec.k_hat / 1e3, "C1", lw=0.8, label="estimate K^ (N/mm)")
+  axes[1].plot(rec.t, rec.k_target / 1e3, "k", lw=1.2, label="target")
+  axes[1].set_ylim(0.0, 0.8)
+  axes[1].legend(fontsize=7)
+  axes[2].plot(rec.t, rec.tension_cmd, "C2", lw=1, label="tension command (N)")
+  axes[2].plot(rec.t, rec.tension[:, :3], lw=0.6)
+  axes[2].set_xlabel("time (s)")
+  axes[2].legend(fontsize=7)
+  for a in axes:
+    a.grid(alpha=0.3)
+  _save(fig, path)

@@ -1,0 +1,105 @@
+"""Tuning the stiffness controller's gains (ki, kp, bandwidth, excitation) through the closed loop.
+
+Gradient: Adam on the log-gains (all positive), the gradient of the mean
+squared relative stiffness error over a minibatch of scenarios taken by
+`jax.grad` through the MJX loop (truncated at control periods, per-scenario
+outliers dropped, as for the end-to-end compensator). Baseline: random search
+around the incumbent in log space with the same number of closed-loop scenario
+evaluations (a gradient evaluation of one scenario counts as one).
+"""
+
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from jaxtensegrity import control, scenarios
+
+NAMES = ("ki", "kp", "bandwidth", "excitation")
+FLOOR = {"kp": 1e-3}  # N/(N/m): kp = 0 has no logarithm; tuning starts from this floor
+
+
+def to_log(g: control.Gains) -> jax.Array:
+  return jnp.log(jnp.stack([jnp.maximum(getattr(g, n), FLOOR.get(n, 0.0)) for n in NAMES]))
+
+
+def from_log(z) -> control.Gains:
+  v = jnp.exp(z)
+  return control.Gains(**{n: v[i] for i, n in enumerate(NAMES)})
+
+
+def scenario_loss(z, p, m, sm, s, nets, pose_fn, comp_fn, horizon, mode=1.0, truncate=True):
+  """Squared relative stiffness RMSE of one scenario (0 if unexcited or flagged), and the ok flag."""
+  met = scenarios.run(p, p, m, sm, s, nets, pose_fn, comp_fn, horizon, mode, from_log(z), remat=True,
+                      truncate=truncate)
+  ok = jnp.isfinite(met["stiffness_rel_rmse"]) & ~met["diverged"] & ~met["slack_or_collapse"]
+  return jnp.where(ok, met["stiffness_rel_rmse"], 0.0) ** 2, ok
+
+
+def _batch(scen, idx):
+  return jax.tree.map(lambda x: x[idx], scen)
+
+
+def tune_gradient(p, m, sm, nets, pose_fn, comp_fn, train, gains0, *, steps, batch, lr, seed, horizon,
+                  clip: float = 1e3, progress=None):
+  """Returns (gains, history with cumulative evaluations and the minibatch loss)."""
+  per = jax.vmap(jax.value_and_grad(lambda z, s: scenario_loss(z, p, m, sm, s, nets, pose_fn, comp_fn, horizon),
+                                    has_aux=True), in_axes=(None, 0))
+  per = jax.jit(per)
+  tx = optax.adam(lr)
+  z = to_log(gains0)
+  state = tx.init(z)
+  rng = np.random.default_rng(seed)
+  n = train.amplitude.shape[0]
+  hist = {"evaluations": [], "loss": [], "seconds": []}
+  t0 = time.time()
+  for i in range(steps):
+    (loss, ok), g = per(z, _batch(train, rng.choice(n, batch, replace=False)))
+    good = ok & jnp.all(jnp.isfinite(g), axis=1) & (jnp.linalg.norm(g, axis=1) < clip)
+    gm = jnp.sum(jnp.where(good[:, None], g, 0.0), axis=0) / jnp.maximum(jnp.sum(good), 1)
+    upd, state = tx.update(gm, state, z)
+    z = optax.apply_updates(z, upd)
+    hist["evaluations"].append((i + 1) * batch)
+    hist["loss"].append(float(jnp.sum(jnp.where(ok, loss, 0.0)) / jnp.maximum(jnp.sum(ok), 1)))
+    hist["seconds"].append(time.time() - t0)
+    if progress is not None:
+      progress(i, hist["loss"][-1])
+  return from_log(z), hist
+
+
+def tune_random(p, m, sm, nets, pose_fn, comp_fn, train, gains0, *, budget, batch, seed, horizon,
+                sigma: float = 0.5, progress=None):
+  """(1+1) random search in log-gain space: each candidate costs `batch` evaluations; the incumbent is
+  replaced when a candidate's minibatch loss is lower than the incumbent's on the same minibatch."""
+  run = jax.jit(jax.vmap(lambda z, s: scenario_loss(z, p, m, sm, s, nets, pose_fn, comp_fn, horizon,
+                                                    truncate=False), in_axes=(None, 0)))
+  rng = np.random.default_rng(seed + 1)
+  n = train.amplitude.shape[0]
+  z = to_log(gains0)
+  mean = lambda l, ok: float(jnp.sum(jnp.where(ok, l, 0.0)) / jnp.maximum(jnp.sum(ok), 1))
+  hist = {"evaluations": [], "loss": [], "seconds": []}
+  used, t0, i = 0, time.time(), 0
+  while used + 2 * batch <= budget:
+    b = _batch(train, rng.choice(n, batch, replace=False))
+    cand = z + sigma * jnp.asarray(rng.standard_normal(z.shape[0]))
+    l0, l1 = mean(*run(z, b)), mean(*run(cand, b))
+    used += 2 * batch
+    if l1 < l0:
+      z = cand
+    hist["evaluations"].append(used)
+    hist["loss"].append(min(l0, l1))
+    hist["seconds"].append(time.time() - t0)
+    if progress is not None:
+      progress(i, hist["loss"][-1])
+    i += 1
+  return from_log(z), hist
+
+
+def evaluate(p, m, sm, nets, pose_fn, comp_fn, held, gains, horizon, chunk: int = 64):
+  """Held-out per-scenario metrics (NumPy) under given gains, mode 2."""
+  run = jax.jit(jax.vmap(lambda s: scenarios.run(p, p, m, sm, s, nets, pose_fn, comp_fn, horizon, 1.0, gains)))
+  n = held.amplitude.shape[0]
+  parts = [jax.tree.map(np.asarray, run(_batch(held, slice(i, i + chunk)))) for i in range(0, n, chunk)]
+  return {k: np.concatenate([q[k] for q in parts]) for k in parts[0]}

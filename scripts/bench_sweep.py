@@ -1,0 +1,166 @@
+"""Benchmark: the closed-loop tensegrity sweep in MJX against open-loop `mujoco.rollout` on all CPU cores.
+
+Prints (and writes as JSON with --out) from one run on one machine:
+  - world-steps per second of the closed-loop sweep (`jaxtensegrity.scenarios.run`, vmapped, mode 2) per
+    batch size, compile time, peak device memory;
+  - the reverse-mode gradient (w.r.t. the controller gains) over the closed loop relative to the forward
+    pass, for a small batch over the full horizon;
+  - the baseline: the same joint's open-loop physics in the MuJoCo C engine through `mujoco.rollout` on
+    every CPU core, its four tendons as native springs (the actuation tendons one-sided through a
+    deadband: MuJoCo's native stand-in for the custom force laws, which it cannot express);
+  - with --compare F.json (an earlier run of the other precision on the same machine), the largest
+    per-scenario metric differences between float32 and float64.
+
+  python -m scripts.bench_sweep --models DIR [--dtype float32] [--batches 64,256] [--horizon 12] [--out F.json]
+"""
+
+import argparse
+import json
+import os
+import sys
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def rollout_baseline(p, n_batch: int, n_steps: int, threads: int):
+  """World-steps/s of `mujoco.rollout` on the joint with native tendon springs, `threads` threads."""
+  import mujoco
+  import numpy as np
+  from mujoco import rollout
+
+  from jaxtensegrity import forces, model
+  xml = model.mjcf(p)
+  ref = np.asarray(forces.reference_lengths(p))
+  k_ser = float(np.mean(p.spring_k * p.cable_k / (p.spring_k + p.cable_k)))
+  pre = float(np.mean(p.spring_preload))
+  for i in range(3):  # one-sided spring: slack above the length where the take-up reaches zero
+    xml = xml.replace(f'<spatial name="t{i + 1}" width="0.0006"',
+                      f'<spatial name="t{i + 1}" width="0.0006" stiffness="{k_ser:.9g}" damping="1" '
+                      f'springlength="0 {ref[i] - pre:.9g}"')
+  xml = xml.replace('<spatial name="t4" width="0.0008"',
+                    f'<spatial name="t4" width="0.0008" stiffness="{float(p.central_k):.9g}" damping="15" '
+                    f'springlength="0 {float(p.central_length):.9g}"')
+  mj = mujoco.MjModel.from_xml_string(xml)
+  data = [mujoco.MjData(mj) for _ in range(threads)]
+  d0 = mujoco.MjData(mj)
+  state0 = np.zeros(mujoco.mj_stateSize(mj, mujoco.mjtState.mjSTATE_FULLPHYSICS))
+  mujoco.mj_getState(mj, d0, state0, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+  init = np.tile(state0, (n_batch, 1))
+  ctrl = np.zeros((n_batch, n_steps, mj.nu))
+  with rollout.Rollout(nthread=threads) as r:
+    r.rollout([mj] * n_batch, data, init, ctrl[:, :10])  # warm-up
+    t0 = time.perf_counter()
+    st, _ = r.rollout([mj] * n_batch, data, init, ctrl)
+    dt = time.perf_counter() - t0
+  return {"batch": n_batch, "steps": n_steps, "threads": threads, "seconds": dt,
+          "world_steps_per_s": n_batch * n_steps / dt, "finite": bool(np.all(np.isfinite(st)))}
+
+
+def main(argv=None) -> int:
+  ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  ap.add_argument("--models", required=True, help="directory with pose_map/ and compensator/ checkpoints")
+  ap.add_argument("--dtype", choices=("float32", "float64"), default="float64")
+  ap.add_argument("--batches", default="64", help="comma-separated batch sizes")
+  ap.add_argument("--horizon", type=float, default=12.0)
+  ap.add_argument("--grad-batch", type=int, default=4, help="scenarios in the gradient-cost measurement (0: skip)")
+  ap.add_argument("--rollout-batch", type=int, default=256)
+  ap.add_argument("--rollout-steps", type=int, default=2000)
+  ap.add_argument("--threads", type=int, default=os.cpu_count())
+  ap.add_argument("--seed", type=int, default=0)
+  ap.add_argument("--out", default=None, help="write the results here (JSON)")
+  ap.add_argument("--save-rows", default=None, help="write per-scenario metrics of the first batch (.npz)")
+  ap.add_argument("--compare", default=None, help=".npz of the other precision's --save-rows, same seed")
+  args = ap.parse_args(argv)
+
+  from scripts import runtime
+  runtime.setup(x64=args.dtype == "float64")
+  with runtime.quiet_stdout():
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from jaxtensegrity import control, model, params, protocols, scenarios
+    from jaxtensegrity import stiffness_tests as st
+    from learn import checkpoint
+    from learn import tensegrity as lt
+  p = params.load(os.path.join(os.path.dirname(params.__file__), "data", "calibrated.json"))
+  dtype = None if args.dtype == "float64" else "float32"
+  pose, _, _ = checkpoint.restore(os.path.join(args.models, "pose_map"), dtype=dtype)
+  comp, _, _ = checkpoint.restore(os.path.join(args.models, "compensator"), dtype=dtype)
+  nets, pose_fn, comp_fn = lt.estimator_fns(pose, comp)
+  m = model.put_model(p)
+  t1 = protocols.t1(p, n_points=11)
+  sm = st.stiffness_model(p, t1.stiffness, t1.tensions)
+  H = args.horizon
+  steps = int(round(H / p.timestep))
+  dev = jax.devices()[0]
+  res = {"device": str(dev.device_kind), "platform": dev.platform, "devices": len(jax.devices()),
+         "host_cpus": os.cpu_count(), "dtype": args.dtype, "horizon_s": H, "steps_per_scenario": steps,
+         "jax": jax.__version__, "sweep": [], "timestep_s": p.timestep}
+  run = jax.jit(jax.vmap(lambda s: scenarios.run(p, p, m, sm, s, nets, pose_fn, comp_fn, H, 1.0)))
+  for i, b in enumerate(int(x) for x in args.batches.split(",")):
+    scen = scenarios.draw(jax.random.PRNGKey(args.seed), b, H)
+    t0 = time.perf_counter()
+    out = run(scen)
+    jax.block_until_ready(out)
+    first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    out = run(scen)
+    jax.block_until_ready(out)
+    dt = time.perf_counter() - t0
+    row = {"batch": b, "compile_and_first_s": first, "compile_s": first - dt, "seconds": dt,
+           "world_steps_per_s": b * steps / dt, "diverged": int(np.sum(out["diverged"]))}
+    try:
+      row["peak_bytes"] = int(dev.memory_stats().get("peak_bytes_in_use", 0))
+    except Exception:  # CPU devices keep no memory statistics
+      import resource
+      row["peak_rss_bytes"] = int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)
+    res["sweep"].append(row)
+    print(json.dumps(row), flush=True)
+    if i == 0 and args.save_rows:
+      np.savez(args.save_rows, **{k: np.asarray(v) for k, v in out.items()})
+  if args.compare and args.save_rows:
+    a, b = np.load(args.save_rows), np.load(args.compare)
+    ok = ~(a["diverged"] | b["diverged"] | a["slack_or_collapse"] | b["slack_or_collapse"])
+    cmp = {}
+    for k in ("stiffness_rmse", "stiffness_rel_rmse", "max_force", "max_bend", "min_tension"):
+      d = np.abs(a[k].astype(float) - b[k].astype(float))[ok]
+      d = d[np.isfinite(d)]
+      cmp[k] = {"max": float(d.max()) if d.size else None, "median": float(np.median(d)) if d.size else None}
+    cmp["flags_equal"] = float(np.mean((a["slack_or_collapse"] == b["slack_or_collapse"]) &
+                                       (a["diverged"] == b["diverged"])))
+    res["float32_vs_float64"] = cmp
+    print(json.dumps({"float32_vs_float64": cmp}), flush=True)
+
+  if args.grad_batch > 0:
+    from jaxtensegrity import tune
+    scen = scenarios.draw(jax.random.PRNGKey(args.seed + 1), args.grad_batch, H)
+    z = tune.to_log(control.default_gains())
+    fwd = jax.jit(lambda z, s: jnp.sum(jax.vmap(lambda q: tune.scenario_loss(z, p, m, sm, q, nets, pose_fn, comp_fn,
+                                                                                H, truncate=False)[0])(s)))
+    grad = jax.jit(jax.grad(fwd))
+    times = {}
+    for name, f in (("forward", fwd), ("gradient", grad)):
+      jax.block_until_ready(f(z, scen))
+      t0 = time.perf_counter()
+      jax.block_until_ready(f(z, scen))
+      times[name] = time.perf_counter() - t0
+    res["gradient"] = {"batch": args.grad_batch, "horizon_s": H, **times, "ratio": times["gradient"] / times["forward"],
+                       "remat": "jax.checkpoint per 50 ms control period"}
+    print(json.dumps({"gradient": res["gradient"]}), flush=True)
+
+  if args.rollout_batch > 0:
+    res["mujoco_rollout"] = rollout_baseline(p, args.rollout_batch, args.rollout_steps, args.threads)
+    print(json.dumps({"mujoco_rollout": res["mujoco_rollout"]}), flush=True)
+    best = max(r["world_steps_per_s"] for r in res["sweep"])
+    res["speedup_vs_rollout"] = best / res["mujoco_rollout"]["world_steps_per_s"]
+    print(json.dumps({"speedup_vs_rollout": res["speedup_vs_rollout"]}), flush=True)
+  if args.out:
+    with open(args.out, "w") as f:
+      json.dump(res, f, indent=1)
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())

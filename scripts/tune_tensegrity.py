@@ -1,0 +1,84 @@
+"""`tendonsim tune --mechanism tensegrity`: gradient vs random-search tuning of the stiffness controller's gains."""
+
+import os
+import sys
+import time
+
+import numpy as np
+
+from tendonsim.errors import InputError
+
+
+def run(args) -> int:
+  from scripts import runtime
+  for name in ("steps", "batch", "held_out"):
+    if getattr(args, name) < 1:
+      raise InputError(f"--{name.replace('_', '-')}: must be >= 1, got {getattr(args, name)}")
+  horizon = 8.0 if args.horizon is None else args.horizon
+  out = os.path.abspath(args.out)
+  if os.path.exists(out) and not args.force:
+    raise InputError(f"output directory '{args.out}' exists; pass --force to replace it")
+  runtime.setup(x64=True)
+  with runtime.quiet_stdout():
+    import jax
+
+    from jaxtensegrity import control, model, protocols
+    from jaxtensegrity import stiffness_tests as st
+    from jaxtensegrity import tune
+    from learn import end_to_end as e2e
+    from learn import tensegrity as lt
+    from scripts import cli, plots, sweep_cmd
+    from tendonsim import pytree_io
+  p, name = cli.load_params("calibrated" if args.params == "design" else args.params, "tensegrity")
+  progress = cli._progress(args.no_progress)
+  args.float32 = False
+  pose, comp, origin = sweep_cmd.tensegrity_estimators(args, p, progress)
+  nets, pose_fn, comp_fn = lt.estimator_fns(pose, comp)
+  m = model.put_model(p)
+  t1 = protocols.t1(p, n_points=11)
+  sm = st.stiffness_model(p, t1.stiffness, t1.tensions)
+  train = e2e.training_batch(jax.random.PRNGKey(args.seed), max(64, 4 * args.batch), horizon)
+  held = e2e.training_batch(jax.random.PRNGKey(50_000 + args.seed), args.held_out, horizon)
+  g0 = control.default_gains()
+  lr = 0.1 if args.lr is None else args.lr
+  t0 = time.perf_counter()
+  bar = progress(total=args.steps, desc="gradient tuning", unit="step")
+  g_grad, h_grad = tune.tune_gradient(p, m, sm, nets, pose_fn, comp_fn, train, g0, steps=args.steps,
+                                      batch=args.batch, lr=lr, seed=args.seed, horizon=horizon,
+                                      progress=lambda i, l: (bar.set_postfix(loss=f"{l:.4g}"), bar.update(1)))
+  bar.close()
+  t_grad = time.perf_counter() - t0
+  budget = args.steps * args.batch
+  t0 = time.perf_counter()
+  bar = progress(total=budget // (2 * args.batch), desc="random search", unit="candidate")
+  g_rand, h_rand = tune.tune_random(p, m, sm, nets, pose_fn, comp_fn, train, g0, budget=budget, batch=args.batch,
+                                    seed=args.seed, horizon=horizon,
+                                    progress=lambda i, l: (bar.set_postfix(loss=f"{l:.4g}"), bar.update(1)))
+  bar.close()
+  t_rand = time.perf_counter() - t0
+  bar = progress(total=3, desc="held-out evaluation", unit="gain set")
+  results = {}
+  for key, g in (("initial", g0), ("gradient", g_grad), ("random_search", g_rand)):
+    met = tune.evaluate(p, m, sm, nets, pose_fn, comp_fn, held, g, horizon)
+    results[key] = {"gains": {n: float(getattr(g, n)) for n in tune.NAMES},
+                    "stiffness_rel_rmse": e2e.spread(met["stiffness_rel_rmse"]),
+                    "stiffness_rmse_N_per_m": e2e.spread(met["stiffness_rmse"]),
+                    "max_force_N": e2e.spread(met["max_force"]),
+                    "slack_or_collapse": int(np.sum(met["slack_or_collapse"])),
+                    "diverged": int(np.sum(met["diverged"]))}
+    bar.update(1)
+  bar.close()
+  doc = {"meta": {"mechanism": "tensegrity", "params": name, "seed": args.seed, "horizon_s": horizon,
+                  "train_scenarios": int(train.amplitude.shape[0]), "held_out": args.held_out,
+                  "budget_evaluations": budget, "batch": args.batch, "lr": lr, "estimators": origin,
+                  "device": str(jax.devices()[0].device_kind), "wall_time_s": {"gradient": t_grad, "random": t_rand},
+                  "evaluations_used": {"gradient": h_grad["evaluations"][-1],
+                                       "random": h_rand["evaluations"][-1] if h_rand["evaluations"] else 0}},
+         "held_out": results, "history": {"gradient": h_grad, "random_search": h_rand}}
+  os.makedirs(out, exist_ok=True)
+  pytree_io.write_atomic(os.path.join(out, "tune.json"), pytree_io.dumps(doc), overwrite=True)
+  plots.tune_curves(os.path.join(out, "tune.png"), doc)
+  line = ", ".join(f"{k} {v['stiffness_rel_rmse']['mean']:.4f}" for k, v in results.items())
+  print(f"held-out relative stiffness RMSE (mean over {args.held_out}): {line}; wrote {out}/tune.json, tune.png",
+        file=sys.stderr)
+  return 0
