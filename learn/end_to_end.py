@@ -20,7 +20,7 @@ from jaxtensegrity import scenarios
 
 
 def scenario_loss(comp_params, p, p_ctrl, m, sm, s, nets, pose_fn, comp_fn, horizon, gains=None,
-                  truncate: bool = True, estimate_weight: float = 1.0):
+                  truncate: bool = True, estimate_weight: float = 1.0, control_weight: float = 1.0):
   """One scenario's loss in mode 2 (0 when unexcited or flagged), and its metrics: the squared relative
   stiffness RMSE of the control outcome plus estimate_weight times the squared relative error of the
   closed-loop estimate K_hat against the window's true stiffness (the part of the outcome's error that
@@ -29,7 +29,7 @@ def scenario_loss(comp_params, p, p_ctrl, m, sm, s, nets, pose_fn, comp_fn, hori
   met = scenarios.run(p, p_ctrl, m, sm, s, nets, pose_fn, comp_fn, horizon, 1.0, gains, remat=True,
                       truncate=truncate)
   ok = jnp.isfinite(met["stiffness_rel_rmse"]) & ~met["diverged"] & ~met["slack_or_collapse"]
-  loss = met["stiffness_rel_rmse"] ** 2 + estimate_weight * met["estimate_rel_error"] ** 2
+  loss = control_weight * met["stiffness_rel_rmse"] ** 2 + estimate_weight * met["estimate_rel_error"] ** 2
   return jnp.where(ok, loss, 0.0), (met, ok)
 
 
@@ -51,14 +51,16 @@ def robust_mean(grads, ok, clip: float):
 
 
 def train(p, p_ctrl, m, sm, nets, pose_fn, comp_fn, key, *, steps: int, batch: int, horizon: float,
-          lr: float = 1e-3, clip: float = 1e3, gains=None, truncate: bool = True, progress=None):
+          lr: float = 1e-3, clip: float = 1e3, gains=None, truncate: bool = True, estimate_weight: float = 1.0,
+          control_weight: float = 1.0, progress=None):
   """Adam on the compensator's weights; a fresh scenario batch each step (drawn from key; no bumps
   or drift, which belong to the held-out sweep, not to the stiffness loss).
 
   Returns (comp params, history). progress(step, loss, kept, seconds) after each step.
   """
   def per(cp, s):
-    return scenario_loss(cp, p, p_ctrl, m, sm, s, nets, pose_fn, comp_fn, horizon, gains, truncate)
+    return scenario_loss(cp, p, p_ctrl, m, sm, s, nets, pose_fn, comp_fn, horizon, gains, truncate,
+                         estimate_weight, control_weight)
   grad_fn = jax.jit(jax.vmap(jax.value_and_grad(per, has_aux=True), in_axes=(None, 0)))
   tx = optax.adam(lr)
   params = nets["comp"][0]

@@ -57,9 +57,56 @@ def rollout_baseline(p, n_batch: int, n_steps: int, threads: int):
           "world_steps_per_s": n_batch * n_steps / dt, "finite": bool(np.all(np.isfinite(st)))}
 
 
+def export_models(models: str, path: str) -> None:
+  """Writes the two networks' configs and state leaves to one .npz (no orbax needed to read it back,
+  for machines with another orbax version)."""
+  import json as _json
+
+  import numpy as np
+  from flax import nnx
+
+  from learn import checkpoint
+  arrays = {}
+  for name in ("pose_map", "compensator"):
+    model, cfg, _ = checkpoint.restore(os.path.join(models, name))
+    leaves = [np.asarray(x) for x in jax_leaves(nnx.state(model))]
+    arrays[f"{name}.config"] = np.frombuffer(_json.dumps(cfg.to_dict()).encode(), dtype=np.uint8)
+    for i, x in enumerate(leaves):
+      arrays[f"{name}.{i:04d}"] = x
+  np.savez(path, **arrays)
+
+
+def jax_leaves(tree):
+  import jax
+  return jax.tree.leaves(tree)
+
+
+def import_models(path: str, dtype: str):
+  """The two networks back from `export_models`, in `dtype`."""
+  import json as _json
+
+  import numpy as np
+  from flax import nnx
+
+  from learn import nets
+  z = np.load(path)
+  out = []
+  for name in ("pose_map", "compensator"):
+    cfg = nets.NetConfig.from_dict(_json.loads(bytes(z[f"{name}.config"]).decode()))
+    cfg = nets.NetConfig(**{**cfg.to_dict(), "dtype": dtype})
+    graphdef, state = nnx.split(nets.abstract(cfg))
+    import jax
+    leaves, treedef = jax.tree.flatten(state)
+    vals = [np.asarray(z[f"{name}.{i:04d}"]).astype(dtype) for i in range(len(leaves))]
+    out.append(nnx.merge(graphdef, jax.tree.unflatten(treedef, vals)))
+  return out
+
+
 def main(argv=None) -> int:
   ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-  ap.add_argument("--models", required=True, help="directory with pose_map/ and compensator/ checkpoints")
+  ap.add_argument("--models", required=True, help="directory with pose_map/ and compensator/ checkpoints, or an "
+                                                  ".npz written by --export")
+  ap.add_argument("--export", default=None, help="write --models as one .npz here and stop")
   ap.add_argument("--dtype", choices=("float32", "float64"), default="float64")
   ap.add_argument("--batches", default="64", help="comma-separated batch sizes")
   ap.add_argument("--horizon", type=float, default=12.0)
@@ -72,6 +119,11 @@ def main(argv=None) -> int:
   ap.add_argument("--save-rows", default=None, help="write per-scenario metrics of the first batch (.npz)")
   ap.add_argument("--compare", default=None, help=".npz of the other precision's --save-rows, same seed")
   args = ap.parse_args(argv)
+  if args.export:
+    from scripts import runtime
+    runtime.setup(x64=True)
+    export_models(args.models, args.export)
+    return 0
 
   from scripts import runtime
   runtime.setup(x64=args.dtype == "float64")
@@ -85,9 +137,12 @@ def main(argv=None) -> int:
     from learn import checkpoint
     from learn import tensegrity as lt
   p = params.load(os.path.join(os.path.dirname(params.__file__), "data", "calibrated.json"))
-  dtype = None if args.dtype == "float64" else "float32"
-  pose, _, _ = checkpoint.restore(os.path.join(args.models, "pose_map"), dtype=dtype)
-  comp, _, _ = checkpoint.restore(os.path.join(args.models, "compensator"), dtype=dtype)
+  if args.models.endswith(".npz"):
+    pose, comp = import_models(args.models, args.dtype)
+  else:
+    dtype = None if args.dtype == "float64" else "float32"
+    pose, _, _ = checkpoint.restore(os.path.join(args.models, "pose_map"), dtype=dtype)
+    comp, _, _ = checkpoint.restore(os.path.join(args.models, "compensator"), dtype=dtype)
   nets, pose_fn, comp_fn = lt.estimator_fns(pose, comp)
   m = model.put_model(p)
   t1 = protocols.t1(p, n_points=11)
