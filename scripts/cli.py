@@ -77,6 +77,11 @@ def _parser() -> argparse.ArgumentParser:
                       description="Run a batch of random disturbance scenarios through the closed loop, chunked, "
                                   "sharded over every device and resumable; writes scenarios.csv, summary.json, plots.")
   sweep_cmd.add_arguments(sw)
+  from scripts import tune_cmd
+  tu = sub.add_parser("tune", help="tune controller gains by gradient through the closed loop, against random search",
+                      description="Gradient tuning of the controller gains over training scenarios, a random-search "
+                                  "baseline with the same number of closed-loop evaluations, held-out metrics of both.")
+  tune_cmd.add_arguments(tu)
   return ap
 
 
@@ -332,6 +337,14 @@ def cmd_sweep(args) -> int:
   return sweep_cmd.run_tensegrity(args) if args.mechanism == "tensegrity" else sweep_cmd.run_gripper(args)
 
 
+def cmd_tune(args) -> int:
+  if args.mechanism == "tensegrity":
+    from scripts import tune_tensegrity
+    return tune_tensegrity.run(args)
+  from scripts import tune_cmd
+  return tune_cmd.run_gripper(args)
+
+
 def cmd_train(args) -> int:
   from scripts import train_cmd
   return train_cmd.cmd_train(args, load_params, _progress(args.no_progress))
@@ -341,7 +354,7 @@ def main(argv=None) -> int:
   args = _parser().parse_args(argv)
   handlers = {"reproduce": cmd_reproduce, "export-mjcf": cmd_export_mjcf, "sysid": cmd_sysid, "params": cmd_params,
               "simulate": cmd_simulate, "train": cmd_train,
-              "sweep": cmd_sweep}
+              "sweep": cmd_sweep, "tune": cmd_tune}
   try:
     return handlers[args.command](args)
   except InputError as e:

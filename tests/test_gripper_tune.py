@@ -1,0 +1,104 @@
+"""Gain tuning of the gripper's pinch controller: the forward-mode gradient against central finite differences, the
+random search's evaluation budget, a tiny gradient run lowering the training loss, the CLI's overwrite guard."""
+
+import argparse
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxgripper import model, params, tune
+from jaxgripper import sweep as gsweep
+from tendonsim.errors import InputError
+
+HORIZON = 0.4  # s: 0.2 s grasp, 0.2 s hold (6 controller cycles), the ramp unsaturated at these rates
+BATCH = 2  # every call below has this batch shape: one compilation per jitted entry point
+FD_STEP = 1e-4  # in log-gain space
+# Central differences of a float64 loss: truncation ~ FD_STEP^2 |f'''| and rounding ~ 1e-16 / FD_STEP; measured
+# agreement on these scenarios is ~1e-8 relative. 1e-5 leaves room for other CPUs and still catches a wrong sign,
+# a dropped term or a gradient of a different loss (each wrong by O(1)).
+FD_RTOL, FD_ATOL = 1e-5, 1e-9
+
+
+@pytest.fixture(scope="module")
+def setup():
+  base = gsweep.base_params(params.design())
+  m = model.put_model(base)
+  scen = gsweep.scenarios(jax.random.PRNGKey(3), BATCH, base, HORIZON)
+  return base, m, scen
+
+
+def _mean_loss(z, base, m, scen):
+  return float(np.mean(np.asarray(tune.batch_rows(jnp.asarray(z), base, m, scen, HORIZON)["loss"])))
+
+
+def test_gradient_matches_central_differences(setup):
+  base, m, scen = setup
+  z = np.asarray(tune.to_log(tune.design_gains(base))) + np.array([0.1, -0.2, 0.5])  # off the design point
+  v, g = tune.batch_value_and_grad(jnp.asarray(z), base, m, scen, HORIZON)
+  g = np.asarray(g).mean(axis=0)
+  assert np.all(np.isfinite(g)), f"gradient of the loss w.r.t. the log-gains is not finite: {g}"
+  assert np.mean(np.asarray(v)) == pytest.approx(_mean_loss(z, base, m, scen), rel=1e-12), \
+      "the loss value from the forward-mode pass differs from the plain forward loss"
+  fd = np.array([(_mean_loss(z + FD_STEP * e, base, m, scen) - _mean_loss(z - FD_STEP * e, base, m, scen))
+                 / (2 * FD_STEP) for e in np.eye(3)])
+  assert np.all(np.abs(g) > 1e3 * FD_ATOL), f"a gain has no effect on the loss, the comparison would be empty: {g}"
+  np.testing.assert_allclose(g, fd, rtol=FD_RTOL, atol=FD_ATOL,
+                             err_msg="d loss / d (log kp1, log kp2, log ramp_rate): forward mode vs central FD")
+
+
+def test_random_search_spends_exactly_the_budget(setup, monkeypatch):
+  base, m, scen = setup
+  calls = []
+  inner = tune.batch_rows
+
+  def counting(z, p, mm, s, h):
+    calls.append(int(s.force.shape[0]))
+    return inner(z, p, mm, s, h)
+
+  monkeypatch.setattr(tune, "batch_rows", counting)
+  budget = 5 * BATCH  # population 2: generations of 2 and 3 (a lone incumbent joins the one before)
+  g, hist = tune.tune_random(base, m, scen, tune.design_gains(base), budget=budget, batch=BATCH, seed=0,
+                             horizon_s=HORIZON, population=2)
+  assert sum(calls) == budget, f"closed-loop scenario evaluations: {sum(calls)} != budget {budget} ({calls})"
+  assert hist["evaluations"][-1] == budget and len(hist["loss"]) == budget // BATCH
+  with pytest.raises(ValueError, match="multiple of batch"):
+    tune.tune_random(base, m, scen, tune.design_gains(base), budget=budget + 1, batch=BATCH, seed=0,
+                     horizon_s=HORIZON)
+  assert hist["incumbent_loss"] == [min(hist["loss"][:2]), min(hist["loss"][2:])], \
+      "the incumbent after each generation must be that generation's best on its minibatch"
+
+
+def test_tiny_gradient_run_lowers_the_training_loss(setup):
+  base, m, scen = setup
+  g0 = tune.design_gains(base)
+  g, hist = tune.tune_gradient(base, m, scen, g0, steps=3, batch=BATCH, lr=0.2, seed=0, horizon_s=HORIZON)
+  assert hist["evaluations"] == [BATCH, 2 * BATCH, 3 * BATCH]
+  before = _mean_loss(tune.to_log(g0), base, m, scen)
+  after = _mean_loss(tune.to_log(g), base, m, scen)
+  # at this horizon the hold phase is 6 cycles and the fingers are still closing: the loss is dominated by
+  # terms no gain removes in 0.2 s, and 3 steps of 0.2 lower it by ~0.4 % (deterministic; a wrong-signed or
+  # wrong-loss gradient raises it)
+  assert after < (1 - 1e-3) * before, f"training loss after 3 Adam steps {after:.6g} is not below {before:.6g}"
+
+
+def test_robust_mean_drops_nonfinite_and_outlier_rows():
+  g = np.array([[1.0, 0.0, 0.0], [1.2, 0.0, 0.0], [np.nan, 0.0, 0.0], [500.0, 0.0, 0.0], [0.8, 0.0, 0.0]])
+  mean, used = tune.robust_mean(g, np.ones(5, bool), factor=10.0)
+  assert used == 3 and mean[0] == pytest.approx(1.0), (mean, used)
+  mean, used = tune.robust_mean(g, np.zeros(5, bool), factor=10.0)
+  assert used == 0 and np.all(mean == 0)
+
+
+def test_cli_refuses_to_overwrite_without_force(tmp_path):
+  from scripts import tune_cmd
+  ap = argparse.ArgumentParser()
+  tune_cmd.add_arguments(ap)
+  (tmp_path / "tune.json").write_text("{}")
+  args = ap.parse_args(["--mechanism", "gripper", "--out", str(tmp_path)])
+  with pytest.raises(InputError, match="--force"):
+    tune_cmd.run_gripper(args)
+  with pytest.raises(InputError, match="--batch"):
+    tune_cmd.run_gripper(ap.parse_args(["--mechanism", "gripper", "--out", str(tmp_path / "x"), "--batch", "9",
+                                        "--train", "8"]))
