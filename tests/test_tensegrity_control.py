@@ -62,21 +62,25 @@ def test_pose_map_held_out_error_under_half_a_millimetre(pose_map):
   assert rep["held_out_rmse_3d_m"] < 5e-4, f"pose map held-out error {rep['held_out_rmse_3d_m'] * 1e3:.3f} mm RMS"
 
 
-def test_compensator_reduces_the_static_force_error(calibrated, pose_map):
+@pytest.fixture(scope="module")
+def compensator(calibrated, pose_map):
   pose, _ = pose_map
-  _, rep = lt.train_compensator(calibrated, calibrated, pose, seed=0,
-                                settings=lt.TrainSettings(layers=3, hidden=48, epochs=150))
+  return lt.train_compensator(calibrated, calibrated, pose, seed=0,
+                              settings=lt.TrainSettings(layers=3, hidden=32, epochs=120))
+
+
+def test_compensator_reduces_the_static_force_error(compensator):
+  _, rep = compensator
   assert rep["eq4_force_error_rms_N"] < 0.2 * rep["eq3_force_error_rms_N"], rep
 
 
 @pytest.fixture(scope="module")
-def short_loop(calibrated, pose_map):
+def short_loop(calibrated, pose_map, compensator):
   """A 1 s closed loop under a 2 Hz, 4 mm disturbance, with a 10-sample window; the loss is the relative
   error of the two loading half cycles' stiffness against the target."""
   p = calibrated
   pose, _ = pose_map
-  comp_cfg = lt.TrainSettings(layers=2, hidden=16, epochs=20)
-  comp, _ = lt.train_compensator(p, p, pose, seed=1, settings=comp_cfg)
+  comp, _ = compensator
   nets, pose_fn, comp_fn = lt.estimator_fns(pose, comp)
   m = model.put_model(p)
   t1 = protocols.t1(p, n_points=6)
@@ -122,11 +126,11 @@ def test_closed_loop_gradient_matches_central_differences(short_loop):
   assert abs(an - fd) <= 1e-4 * max(abs(fd), 1e-3) + 1e-8, f"directional derivative {an:.6e} vs central FD {fd:.6e}"
 
 
-def test_scenarios_flag_rows_on_their_own(calibrated, pose_map):
+def test_scenarios_flag_rows_on_their_own(calibrated, pose_map, compensator):
   """A scenario with an absurd (diverging) amplitude is flagged; its neighbours' metrics are bit-identical."""
   p = calibrated
   pose, _ = pose_map
-  comp, _ = lt.train_compensator(p, p, pose, seed=2, settings=lt.TrainSettings(layers=2, hidden=16, epochs=10))
+  comp, _ = compensator
   nets, pose_fn, comp_fn = lt.estimator_fns(pose, comp)
   m = model.put_model(p)
   t1 = protocols.t1(p, n_points=6)
