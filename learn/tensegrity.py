@@ -40,6 +40,16 @@ class TrainSettings:
     return TrainSettings(layers=10, hidden=100, epochs=epochs, lr=1e-3, weight_decay=1e-3)
 
 
+def fit_map(name: str, x, y, settings: TrainSettings, seed: int, progress=None):
+  """A fresh network of the settings' size, normalised on (x, y), trained on them; (model, history)."""
+  cfg = nets.NetConfig(in_dim=x.shape[1], out_dim=y.shape[1], hidden=settings.hidden, layers=settings.layers,
+                       activation=settings.activation, name=name)
+  model = nets.make(cfg, x, y, seed=seed)
+  hist = train.fit(model, x, y, epochs=settings.epochs, batch_size=settings.batch_size, lr=settings.lr,
+                   seed=seed, weight_decay=settings.weight_decay, progress=progress)
+  return model, hist
+
+
 def _jit_pose_samples(p, n):
   return jax.jit(lambda k: datasets.pose_samples(p, k, n))
 
@@ -58,11 +68,7 @@ def train_pose_map(p: JointParams, seed: int, settings: TrainSettings = TrainSet
   data = pose_dataset(p, seed) if data is None else data
   ok = data.ok
   x, y = data.euler[ok], data.z[ok]
-  cfg = nets.NetConfig(in_dim=POSE_IN, out_dim=POSE_OUT, hidden=settings.hidden, layers=settings.layers,
-                       activation=settings.activation, name="pose_map")
-  model = nets.make(cfg, x, y, seed=seed)
-  hist = train.fit(model, x, y, epochs=settings.epochs, batch_size=settings.batch_size, lr=settings.lr,
-                   seed=seed, weight_decay=settings.weight_decay, progress=progress)
+  model, hist = fit_map("pose_map", x, y, settings, seed, progress)
   val = np.asarray(hist["val_indices"], dtype=int)
   truth = train.evaluate(model, data.euler[ok][val], data.z_true[ok][val])
   err = np.linalg.norm(np.asarray(model(jnp.asarray(data.euler[ok][val]))) - data.z_true[ok][val], axis=1)
@@ -93,11 +99,7 @@ def train_compensator(p: JointParams, p_ctrl: JointParams, pose_model, seed: int
   data = load_dataset(p, p_ctrl, pose_model, seed) if data is None else data
   ok = data.ok
   x, y = data.features[ok], data.target[ok]
-  cfg = nets.NetConfig(in_dim=COMP_IN, out_dim=COMP_OUT, hidden=settings.hidden, layers=settings.layers,
-                       activation=settings.activation, name="compensator")
-  model = nets.make(cfg, x, y, seed=seed)
-  hist = train.fit(model, x, y, epochs=settings.epochs, batch_size=settings.batch_size, lr=settings.lr,
-                   seed=seed, weight_decay=settings.weight_decay, progress=progress)
+  model, hist = fit_map("compensator", x, y, settings, seed, progress)
   val = np.asarray(hist["val_indices"], dtype=int)
   raw = np.linalg.norm(y[val], axis=1)  # |F_e - F_hat|: Eq. (3)'s error
   left = np.linalg.norm(np.asarray(model(jnp.asarray(x[val]))) - y[val], axis=1)

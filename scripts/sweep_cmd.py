@@ -72,6 +72,26 @@ def _check_out(out: str, force: bool) -> None:
     raise InputError(f"output '{out}' exists and is not a directory")
 
 
+def run_chunks(args, fn, scen, out, config, in_axes, desc):
+  """The runner with a progress bar; Ctrl-C keeps the finished chunks. Returns (rows, info, wall seconds)."""
+  from tqdm import tqdm
+
+  from tendonsim import sweep
+  bar = tqdm(total=args.n, desc=desc, unit="scenario", disable=args.no_progress, file=sys.stderr, dynamic_ncols=True)
+  info = {}
+  t0 = time.perf_counter()
+  try:
+    rows = sweep.run(fn, scen, chunk=args.chunk, out_dir=out, config=config,
+                     progress=lambda done, total, elapsed: bar.update(done - bar.n), in_axes=in_axes,
+                     overwrite=args.force, info=info)
+  except KeyboardInterrupt:
+    bar.close()
+    print(f"interrupted: finished chunks are kept in {out}/chunks; rerun the same command to resume", file=sys.stderr)
+    raise
+  bar.close()
+  return rows, info, time.perf_counter() - t0
+
+
 def run_gripper(args) -> int:
   from scripts import runtime
   if args.mechanism != "gripper":
@@ -85,7 +105,6 @@ def run_gripper(args) -> int:
   runtime.setup(x64=not args.float32)
   with runtime.quiet_stdout():
     import jax
-    from tqdm import tqdm
 
     from jaxgripper import model
     from jaxgripper import sweep as gsweep
@@ -102,20 +121,7 @@ def run_gripper(args) -> int:
   fn = lambda s: gsweep.run_one(base, m, s, horizon, release)
   config = {"mechanism": "gripper", "params": pytree_io.content_hash(p), "horizon_s": horizon, "seed": args.seed,
             "release": release, "dtype": dtype, "version": __version__}
-  bar = tqdm(total=args.n, desc="gripper sweep", unit="scenario", disable=args.no_progress, file=sys.stderr,
-             dynamic_ncols=True)
-  info = {}
-  t0 = time.perf_counter()
-  try:
-    rows = sweep.run(fn, scen, chunk=args.chunk, out_dir=out, config=config,
-                     progress=lambda done, total, elapsed: bar.update(done - bar.n), in_axes=gsweep.IN_AXES,
-                     overwrite=args.force, info=info)
-  except KeyboardInterrupt:
-    bar.close()
-    print(f"interrupted: finished chunks are kept in {out}/chunks; rerun the same command to resume", file=sys.stderr)
-    raise
-  bar.close()
-  wall = time.perf_counter() - t0
+  rows, info, wall = run_chunks(args, fn, scen, out, config, gsweep.IN_AXES, "gripper sweep")
 
   table = {"scenario": np.arange(args.n), **rows}
   sweep.write_table(os.path.join(out, "scenarios.csv"), table, overwrite=True)
@@ -215,7 +221,6 @@ def run_tensegrity(args) -> int:
   with runtime.quiet_stdout():
     import jax
     import jax.numpy as jnp
-    from tqdm import tqdm
 
     from jaxtensegrity import model, protocols, scenarios
     from jaxtensegrity import stiffness_tests as st
@@ -237,20 +242,7 @@ def run_tensegrity(args) -> int:
   config = {"mechanism": "tensegrity", "params": pytree_io.content_hash(p), "horizon_s": horizon, "seed": args.seed,
             "mode": args.mode, "dtype": dtype, "version": __version__, "estimators": origin,
             "weights": [float(jnp.sum(jnp.abs(x))) for x in jax.tree.leaves(nets)]}
-  bar = tqdm(total=args.n, desc="tensegrity sweep", unit="scenario", disable=args.no_progress, file=sys.stderr,
-             dynamic_ncols=True)
-  info = {}
-  t0 = time.perf_counter()
-  try:
-    rows = sweep.run(fn, scen, chunk=args.chunk, out_dir=out, config=config,
-                     progress=lambda done, total, elapsed: bar.update(done - bar.n), in_axes=0,
-                     overwrite=args.force, info=info)
-  except KeyboardInterrupt:
-    bar.close()
-    print(f"interrupted: finished chunks are kept in {out}/chunks; rerun the same command to resume", file=sys.stderr)
-    raise
-  bar.close()
-  wall = time.perf_counter() - t0
+  rows, info, wall = run_chunks(args, fn, scen, out, config, 0, "tensegrity sweep")
   params = {k: np.asarray(getattr(scen, k)) for k in ("amplitude", "frequency", "phase", "drift", "bump_time",
                                                        "bump_height", "bump_width", "probe_mass_scale")}
   tg = np.asarray(scen.targets)

@@ -74,17 +74,21 @@ def test_compensator_reduces_the_static_force_error(compensator):
   assert rep["eq4_force_error_rms_N"] < 0.2 * rep["eq3_force_error_rms_N"], rep
 
 
+def loop_parts(calibrated, pose_map, compensator):
+  """(nets, pose_fn, comp_fn, model, stiffness model) shared by the closed-loop tests."""
+  p = calibrated
+  nets, pose_fn, comp_fn = lt.estimator_fns(pose_map[0], compensator[0])
+  m = model.put_model(p)
+  t1 = protocols.t1(p, n_points=6)
+  return nets, pose_fn, comp_fn, m, st.stiffness_model(p, t1.stiffness, t1.tensions)
+
+
 @pytest.fixture(scope="module")
 def short_loop(calibrated, pose_map, compensator):
   """A 1 s closed loop under a 2 Hz, 4 mm disturbance, with a 10-sample window; the loss is the relative
   error of the two loading half cycles' stiffness against the target."""
   p = calibrated
-  pose, _ = pose_map
-  comp, _ = compensator
-  nets, pose_fn, comp_fn = lt.estimator_fns(pose, comp)
-  m = model.put_model(p)
-  t1 = protocols.t1(p, n_points=6)
-  sm = st.stiffness_model(p, t1.stiffness, t1.tensions)
+  nets, pose_fn, comp_fn, m, sm = loop_parts(calibrated, pose_map, compensator)
   d0 = st.start_state(p, m, 4.0)
   sm = sm.replace(tension0=jnp.asarray(4.0), slider0=d0.act)
   dist = control.t3_disturbance(0.004, 2.0)
@@ -129,12 +133,7 @@ def test_closed_loop_gradient_matches_central_differences(short_loop):
 def test_scenarios_flag_rows_on_their_own(calibrated, pose_map, compensator):
   """A scenario with an absurd (diverging) amplitude is flagged; its neighbours' metrics are bit-identical."""
   p = calibrated
-  pose, _ = pose_map
-  comp, _ = compensator
-  nets, pose_fn, comp_fn = lt.estimator_fns(pose, comp)
-  m = model.put_model(p)
-  t1 = protocols.t1(p, n_points=6)
-  sm = st.stiffness_model(p, t1.stiffness, t1.tensions)
+  nets, pose_fn, comp_fn, m, sm = loop_parts(calibrated, pose_map, compensator)
   s = scenarios.draw(jax.random.PRNGKey(5), 3, 1.0)
   run = jax.jit(jax.vmap(lambda s: scenarios.run(p, p, m, sm, s, nets, pose_fn, comp_fn, 1.0)))
   clean = run(s)
