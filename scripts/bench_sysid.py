@@ -1,13 +1,45 @@
-"""Benchmark: gradient identification (LM on the JAX Jacobian) vs finite differences (SciPy least_squares).
+"""Benchmark: gradient identification (LM on the JAX Jacobian) vs finite-difference least squares.
 
-Both fit the same simulator to the same simulated log, from the same start, in
-the same unconstrained coordinates; the baseline's Jacobian comes from
-2-point finite differences over the jitted residual. Prints, per problem, the
-time each needs to bring the largest relative parameter error below the
-target, the final errors, and the residual evaluations. Compilation is timed
-separately (the first call of each jitted function).
+Both sides fit the same simulator to the same simulated logs, from the same
+start, in the same unconstrained coordinates, through the same jitted residual
+(noise-weighted, all logs concatenated); they differ only in where the
+Jacobian comes from. The problems are the recovery cases of the tests: six
+tensegrity parameters from a load-deflection and a static-load log (113
+implicit equilibrium solves per evaluation), six gripper parameters from the
+spring and tension-route logs (closed-form laws: a residual takes
+microseconds, so there the figures measure overheads); and the tensegrity
+case with every load-cell gain and IMU bias of the static-load log freed as
+well (11 parameters), where finite differences pay n + 1 = 12 evaluations of
+the simulator per Jacobian.
 
-  python -m scripts.bench_sysid [--problems gripper,tensegrity] [--target 0.01]
+  gradient    `fit.lm_solve`: the whole Levenberg-Marquardt loop as one
+              compiled program, the Jacobian by forward mode with the residual
+              evaluated once (`fit.value_and_jacobian`); and the same step
+              driven from Python one compiled step at a time, as `tendonsim
+              sysid` runs it (progress and a checkpoint after each step).
+  FD          SciPy `least_squares` with its default 2-point differences
+              (n + 1 residual evaluations per Jacobian), method "lm" (MINPACK)
+              and the default "trf", all other options at SciPy's defaults;
+              and `mujoco.minimize.least_squares`, the finite-difference
+              Gauss-Newton under `mujoco.sysid`, given the residual vmapped
+              over the perturbed points (one batched call per Jacobian).
+
+`mujoco.sysid` itself does not apply: in mujoco 3.17.0 it imports only with
+the `mujoco[sysid]` extras (colorama, tabulate, yaml), and it identifies
+`MjSpec` parameters from `mujoco.rollout` sensor traces, whereas these logs are
+predicted by custom force laws in JAX (tendon friction along the routes,
+quasi-static equilibria by implicit Newton solves) that native MuJoCo cannot
+express. Its optimiser is what the third baseline runs.
+
+Time to target: wall time until the largest relative parameter error first
+falls below --target (FD: the first residual evaluation at such a point; the
+compiled loop: a run stopped after the step that gets there). Each figure is
+the median of --repeats runs, the methods interleaved in every round, so load
+from other processes falls on all of them alike. Compilation (trace, lower,
+compile, with the persistent cache off) is reported apart and added in the
+"+compile" column. The load average of the machine is printed with the table.
+
+  python -m scripts.bench_sysid [--problems tensegrity,tensegrity-11,gripper] [--target 0.02] [--repeats 5]
 """
 
 import argparse
@@ -18,102 +50,276 @@ import time
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from scripts import runtime  # noqa: E402
 
+ITERATIONS = 60  # the command line's cap
+
 
 def problems():
-  import jax.numpy as jnp
+  """name -> (base params, mechanism, protocols, fitted names, truth factors, bounds, start overrides, noise seed).
+
+  The fit starts at the base set (with the overrides: the sensor errors are zero
+  in the design set, and a relative error needs a non-zero truth); the logs are
+  simulated at start x factors.
+  """
   import numpy as np
 
   from jaxgripper import params as gparams
   from jaxtensegrity import params as tparams
-  from sysid import fit
   base_g = gparams.load(os.path.join(os.path.dirname(gparams.__file__), "data", "calibrated.json"))
   base_g = base_g.replace(pin_mu=np.float64(0.15), bushing_mu=np.float64(0.15))
+  t_bounds = {"spring_k": (100.0, 5000.0), "mu_sheath": (0.0, 0.3), "central_bend": (0.0, 0.2), "d_fix": (0.02, 0.045)}
+  t_bounds.update({f"tension_cal_error[{i}]": (-0.5, 0.5) for i in range(4)})
+  t_bounds.update({f"imu_bias[{i}]": (None, None) for i in range(3)})
+  t_logs = ("load_deflection", "static_loads")
+  gains = [f"tension_cal_error[{i}]" for i in range(4)]
+  biases = [f"imu_bias[{i}]" for i in range(3)]
   return {
+      # tests/test_sysid_logs.py: mechanics, one load-cell gain and one IMU bias
+      "tensegrity": (tparams.design(), "tensegrity", t_logs,
+                     ("spring_k", "mu_sheath", "central_bend", gains[0], "d_fix", biases[0]),
+                     (0.7, 1.3, 1.4, 1.5, 0.8, 1.3), t_bounds, {3: 0.02, 5: 0.01}, 20),
+      # the same mechanics with every load-cell gain and IMU bias the static-load log can see
+      "tensegrity-11": (tparams.design(), "tensegrity", t_logs,
+                        ("spring_k", "mu_sheath", "central_bend", "d_fix", *gains, *biases),
+                        (0.7, 1.3, 1.4, 0.8, 1.5, 1.3, 1.2, 1.25, 1.3, 0.8, 1.2), t_bounds,
+                        {4: 0.05, 5: -0.06, 6: 0.08, 7: 0.08, 8: 0.01, 9: -0.012, 10: 0.008}, 20),
+      # tests/test_sysid_logs.py: spring law and routing losses
       "gripper": (base_g, "gripper", ("spring_force_deflection", "tension_route"),
                   ("spring_a", "spring_b", "spring_c", "constant_loss[0:2]", "constant_loss[2:4]", "pin_mu"),
-                  (1.3, 0.7, 1.45, 1.25, 0.75, 1.35), {"pin_mu": (0.0, 1.0)}),
-      "tensegrity": (tparams.design(), "tensegrity", ("load_deflection",), ("spring_k", "mu_sheath", "d_fix"),
-                     (0.7, 1.3, 0.9), {"spring_k": (100.0, 5000.0), "mu_sheath": (0.0, 0.3), "d_fix": (0.02, 0.045)}),
-  }, fit, jnp, np
+                  (1.3, 0.7, 1.45, 1.25, 0.75, 1.35), {"pin_mu": (0.0, 1.0)}, {}, 10),
+  }
 
 
-def run_one(name, spec, target, fit, jnp, np):
+def _compile(f, *args):
+  """AOT-compiled f and the seconds to trace, lower and compile it."""
   import jax
-  import scipy.optimize
+  t = time.perf_counter()
+  c = jax.jit(f).lower(*args).compile()
+  return c, time.perf_counter() - t
 
-  from sysid import experiments, logs
-  base, mech, protocols, names, factors, bounds = spec
+
+def _first_below(stamps, err, target):
+  """(time, evaluation count) of the first recorded point with err below target, else (None, None)."""
+  for k, (t, z) in enumerate(stamps):
+    if err(z) < target:
+      return t, k + 1
+  return None, None
+
+
+def build(spec):
+  """The problem's residual in z, start, truth and the error measure."""
+  import jax
+  import jax.numpy as jnp
+  import numpy as np
+
+  from sysid import experiments, fit, logs
+  base, mech, protocols, names, factors, bounds, overrides, key0 = spec
   items = fit.parse(type(base), list(names), bounds)
-  truth = fit.values(base, items) * np.array(factors)
+  b0 = fit.values(base, items)
+  for k, v in overrides.items():
+    b0[k] = v
+  base = fit.apply(base, items, jnp.asarray(b0))
+  truth = b0 * np.array(factors)
   p_true = fit.apply(base, items, jnp.asarray(truth))
   loaded = []
   for k, protocol in enumerate(protocols):
-    cols, noise = experiments.simulate(p_true, mech, protocol, jax.random.PRNGKey(10 + k))
+    cols, noise = experiments.simulate(p_true, mech, protocol, jax.random.PRNGKey(key0 + k))
     loaded.append(logs.Log(f"<{protocol}>", {"mechanism": mech, "protocol": protocol, "noise": noise}, cols))
   res = experiments.log_residual(base, loaded, items, fit.apply)
-  rz = jax.jit(lambda z: res(fit.decode(items, z)))
-  z0 = fit.encode(items, jnp.asarray(fit.start_inside(items, fit.values(base, items))))
-  dec = jax.jit(lambda z: fit.decode(items, z))
-  err = lambda z: float(np.max(np.abs(np.asarray(dec(jnp.asarray(z))) - truth) / np.abs(truth)))
-  err(z0)  # compile the error measure outside the timings
+  rz = lambda z: res(fit.decode(items, z))
+  z0 = np.asarray(fit.encode(items, jnp.asarray(fit.start_inside(items, b0))))
 
+  def err(z):  # in NumPy, off the clock: the largest relative error of the decoded parameters
+    theta = np.empty(len(items))
+    for k, it in enumerate(items):
+      v = float(z[k])
+      if it.lo is not None and it.hi is not None:
+        theta[k] = it.lo + (it.hi - it.lo) / (1.0 + np.exp(-v))
+      elif it.lo is not None:
+        theta[k] = it.lo + np.exp(v)
+      else:
+        theta[k] = v
+    return float(np.max(np.abs(theta - truth) / np.abs(truth)))
+  return rz, z0, err, len(items)
+
+
+def run_one(spec, target, repeats):
+  import jax
+  import jax.numpy as jnp
+  import mujoco.minimize
+  import numpy as np
+  import scipy.optimize
+
+  from sysid import fit
+  rz_py, z0, err, n = build(spec)
+  z0j = jnp.asarray(z0)
+  jax.jit(lambda x: x + 1.0).lower(z0j).compile()  # one-time start-up costs, off the compile timings
+  jax.eval_shape(rz_py, z0j)
+  limit0 = jnp.asarray(ITERATIONS)
+  # each method its own closures, so no method reuses another's trace; the gradient ones first (they pay for
+  # any trace the simulator caches)
+  rj_loop = fit.value_and_jacobian(rz_py)
+  solve, c_solve = _compile(lambda z, lim: fit.lm_solve(rj_loop, z, ITERATIONS, limit=lim), z0j, limit0)
+  t = time.perf_counter()
+  rj_step = jax.jit(fit.value_and_jacobian(rz_py))
+  s_init = fit.lm_init(rj_step, z0j)
+  c_init = time.perf_counter() - t
+  step, c_step = _compile(lambda s: fit.lm_step(rj_step, s), s_init)
+  rz, c_rz = _compile(rz_py, z0j)
+  vmapped = jax.vmap(rz_py, in_axes=1, out_axes=1)
+  vr1, c_v1 = _compile(vmapped, jnp.zeros((n, 1)))
+  vrn, c_vn = _compile(vmapped, jnp.zeros((n, n)))
+  m = int(rz(z0j).shape[0])
+
+  # where the compiled loop reaches the target: the step count to stop it after
+  _, tr = jax.block_until_ready(solve(z0j, limit0))
+  tr = jax.device_get(tr)
+  hit_step = next((k for k in range(int(tr.steps)) if tr.accepted[k] and err(tr.z[k]) < target), None)
+
+  def run_jit():
+    t0 = time.perf_counter()
+    s, _ = jax.block_until_ready(solve(z0j, limit0))
+    total = time.perf_counter() - t0
+    hit = None
+    if hit_step is not None:
+      t0 = time.perf_counter()
+      jax.block_until_ready(solve(z0j, jnp.asarray(hit_step)))
+      hit = time.perf_counter() - t0
+    return hit, (hit_step + 1 if hit_step is not None else None), total, np.asarray(s.z), int(tr.steps)
+
+  def run_stepped():  # as levenberg_marquardt with a callback: one compiled step and a host sync per step
+    stamps = []
+    t0 = time.perf_counter()
+    s = s_init
+    for _ in range(ITERATIONS + 1):  # the first step evaluates the start
+      s = step(s)
+      z, done = jax.device_get((s.z, s.done))
+      stamps.append((time.perf_counter() - t0, z))
+      if done:
+        break
+    total = time.perf_counter() - t0
+    t, k = _first_below(stamps, err, target)
+    return t, k, total, stamps[-1][1], len(stamps)
+
+  def run_scipy(method):
+    stamps = []
+    t0 = time.perf_counter()
+
+    def f(zz):
+      r = np.asarray(rz(jnp.asarray(zz)))
+      stamps.append((time.perf_counter() - t0, np.array(zz)))
+      return r
+    sol = scipy.optimize.least_squares(f, z0, jac="2-point", method=method, max_nfev=100 * (n + 1) * ITERATIONS)
+    total = time.perf_counter() - t0
+    t, k = _first_below(stamps, err, target)
+    return t, k, total, sol.x, len(stamps)
+
+  def run_mujoco():
+    stamps = []
+    t0 = time.perf_counter()
+
+    def f(x):  # (n, k) points -> (m, k) residuals, one batched call
+      r = np.asarray((vr1 if x.shape[1] == 1 else vrn)(jnp.asarray(x)))
+      now = time.perf_counter() - t0
+      stamps.extend((now, x[:, j].copy()) for j in range(x.shape[1]))
+      return r
+    x, _ = mujoco.minimize.least_squares(z0, f, max_iter=ITERATIONS, verbose=0)
+    total = time.perf_counter() - t0
+    t, k = _first_below(stamps, err, target)
+    return t, k, total, x, len(stamps)
+
+  methods = {"gradient LM, one compiled loop": (run_jit, c_solve),
+             "gradient LM, stepped (as the CLI)": (run_stepped, c_init + c_step),
+             "SciPy least_squares lm, 2-point FD": (lambda: run_scipy("lm"), c_rz),
+             "SciPy least_squares trf, 2-point FD": (lambda: run_scipy("trf"), c_rz),
+             "mujoco.minimize, FD vmapped": (run_mujoco, c_v1 + c_vn)}
+  runs = {k: [] for k in methods}
+  rounds, k = repeats, 0
+  while k < rounds:
+    t0 = time.perf_counter()
+    for name, (fn, _) in methods.items():
+      runs[name].append(fn())
+    if k == 0:  # fits of milliseconds: more rounds, about 3 s in all, for stabler medians
+      rounds = max(repeats, min(200, int(3.0 / (time.perf_counter() - t0))))
+    k += 1
   out = {}
-  # gradient: LM with the forward-mode Jacobian
-  t = time.perf_counter()
-  rj = jax.jit(lambda z: (rz(z), jax.jacfwd(rz)(z)))
-  jax.block_until_ready(rj(z0))
-  compile_s = time.perf_counter() - t
-  trace = []
-  t0 = time.perf_counter()
-  z, _ = fit.levenberg_marquardt(rz, z0, iterations=60, residual_and_jacobian=rj,
-                                 callback=lambda k, z, c: trace.append((time.perf_counter() - t0, err(z))))
-  total = time.perf_counter() - t0
-  hit = next((tt for tt, e in trace if e < target), None)
-  out["jax"] = {"time_to_target_s": hit, "total_s": total, "final_err": err(z), "compile_s": compile_s}
+  for name, (_, c) in methods.items():
+    rs = runs[name]
+    hits = [r[0] for r in rs if r[0] is not None]
+    out[name] = {"to_target_s": float(np.median(hits)) if len(hits) == len(rs) else None,
+                 "evals_to_target": rs[0][1], "total_s": float(np.median([r[2] for r in rs])),
+                 "final_err": err(rs[0][3]), "evals": rs[0][4], "compile_s": c,
+                 "spread": (min(hits), max(hits)) if hits else None}
+  r_s, rj_s = _median_times([rz, rj_step], z0j)
+  return out, {"m": m, "n": n, "residual_s": r_s, "rj_s": rj_s, "rounds": rounds}
 
-  # baseline: SciPy least_squares, 2-point finite differences over the jitted residual
-  t = time.perf_counter()
-  jax.block_until_ready(rz(z0))
-  compile_b = time.perf_counter() - t
-  calls = []
-  t0 = time.perf_counter()
 
-  def f(zz):
-    r = np.asarray(rz(jnp.asarray(zz)))
-    calls.append((time.perf_counter() - t0, err(zz)))
-    return r
-  sol = scipy.optimize.least_squares(f, np.asarray(z0), jac="2-point", method="lm", xtol=1e-12, ftol=1e-12, max_nfev=4000)
-  total_b = time.perf_counter() - t0
-  best, hit_b = np.inf, None
-  for tt, e in calls:
-    best = min(best, e)
-    if best < target and hit_b is None:
-      hit_b = tt
-  out["fd"] = {"time_to_target_s": hit_b, "total_s": total_b, "final_err": err(sol.x), "compile_s": compile_b,
-               "evaluations": len(calls)}
-  return out
+def _median_times(fns, *args, repeats=9):
+  """Median wall time of each of fns(*args), the calls interleaved."""
+  import jax
+  import numpy as np
+  for f in fns:
+    jax.block_until_ready(f(*args))
+  ts = [[] for _ in fns]
+  for _ in range(repeats):
+    for f, t in zip(fns, ts):
+      t0 = time.perf_counter()
+      jax.block_until_ready(f(*args))
+      t.append(time.perf_counter() - t0)
+  return [float(np.median(t)) for t in ts]
 
 
 def main(argv=None):
   ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-  ap.add_argument("--problems", default="gripper,tensegrity")
-  ap.add_argument("--target", type=float, default=0.01, help="largest relative parameter error to reach")
-  ap.add_argument("--seed", type=int, default=0, help="unused: the logs' noise seeds are fixed")
+  ap.add_argument("--problems", default="tensegrity,tensegrity-11,gripper")
+  ap.add_argument("--target", type=float, default=0.02,
+                  help="largest relative parameter error to reach (the recovery tests' 2 %%)")
+  ap.add_argument("--repeats", type=int, default=5, help="runs of each method, interleaved; medians are reported")
   args = ap.parse_args(argv)
   runtime.setup(x64=True)
   with runtime.quiet_stdout():
     import jax
-    probs, fit, jnp, np = problems()
-  print(f"device: {jax.devices()[0].device_kind}, cores: {os.cpu_count()}, float64")
+    jax.config.update("jax_enable_compilation_cache", False)  # compile times as a fresh machine sees them
+    probs = problems()
+  load0 = os.getloadavg()
+  print(f"device: {jax.devices()[0].device_kind}, {os.cpu_count()} cores, float64; jax {jax.__version__}; "
+        f"load average at start {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}")
   for name in args.problems.split(","):
-    r = run_one(name, probs[name], args.target, fit, jnp, np)
-    j, b = r["jax"], r["fd"]
-    speed = (b["time_to_target_s"] / j["time_to_target_s"]) if j["time_to_target_s"] and b["time_to_target_s"] else None
-    print(f"{name}: target max rel. param error {args.target:g}")
-    print(f"  gradient LM : {j['time_to_target_s']} s to target, {j['total_s']:.2f} s total, final err {j['final_err']:.2e}, compile {j['compile_s']:.1f} s")
-    print(f"  FD baseline : {b['time_to_target_s']} s to target, {b['total_s']:.2f} s total, final err {b['final_err']:.2e}, "
-          f"{b['evaluations']} evaluations, compile {b['compile_s']:.1f} s")
-    print(f"  speed-up to target: {speed:.2f}x" if speed else "  speed-up: n/a (a method did not reach the target)")
+    la = os.getloadavg()[0]
+    with runtime.quiet_stdout():
+      out, info = run_one(probs[name], args.target, args.repeats)
+    print(f"\n{name}: {info['n']} parameters, {info['m']} residuals; target: largest relative parameter error "
+          f"< {args.target:g}; median of {info['rounds']}; 1-min load {la:.1f} -> {os.getloadavg()[0]:.1f}")
+    print(f"  one residual {1e3 * info['residual_s']:.2f} ms, residual + forward-mode Jacobian "
+          f"{1e3 * info['rj_s']:.2f} ms ({info['rj_s'] / info['residual_s']:.2f} residuals)")
+    print("  seconds; evals: residual evaluations (gradient: residual + Jacobian), to the target and in all")
+    print(f"  {'method':38s} {'to target':>10s} {'(min-max)':>17s} {'+compile':>9s} {'compile':>8s} "
+          f"{'evals':>6s} {'total':>8s} {'evals':>6s} {'final err':>9s}")
+    for meth, r in out.items():
+      tt = f"{r['to_target_s']:.4f}" if r["to_target_s"] is not None else "not hit"
+      sp = f"({r['spread'][0]:.4f}-{r['spread'][1]:.4f})" if r["spread"] else ""
+      tc = f"{r['to_target_s'] + r['compile_s']:.2f}" if r["to_target_s"] is not None else "-"
+      print(f"  {meth:38s} {tt:>10s} {sp:>17s} {tc:>9s} {r['compile_s']:8.2f} {str(r['evals_to_target']):>6s} "
+            f"{r['total_s']:8.3f} {r['evals']:6d} {r['final_err']:9.2e}")
+    compared = set()
+    for label, pick in (("SciPy", lambda k: k.startswith("SciPy")), ("any FD", lambda k: not k.startswith("gradient"))):
+      fds = {k: v for k, v in out.items() if pick(k) and v["to_target_s"] is not None}
+      if not fds:
+        print(f"  vs the fastest {label}: n/a (no finite-difference fit reached the target)")
+        continue
+      best = min(fds, key=lambda k: fds[k]["to_target_s"])
+      if best in compared:
+        continue
+      compared.add(best)
+      b = fds[best]
+      for meth in ("gradient LM, one compiled loop", "gradient LM, stepped (as the CLI)"):
+        g = out[meth]
+        if g["to_target_s"] is None:
+          print(f"  {meth} vs {best}: n/a (did not reach the target)")
+          continue
+        print(f"  speed-up to target, {meth} vs {best}: {b['to_target_s'] / g['to_target_s']:.1f}x run, "
+              f"{(b['to_target_s'] + b['compile_s']) / (g['to_target_s'] + g['compile_s']):.1f}x with compilation")
+  load1 = os.getloadavg()
+  print(f"\nload average at end {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}")
 
 
 if __name__ == "__main__":

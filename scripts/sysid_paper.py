@@ -7,7 +7,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from sysid import fit, paper
-from tendonsim import pytree_io
 
 
 def _fit_one(mech, p, names, bounds, make_res, out_dir, progress, save):
@@ -30,7 +29,7 @@ def _fit_one(mech, p, names, bounds, make_res, out_dir, progress, save):
   fitted = fit.apply(p, items, jnp.asarray(theta))
   save(fitted, path)
   stats = fit.statistics(res, jnp.asarray(theta))
-  r = np.asarray(res(jnp.asarray(theta)))
+  r = stats["r"]
   return {"mechanism": mech, "names": [it.name for it in items], "initial": fit.values(p, items).tolist(),
           "fitted": theta.tolist(), "ci95": stats["ci95"].tolist(), "corr": stats["corr"].tolist(),
           "eig": stats["eig"].tolist(), "directions": stats["directions"].tolist(), "residuals_sigma": r.tolist(),

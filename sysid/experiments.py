@@ -99,13 +99,35 @@ def simulate(p, mechanism, protocol, key, inputs=None, noise=None):
   return cols, noise
 
 
+def measured_columns(log) -> list[str]:
+  """The log's measured columns, in the order `log_residual` stacks them."""
+  from sysid import logs as logmod
+  return [c for c in log.columns if c not in logmod.INPUTS[log.protocol]]
+
+
+def split_residual(logs, r) -> list[dict]:
+  """The inverse of `log_residual`'s stacking: per log, column -> its residuals (in noise units)."""
+  r = np.asarray(r)
+  out, k = [], 0
+  for lg in logs:
+    cols = {}
+    for c in measured_columns(lg):
+      n = np.size(lg.columns[c])
+      cols[c] = r[k:k + n]
+      k += n
+    out.append(cols)
+  if k != r.size:
+    raise ValueError(f"{r.size} residuals for logs with {k} measured values")
+  return out
+
+
 def log_residual(p, logs, items, apply):
   """theta -> residuals of all logs, each measured column divided by its noise."""
   from sysid import logs as logmod
   prepared = []
   for lg in logs:
     ins = {c: lg.columns[c] for c in logmod.INPUTS[lg.protocol]}
-    meas = {c: jnp.asarray(v) for c, v in lg.columns.items() if c not in ins}
+    meas = {c: jnp.asarray(lg.columns[c]) for c in measured_columns(lg)}
     prepared.append((lg.protocol, ins, meas, {c: lg.noise(c) for c in meas}))
 
   def res(theta):

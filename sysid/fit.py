@@ -10,7 +10,7 @@ a logistic squashing map, so every step stays inside the bounds.
 import dataclasses
 import math
 import re
-from typing import Callable
+from typing import Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -115,63 +115,155 @@ def check_inside(items, theta):
                        "a bounded fit must start inside")
 
 
+def value_and_jacobian(residual: Callable, mode: str = "auto") -> Callable:
+  """z -> (residual(z), d residual / dz), the residual evaluated once.
+
+  mode: "fwd" (one tangent per parameter), "rev" (one cotangent per residual)
+  or "auto" (fwd when there are no more parameters than residuals, as in every
+  fit here; through the implicit equilibrium solves a tangent then costs one
+  small linear solve per equilibrium). The plain
+  `(residual(z), jax.jacfwd(residual)(z))` runs the primal twice: XLA does not
+  merge the two copies of its solver loops, so that pair costs about two
+  residual evaluations and twice the compilation.
+  """
+  if mode not in ("auto", "fwd", "rev"):
+    raise ValueError(f"mode must be 'auto', 'fwd' or 'rev', got {mode!r}")
+  res = jax.jit(residual)  # traced once: the shape check below reuses the trace
+
+  def both(z):
+    r = res(z)
+    return r, r
+
+  def rj(z):
+    fwd = mode == "fwd"
+    if mode == "auto":
+      fwd = jnp.size(z) <= jax.eval_shape(res, z).size
+    J, r = (jax.jacfwd if fwd else jax.jacrev)(both, has_aux=True)(z)
+    return r, J
+  return rj
+
+
+class LMState(NamedTuple):
+  z: jax.Array  # (n,) the current iterate
+  r: jax.Array  # (m,) residual at z
+  J: jax.Array  # (m, n) its Jacobian
+  cost: jax.Array  # () |r|^2; inf before the first evaluation
+  lam: jax.Array  # () Marquardt damping
+  accepted: jax.Array  # () bool: the last step was taken
+  done: jax.Array  # () bool: converged (relative decrease < tol) or damping exhausted
+
+
+class LMTrace(NamedTuple):
+  z: jax.Array  # (iterations + 1, n) the start, then the iterate after each step (unchanged by a rejected one)
+  cost: jax.Array  # (iterations + 1,) its cost
+  accepted: jax.Array  # (iterations + 1,) bool (True for the start)
+  steps: jax.Array  # () int, entries set (the start and the steps taken)
+
+
+def lm_init(rj: Callable, z0, lam: float = 1e-3) -> LMState:
+  """The state before any evaluation (shapes only): the first `lm_step` evaluates z0 and takes it.
+
+  So a fit has one call site of rj, compiled once, whether it runs as one
+  loop or step by step.
+  """
+  r, J = jax.eval_shape(rj, z0)
+  return LMState(z=z0, r=jnp.zeros(r.shape, r.dtype), J=jnp.zeros(J.shape, J.dtype),
+                 cost=jnp.asarray(jnp.inf, r.dtype), lam=jnp.asarray(lam, r.dtype), accepted=jnp.asarray(False),
+                 done=jnp.asarray(False))
+
+
+def lm_step(rj: Callable, s: LMState, tol: float = 1e-12) -> LMState:
+  """One damped Gauss-Newton step with Marquardt's diagonal scaling, taken if it lowers the cost.
+
+  The residual and Jacobian are evaluated once, at the trial point, and kept
+  if the step is taken (a rejected step costs one evaluation, as in MINPACK).
+  From `lm_init` the trial point is z0 itself.
+  """
+  fresh = jnp.isinf(s.cost)
+  A = s.J.T @ s.J
+  g = s.J.T @ s.r
+  step = jnp.linalg.solve(A + s.lam * jnp.diag(jnp.diag(A) + 1e-12), -g)
+  z_new = jnp.where(fresh, s.z, s.z + step)
+  r_new, J_new = rj(z_new)
+  new_cost = r_new @ r_new
+  ok = jnp.isfinite(new_cost) & (fresh | (new_cost < s.cost))  # a wild trial step may overflow: it is then rejected
+  rel = (s.cost - new_cost) / jnp.maximum(s.cost, 1e-300)
+  keep = lambda new, old: jnp.where(ok, new, old)
+  lam = jnp.where(ok, jnp.maximum(s.lam / 3.0, 1e-12), jnp.minimum(s.lam * 10.0, 1e12))
+  return LMState(z=keep(z_new, s.z), r=keep(r_new, s.r), J=keep(J_new, s.J), cost=keep(new_cost, s.cost),
+                 lam=jnp.where(fresh, s.lam, lam), accepted=ok,
+                 done=jnp.where(fresh, ~ok, jnp.where(ok, rel < tol, lam >= 1e12)))  # or a start that is not finite
+
+
+def lm_solve(rj: Callable, z0, iterations: int = 30, lam: float = 1e-3, tol: float = 1e-12,
+             limit=None) -> tuple[LMState, LMTrace]:
+  """The whole fit as one traced loop (`lax.while_loop` over `lm_step`): no host round trip per step.
+
+  rj: z -> (r, dr/dz), e.g. `value_and_jacobian(residual)`. iterations
+  (static) caps the steps and sizes the trace; limit (traced int, at most
+  iterations) stops earlier without recompiling. The caller jits.
+  """
+  rj = jax.jit(rj)  # one trace, shared by lm_init's shape query and the loop body
+  s0 = lm_init(rj, z0, lam)
+  n = jnp.size(z0)
+  trace = LMTrace(z=jnp.zeros((iterations + 1, n), s0.z.dtype), cost=jnp.zeros(iterations + 1, s0.cost.dtype),
+                  accepted=jnp.zeros(iterations + 1, bool), steps=jnp.asarray(0))
+  limit = iterations if limit is None else jnp.minimum(limit, iterations)
+
+  def cond(carry):
+    s, tr = carry
+    return (tr.steps <= limit) & ~s.done
+
+  def body(carry):
+    s, tr = carry
+    s = lm_step(rj, s, tol)
+    k = tr.steps
+    return s, tr._replace(z=tr.z.at[k].set(s.z), cost=tr.cost.at[k].set(s.cost),
+                          accepted=tr.accepted.at[k].set(s.accepted), steps=k + 1)
+  return jax.lax.while_loop(cond, body, (s0, trace))
+
+
 def levenberg_marquardt(residual: Callable, z0, iterations: int = 30, lam: float = 1e-3, tol: float = 1e-12,
                         callback: Callable | None = None, residual_and_jacobian: Callable | None = None):
   """Minimises |residual(z)|^2 by Levenberg-Marquardt with the forward-mode Jacobian.
 
-  residual must be jit-able. callback(k, z, cost) is called after each
-  accepted or rejected step (progress, checkpoints); it may raise
-  KeyboardInterrupt to stop. residual_and_jacobian: an already jitted
-  z -> (r, dr/dz), to reuse a compilation. Returns (z, cost history).
+  residual must be jit-able. Without a callback the whole fit is one compiled
+  loop (`lm_solve`). callback(k, z, cost) is called after each accepted or
+  rejected step (progress, checkpoints); it may raise KeyboardInterrupt to
+  stop; the fit then runs one compiled `lm_step` per step, with the same
+  arithmetic. residual_and_jacobian: z -> (r, dr/dz) to use instead of
+  `value_and_jacobian(residual)`. Returns (z, cost history: the start and
+  each accepted step).
   """
-  rj_jax = residual_and_jacobian or jax.jit(lambda z: (residual(z), jax.jacfwd(residual)(z)))
-  dtype = jnp.asarray(z0).dtype
-
-  def rj(z):  # the step's small linear algebra runs in NumPy: no eager JAX dispatch per operation
-    r, J = rj_jax(jnp.asarray(z, dtype))
-    return np.asarray(r), np.asarray(J)
-
-  z = np.asarray(z0, dtype=np.float64)
-  r, J = rj(z)
-  cost = float(r @ r)
-  history = [cost]
-  for k in range(iterations):
-    A = J.T @ J
-    g = J.T @ r
-    step = np.linalg.solve(A + lam * np.diag(np.diag(A) + 1e-12), -g)
-    z_new = z + step
-    r_new, J_new = rj(z_new)
-    with np.errstate(over="ignore", invalid="ignore"):  # a wild trial step may overflow: it is then rejected
-      new_cost = float(r_new @ r_new)
-    if math.isfinite(new_cost) and new_cost < cost:
-      rel = (cost - new_cost) / max(cost, 1e-300)
-      z, r, J, cost = z_new, r_new, J_new, new_cost
-      lam = max(lam / 3.0, 1e-12)
-      history.append(cost)
-      if callback:
-        callback(k, jnp.asarray(z, dtype), cost)
-      if rel < tol:
-        break
-    else:
-      lam = min(lam * 10.0, 1e12)
-      if callback:
-        callback(k, jnp.asarray(z, dtype), cost)
-      if lam >= 1e12:
-        break
-  z = jnp.asarray(z, dtype)
-  return z, history
+  rj = jax.jit(residual_and_jacobian or value_and_jacobian(residual))
+  z0 = jnp.asarray(z0)
+  if callback is None:
+    s, tr = jax.jit(lambda z: lm_solve(rj, z, iterations, lam, tol))(z0)
+    tr = jax.device_get(tr)
+    return s.z, [float(tr.cost[0])] + [float(c) for c, a in zip(tr.cost[1:tr.steps], tr.accepted[1:tr.steps]) if a]
+  step = jax.jit(lambda s: lm_step(rj, s, tol))
+  s = step(lm_init(rj, z0, lam))  # evaluates the start
+  history = [float(s.cost)]
+  for k in range(0 if bool(s.done) else iterations):  # done already: a start that is not finite
+    s = step(s)
+    cost, accepted, done = jax.device_get((s.cost, s.accepted, s.done))
+    if accepted:
+      history.append(float(cost))
+    callback(k, s.z, float(cost))
+    if done:
+      break
+  return s.z, history
 
 
 def statistics(residual_theta: Callable, theta, n_dof_override: int | None = None):
   """Gauss-Newton statistics at theta (physical units).
 
   residual_theta: residuals already divided by their noise (so a good fit has
-  cost ~ m - n). Returns covariance, 95 % half-widths, correlation, and the
+  cost ~ m - n). Returns covariance, 95 % half-widths, correlation, the
   eigen-directions of the scaled Hessian with their eigenvalues (small ones
-  are unidentifiable combinations).
+  are unidentifiable combinations), and the residuals at theta.
   """
-  r = residual_theta(theta)
-  J = jax.jacfwd(residual_theta)(theta)
+  r, J = jax.jit(value_and_jacobian(residual_theta))(jnp.asarray(theta))
   m, n = J.shape
   dof = n_dof_override if n_dof_override is not None else max(m - n, 1)
   s2 = float(jnp.sum(r**2)) / dof
@@ -183,7 +275,7 @@ def statistics(residual_theta: Callable, theta, n_dof_override: int | None = Non
   sd = jnp.sqrt(jnp.clip(jnp.diag(cov), 0.0))
   corr = cov / jnp.outer(jnp.where(sd > 0, sd, 1.0), jnp.where(sd > 0, sd, 1.0))
   return {"cov": np.asarray(cov), "ci95": 1.959964 * np.asarray(sd), "corr": np.asarray(corr),
-          "eig": np.asarray(w), "directions": np.asarray(V), "s2": s2, "m": m, "n": n}
+          "eig": np.asarray(w), "directions": np.asarray(V), "s2": s2, "m": m, "n": n, "r": np.asarray(r)}
 
 
 def start_inside(items: list[Item], theta, margin: float = 0.01) -> np.ndarray:

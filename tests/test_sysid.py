@@ -4,9 +4,11 @@ import json
 import os
 
 import jax
+import jax.extend
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import scipy.optimize
 
 from jaxgripper import params as gparams
 from jaxgripper import protocols as gprot
@@ -33,6 +35,56 @@ def test_lm_and_statistics_on_linear_gaussian_problem():
   np.testing.assert_allclose(st["ci95"], 1.959964 * np.sqrt(np.diag(cov)), rtol=1e-8, err_msg="95 % half-widths")
   assert np.all(np.abs(np.asarray(z) - truth) < st["ci95"] * 1.5), "truth within the intervals (1.5x margin)"
   assert hist[-1] < hist[0]
+
+
+def _loop_residual(z):
+  """A residual with a solver loop inside (Newton for the cube root), like the equilibrium solves."""
+  def body(_, y):
+    return y - (y**3 - (2.0 + z**2)) / (3.0 * y**2)
+  root = jax.lax.fori_loop(0, 30, body, jnp.ones_like(z))
+  return jnp.concatenate([root - jnp.array([1.4, 1.3, 1.5]), 0.3 * (z - 0.5), jnp.array([z[0] * z[1] - 0.2])])
+
+
+def _count_loops(jaxpr):
+  n = 0
+  for eqn in jaxpr.eqns:
+    n += eqn.primitive.name in ("while", "scan")
+    for sub in jax.extend.core.jaxprs_in_params(eqn.params):
+      n += _count_loops(sub)
+  return n
+
+
+def test_value_and_jacobian_runs_the_residual_once():
+  traces = []
+  res = lambda z: (traces.append(1), _loop_residual(z))[1]
+  z = jnp.array([0.3, -0.4, 0.8])
+  rj = fit.value_and_jacobian(res)
+  r, J = jax.jit(rj)(z)
+  assert len(traces) == 1, f"the residual was traced {len(traces)} times for one value and Jacobian"
+  np.testing.assert_allclose(np.asarray(r), np.asarray(_loop_residual(z)), rtol=1e-14, err_msg="value")
+  np.testing.assert_allclose(np.asarray(J), np.asarray(jax.jacfwd(_loop_residual)(z)), rtol=1e-12, err_msg="Jacobian")
+  _, J_rev = fit.value_and_jacobian(_loop_residual, mode="rev")(z)
+  np.testing.assert_allclose(np.asarray(J_rev), np.asarray(J), rtol=1e-12, err_msg="reverse mode vs forward mode")
+  one = _count_loops(jax.make_jaxpr(_loop_residual)(z).jaxpr)
+  both = _count_loops(jax.make_jaxpr(fit.value_and_jacobian(_loop_residual))(z).jaxpr)
+  assert both == one, f"value and Jacobian hold {both} solver loops, the residual {one}: the primal runs twice"
+
+
+def test_lm_compiled_loop_and_stepped_fit_agree():
+  z0 = jnp.array([1.0, 1.0, 1.0])
+  z_loop, h_loop = fit.levenberg_marquardt(_loop_residual, z0, iterations=40)
+  seen = []
+  z_step, h_step = fit.levenberg_marquardt(_loop_residual, z0, iterations=40, callback=lambda k, z, c: seen.append(c))
+  np.testing.assert_allclose(np.asarray(z_step), np.asarray(z_loop), rtol=1e-12, err_msg="the same iterates")
+  np.testing.assert_allclose(h_step, h_loop, rtol=1e-12, err_msg="the same cost history")
+  assert all(b < a for a, b in zip(h_loop, h_loop[1:])), "the cost falls at every accepted step"
+  ref = scipy.optimize.least_squares(lambda z: np.asarray(_loop_residual(jnp.asarray(z))), np.ones(3),
+                                     xtol=1e-15, ftol=1e-15, gtol=1e-15)
+  np.testing.assert_allclose(np.asarray(z_loop), ref.x, rtol=1e-7, err_msg="LM vs SciPy's least-squares optimum")
+  assert len(seen) >= len(h_step) - 1, "the callback sees every step"
+  rj = fit.value_and_jacobian(_loop_residual)
+  s, tr = jax.jit(lambda z, lim: fit.lm_solve(rj, z, 40, limit=lim))(z0, 2)
+  assert int(tr.steps) == 3 and float(tr.cost[0]) == h_loop[0], "limit 2: the start and two steps"
 
 
 def test_bounded_reparameterisation_round_trip():
