@@ -108,5 +108,7 @@ def spread(values) -> dict:
   """Mean, standard deviation, median and 90th percentile over the finite values."""
   v = np.asarray(values, dtype=float)
   v = v[np.isfinite(v)]
+  if v.size == 0:
+    return {"n": 0, "mean": None, "std": None, "median": None, "p90": None}
   return {"n": int(v.size), "mean": float(v.mean()), "std": float(v.std()), "median": float(np.median(v)),
           "p90": float(np.percentile(v, 90))}

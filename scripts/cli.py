@@ -279,7 +279,7 @@ def cmd_sysid_logs(args) -> int:
              "cost": hist, "logs": args.logs}
   pytree_io.write_atomic(args.out + ".fit.json", pytree_io.dumps(summary), overwrite=True)
   from sysid import plots as sysid_plots
-  pngs = sysid_plots.residual_plots(args.out, loaded, np.asarray(st["r"]), np.asarray(res(jnp.asarray(theta0))))
+  pngs = sysid_plots.residual_plots(args.out, loaded, np.asarray(st["r"]))  # the fit's residuals: nothing recompiled
   for n, v, c in zip(summary["fit"], summary["fitted"], summary["ci95"]):
     print(f"{n} = {v:.6g} +- {c:.3g} (95 %)", file=sys.stderr)
   print(f"wrote {args.out}, {args.out}.fit.json and {len(pngs)} residual plots ({args.out}.residuals-*.png)",

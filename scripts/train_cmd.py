@@ -168,7 +168,7 @@ def _end_to_end(args, p, checkpoint, lt, pytree_io, progress) -> int:
             "grad_norm_clip": 1e3, "optimizer": str(optax.adam.__name__)}
   pytree_io.write_atomic(os.path.join(args.out, "end_to_end.json"), pytree_io.dumps(report), overwrite=True)
   b, a = report["supervised"]["stiffness_rel_rmse"], report["end_to_end"]["stiffness_rel_rmse"]
-  print(f"held-out relative stiffness RMSE: supervised {b['mean']:.4f} +- {b['std']:.4f}, "
-        f"end-to-end {a['mean']:.4f} +- {a['std']:.4f} (n = {a['n']}); wrote {args.out}/end_to_end.json",
-        file=sys.stderr)
+  fmt = lambda d: "no excited cycles" if d["n"] == 0 else f"{d['mean']:.4f} +- {d['std']:.4f}"
+  print(f"held-out relative stiffness RMSE: supervised {fmt(b)}, end-to-end {fmt(a)} (n = {a['n']}); "
+        f"wrote {args.out}/end_to_end.json", file=sys.stderr)
   return 0
