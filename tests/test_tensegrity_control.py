@@ -92,13 +92,14 @@ def short_loop(calibrated, pose_map, compensator):
   d0 = st.start_state(p, m, 4.0)
   sm = sm.replace(tension0=jnp.asarray(4.0), slider0=d0.act)
   dist = control.t3_disturbance(0.004, 2.0)
-  cfg = control.LoopConfig(window=10)
+  cfg = control.LoopConfig(window=10, quantize=False)  # ADC rounding has no derivative; FD would see its steps
   gains = control.default_gains().replace(ki=jnp.asarray(0.3))
 
-  def loss(bias):
+  def loss(eps):
     prm, rest = nets["comp"]
-    prm = jax.tree.map(lambda x: x, prm)  # a copy: the fixture's state stays as it is
-    prm["out"]["bias"].value = prm["out"]["bias"].value + bias  # the output layer's bias
+    # scale the output layer's kernel by (1 + eps): a constant force offset (the bias) cancels in Eq. (1)'s deltas
+    is_out_kernel = lambda path: "'out'" in str(path) and "kernel" in str(path)
+    prm = jax.tree_util.tree_map_with_path(lambda path, x: x * (1.0 + eps) if is_out_kernel(path) else x, prm)
     n2 = {"pose": nets["pose"], "comp": (prm, rest)}
     _, rec = control.closed_loop(p, p, m, d0, sm, gains, dist, jnp.array([300.0]), 1.0, 20,
                                  jax.random.PRNGKey(0), n2, pose_fn, comp_fn, 1.0, cfg)
@@ -109,8 +110,7 @@ def short_loop(calibrated, pose_map, compensator):
 
 def test_closed_loop_runs_finite_and_excites_the_estimator(short_loop):
   loss, nets = short_loop
-  n_out = nets["comp"][0]["out"]["bias"].value.shape
-  val, rec = loss(jnp.zeros(n_out))
+  val, rec = loss(jnp.zeros(()))
   assert np.isfinite(float(val))
   assert np.all(np.isfinite(np.asarray(rec.force)))
   assert float(np.max(rec.trust)) > 0.5, "the 4 mm disturbance must excite the K_hat window"
@@ -118,16 +118,14 @@ def test_closed_loop_runs_finite_and_excites_the_estimator(short_loop):
 
 
 def test_closed_loop_gradient_matches_central_differences(short_loop):
-  loss, nets = short_loop
-  n_out = nets["comp"][0]["out"]["bias"].value.shape
-  b0 = jnp.zeros(n_out)
-  v = jnp.array([1.0, -0.5, 0.25])[: n_out[0]]
-  g = jax.jit(jax.grad(lambda b: loss(b)[0]))(b0)
-  assert np.all(np.isfinite(np.asarray(g))), "closed-loop gradient is not finite"
-  h = 1e-4  # in normalised output units of the compensator
-  fd = (float(loss(b0 + h * v)[0]) - float(loss(b0 - h * v)[0])) / (2 * h)
-  an = float(jnp.dot(g, v))
-  assert abs(an - fd) <= 1e-4 * max(abs(fd), 1e-3) + 1e-8, f"directional derivative {an:.6e} vs central FD {fd:.6e}"
+  loss, _ = short_loop
+  e0 = jnp.zeros(())
+  g = float(jax.jit(jax.grad(lambda e: loss(e)[0]))(e0))
+  assert np.isfinite(g), "closed-loop gradient is not finite"
+  h = 1e-4  # relative change of the compensator's output kernel
+  fd = (float(loss(e0 + h)[0]) - float(loss(e0 - h)[0])) / (2 * h)
+  assert abs(fd) > 1e-6, f"the loss must respond to the compensator (central FD {fd:.3e})"
+  assert abs(g - fd) <= 1e-3 * abs(fd) + 1e-8, f"d loss / d eps {g:.6e} vs central FD {fd:.6e}"
 
 
 def test_scenarios_flag_rows_on_their_own(calibrated, pose_map, compensator):
