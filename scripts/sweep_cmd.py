@@ -188,17 +188,18 @@ def perturbation_sigmas(names=PERTURBED):
   return tuple(sig)
 
 
-def tensegrity_estimators(args, p, progress):
+def tensegrity_estimators(args, p, progress, float32: bool | None = None):
   """The pose map and compensator: restored from --models DIR (DIR/pose_map, DIR/compensator, as
   `tendonsim reproduce` writes them under models/), else trained here (seeded, the small default size)."""
   from learn import checkpoint
   from learn import tensegrity as lt
-  dtype = "float32" if args.float32 else None
+  float32 = args.float32 if float32 is None else float32
+  dtype = "float32" if float32 else None
   if args.models:
     pose, _, _ = checkpoint.restore(os.path.join(args.models, "pose_map"), dtype=dtype)
     comp, _, _ = checkpoint.restore(os.path.join(args.models, "compensator"), dtype=dtype)
     return pose, comp, "restored from " + args.models
-  if args.float32:
+  if float32:
     raise InputError("--float32 for the tensegrity needs --models DIR (networks trained in float64, e.g. by "
                      "`tendonsim reproduce`, under DIR/models)")
   from scripts import control_figures

@@ -8,6 +8,7 @@ Checkpoints (orbax) land in OUT/step_NNNNNNNN after every --save-every epochs
 one with its optimiser state. OUT/report.json holds the metrics.
 """
 
+import dataclasses
 import os
 import sys
 
@@ -43,15 +44,15 @@ def _settings(args, lt):
   if args.epochs is not None:
     if args.epochs < 1:
       raise InputError(f"--epochs: must be >= 1, got {args.epochs}")
-    s = s.__class__(**{**s.__dict__, "epochs": args.epochs})
+    s = dataclasses.replace(s, epochs=args.epochs)
   if args.lr is not None and not args.end_to_end:
     if not args.lr > 0:
       raise InputError(f"--lr: must be > 0, got {args.lr}")
-    s = s.__class__(**{**s.__dict__, "lr": args.lr})
+    s = dataclasses.replace(s, lr=args.lr)
   return s
 
 
-def _prepare_out(args, checkpoint):
+def _prepare_out(args):
   if os.path.exists(args.out) and not (args.force or args.resume or args.end_to_end):
     raise InputError(f"output directory '{args.out}' exists; pass --resume to continue or --force to replace it")
   if args.force and os.path.exists(args.out) and not args.end_to_end:
@@ -74,7 +75,7 @@ def cmd_train(args, load_params, progress) -> int:
     from tendonsim import pytree_io
   p, name = load_params(args.params, "tensegrity")
   settings = _settings(args, lt)
-  _prepare_out(args, checkpoint)
+  _prepare_out(args)
   if args.end_to_end:
     return _end_to_end(args, p, checkpoint, lt, pytree_io, progress)
 

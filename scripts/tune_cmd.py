@@ -31,9 +31,11 @@ def add_arguments(parser) -> None:
   parser.add_argument("--steps", type=int, default=15,
                       help="gradient steps; the random search gets steps x batch evaluations too (default: 15)")
   parser.add_argument("--batch", type=int, default=8, help="training scenarios per step or candidate (default: 8)")
-  parser.add_argument("--lr", type=float, default=0.15, help="Adam learning rate on the log-gains (default: 0.15)")
-  parser.add_argument("--horizon", type=float, default=HORIZON_S,
-                      help=f"simulated seconds per scenario, half grasp, half hold (default: {HORIZON_S})")
+  parser.add_argument("--lr", type=float, default=None,
+                      help="Adam learning rate on the log-gains (default: gripper 0.15, tensegrity 0.1)")
+  parser.add_argument("--horizon", type=float, default=None,
+                      help=f"simulated seconds per scenario (default: gripper {HORIZON_S}, half grasp, half hold; "
+                           "tensegrity 8)")
   parser.add_argument("--train", type=int, default=64, help="training scenarios (default: 64)")
   parser.add_argument("--held-out", type=int, default=64, help="held-out scenarios (default: 64)")
   parser.add_argument("--population", type=int, default=4,
@@ -110,6 +112,8 @@ def plot(path, hist_grad, hist_rand, held, title) -> None:
 
 def run_gripper(args) -> int:
   from scripts import runtime
+  args.horizon = HORIZON_S if args.horizon is None else args.horizon
+  args.lr = 0.15 if args.lr is None else args.lr
   _check(args)  # before any JAX work
   out = os.path.abspath(args.out)
   runtime.setup(x64=True)

@@ -8,16 +8,13 @@ import numpy as np
 
 from tendonsim.errors import InputError
 
-DEFAULT_GRIPPER_HORIZON = 2.5  # s: the shared --horizon default belongs to the gripper; 8 s here
-DEFAULT_GRIPPER_LR = 0.15  # the shared --lr default belongs to the gripper; 0.1 here
-
 
 def run(args) -> int:
   from scripts import runtime
   for name in ("steps", "batch", "held_out"):
     if getattr(args, name) < 1:
       raise InputError(f"--{name.replace('_', '-')}: must be >= 1, got {getattr(args, name)}")
-  horizon = 8.0 if args.horizon in (None, DEFAULT_GRIPPER_HORIZON) else args.horizon
+  horizon = 8.0 if args.horizon is None else args.horizon
   out = os.path.abspath(args.out)
   if os.path.exists(out) and not args.force:
     raise InputError(f"output directory '{args.out}' exists; pass --force to replace it")
@@ -34,8 +31,7 @@ def run(args) -> int:
     from tendonsim import pytree_io
   p, name = cli.load_params("calibrated" if args.params == "design" else args.params, "tensegrity")
   progress = cli._progress(args.no_progress)
-  args.float32 = False
-  pose, comp, origin = sweep_cmd.tensegrity_estimators(args, p, progress)
+  pose, comp, origin = sweep_cmd.tensegrity_estimators(args, p, progress, float32=False)
   nets, pose_fn, comp_fn = lt.estimator_fns(pose, comp)
   m = model.put_model(p)
   t1 = protocols.t1(p, n_points=11)
@@ -43,7 +39,7 @@ def run(args) -> int:
   train = e2e.training_batch(jax.random.PRNGKey(args.seed), max(64, 4 * args.batch), horizon)
   held = e2e.training_batch(jax.random.PRNGKey(50_000 + args.seed), args.held_out, horizon)
   g0 = control.default_gains()
-  lr = 0.1 if args.lr in (None, DEFAULT_GRIPPER_LR) else args.lr
+  lr = 0.1 if args.lr is None else args.lr
   t0 = time.perf_counter()
   bar = progress(total=args.steps, desc="gradient tuning", unit="step")
   g_grad, h_grad = tune.tune_gradient(p, m, sm, nets, pose_fn, comp_fn, train, g0, steps=args.steps,
