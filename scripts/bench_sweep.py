@@ -62,6 +62,7 @@ def export_models(models: str, path: str) -> None:
   for machines with another orbax version)."""
   import json as _json
 
+  import jax
   import numpy as np
   from flax import nnx
 
@@ -69,16 +70,11 @@ def export_models(models: str, path: str) -> None:
   arrays = {}
   for name in ("pose_map", "compensator"):
     model, cfg, _ = checkpoint.restore(os.path.join(models, name))
-    leaves = [np.asarray(x) for x in jax_leaves(nnx.state(model))]
+    leaves = [np.asarray(x) for x in jax.tree.leaves(nnx.state(model))]
     arrays[f"{name}.config"] = np.frombuffer(_json.dumps(cfg.to_dict()).encode(), dtype=np.uint8)
     for i, x in enumerate(leaves):
       arrays[f"{name}.{i:04d}"] = x
   np.savez(path, **arrays)
-
-
-def jax_leaves(tree):
-  import jax
-  return jax.tree.leaves(tree)
 
 
 def import_models(path: str, dtype: str):
@@ -86,6 +82,7 @@ def import_models(path: str, dtype: str):
   import json as _json
 
   import numpy as np
+  import jax
   from flax import nnx
 
   from learn import nets
@@ -95,7 +92,6 @@ def import_models(path: str, dtype: str):
     cfg = nets.NetConfig.from_dict(_json.loads(bytes(z[f"{name}.config"]).decode()))
     cfg = nets.NetConfig(**{**cfg.to_dict(), "dtype": dtype})
     graphdef, state = nnx.split(nets.abstract(cfg))
-    import jax
     leaves, treedef = jax.tree.flatten(state)
     vals = [np.asarray(z[f"{name}.{i:04d}"]).astype(dtype) for i in range(len(leaves))]
     out.append(nnx.merge(graphdef, jax.tree.unflatten(treedef, vals)))
