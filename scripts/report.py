@@ -182,14 +182,16 @@ def control_section(figures, raw) -> str:
          f"second half: mode 1 {t3['k_hat_mean_last_half'][0]:.3f}, mode 2 {t3['k_hat_mean_last_half'][1]:.3f} N/mm; "
          f"largest pose-map error during the run {t3['pose_error_max_mm'][0]:.2f} / {t3['pose_error_max_mm'][1]:.2f} mm.",
          "",
-         "Why mode 1 is far worse here than in the paper: Eq. (3) sums the four tendon forces along directions "
+         ("Why mode 1 misses the paper's figure: " if r1 > 2 * 0.0337 else "What limits mode 1: ")
+         + "Eq. (3) sums the four tendon forces along directions "
          "computed from the pose map, and the central tendon (8 mm long, carrying about three times an actuation "
          "tension) turns a pose error dz into a force error of roughly T4 dz / l4: at 0.5 mm and 20 N that is "
          "1.2 N, as large as the load itself. The pose map is trained (as in the paper) on unloaded, locked poses; "
          "under the arm's push the distal frame also translates as the rope swings about P, which R does not "
-         "show, so the error grows with the load and the Eq. (3) force can even fall as the push rises. The "
-         "compensator, trained on static loads, removes most of that force error, but the pose map still "
-         "under-reports the displacement, so mode 2's estimate runs high and its control settles below target.",
+         "show. The compensator, trained on static loads, removes most of that force error; the pose map's "
+         f"displacement error remains: mode 2's mean estimate over the second half is "
+         f"{100 * (t3['k_hat_mean_last_half'][1] / float(np.mean(t3['per_target'][1])) - 1):+.0f} % off its "
+         "achieved stiffness.",
          "",
          f"T5: the pulse (a {1e3 * t5['setup']['height']:.0f} mm tissue rise, Gaussian width "
          f"{1e3 * t5['setup']['width']:.0f} ms, tissue {t5['setup']['tissue_k'] / 1e3:.1f} N/mm) gives a peak of "
