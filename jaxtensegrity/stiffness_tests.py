@@ -27,8 +27,15 @@ T5_TARGET = 300.0  # N/m, paper §3.3
 
 
 def stiffness_model(p: JointParams, k_of_t1, t1_tensions, tension0: float = T3_PRELOAD,
-                    t_min: float = 1.0, t_max: float = 14.0) -> control.StiffnessModel:
-  """The controller's model from a T1 run (paper §3.1): tension = a + b K, and the preload point."""
+                    t_min: float = 1.0, t_max=None) -> control.StiffnessModel:
+  """The controller's model from a T1 run (paper §3.1): tension = a + b K, and the preload point.
+
+  t_max defaults to the highest T1 tension (12 N): the controller commands no tension beyond the range
+  its regression was fitted over. Past it the model extrapolates, and on the calibrated springs
+  (524 N/m x 25 mm = 13.1 N) the spring goes solid, the joint stiffens five-fold and an estimate
+  biased low runs the loop into that lock.
+  """
+  t_max = jnp.max(jnp.asarray(t1_tensions)) if t_max is None else t_max
   A = jnp.stack([k_of_t1, jnp.ones_like(k_of_t1)], axis=1)
   b, a = jnp.linalg.lstsq(A, jnp.asarray(t1_tensions))[0]
   eq = statics.pretension(p, tension0)

@@ -50,26 +50,58 @@ def robust_mean(grads, ok, clip: float):
   return mean, jnp.sum(keep)
 
 
+def trainable_labels(params, layers: str):
+  """optax.multi_transform labels: "train" on the leaves that move, "freeze" on the others.
+
+  layers: "all" (every weight) or "last" (the output layer only: 3 x (hidden + 1)
+  weights, a far lower-variance problem for noisy closed-loop gradients, which
+  keeps the supervised features and re-reads them for the dynamic loop).
+  """
+  if layers not in ("all", "last"):
+    raise ValueError(f"layers: expected 'all' or 'last', got {layers!r}")
+
+  def label(path, _):
+    names = [str(getattr(k, "key", getattr(k, "name", k))) for k in path]
+    return "train" if layers == "all" or "out" in names else "freeze"
+  return jax.tree_util.tree_map_with_path(label, params)
+
+
 def train(p, p_ctrl, m, sm, nets, pose_fn, comp_fn, key, *, steps: int, batch: int, horizon: float,
           lr: float = 1e-3, clip: float = 1e3, gains=None, truncate: bool = True, estimate_weight: float = 1.0,
-          control_weight: float = 1.0, progress=None):
+          control_weight: float = 1.0, layers: str = "all", validation=None, eval_every: int = 10,
+          progress=None):
   """Adam on the compensator's weights; a fresh scenario batch each step (drawn from key; no bumps
   or drift, which belong to the held-out sweep, not to the stiffness loss).
 
+  validation: a scenario batch (disjoint from training and held-out) evaluated
+  before the first step and every eval_every steps; the weights with the lowest
+  mean relative stiffness RMSE on it are returned (early stopping), so the
+  supervised start is kept when no step improves on it.
   Returns (comp params, history). progress(step, loss, kept, seconds) after each step.
   """
-  def per(cp, s):
-    return scenario_loss(cp, p, p_ctrl, m, sm, s, nets, pose_fn, comp_fn, horizon, gains, truncate,
-                         estimate_weight, control_weight)
-  grad_fn = jax.jit(jax.vmap(jax.value_and_grad(per, has_aux=True), in_axes=(None, 0)))
-  tx = optax.adam(lr)
+  def per(cp, s, ew, cw):
+    return scenario_loss(cp, p, p_ctrl, m, sm, s, nets, pose_fn, comp_fn, horizon, gains, truncate, ew, cw)
+  grad_fn = jax.jit(jax.vmap(jax.value_and_grad(per, has_aux=True), in_axes=(None, 0, None, None)))
   params = nets["comp"][0]
+  tx = optax.multi_transform({"train": optax.adam(lr), "freeze": optax.set_to_zero()},
+                             trainable_labels(params, layers))
   opt_state = tx.init(params)
-  hist = {"step": [], "loss": [], "kept": [], "seconds": []}
+  hist = {"step": [], "loss": [], "kept": [], "seconds": [], "val_step": [], "val_rel_rmse": [], "best_step": 0}
+  score = None
+  if validation is not None:
+    run_val = evaluator(p, p_ctrl, m, sm, pose_fn, comp_fn, horizon, gains)
+    def score(cp):  # mean over the runs with a measurable cycle; inf when there is none
+      v = run_val({"pose": nets["pose"], "comp": (cp, nets["comp"][1])}, validation)["stiffness_rel_rmse"]
+      v = v[np.isfinite(v)]
+      return float(v.mean()) if v.size else float("inf")
+    best, best_score = params, score(params)
+    hist["val_step"].append(0)
+    hist["val_rel_rmse"].append(best_score)
   t0 = time.time()
+  ew, cw = jnp.asarray(estimate_weight), jnp.asarray(control_weight)
   for i in range(steps):
     b = training_batch(jax.random.fold_in(key, i), batch, horizon)
-    (loss, (_, ok)), g = grad_fn(params, b)
+    (loss, (_, ok)), g = grad_fn(params, b, ew, cw)
     g, kept = robust_mean(g, ok, clip)
     updates, opt_state = tx.update(g, opt_state, params)
     params = optax.apply_updates(params, updates)
@@ -78,9 +110,18 @@ def train(p, p_ctrl, m, sm, nets, pose_fn, comp_fn, key, *, steps: int, batch: i
     hist["loss"].append(mean_loss)
     hist["kept"].append(int(kept))
     hist["seconds"].append(time.time() - t0)
+    if score is not None and ((i + 1) % eval_every == 0 or i + 1 == steps):
+      v = score(params)
+      hist["val_step"].append(i + 1)
+      hist["val_rel_rmse"].append(v)
+      if v < best_score:
+        best, best_score, hist["best_step"] = params, v, i + 1
     if progress is not None:
       progress(i, mean_loss, int(kept), time.time() - t0)
-  return params, hist
+  if score is None:
+    hist["best_step"] = steps
+    return params, hist
+  return best, hist
 
 
 def training_batch(key, n: int, horizon: float):
@@ -91,17 +132,33 @@ def training_batch(key, n: int, horizon: float):
   return s.replace(amplitude=amp, bump_height=z, drift=z)
 
 
+def held_out_batch(key, n: int, horizon: float):
+  """The comparison's disturbances: amplitudes over the whole 0-8 mm, 0.15-0.4 Hz, any phase, new targets
+  and noise seeds, no bumps or drift. Runs below ~1 mm have no cycle wide enough to measure
+  (`control.cycle_stiffness`) and drop out of the statistics (the report gives n)."""
+  s = scenarios.draw(key, n, horizon)
+  z = jnp.zeros(n)
+  return s.replace(bump_height=z, drift=z)
+
+
+def evaluator(p, p_ctrl, m, sm, pose_fn, comp_fn, horizon: float, gains=None, chunk: int = 64):
+  """A reusable evaluate(nets, scen) -> per-scenario metrics of mode 2 (NumPy), compiled once, in chunks."""
+  run = jax.jit(jax.vmap(lambda nets, s: scenarios.run(p, p_ctrl, m, sm, s, nets, pose_fn, comp_fn, horizon, 1.0,
+                                                       gains), in_axes=(None, 0)))
+
+  def evaluate(nets, scen):
+    n = scen.amplitude.shape[0]
+    out = []
+    for i in range(0, n, chunk):
+      part = jax.tree.map(lambda x: x[i:i + chunk], scen)
+      out.append(jax.tree.map(np.asarray, run(nets, part)))
+    return {k: np.concatenate([o[k] for o in out]) for k in out[0]}
+  return evaluate
+
+
 def evaluate(p, p_ctrl, m, sm, nets, pose_fn, comp_fn, scen, horizon: float, chunk: int = 64, gains=None):
   """Per-scenario metrics of mode 2 over a held-out batch, in chunks (NumPy arrays)."""
-  run = jax.jit(jax.vmap(lambda s: scenarios.run(p, p_ctrl, m, sm, s, nets, pose_fn, comp_fn, horizon, 1.0,
-                                                 gains)))
-  n = scen.amplitude.shape[0]
-  out = []
-  for i in range(0, n, chunk):
-    part = jax.tree.map(lambda x: x[i:i + chunk], scen)
-    got = run(part)
-    out.append(jax.tree.map(np.asarray, got))
-  return {k: np.concatenate([o[k] for o in out]) for k in out[0]}
+  return evaluator(p, p_ctrl, m, sm, pose_fn, comp_fn, horizon, gains, chunk)(nets, scen)
 
 
 def spread(values) -> dict:

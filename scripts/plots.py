@@ -184,3 +184,29 @@ def tune_curves(path, doc):
   for a in axes:
     a.grid(alpha=0.3)
   _save(fig, path)
+
+
+def end_to_end_curves(path, report, before, after):
+  """Training loss and validation error over the end-to-end steps; held-out errors, supervised against end to end."""
+  fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+  h = report["history"]
+  axes[0].plot(h["step"], h["loss"], ".-", ms=3, color="0.6", label="minibatch loss")
+  axes[0].set_xlabel("end-to-end step")
+  axes[0].set_ylabel("loss")
+  if h["val_step"]:
+    ax = axes[0].twinx()
+    ax.plot(h["val_step"], h["val_rel_rmse"], "o-", ms=3, color="C0", label="validation rel. RMSE")
+    ax.axvline(h["best_step"], color="C0", ls=":", lw=1)
+    ax.set_ylabel("validation relative stiffness RMSE", color="C0")
+  axes[0].legend(fontsize=7, loc="upper left")
+  b, a = before["stiffness_rel_rmse"], after["stiffness_rel_rmse"]
+  ok = np.isfinite(b) & np.isfinite(a)
+  axes[1].scatter(b[ok], a[ok], s=6)
+  hi = float(max(b[ok].max(), a[ok].max())) if ok.any() else 1.0
+  axes[1].plot([0, hi], [0, hi], "k--", lw=0.8)
+  axes[1].set_xlabel("supervised compensator")
+  axes[1].set_ylabel("end-to-end compensator")
+  axes[1].set_title(f"held-out relative stiffness RMSE (n = {int(ok.sum())})", fontsize=9)
+  for ax_ in axes:
+    ax_.grid(alpha=0.3)
+  _save(fig, path)

@@ -162,6 +162,23 @@ def gripper_section(figures, raw, set_name) -> str:
   return "\n".join(out)
 
 
+def _t3_limits(t3) -> str:
+  """Where each mode's tension command sat over the second half of T3, from the run."""
+  lo, hi = t3["tension_limits_N"]
+  cmd = np.asarray(t3["tension_cmd"])
+  half = cmd[:, cmd.shape[1] // 2:]
+  at_lo, at_hi = np.mean(half < lo + 0.3, axis=1), np.mean(half > hi - 0.3, axis=1)
+  parts = [f"mode {i + 1} {100 * at_lo[i]:.0f} % at the {lo:g} N floor and {100 * at_hi[i]:.0f} % at the {hi:g} N top"
+           for i in range(2)]
+  text = (f"Tension commands over T3's second half (limits {lo:g}-{hi:g} N, the top being T1's highest tension, "
+          "the range the stiffness model was fitted over): " + "; ".join(parts) + ".")
+  if t3["reduction"] < 0.5:
+    text += (f" The reduction ({100 * t3['reduction']:.1f} %) misses the 50 % mark because a mode pinned at a "
+             "limit no longer tracks: its error is the distance of that limit's stiffness from the targets, so the "
+             "ratio of the two RMSEs compares two tension limits more than two estimators.")
+  return text
+
+
 def control_section(figures, raw) -> str:
   t3, pm, cp, t5 = raw["T3"], raw["pose_map"], raw["compensator"], raw["T5"]
   r1, r2 = t3["rmse"]
@@ -192,6 +209,8 @@ def control_section(figures, raw) -> str:
          f"displacement error remains: mode 2's mean estimate over the second half is "
          f"{100 * (t3['k_hat_mean_last_half'][1] / float(np.mean(t3['per_target'][1])) - 1):+.0f} % off its "
          "achieved stiffness.",
+         "",
+         _t3_limits(t3),
          "",
          f"T5: the pulse (a {1e3 * t5['setup']['height']:.0f} mm tissue rise, Gaussian width "
          f"{1e3 * t5['setup']['width']:.0f} ms, tissue {t5['setup']['tissue_k'] / 1e3:.1f} N/mm) gives a peak of "

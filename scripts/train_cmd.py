@@ -34,6 +34,13 @@ def add_arguments(sub) -> None:
   t.add_argument("--horizon", type=float, default=8.0, help="end-to-end scenario length, s (default 8)")
   t.add_argument("--lr", type=float, default=None, help="learning rate (default 3e-3; end-to-end 1e-3)")
   t.add_argument("--held-out", type=int, default=256, help="end-to-end: held-out scenarios (default 256)")
+  t.add_argument("--validation", type=int, default=64,
+                 help="end-to-end: validation scenarios for early stopping (default 64; 0: keep the last step)")
+  t.add_argument("--eval-every", type=int, default=4, help="end-to-end: steps between validations (default 4)")
+  t.add_argument("--layers", choices=("last", "all"), default="last",
+                 help="end-to-end: fine-tune the output layer only (default) or every weight")
+  t.add_argument("--estimate-weight", type=float, default=1.0,
+                 help="end-to-end: weight of the stiffness-estimate error in the loss (default 1)")
   t.add_argument("--seed", type=int, default=0)
   t.add_argument("--force", action="store_true", help="replace an existing --out")
   t.add_argument("--no-progress", action="store_true")
@@ -147,29 +154,52 @@ def _end_to_end(args, p, checkpoint, lt, pytree_io, progress) -> int:
   m = jmodel.put_model(p)
   t1 = protocols.t1(p)
   sm = st.stiffness_model(p, t1.stiffness, t1.tensions)
-  held = e2e.training_batch(jax.random.PRNGKey(10_000 + args.seed), args.held_out, args.horizon)
+  for name, v, lo in (("--steps", args.steps, 1), ("--batch", args.batch, 1), ("--held-out", args.held_out, 1),
+                       ("--validation", args.validation, 0), ("--eval-every", args.eval_every, 1)):
+    if v < lo:
+      raise InputError(f"{name}: must be >= {lo}, got {v}")
+  if not args.horizon > 0:
+    raise InputError(f"--horizon: must be > 0 s, got {args.horizon}")
+  if not args.estimate_weight >= 0:
+    raise InputError(f"--estimate-weight: must be >= 0, got {args.estimate_weight}")
+  held = e2e.held_out_batch(jax.random.PRNGKey(10_000 + args.seed), args.held_out, args.horizon)
+  val = (e2e.held_out_batch(jax.random.PRNGKey(20_000 + args.seed), args.validation, args.horizon)
+         if args.validation else None)
   bar = progress(total=args.steps, desc="end-to-end", unit="step")
   lr = 1e-3 if args.lr is None else args.lr
+  if not lr > 0:
+    raise InputError(f"--lr: must be > 0, got {lr}")
   params, hist = e2e.train(p, p, m, sm, nets_, pose_fn, comp_fn, jax.random.PRNGKey(args.seed), steps=args.steps,
-                           batch=args.batch, horizon=args.horizon, lr=lr,
+                           batch=args.batch, horizon=args.horizon, lr=lr, estimate_weight=args.estimate_weight,
+                           layers=args.layers, validation=val, eval_every=args.eval_every,
                            progress=lambda i, l, k, s: (bar.set_postfix(loss=f"{l:.4g}", kept=k), bar.update(1)))
   bar.close()
   tuned = nets.merge(comp, params, nets.split(comp)[2])
   nets2, _, _ = lt.estimator_fns(pose, tuned)
-  before = e2e.evaluate(p, p, m, sm, nets_, pose_fn, comp_fn, held, args.horizon)
-  after = e2e.evaluate(p, p, m, sm, nets2, pose_fn, comp_fn, held, args.horizon)
+  evaluate = e2e.evaluator(p, p, m, sm, pose_fn, comp_fn, args.horizon)
+  before, after = evaluate(nets_, held), evaluate(nets2, held)
   step = checkpoint.latest(args.out) + args.steps
   checkpoint.save(args.out, step, tuned, cfg, {**extra, "end_to_end": hist})
-  report = {"held_out_scenarios": args.held_out, "horizon_s": args.horizon, "steps": args.steps,
-            "batch": args.batch, "lr": lr, "history": hist,
-            "supervised": {"stiffness_rel_rmse": e2e.spread(before["stiffness_rel_rmse"]),
-                           "stiffness_rmse_N_per_m": e2e.spread(before["stiffness_rmse"])},
-            "end_to_end": {"stiffness_rel_rmse": e2e.spread(after["stiffness_rel_rmse"]),
-                           "stiffness_rmse_N_per_m": e2e.spread(after["stiffness_rmse"])},
-            "grad_norm_clip": 1e3, "optimizer": str(optax.adam.__name__)}
+  import numpy as np
+  diff = after["stiffness_rel_rmse"] - before["stiffness_rel_rmse"]
+  both = np.isfinite(diff)
+  report = {"held_out_scenarios": args.held_out, "validation_scenarios": args.validation, "horizon_s": args.horizon,
+            "steps": args.steps, "batch": args.batch, "lr": lr, "layers": args.layers,
+            "estimate_weight": args.estimate_weight, "best_step": hist["best_step"], "history": hist,
+            "held_out_distribution": "amplitude 0-8 mm, 0.15-0.4 Hz, any phase, targets 0.26-0.36 N/mm, new noise "
+                                     "seeds, no bumps or drift; runs without a measurable cycle (< 1 mm) drop out",
+            "supervised": {k: e2e.spread(before[k]) for k in ("stiffness_rel_rmse", "stiffness_rmse",
+                                                               "estimate_rel_error")},
+            "end_to_end": {k: e2e.spread(after[k]) for k in ("stiffness_rel_rmse", "stiffness_rmse",
+                                                              "estimate_rel_error")},
+            "paired_difference": {**e2e.spread(diff), "fraction_improved": float(np.mean(diff[both] < 0))
+                                  if both.any() else None},
+            "grad_norm_clip": 1e3, "optimizer": "adam"}
   pytree_io.write_atomic(os.path.join(args.out, "end_to_end.json"), pytree_io.dumps(report), overwrite=True)
+  from scripts import plots
+  plots.end_to_end_curves(os.path.join(args.out, "end_to_end.png"), report, before, after)
   b, a = report["supervised"]["stiffness_rel_rmse"], report["end_to_end"]["stiffness_rel_rmse"]
   fmt = lambda d: "no excited cycles" if d["n"] == 0 else f"{d['mean']:.4f} +- {d['std']:.4f}"
-  print(f"held-out relative stiffness RMSE: supervised {fmt(b)}, end-to-end {fmt(a)} (n = {a['n']}); "
-        f"wrote {args.out}/end_to_end.json", file=sys.stderr)
+  print(f"held-out relative stiffness RMSE: supervised {fmt(b)}, end-to-end {fmt(a)} (n = {a['n']}, best step "
+        f"{hist['best_step']} of {args.steps}); wrote {args.out}/end_to_end.json and end_to_end.png", file=sys.stderr)
   return 0
