@@ -1,8 +1,10 @@
 """Sensors of the joint: tension hinges, IMU, EM tracker and motor encoders.
 
 Each takes the true quantity and a PRNG key and returns the reading. Noise and
-quantisation follow the parameters; with `quantize=False` a reading stays
-differentiable (quantisation has zero gradient almost everywhere).
+quantisation follow the parameters. Quantisation passes gradients straight
+through (the rounding's derivative taken as 1: its true derivative is zero
+almost everywhere, which would cut every feedback path through a sensor); with
+`quantize=False` a reading is the unrounded value.
 """
 
 import jax
@@ -19,11 +21,22 @@ def _normal(key, shape, dtype):
   return jax.random.normal(key, shape, jnp.float32).astype(dtype)
 
 
+@jax.custom_jvp
+def _round_through(x):
+  """jnp.round with the derivative of the identity (straight-through): the rounded value, bit for bit."""
+  return jnp.round(x)
+
+
+@_round_through.defjvp
+def _round_through_jvp(primals, tangents):
+  return _round_through(primals[0]), tangents[0]
+
+
 def _quantize(x, step, quantize):
   if not quantize:
     return x
   safe = jnp.where(step > 0, step, 1.0)
-  return jnp.where(step > 0, jnp.round(x / safe) * safe, x)
+  return jnp.where(step > 0, _round_through(x / safe) * safe, x)
 
 
 def tensions(p: JointParams, tension, tension_rate, key, quantize: bool = True):

@@ -1,11 +1,20 @@
 """Tuning the stiffness controller's gains (ki, kp, bandwidth, excitation) through the closed loop.
 
-Gradient: Adam on the log-gains (all positive), the gradient of the mean
-squared relative stiffness error over a minibatch of scenarios taken by
-`jax.grad` through the MJX loop (truncated at control periods, per-scenario
-outliers dropped, as for the end-to-end compensator). Baseline: random search
-around the incumbent in log space with the same number of closed-loop scenario
-evaluations (a gradient evaluation of one scenario counts as one).
+Gradient: Adam on the log-gains (all positive), the exact reverse-mode
+gradient (`jax.grad` through the whole MJX loop, `jax.checkpoint` per control
+period) of the mean squared relative stiffness error over a minibatch, taken
+on a smoothed plant (`smoothed`): the Stribeck excess off and the friction
+sign widened. Measured on 8 scenarios of 8 s (calibrated set): through the
+plant itself the exact gradient is ~1e73 (stick-slip makes the loop chaotic,
+each 50 ms period multiplying a perturbation by ~e), and the gradient truncated
+at each period cuts the feedback path plant -> sensors -> K_hat, so it points
+the wrong way (d loss / d log ki +36 and d / d log excitation -84 against
+central differences of -0.02 and +0.03); through the smoothed plant it matches
+central differences of that plant (h = 0.02 in log-gain) within 4 % on the two
+dominant gains. Gains tuned on the smoothed plant are evaluated on the plant.
+Baseline: random search around the incumbent in log space on the plant itself,
+with the same number of closed-loop scenario evaluations (a gradient
+evaluation of one scenario counts as one).
 """
 
 import time
@@ -30,7 +39,17 @@ def from_log(z) -> control.Gains:
   return control.Gains(**{n: v[i] for i, n in enumerate(NAMES)})
 
 
-def scenario_loss(z, p, m, sm, s, nets, pose_fn, comp_fn, horizon, mode=1.0, truncate=True):
+GRADIENT_FRICTION_VELOCITY = 0.01  # m/s, width of the friction sign in the smoothed plant (the plant's: 1 mm/s)
+
+
+def smoothed(p, friction_velocity: float = GRADIENT_FRICTION_VELOCITY):
+  """The plant the gradient is taken through: no Stribeck excess (static = kinetic friction) and a friction
+  sign at least `friction_velocity` wide. Everything else as p."""
+  return p.replace(stiction_ratio=jnp.ones_like(p.stiction_ratio),
+                   friction_velocity=jnp.maximum(p.friction_velocity, friction_velocity))
+
+
+def scenario_loss(z, p, m, sm, s, nets, pose_fn, comp_fn, horizon, mode=1.0, truncate=False):
   """Squared relative stiffness RMSE of one scenario (0 if unexcited or flagged), and the ok flag."""
   met = scenarios.run(p, p, m, sm, s, nets, pose_fn, comp_fn, horizon, mode, from_log(z), remat=True,
                       truncate=truncate)
@@ -43,9 +62,13 @@ def _batch(scen, idx):
 
 
 def tune_gradient(p, m, sm, nets, pose_fn, comp_fn, train, gains0, *, steps, batch, lr, seed, horizon,
-                  clip: float = 1e3, progress=None):
-  """Returns (gains, history with cumulative evaluations and the minibatch loss)."""
-  per = jax.vmap(jax.value_and_grad(lambda z, s: scenario_loss(z, p, m, sm, s, nets, pose_fn, comp_fn, horizon),
+                  clip: float = 1e3, friction_velocity: float = GRADIENT_FRICTION_VELOCITY, progress=None):
+  """Returns (gains, history with cumulative evaluations and the minibatch loss of the smoothed plant).
+
+  friction_velocity: the smoothed plant's friction-sign width (`smoothed`); 0 takes the gradient through
+  the plant itself."""
+  pg = smoothed(p, friction_velocity) if friction_velocity > 0 else p
+  per = jax.vmap(jax.value_and_grad(lambda z, s: scenario_loss(z, pg, m, sm, s, nets, pose_fn, comp_fn, horizon),
                                     has_aux=True), in_axes=(None, 0))
   per = jax.jit(per)
   tx = optax.adam(lr)

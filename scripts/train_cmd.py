@@ -29,10 +29,10 @@ def add_arguments(sub) -> None:
   t.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in --out")
   t.add_argument("--end-to-end", action="store_true",
                  help="compensator: fine-tune through the closed loop from the supervised checkpoint in --out")
-  t.add_argument("--steps", type=int, default=12, help="end-to-end optimiser steps (default 12)")
-  t.add_argument("--batch", type=int, default=4, help="end-to-end scenarios per step (default 4)")
+  t.add_argument("--steps", type=int, default=24, help="end-to-end optimiser steps (default 24)")
+  t.add_argument("--batch", type=int, default=8, help="end-to-end scenarios per step (default 8)")
   t.add_argument("--horizon", type=float, default=8.0, help="end-to-end scenario length, s (default 8)")
-  t.add_argument("--lr", type=float, default=None, help="learning rate (default 3e-3; end-to-end 1e-3)")
+  t.add_argument("--lr", type=float, default=None, help="learning rate (default 3e-3, also end to end)")
   t.add_argument("--held-out", type=int, default=256, help="end-to-end: held-out scenarios (default 256)")
   t.add_argument("--validation", type=int, default=64,
                  help="end-to-end: validation scenarios for early stopping (default 64; 0: keep the last step)")
@@ -166,7 +166,7 @@ def _end_to_end(args, p, checkpoint, lt, pytree_io, progress) -> int:
   val = (e2e.held_out_batch(jax.random.PRNGKey(20_000 + args.seed), args.validation, args.horizon)
          if args.validation else None)
   bar = progress(total=args.steps, desc="end-to-end", unit="step")
-  lr = 1e-3 if args.lr is None else args.lr
+  lr = 3e-3 if args.lr is None else args.lr
   if not lr > 0:
     raise InputError(f"--lr: must be > 0, got {lr}")
   params, hist = e2e.train(p, p, m, sm, nets_, pose_fn, comp_fn, jax.random.PRNGKey(args.seed), steps=args.steps,

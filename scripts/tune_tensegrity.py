@@ -15,6 +15,9 @@ def run(args) -> int:
     if getattr(args, name) < 1:
       raise InputError(f"--{name.replace('_', '-')}: must be >= 1, got {getattr(args, name)}")
   horizon = 8.0 if args.horizon is None else args.horizon
+  fw = 0.01 if args.friction_width is None else args.friction_width
+  if not fw >= 0:
+    raise InputError(f"--friction-width: must be >= 0 m/s, got {args.friction_width}")
   out = os.path.abspath(args.out)
   if os.path.exists(out) and not args.force:
     raise InputError(f"output directory '{args.out}' exists; pass --force to replace it")
@@ -43,7 +46,7 @@ def run(args) -> int:
   t0 = time.perf_counter()
   bar = progress(total=args.steps, desc="gradient tuning", unit="step")
   g_grad, h_grad = tune.tune_gradient(p, m, sm, nets, pose_fn, comp_fn, train, g0, steps=args.steps,
-                                      batch=args.batch, lr=lr, seed=args.seed, horizon=horizon,
+                                      batch=args.batch, lr=lr, seed=args.seed, horizon=horizon, friction_velocity=fw,
                                       progress=lambda i, l: (bar.set_postfix(loss=f"{l:.4g}"), bar.update(1)))
   bar.close()
   t_grad = time.perf_counter() - t0
@@ -69,7 +72,9 @@ def run(args) -> int:
   bar.close()
   doc = {"meta": {"mechanism": "tensegrity", "params": name, "seed": args.seed, "horizon_s": horizon,
                   "train_scenarios": int(train.amplitude.shape[0]), "held_out": args.held_out,
-                  "budget_evaluations": budget, "batch": args.batch, "lr": lr, "estimators": origin,
+                  "budget_evaluations": budget, "batch": args.batch, "lr": lr,
+                  "gradient_plant": {"stiction_ratio": 1.0, "friction_velocity_m_per_s": max(fw, float(p.friction_velocity))}
+                  if fw > 0 else "the plant itself", "estimators": origin,
                   "device": str(jax.devices()[0].device_kind), "wall_time_s": {"gradient": t_grad, "random": t_rand},
                   "evaluations_used": {"gradient": h_grad["evaluations"][-1],
                                        "random": h_rand["evaluations"][-1] if h_rand["evaluations"] else 0}},

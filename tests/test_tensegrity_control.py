@@ -139,3 +139,43 @@ def test_scenarios_flag_rows_on_their_own(calibrated, pose_map, compensator):
   assert bool(bad["diverged"][1]) and not bool(clean["diverged"][1])
   for k in clean:
     np.testing.assert_array_equal(np.asarray(bad[k])[[0, 2]], np.asarray(clean[k])[[0, 2]], err_msg=k)
+
+
+def test_tension_quantisation_passes_gradients_straight_through(calibrated):
+  from jaxtensegrity import sensors
+  p = calibrated
+  read = lambda T: sensors.tensions(p, T, jnp.zeros(4), jax.random.PRNGKey(0))
+  T = jnp.array([2.0, 3.0, 4.0, 5.0])
+  r = read(T)
+  step = float(p.tension_resolution)
+  np.testing.assert_allclose(np.asarray(r) / step, np.round(np.asarray(r) / step), atol=1e-9,
+                             err_msg="readings lie on the ADC grid")
+  J = jax.jacfwd(read)(T)
+  assert float(jnp.max(jnp.abs(jnp.diag(J)))) > 0.1, "rounding must not cut the reading's derivative"
+
+
+def test_gain_gradient_through_the_smoothed_plant_matches_central_differences(calibrated, pose_map, compensator):
+  """`tune.smoothed`: the exact gradient of a 1 s closed-loop stiffness loss w.r.t. the log-gains, through the
+  whole loop (no truncation), against central differences on the same smoothed plant."""
+  from jaxtensegrity import tune
+  p = tune.smoothed(calibrated)
+  nets, pose_fn, comp_fn, m, sm = loop_parts(calibrated, pose_map, compensator)
+  d0 = st.start_state(p, m, 4.0)
+  sm = sm.replace(tension0=jnp.asarray(4.0), slider0=d0.act)
+  dist = control.t3_disturbance(0.004, 2.0)
+  cfg = control.LoopConfig(window=10, quantize=False)
+  z0 = tune.to_log(control.default_gains().replace(ki=jnp.asarray(0.3)))
+
+  def loss(z):
+    _, rec = control.closed_loop(p, p, m, d0, sm, tune.from_log(z), dist, jnp.array([300.0]), 1.0, 20,
+                                 jax.random.PRNGKey(0), nets, pose_fn, comp_fn, 1.0, cfg)
+    k, kt, valid = control.cycle_stiffness(rec, 2.0, 2)
+    return jnp.sum(jnp.where(valid, ((k - kt) / kt) ** 2, 0.0))
+  f = jax.jit(loss)
+  g = np.asarray(jax.jit(jax.grad(loss))(z0))
+  assert np.all(np.isfinite(g)), g
+  h = 1e-4
+  fd = np.array([(float(f(z0.at[i].add(h))) - float(f(z0.at[i].add(-h)))) / (2 * h) for i in (0, 2)])
+  assert np.max(np.abs(fd)) > 1e-6, f"the loss must respond to ki and the bandwidth (FD {fd})"
+  np.testing.assert_allclose(g[[0, 2]], fd, rtol=1e-3, atol=1e-7,
+                             err_msg="d loss / d (log ki, log bandwidth): exact gradient vs central FD")
