@@ -59,9 +59,10 @@ def run(args) -> int:
   bar.close()
   t_rand = time.perf_counter() - t0
   bar = progress(total=3, desc="held-out evaluation", unit="gain set")
-  results = {}
+  results, per = {}, {}
   for key, g in (("initial", g0), ("gradient", g_grad), ("random_search", g_rand)):
     met = tune.evaluate(p, m, sm, nets, pose_fn, comp_fn, held, g, horizon)
+    per[key] = met["stiffness_rel_rmse"]
     results[key] = {"gains": {n: float(getattr(g, n)) for n in tune.NAMES},
                     "stiffness_rel_rmse": e2e.spread(met["stiffness_rel_rmse"]),
                     "stiffness_rmse_N_per_m": e2e.spread(met["stiffness_rmse"]),
@@ -70,6 +71,11 @@ def run(args) -> int:
                     "diverged": int(np.sum(met["diverged"]))}
     bar.update(1)
   bar.close()
+  for other in ("initial", "random_search"):  # the same held-out scenarios under both gain sets
+    d = per["gradient"] - per[other]
+    ok = np.isfinite(d)
+    results["gradient"][f"paired_vs_{other}"] = {**e2e.spread(d), "fraction_better": float(np.mean(d[ok] < 0))
+                                                 if ok.any() else None}
   doc = {"meta": {"mechanism": "tensegrity", "params": name, "seed": args.seed, "horizon_s": horizon,
                   "train_scenarios": int(train.amplitude.shape[0]), "held_out": args.held_out,
                   "budget_evaluations": budget, "batch": args.batch, "lr": lr,
