@@ -33,7 +33,8 @@ def add_arguments(sub) -> None:
   t.add_argument("--batch", type=int, default=8, help="end-to-end scenarios per step (default 8)")
   t.add_argument("--horizon", type=float, default=8.0, help="end-to-end scenario length, s (default 8)")
   t.add_argument("--lr", type=float, default=None, help="learning rate (default 3e-3, also end to end)")
-  t.add_argument("--held-out", type=int, default=256, help="end-to-end: held-out scenarios (default 256)")
+  t.add_argument("--held-out", type=int, default=320,
+                 help="end-to-end: held-out scenarios (default 320; ~85 %% have a measurable cycle)")
   t.add_argument("--validation", type=int, default=64,
                  help="end-to-end: validation scenarios for early stopping (default 64; 0: keep the last step)")
   t.add_argument("--eval-every", type=int, default=4, help="end-to-end: steps between validations (default 4)")
