@@ -1,12 +1,14 @@
 """End-to-end training of the compensator through the closed loop (`jax.grad` through MJX).
 
 The loss is the closed-loop stiffness error itself: for a batch of disturbance
-scenarios (`jaxtensegrity.scenarios`), the mean squared relative error between
-each excited cycle's ground-truth stiffness (the arm's force over displacement,
-as in T3) and its target. The gradient flows through the scanned loop (physics,
-sensors, pose map, compensator, controller), with `jax.checkpoint` on each
-control period so memory grows with the number of periods, not of steps.
-Training starts from the supervised compensator; only its weights move.
+scenarios (`jaxtensegrity.scenarios`), the squared relative error between each
+excited cycle's ground-truth stiffness (the arm's force over displacement, as in
+T3) and its target, plus the squared relative error of the loop's estimate K_hat
+against the window's true stiffness. The gradient flows through the scanned loop
+(physics, sensors, pose map, compensator, controller), truncated at each control
+period, with `jax.checkpoint` on each period so memory grows with the number of
+periods, not of steps. Training starts from the supervised compensator; by
+default only its output layer moves, and a validation batch picks the step kept.
 """
 
 import time
@@ -68,7 +70,7 @@ def trainable_labels(params, layers: str):
 
 def train(p, p_ctrl, m, sm, nets, pose_fn, comp_fn, key, *, steps: int, batch: int, horizon: float,
           lr: float = 1e-3, clip: float = 1e3, gains=None, truncate: bool = True, estimate_weight: float = 1.0,
-          control_weight: float = 1.0, layers: str = "all", validation=None, eval_every: int = 10,
+          control_weight: float = 1.0, layers: str = "last", validation=None, eval_every: int = 10,
           progress=None):
   """Adam on the compensator's weights; a fresh scenario batch each step (drawn from key; no bumps
   or drift, which belong to the held-out sweep, not to the stiffness loss).
@@ -154,11 +156,6 @@ def evaluator(p, p_ctrl, m, sm, pose_fn, comp_fn, horizon: float, gains=None, ch
       out.append(jax.tree.map(np.asarray, run(nets, part)))
     return {k: np.concatenate([o[k] for o in out]) for k in out[0]}
   return evaluate
-
-
-def evaluate(p, p_ctrl, m, sm, nets, pose_fn, comp_fn, scen, horizon: float, chunk: int = 64, gains=None):
-  """Per-scenario metrics of mode 2 over a held-out batch, in chunks (NumPy arrays)."""
-  return evaluator(p, p_ctrl, m, sm, pose_fn, comp_fn, horizon, gains, chunk)(nets, scen)
 
 
 def spread(values) -> dict:
