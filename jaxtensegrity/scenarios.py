@@ -12,6 +12,7 @@ their own row.
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 
 from jaxtensegrity import control, stiffness_tests
@@ -122,3 +123,20 @@ def run(p: JointParams, p_ctrl: JointParams, m, sm, s: Scenario, nets, pose_fn, 
       "max_pose_error": jnp.max(rec.z_err),  # m, pose-map error
       "estimate_rel_error": est_err,  # RMS of (K_hat - K_true) / K* over the trusted periods
   }
+
+
+def evaluator(p: JointParams, p_ctrl: JointParams, m, sm, pose_fn, comp_fn, horizon: float, chunk: int = 64):
+  """evaluate(nets, scen, gains) -> per-scenario metrics of `run` in mode 2 (NumPy), over a batch in chunks.
+
+  The networks' weights and the gains are traced arguments: one compilation serves every weight and gain
+  set (and every full chunk)."""
+  run1 = jax.jit(jax.vmap(lambda nets, s, g: run(p, p_ctrl, m, sm, s, nets, pose_fn, comp_fn, horizon, 1.0, g),
+                          in_axes=(None, 0, None)))
+
+  def evaluate(nets, scen, gains=None):
+    gains = control.default_gains() if gains is None else gains
+    n = scen.amplitude.shape[0]
+    parts = [jax.tree.map(np.asarray, run1(nets, jax.tree.map(lambda x: x[i:i + chunk], scen), gains))
+             for i in range(0, n, chunk)]
+    return {k: np.concatenate([q[k] for q in parts]) for k in parts[0]}
+  return evaluate

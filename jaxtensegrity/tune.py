@@ -96,8 +96,8 @@ def tune_random(p, m, sm, nets, pose_fn, comp_fn, train, gains0, *, budget, batc
                 sigma: float = 0.5, progress=None):
   """(1+1) random search in log-gain space: each candidate costs `batch` evaluations; the incumbent is
   replaced when a candidate's minibatch loss is lower than the incumbent's on the same minibatch."""
-  run = jax.jit(jax.vmap(lambda z, s: scenario_loss(z, p, m, sm, s, nets, pose_fn, comp_fn, horizon,
-                                                    truncate=False), in_axes=(None, 0)))
+  run = jax.jit(jax.vmap(lambda z, s: scenario_loss(z, p, m, sm, s, nets, pose_fn, comp_fn, horizon),
+                         in_axes=(None, 0)))
   rng = np.random.default_rng(seed + 1)
   n = train.amplitude.shape[0]
   z = to_log(gains0)
@@ -118,11 +118,3 @@ def tune_random(p, m, sm, nets, pose_fn, comp_fn, train, gains0, *, budget, batc
       progress(i, hist["loss"][-1])
     i += 1
   return from_log(z), hist
-
-
-def evaluate(p, m, sm, nets, pose_fn, comp_fn, held, gains, horizon, chunk: int = 64):
-  """Held-out per-scenario metrics (NumPy) under given gains, mode 2."""
-  run = jax.jit(jax.vmap(lambda s: scenarios.run(p, p, m, sm, s, nets, pose_fn, comp_fn, horizon, 1.0, gains)))
-  n = held.amplitude.shape[0]
-  parts = [jax.tree.map(np.asarray, run(_batch(held, slice(i, i + chunk)))) for i in range(0, n, chunk)]
-  return {k: np.concatenate([q[k] for q in parts]) for k in parts[0]}

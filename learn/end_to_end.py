@@ -91,9 +91,10 @@ def train(p, p_ctrl, m, sm, nets, pose_fn, comp_fn, key, *, steps: int, batch: i
   hist = {"step": [], "loss": [], "kept": [], "seconds": [], "val_step": [], "val_rel_rmse": [], "best_step": 0}
   score = None
   if validation is not None:
-    run_val = evaluator(p, p_ctrl, m, sm, pose_fn, comp_fn, horizon, gains)
+    run_val = scenarios.evaluator(p, p_ctrl, m, sm, pose_fn, comp_fn, horizon)
+
     def score(cp):  # mean over the runs with a measurable cycle; inf when there is none
-      v = run_val({"pose": nets["pose"], "comp": (cp, nets["comp"][1])}, validation)["stiffness_rel_rmse"]
+      v = run_val({"pose": nets["pose"], "comp": (cp, nets["comp"][1])}, validation, gains)["stiffness_rel_rmse"]
       v = v[np.isfinite(v)]
       return float(v.mean()) if v.size else float("inf")
     best, best_score = params, score(params)
@@ -143,21 +144,6 @@ def held_out_batch(key, n: int, horizon: float):
   return s.replace(bump_height=z, drift=z)
 
 
-def evaluator(p, p_ctrl, m, sm, pose_fn, comp_fn, horizon: float, gains=None, chunk: int = 64):
-  """A reusable evaluate(nets, scen) -> per-scenario metrics of mode 2 (NumPy), compiled once, in chunks."""
-  run = jax.jit(jax.vmap(lambda nets, s: scenarios.run(p, p_ctrl, m, sm, s, nets, pose_fn, comp_fn, horizon, 1.0,
-                                                       gains), in_axes=(None, 0)))
-
-  def evaluate(nets, scen):
-    n = scen.amplitude.shape[0]
-    out = []
-    for i in range(0, n, chunk):
-      part = jax.tree.map(lambda x: x[i:i + chunk], scen)
-      out.append(jax.tree.map(np.asarray, run(nets, part)))
-    return {k: np.concatenate([o[k] for o in out]) for k in out[0]}
-  return evaluate
-
-
 def spread(values) -> dict:
   """Mean, standard deviation, median and 90th percentile over the finite values."""
   v = np.asarray(values, dtype=float)
@@ -166,3 +152,10 @@ def spread(values) -> dict:
     return {"n": 0, "mean": None, "std": None, "median": None, "p90": None}
   return {"n": int(v.size), "mean": float(v.mean()), "std": float(v.std()), "median": float(np.median(v)),
           "p90": float(np.percentile(v, 90))}
+
+
+def paired(new, old) -> dict:
+  """`spread` of new - old over the scenarios where both are finite, and the fraction where new is lower (improved)."""
+  d = np.asarray(new, dtype=float) - np.asarray(old, dtype=float)
+  ok = np.isfinite(d)
+  return {**spread(d), "fraction_improved": float(np.mean(d[ok] < 0)) if ok.any() else None}

@@ -172,10 +172,15 @@ def _t3_limits(t3) -> str:
            for i in range(2)]
   text = (f"Tension commands over T3's second half (limits {lo:g}-{hi:g} N, the top being T1's highest tension, "
           "the range the stiffness model was fitted over): " + "; ".join(parts) + ".")
-  if t3["reduction"] < 0.5:
-    text += (f" The reduction ({100 * t3['reduction']:.1f} %) misses the 50 % mark because a mode pinned at a "
-             "limit no longer tracks: its error is the distance of that limit's stiffness from the targets, so the "
-             "ratio of the two RMSEs compares two tension limits more than two estimators.")
+  pinned = np.maximum(at_lo, at_hi) >= 0.5
+  if t3["reduction"] < 0.5 and pinned.any():
+    text += (f" The reduction ({100 * t3['reduction']:.1f} %) misses the 50 % mark with mode(s) "
+             f"{', '.join(str(i + 1) for i in np.flatnonzero(pinned))} pinned at a limit for most of the second half: "
+             "a pinned mode no longer tracks, its error is the distance of that limit's stiffness from the targets, "
+             "so the ratio of the two RMSEs compares tension limits more than estimators.")
+  elif t3["reduction"] < 0.5:
+    text += (f" The reduction ({100 * t3['reduction']:.1f} %) misses the 50 % mark with neither mode pinned: the "
+             "estimates' bias (above) sets both errors.")
   return text
 
 

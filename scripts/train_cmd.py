@@ -177,13 +177,11 @@ def _end_to_end(args, p, checkpoint, lt, pytree_io, progress) -> int:
   bar.close()
   tuned = nets.merge(comp, params, nets.split(comp)[2])
   nets2, _, _ = lt.estimator_fns(pose, tuned)
-  evaluate = e2e.evaluator(p, p, m, sm, pose_fn, comp_fn, args.horizon)
+  from jaxtensegrity import scenarios
+  evaluate = scenarios.evaluator(p, p, m, sm, pose_fn, comp_fn, args.horizon)
   before, after = evaluate(nets_, held), evaluate(nets2, held)
   step = checkpoint.latest(args.out) + args.steps
   checkpoint.save(args.out, step, tuned, cfg, {**extra, "end_to_end": hist})
-  import numpy as np
-  diff = after["stiffness_rel_rmse"] - before["stiffness_rel_rmse"]
-  both = np.isfinite(diff)
   report = {"held_out_scenarios": args.held_out, "validation_scenarios": args.validation, "horizon_s": args.horizon,
             "steps": args.steps, "batch": args.batch, "lr": lr, "layers": args.layers,
             "estimate_weight": args.estimate_weight, "best_step": hist["best_step"], "history": hist,
@@ -193,8 +191,7 @@ def _end_to_end(args, p, checkpoint, lt, pytree_io, progress) -> int:
                                                                "estimate_rel_error")},
             "end_to_end": {k: e2e.spread(after[k]) for k in ("stiffness_rel_rmse", "stiffness_rmse",
                                                               "estimate_rel_error")},
-            "paired_difference": {**e2e.spread(diff), "fraction_improved": float(np.mean(diff[both] < 0))
-                                  if both.any() else None},
+            "paired_difference": e2e.paired(after["stiffness_rel_rmse"], before["stiffness_rel_rmse"]),
             "grad_norm_clip": 1e3, "optimizer": "adam"}
   pytree_io.write_atomic(os.path.join(args.out, "end_to_end.json"), pytree_io.dumps(report), overwrite=True)
   from scripts import plots

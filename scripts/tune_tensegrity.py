@@ -25,7 +25,7 @@ def run(args) -> int:
   with runtime.quiet_stdout():
     import jax
 
-    from jaxtensegrity import control, model, protocols
+    from jaxtensegrity import control, model, protocols, scenarios
     from jaxtensegrity import stiffness_tests as st
     from jaxtensegrity import tune
     from learn import end_to_end as e2e
@@ -50,6 +50,7 @@ def run(args) -> int:
                                       progress=lambda i, l: (bar.set_postfix(loss=f"{l:.4g}"), bar.update(1)))
   bar.close()
   t_grad = time.perf_counter() - t0
+  pg = tune.smoothed(p, fw)
   budget = args.steps * args.batch
   t0 = time.perf_counter()
   bar = progress(total=budget // (2 * args.batch), desc="random search", unit="candidate")
@@ -60,8 +61,9 @@ def run(args) -> int:
   t_rand = time.perf_counter() - t0
   bar = progress(total=3, desc="held-out evaluation", unit="gain set")
   results, per = {}, {}
+  evaluate = scenarios.evaluator(p, p, m, sm, pose_fn, comp_fn, horizon)
   for key, g in (("initial", g0), ("gradient", g_grad), ("random_search", g_rand)):
-    met = tune.evaluate(p, m, sm, nets, pose_fn, comp_fn, held, g, horizon)
+    met = evaluate(nets, held, g)
     per[key] = met["stiffness_rel_rmse"]
     results[key] = {"gains": {n: float(getattr(g, n)) for n in tune.NAMES},
                     "stiffness_rel_rmse": e2e.spread(met["stiffness_rel_rmse"]),
@@ -72,14 +74,12 @@ def run(args) -> int:
     bar.update(1)
   bar.close()
   for other in ("initial", "random_search"):  # the same held-out scenarios under both gain sets
-    d = per["gradient"] - per[other]
-    ok = np.isfinite(d)
-    results["gradient"][f"paired_vs_{other}"] = {**e2e.spread(d), "fraction_better": float(np.mean(d[ok] < 0))
-                                                 if ok.any() else None}
+    results["gradient"][f"paired_vs_{other}"] = e2e.paired(per["gradient"], per[other])
   doc = {"meta": {"mechanism": "tensegrity", "params": name, "seed": args.seed, "horizon_s": horizon,
                   "train_scenarios": int(train.amplitude.shape[0]), "held_out": args.held_out,
                   "budget_evaluations": budget, "batch": args.batch, "lr": lr,
-                  "gradient_plant": {"stiction_ratio": 1.0, "friction_velocity_m_per_s": max(fw, float(p.friction_velocity))}
+                  "gradient_plant": {"stiction_ratio": float(pg.stiction_ratio),
+                                     "friction_velocity_m_per_s": float(pg.friction_velocity)}
                   if fw > 0 else "the plant itself", "estimators": origin,
                   "device": str(jax.devices()[0].device_kind), "wall_time_s": {"gradient": t_grad, "random": t_rand},
                   "evaluations_used": {"gradient": h_grad["evaluations"][-1],
