@@ -38,12 +38,19 @@ tensegrity's tuner, though it takes ~6x the time of a loss alone).
 Limits, measured with the defaults of `tendonsim tune` (2.5 s, batches of 8,
 120 evaluations): each scenario's pinch settles into one of two equilibria
 (contact force at release e.g. 5.3 or 6.7 N for a 5 N setpoint; which one
-switches at gain values of its own), and the q2-drift term is heavy-tailed
-and falls steeply only for Kp2 >~ 10 1/s, behind a rise between 2 and 9 1/s
-where the local gradient points to lower Kp2. A local method does not cross
-that; random search sometimes jumps it. Over seeds 0, 1, 2 the gradient-tuned
-gains beat the initial ones on every held-out set and the random search on
-one (seed 2); see the numbers in the tune report.
+switches at gain values of its own), and the loss has two basins in Kp2: one
+near 1 1/s (training loss ~0.35 at Kp1 250, ramp 22 N/s) and one above
+~10 1/s (~0.15-0.2 with Kp1 700-1000 and a ramp >= 22 N/s), with a rise
+between 2 and 6 1/s where the local gradient from the design point (Kp2 = 2)
+points to the basin near 1 1/s. Past Kp1 ~1500 rad/(m s) a stiff inner loop lets
+some grasps go (loss ~100 each), which 8-scenario minibatches rarely show.
+Both tuners therefore keep Kp1 <= `kp1_max` (the blocked-finger inner loop's
+overshoot-free limit), and the gradient tuner can screen `starts`
+Latin-hypercube points before its descent (`tendonsim tune` uses 4). Over
+seeds 0-11 (0-5 chose that configuration, 6-11 confirm it) the screened
+gradient beats the (1+lambda) search on the held-out mean loss on 9 and the
+initial gains on 11; two of its three losses are seeds whose screening
+minibatch favoured the basin near 1 1/s. The README has the table.
 """
 
 import time
@@ -58,6 +65,7 @@ from jaxgripper import control, kinematics, model, protocols
 from jaxgripper import sweep as gsweep
 from jaxgripper.params import GripperParams
 from tendonsim import smooth
+from tendonsim.starts import latin_hypercube
 from tendonsim.sweep import flag_bad
 
 Q2_SCALE = 0.1  # rad: a joint-2 drift of ~6 deg during the hold weighs like a 100 % force error
@@ -92,6 +100,23 @@ def to_log(g: Gains) -> jax.Array:
 def from_log(z: jax.Array) -> Gains:
   v = jnp.exp(z)
   return Gains(kp1=v[0], kp2=v[1], ramp_rate=v[2])
+
+
+def kp1_max(p: GripperParams) -> float:
+  """rad/(m s): the highest Kp1 the tuners may use. With the fingers blocked by the object every motor radian goes
+  into the springs (dx = r_a dtheta, thesis Eq. 8) and the command acts one cycle late, so the inner loop is
+  x_k+1 = x_k - g x_k-1 with g = Kp1 r_a T: real roots (no overshoot) for g <= 1/4, unstable past g = 1. The
+  bound is g = 1/4 (1029 rad/(m s) for the design's 7.5 mm pulley and 32.4 ms cycle; the design's Kp1 is g = 0.16).
+  Unbounded, both tuners went past it and lost held-out grasps (Kp1 2400-10600: g 0.6-2.6)."""
+  return 0.25 / (float(p.r_a) * p.control_period)
+
+
+def project(z, p: GripperParams):
+  """Log-gains z (3,) with log Kp1 clipped at log `kp1_max` (NumPy in, NumPy out; JAX in, JAX out)."""
+  cap = np.log(kp1_max(p))
+  if isinstance(z, np.ndarray):
+    return np.concatenate([np.minimum(z[:1], cap), z[1:]])
+  return z.at[0].min(cap)
 
 
 def as_dict(g: Gains) -> dict:
@@ -216,34 +241,61 @@ def robust_mean(g: np.ndarray, ok: np.ndarray, factor: float) -> tuple[np.ndarra
   return g[ok].mean(axis=0), int(ok.sum())
 
 
+START_BOX = float(np.log(10.0))  # half-width of the starts' box in log-gain space: each gain / 10 ... x 10
+
+
+def screen(p_base: GripperParams, m, b: gsweep.Scenario, z0: jax.Array, starts: int, seed: int,
+           horizon_s: float, half_width: float = START_BOX) -> tuple[jax.Array, dict]:
+  """The start of the descent: z0 and `starts` Latin-hypercube points around it (`tendonsim.starts`), each
+  evaluated on the minibatch b; the lowest mean loss wins. Costs (starts + 1) x batch evaluations.
+  Returns (log-gains, {"log_gains": candidates, "loss": their minibatch losses, "best": index})."""
+  cands = np.concatenate([np.asarray(z0)[None], latin_hypercube(np.random.default_rng(seed + 2), starts,
+                                                                np.asarray(z0), half_width)])
+  cands = np.stack([project(c, p_base) for c in cands])
+  losses = [_batch_loss(batch_rows(jnp.asarray(c), p_base, m, b, horizon_s)) for c in cands]
+  best = int(np.argmin(losses))
+  return jnp.asarray(cands[best]), {"log_gains": cands.tolist(), "loss": losses, "best": best}
+
+
 def tune_gradient(p_base: GripperParams, m, train: gsweep.Scenario, gains0: Gains, *, steps: int, batch: int,
-                  lr: float, seed: int, horizon_s: float, outlier: float = 10.0, progress=None):
+                  lr: float, seed: int, horizon_s: float, outlier: float = 10.0, starts: int = 0, progress=None):
   """Adam on the log-gains, minibatches of `batch` training scenarios: (gains, history).
 
-  Each step costs `batch` closed-loop evaluations (value and gradient of one
-  scenario count as one; by forward mode they take ~6x the time of a value
-  alone). The loss is smooth, but each scenario's pinch settles into one of
-  two equilibria (contact force at release e.g. 5.3 or 6.7 N for a 5 N
-  setpoint) and which one switches at gain values of its own; the gradient
-  sees the smooth part and steep slopes near a switch, which `robust_mean`
-  drops. The gains returned are the last iterate. history: cumulative
-  evaluations, the minibatch loss at the gains before each step, rows used,
-  seconds, log-gains.
+  `steps` minibatch evaluations in all: with starts > 0 the first (starts + 1)
+  of them screen the initial gains and `starts` Latin-hypercube points (a
+  factor 10 either way per gain, `screen`) on one minibatch and the descent
+  begins at the best; the remaining steps are Adam steps. Each Adam step costs
+  `batch` closed-loop evaluations (value and gradient of one scenario count
+  as one; by forward mode they take ~6x the time of a value alone). The loss
+  is smooth, but each scenario's pinch settles into one of two equilibria
+  (contact force at release e.g. 5.3 or 6.7 N for a 5 N setpoint) and which
+  one switches at gain values of its own; the gradient sees the smooth part
+  and steep slopes near a switch, which `robust_mean` drops. The gains
+  returned are the last iterate. history: cumulative evaluations, the
+  minibatch loss at the gains before each step, rows used, seconds,
+  log-gains, and the screening ("screen") when starts > 0.
   """
+  if starts < 0 or (starts > 0 and steps < starts + 2):
+    raise ValueError(f"starts: {starts} screened starts need steps >= starts + 2 (one Adam step), got {steps}")
   tx = optax.adam(lr)
-  z = to_log(gains0)
-  state = tx.init(z)
   n = train.force.shape[0]
-  hist = {"evaluations": [], "loss": [], "used": [], "seconds": [], "log_gains": [np.asarray(z).tolist()]}
+  batches = minibatches(n, batch, steps - starts if starts else steps, seed)
+  hist = {"evaluations": [], "loss": [], "used": [], "seconds": [], "log_gains": []}
   t0 = time.perf_counter()
-  for i, idx in enumerate(minibatches(n, batch, steps, seed)):
+  z, spent = project(to_log(gains0), p_base), 0
+  if starts:
+    z, hist["screen"] = screen(p_base, m, _take(train, batches[0]), z, starts, seed, horizon_s)
+    batches, spent = batches[1:], (starts + 1) * batch
+  state = tx.init(z)
+  hist["log_gains"].append(np.asarray(z).tolist())
+  for i, idx in enumerate(batches):
     v, g = batch_value_and_grad(z, p_base, m, _take(train, idx), horizon_s)
     v, g = np.asarray(v), np.asarray(g)
     ok = np.isfinite(v)
     gm, used = robust_mean(g, ok, outlier)
     upd, state = tx.update(jnp.asarray(gm), state, z)
-    z = optax.apply_updates(z, upd)
-    hist["evaluations"].append((i + 1) * batch)
+    z = project(optax.apply_updates(z, upd), p_base)  # projected gradient step: Kp1 stays at or below kp1_max
+    hist["evaluations"].append(spent + (i + 1) * batch)
     hist["loss"].append(float(v[ok].mean()) if ok.any() else float("nan"))
     hist["used"].append(used)
     hist["seconds"].append(time.perf_counter() - t0)
@@ -293,14 +345,14 @@ def tune_random(p_base: GripperParams, m, train: gsweep.Scenario, gains0: Gains,
   """
   gens = generations(budget, batch, population)
   rng = np.random.default_rng(seed + 1)
-  z = np.asarray(to_log(gains0))
+  z = project(np.asarray(to_log(gains0)), p_base)
   n = train.force.shape[0]
   hist = {"evaluations": [], "loss": [], "incumbent_loss": [], "incumbent_evaluations": [], "seconds": [],
           "sigma": [], "log_gains": [z.tolist()]}
   used, t0 = 0, time.perf_counter()
   for k, (size, idx) in enumerate(zip(gens, minibatches(n, batch, len(gens), seed))):
     b = _take(train, idx)
-    cands = [z] + [z + sigma * rng.standard_normal(z.shape[0]) for _ in range(size - 1)]
+    cands = [z] + [project(z + sigma * rng.standard_normal(z.shape[0]), p_base) for _ in range(size - 1)]
     losses = []
     for c in cands:
       losses.append(_batch_loss(batch_rows(jnp.asarray(c), p_base, m, b, horizon_s)))

@@ -1,7 +1,8 @@
 """`tendonsim tune --mechanism gripper`: gradient tuning of the pinch controller's gains against random search.
 
-  tendonsim tune --mechanism gripper [--steps 15] [--batch 8] [--lr 0.15] [--horizon 2.5] [--train 64]
-                 [--held-out 64] [--seed 0] [--params design|calibrated|PATH] [--out DIR] [--force] [--no-progress]
+  tendonsim tune --mechanism gripper [--steps 15] [--batch 8] [--lr 0.25] [--horizon 2.5] [--train 64]
+                 [--held-out 64] [--starts 4] [--seed 0] [--params design|calibrated|PATH] [--out DIR] [--force]
+                 [--no-progress]
 
 Tunes Kp1, Kp2 and the co-contraction ramp rate (jaxgripper/tune.py) by Adam
 on the closed-loop loss gradient over minibatches of training scenarios, and
@@ -32,7 +33,7 @@ def add_arguments(parser) -> None:
                       help="gradient steps; the random search gets steps x batch evaluations too (default: 15)")
   parser.add_argument("--batch", type=int, default=8, help="training scenarios per step or candidate (default: 8)")
   parser.add_argument("--lr", type=float, default=None,
-                      help="Adam learning rate on the log-gains (default: gripper 0.15, tensegrity 0.1)")
+                      help="Adam learning rate on the log-gains (default: gripper 0.25, tensegrity 0.1)")
   parser.add_argument("--horizon", type=float, default=None,
                       help=f"simulated seconds per scenario (default: gripper {HORIZON_S}, half grasp, half hold; "
                            "tensegrity 8)")
@@ -42,6 +43,10 @@ def add_arguments(parser) -> None:
                       help="random search: incumbent + candidates per generation (default: 4)")
   parser.add_argument("--sigma", type=float, default=0.5,
                       help="random search: initial step in log-gain space (default: 0.5)")
+  parser.add_argument("--starts", type=int, default=None,
+                      help="gripper: Latin-hypercube starts (a factor 10 either way per gain) screened with the "
+                           "initial gains on one minibatch before the descent, one minibatch evaluation each, out of "
+                           "--steps (default: gripper 4; 0 starts at the initial gains)")
   parser.add_argument("--seed", type=int, default=0, help="seed of scenarios, minibatches and candidates (default: 0)")
   parser.add_argument("--params", default="design", help="design | calibrated | PATH (default: design)")
   parser.add_argument("--out", default="tune-out", help="output directory (default: tune-out)")
@@ -66,6 +71,9 @@ def _check(args) -> None:
     raise InputError(f"--steps: the random search needs >= 2 minibatch evaluations, got {args.steps}")
   if args.population < 2:
     raise InputError(f"--population: must be >= 2, got {args.population}")
+  if args.starts < 0 or (args.starts and args.steps < args.starts + 2):
+    raise InputError(f"--starts: {args.starts} starts need --steps >= {args.starts + 2} (one Adam step after the "
+                     f"screening), got {args.steps}")
   if not args.lr > 0 or not args.sigma > 0:
     raise InputError(f"--lr and --sigma: must be > 0, got {args.lr} and {args.sigma}")
   out = os.path.abspath(args.out)
@@ -116,7 +124,8 @@ def plot(path, hist_grad, hist_rand, held, title) -> None:
 def run_gripper(args) -> int:
   from scripts import runtime
   args.horizon = HORIZON_S if args.horizon is None else args.horizon
-  args.lr = 0.15 if args.lr is None else args.lr
+  args.lr = 0.25 if args.lr is None else args.lr
+  args.starts = 4 if args.starts is None else args.starts
   _check(args)  # before any JAX work
   out = os.path.abspath(args.out)
   runtime.setup(x64=True)
@@ -148,9 +157,10 @@ def run_gripper(args) -> int:
 
   wall = {}
   t0 = time.perf_counter()
-  b = bar(args.steps, "gradient tuning")
+  b = bar(args.steps - (args.starts + 1 if args.starts else 0), "gradient tuning")
   g_grad, h_grad = tune.tune_gradient(base, m, train, g0, steps=args.steps, batch=args.batch, lr=args.lr,
-                                      seed=args.seed, horizon_s=args.horizon, progress=progress(b))
+                                      seed=args.seed, horizon_s=args.horizon, starts=args.starts,
+                                      progress=progress(b))
   b.close()
   wall["gradient_s"] = time.perf_counter() - t0
   t0 = time.perf_counter()
@@ -177,7 +187,7 @@ def run_gripper(args) -> int:
   meta = {"mechanism": "gripper", "version": __version__, "git_commit": cli._git_commit(), "params": name,
           "params_hash": pytree_io.content_hash(p), "seed": args.seed, "horizon_s": args.horizon,
           "grasp_s": gsweep.grasp_time(args.horizon), "release": False, "train": args.train,
-          "held_out": args.held_out, "steps": args.steps, "batch": args.batch, "lr": args.lr,
+          "held_out": args.held_out, "steps": args.steps, "batch": args.batch, "lr": args.lr, "starts": args.starts,
           "population": args.population, "sigma0": args.sigma, "dtype": "float64",
           "device": str(jax.devices()[0].device_kind), "platform": jax.devices()[0].platform, "jax": jax.__version__,
           "wall_time_s": wall,

@@ -72,15 +72,61 @@ def test_random_search_spends_exactly_the_budget(setup, monkeypatch):
 
 def test_tiny_gradient_run_lowers_the_training_loss(setup):
   base, m, scen = setup
-  g0 = tune.design_gains(base)
+  # from half the design's Kp1 three steps of 0.2 end at Kp1 ~610, below `kp1_max` (1029): the bound does not
+  # shape this check
+  g0 = tune.design_gains(base).replace(kp1=tune.design_gains(base).kp1 / 2)
   g, hist = tune.tune_gradient(base, m, scen, g0, steps=3, batch=BATCH, lr=0.2, seed=0, horizon_s=HORIZON)
   assert hist["evaluations"] == [BATCH, 2 * BATCH, 3 * BATCH]
   before = _mean_loss(tune.to_log(g0), base, m, scen)
   after = _mean_loss(tune.to_log(g), base, m, scen)
   # at this horizon the hold phase is 6 cycles and the fingers are still closing: the loss is dominated by
-  # terms no gain removes in 0.2 s, and 3 steps of 0.2 lower it by ~0.4 % (deterministic; a wrong-signed or
+  # terms no gain removes in 0.2 s, and 3 steps of 0.2 lower it by ~1 % (deterministic; a wrong-signed or
   # wrong-loss gradient raises it)
   assert after < (1 - 1e-3) * before, f"training loss after 3 Adam steps {after:.6g} is not below {before:.6g}"
+
+
+def test_screened_starts_spend_their_share_of_the_budget(setup):
+  """starts=2, steps=4: one minibatch evaluated at the initial gains and two Latin-hypercube starts, then one Adam
+  step from the best of the three; the history counts 4 x BATCH evaluations in all."""
+  base, m, scen = setup
+  g0 = tune.design_gains(base)
+  _, hist = tune.tune_gradient(base, m, scen, g0, steps=4, batch=BATCH, lr=0.2, seed=0, horizon_s=HORIZON, starts=2)
+  sc = hist["screen"]
+  assert len(sc["loss"]) == 3 and hist["evaluations"] == [4 * BATCH], (sc["loss"], hist["evaluations"])
+  assert sc["loss"][sc["best"]] == min(sc["loss"]), "the descent must start at the screened minimum"
+  np.testing.assert_array_equal(hist["log_gains"][0], sc["log_gains"][sc["best"]])
+  np.testing.assert_allclose(sc["log_gains"][0], np.asarray(tune.to_log(g0)), rtol=0, atol=1e-15,
+                             err_msg="the initial gains are the first screened candidate")
+  with pytest.raises(ValueError, match="starts"):
+    tune.tune_gradient(base, m, scen, g0, steps=3, batch=BATCH, lr=0.2, seed=0, horizon_s=HORIZON, starts=2)
+
+
+def test_tuners_keep_kp1_at_or_below_the_inner_loop_bound(setup):
+  """Started 5x above `kp1_max` (g = Kp1 r_a T = 1.25, an unstable blocked-finger loop), both tuners hold log Kp1 at
+  or below log kp1_max at every iterate (gradient) and incumbent (random search)."""
+  base, m, scen = setup
+  cap = np.log(tune.kp1_max(base))
+  assert tune.kp1_max(base) * float(base.r_a) * base.control_period == pytest.approx(0.25, rel=1e-12)
+  g0 = tune.design_gains(base).replace(kp1=jnp.asarray(5.0 * tune.kp1_max(base)))
+  _, hg = tune.tune_gradient(base, m, scen, g0, steps=2, batch=BATCH, lr=0.2, seed=0, horizon_s=HORIZON)
+  _, hr = tune.tune_random(base, m, scen, g0, budget=4 * BATCH, batch=BATCH, seed=0, horizon_s=HORIZON,
+                           population=2, sigma=2.0)
+  for name, h in (("gradient", hg), ("random", hr)):
+    kp1 = np.array(h["log_gains"])[:, 0]
+    assert np.all(kp1 <= cap + 1e-12), f"{name}: log Kp1 {kp1} above the bound {cap:.6f}"
+  assert hg["log_gains"][0][0] == pytest.approx(cap, abs=1e-12), "the start is projected onto the bound"
+
+
+def test_latin_hypercube_puts_one_start_in_every_slice_of_every_axis():
+  from tendonsim.starts import latin_hypercube
+  center, hw, n = np.array([1.0, -2.0, 0.5]), np.log(10.0), 5
+  pts = latin_hypercube(np.random.default_rng(0), n, center, hw)
+  assert pts.shape == (n, 3)
+  slices = np.floor((pts - (center - hw)) / (2 * hw / n)).astype(int)  # which of the n slices each coordinate is in
+  for axis in range(3):
+    assert sorted(slices[:, axis]) == list(range(n)), f"axis {axis}: slices {slices[:, axis]} are not one each"
+  with pytest.raises(ValueError, match="half_width"):
+    latin_hypercube(np.random.default_rng(0), n, center, 0.0)
 
 
 def test_robust_mean_drops_nonfinite_and_outlier_rows():
