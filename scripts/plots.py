@@ -179,7 +179,8 @@ def tune_curves(path, doc):
   names = list(doc["held_out"])
   means = [doc["held_out"][k]["stiffness_rel_rmse"]["mean"] for k in names]
   stds = [doc["held_out"][k]["stiffness_rel_rmse"]["std"] for k in names]
-  axes[1].bar(names, means, yerr=stds, capsize=4, color=["gray", "C0", "C1"][:len(names)])
+  axes[1].bar(names, means, yerr=stds, capsize=4, color=["gray", "C0", "C1", "C2"][:len(names)])
+  axes[1].tick_params(axis="x", labelsize=7)
   axes[1].set_ylabel("held-out relative stiffness RMSE")
   for a in axes:
     a.grid(alpha=0.3)

@@ -14,6 +14,8 @@ def run(args) -> int:
   for name in ("steps", "batch", "held_out"):
     if getattr(args, name) < 1:
       raise InputError(f"--{name.replace('_', '-')}: must be >= 1, got {getattr(args, name)}")
+  if getattr(args, "starts", None):
+    raise InputError(f"--starts {args.starts}: screened starts are implemented for --mechanism gripper only")
   horizon = 8.0 if args.horizon is None else args.horizon
   fw = 0.01 if args.friction_width is None else args.friction_width
   if not fw >= 0:
@@ -59,10 +61,12 @@ def run(args) -> int:
                                     progress=lambda i, l: (bar.set_postfix(loss=f"{l:.4g}"), bar.update(1)))
   bar.close()
   t_rand = time.perf_counter() - t0
-  bar = progress(total=3, desc="held-out evaluation", unit="gain set")
+  bar = progress(total=4, desc="held-out evaluation", unit="gain set")
   results, per = {}, {}
   evaluate = scenarios.evaluator(p, p, m, sm, pose_fn, comp_fn, horizon)
-  for key, g in (("initial", g0), ("gradient", g_grad), ("random_search", g_rand)):
+  # the reference no gain set should lose to: no feedback at all, the tension held at the feed-forward a + b K*
+  g_ff = g0.replace(ki=0.0 * g0.ki, kp=0.0 * g0.kp)
+  for key, g in (("initial", g0), ("gradient", g_grad), ("random_search", g_rand), ("feedforward_only", g_ff)):
     met = evaluate(nets, held, g)
     per[key] = met["stiffness_rel_rmse"]
     results[key] = {"gains": {n: float(getattr(g, n)) for n in tune.NAMES},
@@ -73,7 +77,7 @@ def run(args) -> int:
                     "diverged": int(np.sum(met["diverged"]))}
     bar.update(1)
   bar.close()
-  for other in ("initial", "random_search"):  # the same held-out scenarios under both gain sets
+  for other in ("initial", "random_search", "feedforward_only"):  # the same held-out scenarios under both gain sets
     results["gradient"][f"paired_vs_{other}"] = e2e.paired(per["gradient"], per[other])
   doc = {"meta": {"mechanism": "tensegrity", "params": name, "seed": args.seed, "horizon_s": horizon,
                   "train_scenarios": int(train.amplitude.shape[0]), "held_out": args.held_out,
