@@ -91,6 +91,11 @@ def plot(path, hist_grad, hist_rand, held, title) -> None:
   from jaxgripper import tune
   from scripts.plots import _save  # sets the headless backend
   fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.2), gridspec_kw={"width_ratios": [1.4, 1]})
+  sc = hist_grad.get("screen")
+  if sc:  # the screened starts, one minibatch each, before the first Adam step
+    per = hist_grad["evaluations"][0] // (len(sc["loss"]) + 1)
+    a.plot(per * np.arange(1, len(sc["loss"]) + 1), sc["loss"], "s", color="C0", mfc="none", ms=5,
+           label="gradient: screened starts (the best starts the descent)")
   a.plot(hist_grad["evaluations"], hist_grad["loss"], "o-", ms=3, label="gradient (Adam): minibatch loss at the step")
   rl = np.asarray(hist_rand["loss"], float)
   a.plot(hist_rand["evaluations"], np.where(np.isfinite(rl), rl, np.nan), "x", color="C1", ms=4,
