@@ -30,7 +30,8 @@ def add_arguments(parser) -> None:
   """The tune subcommand's options (the command line's `tune` parser)."""
   parser.add_argument("--mechanism", choices=("tensegrity", "gripper"), required=True)
   parser.add_argument("--steps", type=int, default=15,
-                      help="gradient steps; the random search gets steps x batch evaluations too (default: 15)")
+                      help="minibatch evaluations of the gradient tuner (its screened starts, then Adam steps); the "
+                           "random search gets steps x batch evaluations too (default: 15)")
   parser.add_argument("--batch", type=int, default=8, help="training scenarios per step or candidate (default: 8)")
   parser.add_argument("--lr", type=float, default=None,
                       help="Adam learning rate on the log-gains (default: gripper 0.25, tensegrity 0.1)")
