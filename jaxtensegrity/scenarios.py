@@ -125,12 +125,14 @@ def run(p: JointParams, p_ctrl: JointParams, m, sm, s: Scenario, nets, pose_fn, 
   }
 
 
-def evaluator(p: JointParams, p_ctrl: JointParams, m, sm, pose_fn, comp_fn, horizon: float, chunk: int = 64):
+def evaluator(p: JointParams, p_ctrl: JointParams, m, sm, pose_fn, comp_fn, horizon: float, chunk: int = 64,
+              perturb_names=()):
   """evaluate(nets, scen, gains) -> per-scenario metrics of `run` in mode 2 (NumPy), over a batch in chunks.
 
   The networks' weights and the gains are traced arguments: one compilation serves every weight and gain
-  set (and every full chunk)."""
-  run1 = jax.jit(jax.vmap(lambda nets, s, g: run(p, p_ctrl, m, sm, s, nets, pose_fn, comp_fn, horizon, 1.0, g),
+  set (and every full chunk). perturb_names: the plant parameters the scenarios' `perturb` factors scale."""
+  run1 = jax.jit(jax.vmap(lambda nets, s, g: run(p, p_ctrl, m, sm, s, nets, pose_fn, comp_fn, horizon, 1.0, g,
+                                                 perturb_names=perturb_names),
                           in_axes=(None, 0, None)))
 
   def evaluate(nets, scen, gains=None):

@@ -55,10 +55,11 @@ def smoothed(p, friction_velocity: float = GRADIENT_FRICTION_VELOCITY):
                    friction_velocity=jnp.maximum(p.friction_velocity, friction_velocity))
 
 
-def scenario_loss(z, p, m, sm, s, nets, pose_fn, comp_fn, horizon, mode=1.0, truncate=False):
-  """Squared relative stiffness RMSE of one scenario (0 if unexcited or flagged), and the ok flag."""
+def scenario_loss(z, p, m, sm, s, nets, pose_fn, comp_fn, horizon, mode=1.0, truncate=False, perturb_names=()):
+  """Squared relative stiffness RMSE of one scenario (0 if unexcited or flagged), and the ok flag.
+  perturb_names: the plant parameters the scenario's `perturb` factors scale (the controller keeps p)."""
   met = scenarios.run(p, p, m, sm, s, nets, pose_fn, comp_fn, horizon, mode, from_log(z), remat=True,
-                      truncate=truncate)
+                      truncate=truncate, perturb_names=perturb_names)
   ok = jnp.isfinite(met["stiffness_rel_rmse"]) & ~met["diverged"] & ~met["slack_or_collapse"]
   return jnp.where(ok, met["stiffness_rel_rmse"], 0.0) ** 2, ok
 
@@ -68,13 +69,15 @@ def _batch(scen, idx):
 
 
 def tune_gradient(p, m, sm, nets, pose_fn, comp_fn, train, gains0, *, steps, batch, lr, seed, horizon,
-                  clip: float = 1e3, friction_velocity: float = GRADIENT_FRICTION_VELOCITY, progress=None):
+                  clip: float = 1e3, friction_velocity: float = GRADIENT_FRICTION_VELOCITY, perturb_names=(),
+                  progress=None):
   """Returns (gains, history with cumulative evaluations and the minibatch loss of the smoothed plant).
 
   friction_velocity: the smoothed plant's friction-sign width (`smoothed`); 0 takes the gradient through
   the plant itself."""
   pg = smoothed(p, friction_velocity) if friction_velocity > 0 else p
-  per = jax.vmap(jax.value_and_grad(lambda z, s: scenario_loss(z, pg, m, sm, s, nets, pose_fn, comp_fn, horizon),
+  per = jax.vmap(jax.value_and_grad(lambda z, s: scenario_loss(z, pg, m, sm, s, nets, pose_fn, comp_fn, horizon,
+                                                               perturb_names=perturb_names),
                                     has_aux=True), in_axes=(None, 0))
   per = jax.jit(per)
   tx = optax.adam(lr)
@@ -99,10 +102,11 @@ def tune_gradient(p, m, sm, nets, pose_fn, comp_fn, train, gains0, *, steps, bat
 
 
 def tune_random(p, m, sm, nets, pose_fn, comp_fn, train, gains0, *, budget, batch, seed, horizon,
-                sigma: float = 0.5, progress=None):
+                sigma: float = 0.5, perturb_names=(), progress=None):
   """(1+1) random search in log-gain space: each candidate costs `batch` evaluations; the incumbent is
   replaced when a candidate's minibatch loss is lower than the incumbent's on the same minibatch."""
-  run = jax.jit(jax.vmap(lambda z, s: scenario_loss(z, p, m, sm, s, nets, pose_fn, comp_fn, horizon),
+  run = jax.jit(jax.vmap(lambda z, s: scenario_loss(z, p, m, sm, s, nets, pose_fn, comp_fn, horizon,
+                                                    perturb_names=perturb_names),
                          in_axes=(None, 0)))
   rng = np.random.default_rng(seed + 1)
   n = train.amplitude.shape[0]

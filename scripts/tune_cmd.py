@@ -57,6 +57,10 @@ def add_arguments(parser) -> None:
   parser.add_argument("--friction-width", type=float, default=None,
                       help="tensegrity: friction-sign width (m/s) of the smoothed plant the gradient is taken "
                            "through, its Stribeck excess off (default 0.01; 0: the plant itself)")
+  parser.add_argument("--perturbed", action="store_true",
+                      help="tensegrity: each training and held-out scenario's plant drawn within the sysid 95 %% "
+                           "intervals (spring_k, d_fix, mu_sheath, as `sweep` draws them); the controller keeps the "
+                           "nominal model")
   parser.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 

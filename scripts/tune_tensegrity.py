@@ -43,12 +43,19 @@ def run(args) -> int:
   sm = st.stiffness_model(p, t1.stiffness, t1.tensions)
   train = e2e.training_batch(jax.random.PRNGKey(args.seed), max(64, 4 * args.batch), horizon)
   held = e2e.training_batch(jax.random.PRNGKey(50_000 + args.seed), args.held_out, horizon)
+  names, sig = (), ()
+  if args.perturbed:  # model error: the plant off the controller's model within the fit's intervals
+    names, sig = sweep_cmd.PERTURBED, sweep_cmd.perturbation_sigmas()
+    draw = lambda k, s: s.replace(perturb=scenarios.draw(k, s.amplitude.shape[0], horizon, perturb_sigma=sig).perturb)
+    train = draw(jax.random.PRNGKey(70_000 + args.seed), train)
+    held = draw(jax.random.PRNGKey(90_000 + args.seed), held)
   g0 = control.default_gains()
   lr = 0.1 if args.lr is None else args.lr
   t0 = time.perf_counter()
   bar = progress(total=args.steps, desc="gradient tuning", unit="step")
   g_grad, h_grad = tune.tune_gradient(p, m, sm, nets, pose_fn, comp_fn, train, g0, steps=args.steps,
                                       batch=args.batch, lr=lr, seed=args.seed, horizon=horizon, friction_velocity=fw,
+                                      perturb_names=names,
                                       progress=lambda i, l: (bar.set_postfix(loss=f"{l:.4g}"), bar.update(1)))
   bar.close()
   t_grad = time.perf_counter() - t0
@@ -57,13 +64,13 @@ def run(args) -> int:
   t0 = time.perf_counter()
   bar = progress(total=budget // (2 * args.batch), desc="random search", unit="candidate")
   g_rand, h_rand = tune.tune_random(p, m, sm, nets, pose_fn, comp_fn, train, g0, budget=budget, batch=args.batch,
-                                    seed=args.seed, horizon=horizon,
+                                    seed=args.seed, horizon=horizon, perturb_names=names,
                                     progress=lambda i, l: (bar.set_postfix(loss=f"{l:.4g}"), bar.update(1)))
   bar.close()
   t_rand = time.perf_counter() - t0
   bar = progress(total=4, desc="held-out evaluation", unit="gain set")
   results, per = {}, {}
-  evaluate = scenarios.evaluator(p, p, m, sm, pose_fn, comp_fn, horizon)
+  evaluate = scenarios.evaluator(p, p, m, sm, pose_fn, comp_fn, horizon, perturb_names=names)
   # the reference no gain set should lose to: no feedback at all, the tension held at the feed-forward a + b K*
   g_ff = g0.replace(ki=0.0 * g0.ki, kp=0.0 * g0.kp)
   for key, g in (("initial", g0), ("gradient", g_grad), ("random_search", g_rand), ("feedforward_only", g_ff)):
@@ -81,7 +88,7 @@ def run(args) -> int:
     results["gradient"][f"paired_vs_{other}"] = e2e.paired(per["gradient"], per[other])
   doc = {"meta": {"mechanism": "tensegrity", "params": name, "seed": args.seed, "horizon_s": horizon,
                   "train_scenarios": int(train.amplitude.shape[0]), "held_out": args.held_out,
-                  "budget_evaluations": budget, "batch": args.batch, "lr": lr,
+                  "budget_evaluations": budget, "perturbed": dict(zip(names, sig)), "batch": args.batch, "lr": lr,
                   "gradient_plant": {"stiction_ratio": float(pg.stiction_ratio),
                                      "friction_velocity_m_per_s": float(pg.friction_velocity)}
                   if fw > 0 else "the plant itself", "estimators": origin,
