@@ -248,13 +248,15 @@ def screen(p_base: GripperParams, m, b: gsweep.Scenario, z0: jax.Array, starts: 
            horizon_s: float, half_width: float = START_BOX) -> tuple[jax.Array, dict]:
   """The start of the descent: z0 and `starts` Latin-hypercube points around it (`tendonsim.starts`), each
   evaluated on the minibatch b; the lowest mean loss wins. Costs (starts + 1) x batch evaluations.
-  Returns (log-gains, {"log_gains": candidates, "loss": their minibatch losses, "best": index})."""
+  Returns (log-gains, {"log_gains": candidates, "loss": their minibatch losses, "evaluations": cumulative
+  evaluations after each, "best": index})."""
   cands = np.concatenate([np.asarray(z0)[None], latin_hypercube(np.random.default_rng(seed + 2), starts,
                                                                 np.asarray(z0), half_width)])
   cands = np.stack([project(c, p_base) for c in cands])
   losses = [_batch_loss(batch_rows(jnp.asarray(c), p_base, m, b, horizon_s)) for c in cands]
   best = int(np.argmin(losses))
-  return jnp.asarray(cands[best]), {"log_gains": cands.tolist(), "loss": losses, "best": best}
+  evals = [(i + 1) * b.force.shape[0] for i in range(len(cands))]
+  return jnp.asarray(cands[best]), {"log_gains": cands.tolist(), "loss": losses, "evaluations": evals, "best": best}
 
 
 def tune_gradient(p_base: GripperParams, m, train: gsweep.Scenario, gains0: Gains, *, steps: int, batch: int,

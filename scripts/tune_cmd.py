@@ -76,6 +76,8 @@ def _check(args) -> None:
     raise InputError(f"--steps: the random search needs >= 2 minibatch evaluations, got {args.steps}")
   if args.population < 2:
     raise InputError(f"--population: must be >= 2, got {args.population}")
+  if args.perturbed:
+    raise InputError("--perturbed: plant perturbations are implemented for --mechanism tensegrity only")
   if args.starts < 0 or (args.starts and args.steps < args.starts + 2):
     raise InputError(f"--starts: {args.starts} starts need --steps >= {args.starts + 2} (one Adam step after the "
                      f"screening), got {args.steps}")
@@ -98,8 +100,7 @@ def plot(path, hist_grad, hist_rand, held, title) -> None:
   fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.2), gridspec_kw={"width_ratios": [1.4, 1]})
   sc = hist_grad.get("screen")
   if sc:  # the screened starts, one minibatch each, before the first Adam step
-    per = hist_grad["evaluations"][0] // (len(sc["loss"]) + 1)
-    a.plot(per * np.arange(1, len(sc["loss"]) + 1), sc["loss"], "s", color="C0", mfc="none", ms=5,
+    a.plot(sc["evaluations"], sc["loss"], "s", color="C0", mfc="none", ms=5,
            label="gradient: screened starts (the best starts the descent)")
   a.plot(hist_grad["evaluations"], hist_grad["loss"], "o-", ms=3, label="gradient (Adam): minibatch loss at the step")
   rl = np.asarray(hist_rand["loss"], float)

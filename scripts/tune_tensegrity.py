@@ -14,7 +14,7 @@ def run(args) -> int:
   for name in ("steps", "batch", "held_out"):
     if getattr(args, name) < 1:
       raise InputError(f"--{name.replace('_', '-')}: must be >= 1, got {getattr(args, name)}")
-  if getattr(args, "starts", None):
+  if args.starts:
     raise InputError(f"--starts {args.starts}: screened starts are implemented for --mechanism gripper only")
   horizon = 8.0 if args.horizon is None else args.horizon
   fw = 0.01 if args.friction_width is None else args.friction_width

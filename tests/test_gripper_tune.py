@@ -93,6 +93,7 @@ def test_screened_starts_spend_their_share_of_the_budget(setup):
   _, hist = tune.tune_gradient(base, m, scen, g0, steps=4, batch=BATCH, lr=0.2, seed=0, horizon_s=HORIZON, starts=2)
   sc = hist["screen"]
   assert len(sc["loss"]) == 3 and hist["evaluations"] == [4 * BATCH], (sc["loss"], hist["evaluations"])
+  assert sc["evaluations"] == [BATCH, 2 * BATCH, 3 * BATCH], sc["evaluations"]
   assert sc["loss"][sc["best"]] == min(sc["loss"]), "the descent must start at the screened minimum"
   np.testing.assert_array_equal(hist["log_gains"][0], sc["log_gains"][sc["best"]])
   np.testing.assert_allclose(sc["log_gains"][0], np.asarray(tune.to_log(g0)), rtol=0, atol=1e-15,
@@ -148,3 +149,7 @@ def test_cli_refuses_to_overwrite_without_force(tmp_path):
   with pytest.raises(InputError, match="--batch"):
     tune_cmd.run_gripper(ap.parse_args(["--mechanism", "gripper", "--out", str(tmp_path / "x"), "--batch", "9",
                                         "--train", "8"]))
+  with pytest.raises(InputError, match="--perturbed"):
+    tune_cmd.run_gripper(ap.parse_args(["--mechanism", "gripper", "--out", str(tmp_path / "x"), "--perturbed"]))
+  with pytest.raises(InputError, match="--starts"):
+    tune_cmd.run_gripper(ap.parse_args(["--mechanism", "gripper", "--out", str(tmp_path / "x"), "--starts", "14"]))
