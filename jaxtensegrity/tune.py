@@ -17,7 +17,7 @@ with the same number of closed-loop scenario evaluations (a gradient
 evaluation of one scenario counts as one).
 
 What tuning can reach here is bounded by K_hat: with its RMS error at 1.2-1.7
-times the target (a systematic error of the force estimate under motion), the
+times the target (the force estimate errs under load, see the README), the
 best gains found by either tuner score no better than feed-forward alone (ki = kp
 = 0; 0.113 and 0.122 against 0.110 held-out relative RMSE, seed 0), which
 `tendonsim tune` reports beside them.
