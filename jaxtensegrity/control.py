@@ -1,6 +1,7 @@
 """Hybrid closed-loop stiffness control of the joint (paper §2.3, Fig. 4), run in MJX.
 
-Every control period the controller samples the tension sensors and the IMU,
+Every control period the controller reads the tension sensors (averaged over
+the period: a boxcar anti-alias filter) and samples the IMU,
 estimates the applied force (Eq. 3, plus the compensator in mode 2, Eq. 4) and
 the holder position (pose map), and updates the stiffness estimate K_hat (Eq. 1)
 over a sliding window. The data-driven stiffness model (T1's regression,
@@ -94,6 +95,9 @@ class LoopConfig:
   control_period: float = struct.field(pytree_node=False, default=0.05)  # s, 20 Hz sensing (the servo rate)
   window: int = struct.field(pytree_node=False, default=40)  # samples of the K_hat window (2 s: half a breath)
   quantize: bool = struct.field(pytree_node=False, default=True)  # ADC steps on the tension readings
+  # tension readings averaged over the control period (the load cells' ADC runs at the physics rate; a boxcar
+  # anti-alias filter): False samples the last step, which aliases the capstan friction's stick-slip chatter
+  average_tensions: bool = struct.field(pytree_node=False, default=True)
 
 
 @struct.dataclass
@@ -181,7 +185,7 @@ def closed_loop(p: JointParams, p_ctrl: JointParams, m, d0, sm: StiffnessModel, 
     t = (i * sub + j) * dt
     f = push_force(d, t)
     d, ts = model.step(p, m, d, d.ctrl, f, D_h)
-    return (d, ts, i), None
+    return (d, ts, i), (ts.tension, ts.rate)
 
   def period(carry, i):
     d, ts, F_buf, z_buf, Fa_buf, za_buf, integ, s_f, key = carry
@@ -205,13 +209,16 @@ def closed_loop(p: JointParams, p_ctrl: JointParams, m, d0, sm: StiffnessModel, 
     t_cmd = soft_clip(sm.a + sm.b * k_star + integ + gains.kp * trust * err, sm.t_min, sm.t_max, SATURATION_WIDTH)
     s_f = s_f + alpha * ((t_cmd - sm.tension0) / sm.k_modulator - s_f)
     d = d.replace(ctrl=(sm.slider0 + s_f).astype(d.ctrl.dtype))
-    (d, ts, _), _ = jax.lax.scan(physics, (d, ts, i), jnp.arange(sub))
+    (d, ts, _), (tension, rate) = jax.lax.scan(physics, (d, ts, i), jnp.arange(sub))
+    t_end = ts.tension  # the last step's, for the record
+    if cfg.average_tensions:  # what the next period's sensing reads (ts is used for nothing else)
+      ts = ts.replace(tension=jnp.mean(tension, axis=0), rate=jnp.mean(rate, axis=0))
     h, _, R = _holder(p, d)
     f = push_force(d, (i + 1) * Tc)
     z_true = h
     rec = Record(t=(i + 1) * Tc, push=displacement(dist, (i + 1) * Tc), deflection=jnp.dot(dirn, h - h0),
                  force=jnp.dot(dirn, f), k_hat=k_hat, k_true=k_true, trust=trust, k_target=k_star, tension_cmd=t_cmd,
-                 tension=ts.tension, F_e=est.F_e, z_err=jnp.linalg.norm(est.z - z_true),
+                 tension=t_end, F_e=est.F_e, z_err=jnp.linalg.norm(est.z - z_true),
                  bend=jnp.arccos(jnp.clip(R[2, 2], -1.0, 1.0)))
     return (d, ts, F_buf, z_buf, Fa_buf, za_buf, integ, s_f, key), rec
 

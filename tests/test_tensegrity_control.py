@@ -117,6 +117,29 @@ def test_closed_loop_runs_finite_and_excites_the_estimator(short_loop):
   assert float(np.ptp(rec.tension_cmd)) > 0.0, "the controller must move the tension command"
 
 
+def test_period_averaged_tensions_track_the_arm_force_better(calibrated, pose_map, compensator):
+  """The loop senses the tensions averaged over each control period (`LoopConfig.average_tensions`): the
+  capstan friction chatters within a period while the motion is slow, and the last step alone aliases that
+  into the force estimate. Over 2 s of a breath-like push (0.25 Hz) the estimated force must follow the arm's
+  force more closely with the average."""
+  p = calibrated
+  nets, pose_fn, comp_fn, m, sm = loop_parts(calibrated, pose_map, compensator)
+  d0 = st.start_state(p, m, 4.0)
+  sm = sm.replace(tension0=jnp.asarray(4.0), slider0=d0.act)
+  dist = control.t3_disturbance(0.004, 0.25)
+
+  def force_error(average):
+    cfg = control.LoopConfig(window=10, average_tensions=average)
+    _, rec = control.closed_loop(p, p, m, d0, sm, control.default_gains(), dist, jnp.array([300.0]), 2.0, 40,
+                                 jax.random.PRNGKey(0), nets, pose_fn, comp_fn, 1.0, cfg)
+    # F_e is sensed at the start of a period, the arm force recorded at its end: pair each with the previous record
+    e = np.asarray(rec.F_e[1:, 0]) - np.asarray(rec.force[:-1])
+    return float(np.std(e))
+  averaged, last_step = force_error(True), force_error(False)
+  assert averaged < 0.3 * last_step, (f"F_e - arm force, std over the run: {averaged:.3f} N averaged over the "
+                                      f"period vs {last_step:.3f} N from its last step")
+
+
 def test_closed_loop_gradient_matches_central_differences(short_loop):
   loss, _ = short_loop
   e0 = jnp.zeros(())
