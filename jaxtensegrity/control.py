@@ -147,7 +147,7 @@ def closed_loop(p: JointParams, p_ctrl: JointParams, m, d0, sm: StiffnessModel, 
   p: the plant; p_ctrl: the controller's geometry model. m: `model.put_model(p)`
   (traced physics written in here). d0: start state (at rest, sliders at
   sm.slider0). targets (n,) N/m switch every `segment` s. nets: pytree
-  {"pose": ..., "comp": ...} of network parameters; pose_fn(params, euler) -> z,
+  {"pose": ..., "comp": ...} of network parameters; pose_fn(params, euler, F_t) -> z,
   comp_fn(params, x) -> F_tilde (pure functions, e.g. from `learn.nets.split`).
   remat: `jax.checkpoint` each control period (memory ~ periods, not steps).
   truncate: stop gradients through the plant's state at each period boundary
@@ -165,7 +165,7 @@ def closed_loop(p: JointParams, p_ctrl: JointParams, m, d0, sm: StiffnessModel, 
   dirn = dist.direction / jnp.linalg.norm(dist.direction)
   h0, _, _ = _holder(p, d0)
   alpha = 1.0 - jnp.exp(-2.0 * jnp.pi * gains.bandwidth * Tc)  # first-order low-pass at the bandwidth
-  pose_map = lambda e: pose_fn(nets["pose"], e)
+  pose_map = lambda e, f: pose_fn(nets["pose"], e, f)
   comp = lambda x: comp_fn(nets["comp"], x)
 
   def sense(d, ts, k):

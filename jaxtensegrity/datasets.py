@@ -11,6 +11,13 @@ directions in the plane parallel to the frame, at several pretensions; the
 estimator records F_hat from the sensor readings and the trained pose map,
 and the target is what Eq. (4) must add: F_tilde = F_e - F_hat.
 
+Loaded pose map (z = g(R, F_t), an extension): the paper's map sees only the
+orientation, but under a load at the holder the distal frame also translates
+as the central rope swings about P, which R does not show (0.4-0.9 mm in the
+closed loop). `loaded_pose_samples` adds the static-load equilibria, with their
+tension readings, to the locked-modulator samples, so that a map given the
+tensions as well can tell the load's translation apart.
+
 Every sample is one equilibrium solve, batched with vmap.
 """
 
@@ -34,6 +41,7 @@ class PoseData:
   euler_true: jax.Array  # (n, 3)
   z_true: jax.Array  # (n, 3)
   ok: jax.Array  # (n,) bool, equilibrium found (not collapsed)
+  tension: jax.Array  # (n, 4) N, tension readings (inputs of the loaded pose map only)
 
 
 def pose_samples(p: JointParams, key, n: int = POSE_SAMPLES, tension: float = 4.0, reach: float = 0.9):
@@ -59,11 +67,12 @@ def pose_samples(p: JointParams, key, n: int = POSE_SAMPLES, tension: float = 4.
     eq = statics.equilibrium(pl, sliders, x0=jnp.concatenate([B_o, rv]))  # step 2: where it settles
     z = statics.holder_position(pl, eq)
     e = geometry.matrix_to_euler_zyx(eq.B_R_D)
-    return sensors.imu(pl, eq.B_R_D, k1), sensors.em_tracker(pl, z, k2), e, z, ~eq.collapsed
+    F_t = sensors.tensions(pl, eq.tension, jnp.zeros(4), jax.random.fold_in(k1, 3))
+    return sensors.imu(pl, eq.B_R_D, k1), sensors.em_tracker(pl, z, k2), e, z, ~eq.collapsed, F_t
 
   keys1, keys2 = jax.random.split(kn1, n), jax.random.split(kn2, n)
-  e_m, z_m, e, z, ok = jax.vmap(one)(bend, az, keys1, keys2)
-  return PoseData(euler=e_m, z=z_m, euler_true=e, z_true=z, ok=ok)
+  e_m, z_m, e, z, ok, F_t = jax.vmap(one)(bend, az, keys1, keys2)
+  return PoseData(euler=e_m, z=z_m, euler_true=e, z_true=z, ok=ok, tension=F_t)
 
 
 @struct.dataclass
@@ -87,22 +96,42 @@ def load_grid(tensions=LOAD_TENSIONS, magnitudes=LOAD_MAGNITUDES, directions: in
   return jnp.tile(T, repeats), jnp.tile(F, (repeats, 1))
 
 
-def load_samples(p: JointParams, p_ctrl: JointParams, key, pose_map, tensions, loads):
-  """Static loads at the holder: the joint pretensioned unloaded, the load applied at fixed
-  sliders with friction mobilised by the sliding it causes (as in T1), the sensors read.
-
-  pose_map(euler) -> z is the trained network; p_ctrl the estimator's geometry.
-  """
+def loaded_equilibrium(p: JointParams, tension, F):
+  """The joint pretensioned unloaded at `tension` N, then the load F (3,) N applied at the holder at fixed
+  sliders, with friction mobilised by the sliding it causes (as in T1): the equilibrium."""
   D_h = geometry.D_holder(p)
+  eq0 = statics.pretension(p, tension)
+  x0 = jnp.concatenate([eq0.B_o, eq0.rotvec])
+  free = statics.equilibrium(p, eq0.motor_pos, f_ext=F, D_point=D_h, x0=x0)
+  slide = statics.presliding(p, eq0, jnp.linalg.norm(free.L, axis=0) - jnp.linalg.norm(eq0.L, axis=0))
+  return statics.equilibrium(p, eq0.motor_pos, f_ext=F, D_point=D_h, slide=jnp.concatenate([slide, jnp.zeros(1)]),
+                             x0=jnp.concatenate([free.B_o, free.rotvec]))
+
+
+def loaded_pose_samples(p: JointParams, key, tensions, loads) -> PoseData:
+  """(IMU, tension readings, EM) triples of the static-load equilibria (`loaded_equilibrium`)."""
+
+  def one(T, F, k):
+    k1, k2, k3 = jax.random.split(k, 3)
+    eq = loaded_equilibrium(p, T, F)
+    z = statics.holder_position(p, eq)
+    F_t = sensors.tensions(p, eq.tension, jnp.zeros(4), k3)
+    return (sensors.imu(p, eq.B_R_D, k1), sensors.em_tracker(p, z, k2), geometry.matrix_to_euler_zyx(eq.B_R_D), z,
+            ~eq.collapsed, F_t)
+
+  e_m, z_m, e, z, ok, F_t = jax.vmap(one)(tensions, loads, jax.random.split(key, tensions.shape[0]))
+  return PoseData(euler=e_m, z=z_m, euler_true=e, z_true=z, ok=ok, tension=F_t)
+
+
+def load_samples(p: JointParams, p_ctrl: JointParams, key, pose_map, tensions, loads):
+  """Static loads at the holder (`loaded_equilibrium`), the sensors read, the estimator run.
+
+  pose_map(euler, F_t) -> z is the trained network; p_ctrl the estimator's geometry.
+  """
 
   def one(T, F, k):
     k1, k2 = jax.random.split(k)
-    eq0 = statics.pretension(p, T)
-    x0 = jnp.concatenate([eq0.B_o, eq0.rotvec])
-    free = statics.equilibrium(p, eq0.motor_pos, f_ext=F, D_point=D_h, x0=x0)
-    slide = statics.presliding(p, eq0, jnp.linalg.norm(free.L, axis=0) - jnp.linalg.norm(eq0.L, axis=0))
-    eq = statics.equilibrium(p, eq0.motor_pos, f_ext=F, D_point=D_h, slide=jnp.concatenate([slide, jnp.zeros(1)]),
-                             x0=jnp.concatenate([free.B_o, free.rotvec]))
+    eq = loaded_equilibrium(p, T, F)
     F_t = sensors.tensions(p, eq.tension, jnp.zeros(4), k1)
     euler = sensors.imu(p, eq.B_R_D, k2)
     est = estimator.estimate(p_ctrl, euler, F_t, pose_map)

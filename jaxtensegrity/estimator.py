@@ -1,8 +1,9 @@
 """The model-based stiffness estimator of the joint paper (§2.2, Fig. 4), from sensor readings only.
 
 The IMU gives the orientation R; a pose map z = g(R) gives the holder position
-(the paper trains a network for it; here `pose_map` is any function, the
-trained network in practice). The frames are rigid, so (R, z) fix every distal
+(the paper trains a network for it; here `pose_map` is any function of the IMU
+angles and the tension readings, the trained network in practice, which may
+use the tensions as well: `learn.tensegrity`'s loaded pose map). The frames are rigid, so (R, z) fix every distal
 site and with the fixed proximal sites the four tendon vectors L. Eq. (3) turns
 L and the tension readings F_t into the applied-force estimate F_hat_e; the
 optional compensator h adds F_tilde_e (Eq. 4). Stiffness, Eq. (1), is the
@@ -45,12 +46,12 @@ def estimate(p: JointParams, euler: jax.Array, F_t: jax.Array, pose_map, compens
              use_compensator=0.0) -> Estimate:
   """Estimator of paper Fig. 4 from IMU angles `euler` (3,) rad and tension readings F_t (4,) N.
 
-  pose_map(euler) -> z (3,); compensator(features (19,)) -> F_tilde (3,).
+  pose_map(euler, F_t) -> z (3,); compensator(features (19,)) -> F_tilde (3,).
   use_compensator: 0 (feedback mode 1) or 1 (mode 2); a traced float, so both
   modes share one compiled loop.
   """
   R = geometry.euler_zyx_to_matrix(euler)
-  z = pose_map(euler)
+  z = pose_map(euler, F_t)
   L = tendon_vectors_from_pose(p, R, z)
   F_hat = statics.estimate_force(L, F_t)  # paper Eq. (3)
   if compensator is None:

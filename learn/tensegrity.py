@@ -1,7 +1,9 @@
 """The joint paper's two networks, trained on simulator data (paper §2.2-2.3).
 
 pose map   z = g(R): IMU Euler angles -> holder position, from the locked-modulator
-           two-step sampling (`jaxtensegrity.datasets.pose_samples`, 1953 pairs).
+           two-step sampling (`jaxtensegrity.datasets.pose_samples`, 1953 pairs);
+           or, with inputs="imu+tension" (an extension, see `datasets`), z = g(R, F_t)
+           from those samples plus the static-load equilibria.
 compensator F_tilde = h(L, F_t, F_hat): from static loads 0.5-5 N in 8 directions
            (`datasets.load_samples`), with L and F_hat from the trained pose map.
 
@@ -21,6 +23,16 @@ from learn import nets, train
 
 POSE_IN, POSE_OUT = 3, 3
 COMP_IN, COMP_OUT = 19, 3
+POSE_INPUTS = {"imu": 3, "imu+tension": 7}  # pose-map inputs -> in_dim: Euler angles, then the 4 tension readings
+
+
+def pose_inputs(euler, F_t, in_dim: int):
+  """The pose map's input for its in_dim: the IMU angles (3), or the angles and the tension readings (7)."""
+  if in_dim == POSE_INPUTS["imu"]:
+    return euler
+  if in_dim == POSE_INPUTS["imu+tension"]:
+    return jnp.concatenate([euler, F_t], axis=-1)
+  raise ValueError(f"pose map in_dim: expected 3 (imu) or 7 (imu+tension), got {in_dim}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,37 +71,68 @@ def pose_dataset(p: JointParams, seed: int, n: int = datasets.POSE_SAMPLES) -> d
   return jax.tree.map(np.asarray, d)
 
 
+def loaded_pose_dataset(p: JointParams, seed: int, repeats: int = 2,
+                        tensions=datasets.LOAD_TENSIONS) -> datasets.PoseData:
+  """The static-load equilibria of the compensator's grid (other noise draws), as pose samples."""
+  T, F = datasets.load_grid(tensions, repeats=repeats)
+  run = jax.jit(lambda k: datasets.loaded_pose_samples(p, k, T, F))
+  return jax.tree.map(np.asarray, run(jax.random.PRNGKey(seed + 104729)))
+
+
+def _concat(a: datasets.PoseData, b: datasets.PoseData) -> datasets.PoseData:
+  return jax.tree.map(lambda x, y: np.concatenate([x, y]), a, b)
+
+
+def pose_training_data(p: JointParams, seed: int, inputs: str = "imu", data=None):
+  """(data, inputs x (n, 3 or 7), loaded (n,) bool) of the pose map: the locked-modulator samples, followed
+  by the static-load samples for inputs="imu+tension". data: the locked-modulator samples if already drawn."""
+  if inputs not in POSE_INPUTS:
+    raise ValueError(f"pose map inputs: expected one of {sorted(POSE_INPUTS)}, got {inputs!r}")
+  data = pose_dataset(p, seed) if data is None else data
+  n0 = data.ok.shape[0]
+  if inputs == "imu+tension":
+    data = _concat(data, loaded_pose_dataset(p, seed))
+  x = np.asarray(pose_inputs(jnp.asarray(data.euler), jnp.asarray(data.tension), POSE_INPUTS[inputs]))
+  return data, x, np.arange(data.ok.shape[0]) >= n0
+
+
 def train_pose_map(p: JointParams, seed: int, settings: TrainSettings = TrainSettings(), data=None,
-                   progress=None):
-  """Trains g on (IMU, EM) readings; reports the held-out error against the true holder position.
+                   progress=None, inputs: str = "imu"):
+  """Trains g on (IMU, EM) readings, or on (IMU + tension, EM) readings of the locked-modulator and the
+  static-load samples with inputs="imu+tension"; reports the held-out error against the true holder
+  position (and, for the loaded map, on the loaded samples alone).
 
   Returns (model, report) with report in metres.
   """
-  data = pose_dataset(p, seed) if data is None else data
+  data, x, loaded = pose_training_data(p, seed, inputs, data)
   ok = data.ok
-  x, y = data.euler[ok], data.z[ok]
+  x, y = x[ok], data.z[ok]
   model, hist = fit_map("pose_map", x, y, settings, seed, progress)
   val = np.asarray(hist["val_indices"], dtype=int)
-  truth = train.evaluate(model, data.euler[ok][val], data.z_true[ok][val])
-  err = np.linalg.norm(np.asarray(model(jnp.asarray(data.euler[ok][val]))) - data.z_true[ok][val], axis=1)
-  report = {"samples": int(ok.sum()), "collapsed": int((~ok).sum()), "held_out": int(val.size),
+  truth = train.evaluate(model, x[val], data.z_true[ok][val])
+  err = np.linalg.norm(np.asarray(model(jnp.asarray(x[val]))) - data.z_true[ok][val], axis=1)
+  report = {"inputs": inputs, "samples": int(ok.sum()), "collapsed": int((~ok).sum()), "held_out": int(val.size),
             "held_out_rmse_3d_m": float(np.sqrt(np.mean(err ** 2))), "held_out_max_3d_m": float(err.max()),
             "held_out_vs_truth": truth, "final_train_loss": hist["train_loss"][-1],
             "final_val_loss": hist["val_loss"][-1], "settings": dataclasses.asdict(settings)}
+  lv = loaded[ok][val]
+  if lv.any():
+    report["held_out_loaded_rmse_3d_m"] = float(np.sqrt(np.mean(err[lv] ** 2)))
   return model, report
 
 
 def pose_fn_of(model):
-  """(pose_fn, params) for the closed loop: pose_fn(params, euler) -> z."""
+  """(pose_fn, params) for the closed loop: pose_fn(params, euler, F_t) -> z (the map's in_dim picks its inputs)."""
   apply, params, rest = nets.split(model)
-  return (lambda prm, e: apply(prm[0], prm[1], e)), (params, rest)
+  n = model.config.in_dim
+  return (lambda prm, e, f: apply(prm[0], prm[1], pose_inputs(e, f, n))), (params, rest)
 
 
 def load_dataset(p: JointParams, p_ctrl: JointParams, pose_model, seed: int, repeats: int = 2,
                  tensions=datasets.LOAD_TENSIONS) -> datasets.LoadData:
   pose_fn, pose_params = pose_fn_of(pose_model)
   T, F = datasets.load_grid(tensions, repeats=repeats)
-  run = jax.jit(lambda k, prm: datasets.load_samples(p, p_ctrl, k, lambda e: pose_fn(prm, e), T, F))
+  run = jax.jit(lambda k, prm: datasets.load_samples(p, p_ctrl, k, lambda e, f: pose_fn(prm, e, f), T, F))
   return jax.tree.map(np.asarray, run(jax.random.PRNGKey(seed + 7919), pose_params))
 
 

@@ -32,6 +32,9 @@ def _parser() -> argparse.ArgumentParser:
   r.add_argument("--force", action="store_true", help="replace an existing output directory")
   r.add_argument("--no-progress", action="store_true", help="no progress bars")
   r.add_argument("--paper-size", action="store_true", help="T3-T5 with the paper's 10 x 100 networks (slower)")
+  r.add_argument("--pose-inputs", choices=("imu", "imu+tension"), default="imu",
+                 help="T3-T5 pose map: z = g(R) from the IMU (the paper's, default) or g(R, F_t) with the tension "
+                      "readings too, trained on the static loads as well (beyond the paper; holds under load)")
 
   e = sub.add_parser("export-mjcf", help="write the generated MJCF (opens in `python -m mujoco.viewer`)",
                      description="Write the MJCF generated from a parameter set.")
@@ -154,7 +157,7 @@ def cmd_reproduce(args) -> int:
       from learn import tensegrity as lt
       from scripts import control_figures as cf
       settings = lt.TrainSettings.paper() if args.paper_size else lt.TrainSettings()
-      figs, raw, t = cf.run(p, args.seed, progress, os.path.join(work, "models"), settings)
+      figs, raw, t = cf.run(p, args.seed, progress, os.path.join(work, "models"), settings, args.pose_inputs)
       plots.t3_control(os.path.join(work, "t3_stiffness_control.png"), raw["T3"])
       plots.t5_impulse(os.path.join(work, "t5_impulse.png"), raw["T5"])
       sections.append(report.control_section(figs, raw))

@@ -26,10 +26,13 @@ def _rel(sim, paper):
   return None if paper is None else (sim - paper) / paper
 
 
-def train_maps(p: JointParams, seed: int, settings: lt.TrainSettings, out_dir: str | None, progress):
-  """Pose map, then compensator (whose data need the pose map); checkpoints under out_dir/models."""
-  bar = progress(total=settings.epochs, desc="pose map g(R)", unit="epoch")
-  pose, pose_rep = lt.train_pose_map(p, seed, settings, progress=lambda e, tl, vl: (
+def train_maps(p: JointParams, seed: int, settings: lt.TrainSettings, out_dir: str | None, progress,
+               pose_inputs: str = "imu"):
+  """Pose map, then compensator (whose data need the pose map); checkpoints under out_dir/models.
+  pose_inputs: "imu" (the paper's z = g(R)) or "imu+tension" (`learn.tensegrity.train_pose_map`)."""
+  bar = progress(total=settings.epochs, desc="pose map g(R)" if pose_inputs == "imu" else "pose map g(R, F_t)",
+                 unit="epoch")
+  pose, pose_rep = lt.train_pose_map(p, seed, settings, inputs=pose_inputs, progress=lambda e, tl, vl: (
       bar.set_postfix(loss=f"{tl:.3g}"), bar.update(1)))
   bar.close()
   bar = progress(total=settings.epochs, desc="compensator h(L, F_t, F^)", unit="epoch")
@@ -43,11 +46,11 @@ def train_maps(p: JointParams, seed: int, settings: lt.TrainSettings, out_dir: s
 
 
 def run(p: JointParams, seed: int, progress, out_dir: str | None = None,
-        settings: lt.TrainSettings = lt.TrainSettings()):
-  """Returns (figures, raw, timings)."""
+        settings: lt.TrainSettings = lt.TrainSettings(), pose_inputs: str = "imu"):
+  """Returns (figures, raw, timings). pose_inputs: see `train_maps`."""
   timings, raw, figures = {}, {}, []
   t0 = time.perf_counter()
-  pose, comp, pose_rep, comp_rep = train_maps(p, seed, settings, out_dir, progress)
+  pose, comp, pose_rep, comp_rep = train_maps(p, seed, settings, out_dir, progress, pose_inputs)
   timings["T3.training"] = time.perf_counter() - t0
   raw["pose_map"], raw["compensator"] = pose_rep, comp_rep
 

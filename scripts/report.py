@@ -187,15 +187,23 @@ def _t3_limits(t3) -> str:
 def control_section(figures, raw) -> str:
   t3, pm, cp, t5 = raw["T3"], raw["pose_map"], raw["compensator"], raw["T5"]
   r1, r2 = t3["rmse"]
+  loaded = pm.get("held_out_loaded_rmse_3d_m") if pm.get("inputs") == "imu+tension" else None
   s = pm["settings"]
   out = ["### T3-T5 closed-loop stiffness control", "", figure_table(figures), "",
          f"Networks: {s['layers']} hidden layers of {s['hidden']} ({s['activation']}), {s['epochs']} epochs "
          "(the paper's 10 x 100 is `tendonsim train ... --paper-size`). Pose map: "
-         f"{pm['samples']} two-step samples with the modulators locked, held-out error against the true holder "
-         f"position {1e3 * pm['held_out_rmse_3d_m']:.3f} mm RMS ({1e3 * pm['held_out_max_3d_m']:.3f} mm max). "
+         + (f"{pm['samples']} two-step samples with the modulators locked"
+            if loaded is None else
+            f"z = g(R, F_t) from the IMU and the tension readings (`--pose-inputs imu+tension`, beyond the paper), "
+            f"{pm['samples']} samples: the locked two-step ones and the static loads")
+         + f", held-out error against the true holder position {1e3 * pm['held_out_rmse_3d_m']:.3f} mm RMS "
+         f"({1e3 * pm['held_out_max_3d_m']:.3f} mm max"
+         + ("" if loaded is None else f"; {1e3 * loaded:.3f} mm RMS on the loaded samples") + "). "
          f"Compensator: {cp['samples']} static loads 0.5-5 N in 8 directions at 8 tensions; held-out force error "
          f"{cp['eq3_force_error_rms_N']:.3f} N RMS with Eq. (3) alone (gravity included), "
-         f"{cp['eq4_force_error_rms_N']:.3f} N with Eq. (4).",
+         f"{cp['eq4_force_error_rms_N']:.3f} N with Eq. (4). The loop reads the tensions averaged over each 50 ms "
+         "control period (a boxcar anti-alias filter; the last step alone aliases the capstan friction's "
+         "stick-slip chatter into the force estimate).",
          "",
          f"Achieved stiffness per target (N/mm), mode 1: {', '.join(f'{v:.4f}' for v in t3['per_target'][0])}; "
          f"mode 2: {', '.join(f'{v:.4f}' for v in t3['per_target'][1])} (targets "
@@ -208,10 +216,13 @@ def control_section(figures, raw) -> str:
          + "Eq. (3) sums the four tendon forces along directions "
          "computed from the pose map, and the central tendon (8 mm long, carrying about three times an actuation "
          "tension) turns a pose error dz into a force error of roughly T4 dz / l4: at 0.5 mm and 20 N that is "
-         "1.2 N, as large as the load itself. The pose map is trained (as in the paper) on unloaded, locked poses; "
-         "under the arm's push the distal frame also translates as the rope swings about P, which R does not "
-         "show. The compensator, trained on static loads, removes most of that force error; the pose map's "
-         f"displacement error remains: mode 2's mean estimate over the second half is "
+         "1.2 N, as large as the load itself. "
+         + ("The pose map is trained (as in the paper) on unloaded, locked poses; under the arm's push the distal "
+            "frame also translates as the rope swings about P, which R does not show (`--pose-inputs imu+tension` "
+            "gives the map the tensions, which do). " if loaded is None else
+            "The pose map reads the tensions too, which show the rope's swing under the push that R does not. ")
+         + "The compensator, trained on static loads, removes most of the remaining force error; mode 2's mean "
+         f"estimate over the second half is "
          f"{100 * (t3['k_hat_mean_last_half'][1] / float(np.mean(t3['per_target'][1])) - 1):+.0f} % off its "
          "achieved stiffness.",
          "",

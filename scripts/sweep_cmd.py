@@ -44,6 +44,9 @@ def add_arguments(parser) -> None:
   parser.add_argument("--models", default=None,
                       help="tensegrity: directory with pose_map/ and compensator/ checkpoints (e.g. a reproduce "
                            "output's models/); default: train the small networks first")
+  parser.add_argument("--pose-inputs", choices=("imu", "imu+tension"), default="imu+tension",
+                      help="tensegrity, networks trained here (no --models): the pose map's inputs, the IMU alone "
+                           "(the paper's z = g(R)) or with the tension readings (default; holds under load)")
   parser.add_argument("--mode", type=int, choices=(1, 2), default=2,
                       help="tensegrity feedback mode: 1 model-based, 2 with the compensator (default: 2)")
   parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -190,7 +193,8 @@ def perturbation_sigmas(names=PERTURBED):
 
 def tensegrity_estimators(args, p, progress, float32: bool | None = None):
   """The pose map and compensator: restored from --models DIR (DIR/pose_map, DIR/compensator, as
-  `tendonsim reproduce` writes them under models/), else trained here (seeded, the small default size)."""
+  `tendonsim reproduce` writes them under models/), else trained here (seeded, the small default size, the
+  pose map's inputs from --pose-inputs)."""
   from learn import checkpoint
   from learn import tensegrity as lt
   float32 = args.float32 if float32 is None else float32
@@ -198,13 +202,16 @@ def tensegrity_estimators(args, p, progress, float32: bool | None = None):
   if args.models:
     pose, _, _ = checkpoint.restore(os.path.join(args.models, "pose_map"), dtype=dtype)
     comp, _, _ = checkpoint.restore(os.path.join(args.models, "compensator"), dtype=dtype)
-    return pose, comp, "restored from " + args.models
+    inputs = {v: k for k, v in lt.POSE_INPUTS.items()}.get(pose.config.in_dim, "?")
+    return pose, comp, f"restored from {args.models} (pose map inputs {inputs})"
   if float32:
     raise InputError("--float32 for the tensegrity needs --models DIR (networks trained in float64, e.g. by "
                      "`tendonsim reproduce`, under DIR/models)")
   from scripts import control_figures
-  pose, comp, _, _ = control_figures.train_maps(p, args.seed, lt.TrainSettings(), None, progress)
-  return pose, comp, f"trained here (seed {args.seed}, {lt.TrainSettings().layers} x {lt.TrainSettings().hidden})"
+  inputs = getattr(args, "pose_inputs", "imu+tension")
+  pose, comp, _, _ = control_figures.train_maps(p, args.seed, lt.TrainSettings(), None, progress, pose_inputs=inputs)
+  return pose, comp, (f"trained here (seed {args.seed}, {lt.TrainSettings().layers} x {lt.TrainSettings().hidden}, "
+                      f"pose map inputs {inputs})")
 
 
 def run_tensegrity(args) -> int:

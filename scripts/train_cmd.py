@@ -23,6 +23,9 @@ def add_arguments(sub) -> None:
   t.add_argument("--out", required=True, help="checkpoint directory")
   t.add_argument("--params", default="calibrated", help="design | calibrated | PATH (default: calibrated)")
   t.add_argument("--pose-map", default=None, help="compensator: directory of the trained pose map")
+  t.add_argument("--inputs", choices=("imu", "imu+tension"), default="imu",
+                 help="pose map: z = g(R) from the IMU (the paper's, default) or g(R, F_t) from the IMU and the "
+                      "tension readings, trained on the static-load equilibria as well (holds under load)")
   t.add_argument("--paper-size", action="store_true", help="10 hidden layers of 100 (default 4 x 64)")
   t.add_argument("--epochs", type=int, default=None, help="epochs (default 300; 400 with --paper-size)")
   t.add_argument("--save-every", type=int, default=50, help="epochs (or end-to-end steps) between checkpoints")
@@ -75,6 +78,8 @@ def cmd_train(args, load_params, progress) -> int:
     raise InputError("train compensator needs --pose-map DIR (a trained pose map)")
   if args.end_to_end and args.network != "compensator":
     raise InputError("--end-to-end applies to the compensator only")
+  if args.inputs != "imu" and args.network != "pose-map":
+    raise InputError(f"--inputs {args.inputs}: applies to the pose map only (the compensator's inputs are fixed)")
   runtime.setup(x64=True)
   with runtime.quiet_stdout():
     import jax
@@ -88,9 +93,9 @@ def cmd_train(args, load_params, progress) -> int:
     return _end_to_end(args, p, checkpoint, lt, pytree_io, progress)
 
   if args.network == "pose-map":
-    data = lt.pose_dataset(p, args.seed)
-    x, y = data.euler[data.ok], data.z[data.ok]
-    in_dim, out_dim = lt.POSE_IN, lt.POSE_OUT
+    data, x, _ = lt.pose_training_data(p, args.seed, args.inputs)
+    x, y = x[data.ok], data.z[data.ok]
+    in_dim, out_dim = lt.POSE_INPUTS[args.inputs], lt.POSE_OUT
   else:
     pose, _, _ = checkpoint.restore(args.pose_map)
     data = lt.load_dataset(p, p, pose, args.seed)
@@ -108,6 +113,8 @@ def cmd_train(args, load_params, progress) -> int:
     print(f"resuming from epoch {start}", file=sys.stderr)
   bar = progress(total=settings.epochs, initial=start, desc=f"train {args.network}", unit="epoch")
   meta = {"params": name, "seed": args.seed, "settings": settings.__dict__}
+  if args.network == "pose-map":
+    meta["inputs"] = args.inputs
 
   def on_epoch(epoch, state):
     done = epoch + 1

@@ -28,7 +28,7 @@ def test_estimator_with_true_pose_is_eq3(calibrated):
   eq = statics.equilibrium(p, statics.pretension(p, 5.0).motor_pos, f_ext=jnp.array([1.5, -0.5, 0.0]))
   z = statics.holder_position(p, eq)
   euler = geometry.matrix_to_euler_zyx(eq.B_R_D)
-  est = estimator.estimate(p, euler, eq.tension, lambda e: z)
+  est = estimator.estimate(p, euler, eq.tension, lambda e, f: z)
   np.testing.assert_allclose(est.L, eq.L, atol=1e-12, err_msg="tendon vectors rebuilt from (R, z)")
   np.testing.assert_allclose(est.F_hat, statics.estimate_force(eq.L, eq.tension), atol=1e-12,
                              err_msg="Eq. (3) force from the rebuilt tendon vectors")
@@ -60,6 +60,27 @@ def test_pose_map_held_out_error_under_half_a_millimetre(pose_map):
   _, rep = pose_map
   assert rep["samples"] == 1953 and rep["collapsed"] == 0
   assert rep["held_out_rmse_3d_m"] < 5e-4, f"pose map held-out error {rep['held_out_rmse_3d_m'] * 1e3:.3f} mm RMS"
+
+
+def test_loaded_pose_map_holds_under_load(calibrated, pose_map):
+  """z = g(R, F_t), trained on the static loads as well, against the paper's z = g(R) on fresh loaded
+  equilibria (other noise draws): under a 0.5-5 N push at the holder the frame translates as the rope
+  swings about P, which R alone does not show."""
+  p = calibrated
+  loaded, rep = lt.train_pose_map(p, seed=0, settings=lt.TrainSettings(layers=3, hidden=48, epochs=200),
+                                  inputs="imu+tension")
+  assert rep["inputs"] == "imu+tension" and rep["samples"] > 3000, rep
+  test = lt.loaded_pose_dataset(p, seed=11)
+  ok = test.ok
+
+  def rms(model):
+    fn, prm = lt.pose_fn_of(model)
+    z = jax.vmap(lambda e, f: fn(prm, e, f))(jnp.asarray(test.euler), jnp.asarray(test.tension))
+    return float(np.sqrt(np.mean(np.sum((np.asarray(z) - test.z_true) ** 2, axis=1)[ok])))
+  with_t, imu_only = rms(loaded), rms(pose_map[0])
+  assert with_t < 0.5 * imu_only, (f"holder error on loaded equilibria: {with_t * 1e3:.3f} mm RMS with the "
+                                   f"tensions vs {imu_only * 1e3:.3f} mm from the IMU alone")
+  assert rep["held_out_rmse_3d_m"] < 6e-4, f"loaded pose map held-out error {rep['held_out_rmse_3d_m'] * 1e3:.3f} mm"
 
 
 @pytest.fixture(scope="module")
