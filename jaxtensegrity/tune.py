@@ -16,11 +16,12 @@ Baseline: random search around the incumbent in log space on the plant itself,
 with the same number of closed-loop scenario evaluations (a gradient
 evaluation of one scenario counts as one).
 
-What tuning can reach here is bounded by K_hat: with its RMS error at 1.2-1.7
-times the target (the force estimate errs under load, see the README), the
-best gains found by either tuner score no better than feed-forward alone (ki = kp
-= 0; 0.113 and 0.122 against 0.110 held-out relative RMSE, seed 0), which
-`tendonsim tune` reports beside them.
+What tuning can reach here: with the period-averaged tension readings and the
+loaded pose map g(R, F_t) the feedback beats feed-forward alone (held-out
+relative RMSE 0.093 at the default gains against 0.110, seed 0), but the
+default gains sit on a shallow floor: the best neighbouring gains found by a
+grid score 0.085-0.089, one to three paired standard errors away, and on
+8-scenario minibatches neither tuner reliably gets there (README).
 """
 
 import time
