@@ -223,3 +223,17 @@ def test_gain_gradient_through_the_smoothed_plant_matches_central_differences(ca
   assert np.max(np.abs(fd)) > 1e-6, f"the loss must respond to ki and the bandwidth (FD {fd})"
   np.testing.assert_allclose(g[[0, 2]], fd, rtol=1e-3, atol=1e-7,
                              err_msg="d loss / d (log ki, log bandwidth): exact gradient vs central FD")
+
+
+def test_train_cli_refuses_pose_inputs_for_the_compensator(tmp_path):
+  import argparse
+
+  from scripts import train_cmd
+  from tendonsim.errors import InputError
+  ap = argparse.ArgumentParser()
+  train_cmd.add_arguments(ap.add_subparsers(dest="command"))
+  args = ap.parse_args(["train", "compensator", "--out", str(tmp_path / "c"), "--pose-map", str(tmp_path / "p"),
+                        "--inputs", "imu+tension"])
+  with pytest.raises(InputError, match=r"--inputs imu\+tension"):
+    train_cmd.cmd_train(args, None, None)
+  assert not (tmp_path / "c").exists(), "a refused command must not create its output"
