@@ -185,7 +185,7 @@ def closed_loop(p: JointParams, p_ctrl: JointParams, m, d0, sm: StiffnessModel, 
     t = (i * sub + j) * dt
     f = push_force(d, t)
     d, ts = model.step(p, m, d, d.ctrl, f, D_h)
-    return (d, ts, i), (ts.tension, ts.rate)
+    return (d, ts, i), ((ts.tension, ts.rate) if cfg.average_tensions else None)
 
   def period(carry, i):
     d, ts, F_buf, z_buf, Fa_buf, za_buf, integ, s_f, key = carry
@@ -209,10 +209,10 @@ def closed_loop(p: JointParams, p_ctrl: JointParams, m, d0, sm: StiffnessModel, 
     t_cmd = soft_clip(sm.a + sm.b * k_star + integ + gains.kp * trust * err, sm.t_min, sm.t_max, SATURATION_WIDTH)
     s_f = s_f + alpha * ((t_cmd - sm.tension0) / sm.k_modulator - s_f)
     d = d.replace(ctrl=(sm.slider0 + s_f).astype(d.ctrl.dtype))
-    (d, ts, _), (tension, rate) = jax.lax.scan(physics, (d, ts, i), jnp.arange(sub))
+    (d, ts, _), per_step = jax.lax.scan(physics, (d, ts, i), jnp.arange(sub))
     t_end = ts.tension  # the last step's, for the record
     if cfg.average_tensions:  # what the next period's sensing reads (ts is used for nothing else)
-      ts = ts.replace(tension=jnp.mean(tension, axis=0), rate=jnp.mean(rate, axis=0))
+      ts = ts.replace(tension=jnp.mean(per_step[0], axis=0), rate=jnp.mean(per_step[1], axis=0))
     h, _, R = _holder(p, d)
     f = push_force(d, (i + 1) * Tc)
     z_true = h

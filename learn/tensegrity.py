@@ -21,7 +21,7 @@ from jaxtensegrity import datasets
 from jaxtensegrity.params import JointParams
 from learn import nets, train
 
-POSE_IN, POSE_OUT = 3, 3
+POSE_OUT = 3
 COMP_IN, COMP_OUT = 19, 3
 POSE_INPUTS = {"imu": 3, "imu+tension": 7}  # pose-map inputs -> in_dim: Euler angles, then the 4 tension readings
 

@@ -208,7 +208,7 @@ def tensegrity_estimators(args, p, progress, float32: bool | None = None):
     raise InputError("--float32 for the tensegrity needs --models DIR (networks trained in float64, e.g. by "
                      "`tendonsim reproduce`, under DIR/models)")
   from scripts import control_figures
-  inputs = getattr(args, "pose_inputs", "imu+tension")
+  inputs = args.pose_inputs
   pose, comp, _, _ = control_figures.train_maps(p, args.seed, lt.TrainSettings(), None, progress, pose_inputs=inputs)
   return pose, comp, (f"trained here (seed {args.seed}, {lt.TrainSettings().layers} x {lt.TrainSettings().hidden}, "
                       f"pose map inputs {inputs})")
