@@ -46,6 +46,33 @@ def from_log(z) -> control.Gains:
   return control.Gains(**{n: v[i] for i, n in enumerate(NAMES)})
 
 
+START_FACTOR = 10.0  # a detuned start draws each gain within this factor either way of the default (as the gripper's)
+
+
+def detuned(g: control.Gains, seed: int, factor: float = START_FACTOR) -> control.Gains:
+  """Gains drawn log-uniformly within `factor` either way of g (kp from its floor), from `seed`."""
+  u = np.random.default_rng(seed + 7).uniform(-1.0, 1.0, len(NAMES))
+  return from_log(to_log(g) + np.log(factor) * jnp.asarray(u))
+
+
+def with_values(g: control.Gains, text: str) -> control.Gains:
+  """g with the gains of "name=value,..." replaced (names from NAMES, values > 0). ValueError names the bad part."""
+  out = {}
+  for part in text.split(","):
+    name, sep, value = part.partition("=")
+    name = name.strip()
+    if not sep or name not in NAMES:
+      raise ValueError(f"'{part}' is not NAME=VALUE with NAME one of {', '.join(NAMES)}")
+    try:
+      v = float(value)
+    except ValueError:
+      raise ValueError(f"{name}: '{value}' is not a number") from None
+    if not (np.isfinite(v) and v > 0):
+      raise ValueError(f"{name}: must be a finite number > 0, got {value}")
+    out[name] = jnp.asarray(v)
+  return g.replace(**out)
+
+
 GRADIENT_FRICTION_VELOCITY = 0.01  # m/s, width of the friction sign in the smoothed plant (the plant's: 1 mm/s)
 
 
@@ -86,7 +113,7 @@ def tune_gradient(p, m, sm, nets, pose_fn, comp_fn, train, gains0, *, steps, bat
   state = tx.init(z)
   rng = np.random.default_rng(seed)
   n = train.amplitude.shape[0]
-  hist = {"evaluations": [], "loss": [], "seconds": []}
+  hist = {"evaluations": [], "loss": [], "seconds": [], "log_gains": [np.asarray(z).tolist()]}
   t0 = time.time()
   for i in range(steps):
     (loss, ok), g = per(z, _batch(train, rng.choice(n, batch, replace=False)))
@@ -94,6 +121,7 @@ def tune_gradient(p, m, sm, nets, pose_fn, comp_fn, train, gains0, *, steps, bat
     gm = jnp.sum(jnp.where(good[:, None], g, 0.0), axis=0) / jnp.maximum(jnp.sum(good), 1)
     upd, state = tx.update(gm, state, z)
     z = optax.apply_updates(z, upd)
+    hist["log_gains"].append(np.asarray(z).tolist())
     hist["evaluations"].append((i + 1) * batch)
     hist["loss"].append(float(jnp.sum(jnp.where(ok, loss, 0.0)) / jnp.maximum(jnp.sum(ok), 1)))
     hist["seconds"].append(time.time() - t0)
@@ -104,8 +132,10 @@ def tune_gradient(p, m, sm, nets, pose_fn, comp_fn, train, gains0, *, steps, bat
 
 def tune_random(p, m, sm, nets, pose_fn, comp_fn, train, gains0, *, budget, batch, seed, horizon,
                 sigma: float = 0.5, perturb_names=(), progress=None):
-  """(1+1) random search in log-gain space: each candidate costs `batch` evaluations; the incumbent is
-  replaced when a candidate's minibatch loss is lower than the incumbent's on the same minibatch."""
+  """(1+1) evolution strategy in log-gain space: each round evaluates the incumbent and one candidate,
+  incumbent + sigma N(0, I), on the same fresh minibatch (2 x `batch` evaluations); the candidate replaces the
+  incumbent when its loss there is lower. sigma grows by 1.5 after a success and shrinks by 0.7 otherwise (the
+  gripper's rule, `jaxgripper.tune.tune_random`)."""
   run = jax.jit(jax.vmap(lambda z, s: scenario_loss(z, p, m, sm, s, nets, pose_fn, comp_fn, horizon,
                                                     perturb_names=perturb_names),
                          in_axes=(None, 0)))
@@ -113,7 +143,7 @@ def tune_random(p, m, sm, nets, pose_fn, comp_fn, train, gains0, *, budget, batc
   n = train.amplitude.shape[0]
   z = to_log(gains0)
   mean = lambda l, ok: float(jnp.sum(jnp.where(ok, l, 0.0)) / jnp.maximum(jnp.sum(ok), 1))
-  hist = {"evaluations": [], "loss": [], "seconds": []}
+  hist = {"evaluations": [], "loss": [], "seconds": [], "sigma": [], "log_gains": [np.asarray(z).tolist()]}
   used, t0, i = 0, time.time(), 0
   while used + 2 * batch <= budget:
     b = _batch(train, rng.choice(n, batch, replace=False))
@@ -122,9 +152,12 @@ def tune_random(p, m, sm, nets, pose_fn, comp_fn, train, gains0, *, budget, batc
     used += 2 * batch
     if l1 < l0:
       z = cand
+    sigma *= 1.5 if l1 < l0 else 0.7
     hist["evaluations"].append(used)
     hist["loss"].append(min(l0, l1))
     hist["seconds"].append(time.time() - t0)
+    hist["sigma"].append(sigma)
+    hist["log_gains"].append(np.asarray(z).tolist())
     if progress is not None:
       progress(i, hist["loss"][-1])
     i += 1

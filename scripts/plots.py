@@ -177,9 +177,10 @@ def tune_curves(path, doc):
   axes[0].set_ylabel("minibatch loss")
   axes[0].legend(fontsize=7)
   names = list(doc["held_out"])
-  means = [doc["held_out"][k]["stiffness_rel_rmse"]["mean"] for k in names]
-  stds = [doc["held_out"][k]["stiffness_rel_rmse"]["std"] for k in names]
-  axes[1].bar(names, means, yerr=stds, capsize=4, color=["gray", "C0", "C1", "C2"][:len(names)])
+  nan = lambda v: float("nan") if v is None else v  # no measurable held-out scenario: an empty bar
+  means = [nan(doc["held_out"][k]["stiffness_rel_rmse"]["mean"]) for k in names]
+  stds = [nan(doc["held_out"][k]["stiffness_rel_rmse"]["std"]) for k in names]
+  axes[1].bar(names, means, yerr=stds, capsize=4, color=["gray", "C0", "C1", "C2", "C3"][:len(names)])
   axes[1].tick_params(axis="x", labelsize=7)
   axes[1].set_ylabel("held-out relative stiffness RMSE")
   for a in axes:

@@ -60,6 +60,11 @@ def add_arguments(parser) -> None:
   parser.add_argument("--friction-width", type=float, default=None,
                       help="tensegrity: friction-sign width (m/s) of the smoothed plant the gradient is taken "
                            "through, its Stribeck excess off (default 0.01; 0: the plant itself)")
+  parser.add_argument("--start", default="default",
+                      help="tensegrity: the gains both tuners start from: default (control.default_gains), detuned "
+                           "(each gain drawn log-uniformly within a factor 10 either way of the default, from --seed) "
+                           "or NAME=VALUE,... over the default, names ki, kp, bandwidth, excitation in SI units "
+                           "(default: default)")
   parser.add_argument("--perturbed", action="store_true",
                       help="tensegrity: each training and held-out scenario's plant drawn within the sysid 95 %% "
                            "intervals (spring_k, d_fix, mu_sheath, as `sweep` draws them); the controller keeps the "
@@ -70,6 +75,9 @@ def add_arguments(parser) -> None:
 def _check(args) -> None:
   if args.mechanism != "gripper":
     raise InputError(f"--mechanism {args.mechanism}: run_gripper tunes the gripper only")
+  if args.start != "default":
+    raise InputError(f"--start {args.start}: implemented for --mechanism tensegrity only (the gripper screens "
+                     "--starts)")
   for name in ("steps", "batch", "train", "held_out"):
     if getattr(args, name) < 1:
       raise InputError(f"--{name.replace('_', '-')}: must be >= 1, got {getattr(args, name)}")

@@ -9,6 +9,18 @@ import numpy as np
 from tendonsim.errors import InputError
 
 
+def start_gains(text: str, default, seed: int, tune):
+  """The gains both tuners start from, from --start (default | detuned | NAME=VALUE,...)."""
+  if text == "default":
+    return default
+  if text == "detuned":
+    return tune.detuned(default, seed)
+  try:
+    return tune.with_values(default, text)
+  except ValueError as e:
+    raise InputError(f"--start: {e}") from None
+
+
 def run(args) -> int:
   from scripts import runtime
   for name in ("steps", "batch", "held_out"):
@@ -20,6 +32,8 @@ def run(args) -> int:
   fw = 0.01 if args.friction_width is None else args.friction_width
   if not fw >= 0:
     raise InputError(f"--friction-width: must be >= 0 m/s, got {args.friction_width}")
+  if not args.sigma > 0:
+    raise InputError(f"--sigma: must be > 0, got {args.sigma}")
   out = os.path.abspath(args.out)
   if os.path.exists(out) and not args.force:
     raise InputError(f"output directory '{args.out}' exists; pass --force to replace it")
@@ -34,6 +48,8 @@ def run(args) -> int:
     from learn import tensegrity as lt
     from scripts import cli, plots, sweep_cmd
     from tendonsim import pytree_io
+  g_default = control.default_gains()
+  g0 = start_gains(args.start, g_default, args.seed, tune)
   p, name = cli.load_params("calibrated" if args.params == "design" else args.params, "tensegrity")
   progress = cli._progress(args.no_progress)
   pose, comp, origin = sweep_cmd.tensegrity_estimators(args, p, progress, float32=False)
@@ -49,7 +65,6 @@ def run(args) -> int:
     draw = lambda k, s: s.replace(perturb=scenarios.draw(k, s.amplitude.shape[0], horizon, perturb_sigma=sig).perturb)
     train = draw(jax.random.PRNGKey(70_000 + args.seed), train)
     held = draw(jax.random.PRNGKey(90_000 + args.seed), held)
-  g0 = control.default_gains()
   lr = 0.1 if args.lr is None else args.lr
   t0 = time.perf_counter()
   bar = progress(total=args.steps, desc="gradient tuning", unit="step")
@@ -64,16 +79,19 @@ def run(args) -> int:
   t0 = time.perf_counter()
   bar = progress(total=budget // (2 * args.batch), desc="random search", unit="candidate")
   g_rand, h_rand = tune.tune_random(p, m, sm, nets, pose_fn, comp_fn, train, g0, budget=budget, batch=args.batch,
-                                    seed=args.seed, horizon=horizon, perturb_names=names,
+                                    seed=args.seed, horizon=horizon, sigma=args.sigma, perturb_names=names,
                                     progress=lambda i, l: (bar.set_postfix(loss=f"{l:.4g}"), bar.update(1)))
   bar.close()
   t_rand = time.perf_counter() - t0
-  bar = progress(total=4, desc="held-out evaluation", unit="gain set")
+  sets = [("initial", g0), ("gradient", g_grad), ("random_search", g_rand)]
+  # the reference no gain set should lose to: no feedback at all, the tension held at the feed-forward a + b K*
+  sets.append(("feedforward_only", g0.replace(ki=0.0 * g0.ki, kp=0.0 * g0.kp)))
+  if args.start != "default":
+    sets.append(("default", g_default))
+  bar = progress(total=len(sets), desc="held-out evaluation", unit="gain set")
   results, per = {}, {}
   evaluate = scenarios.evaluator(p, p, m, sm, pose_fn, comp_fn, horizon, perturb_names=names)
-  # the reference no gain set should lose to: no feedback at all, the tension held at the feed-forward a + b K*
-  g_ff = g0.replace(ki=0.0 * g0.ki, kp=0.0 * g0.kp)
-  for key, g in (("initial", g0), ("gradient", g_grad), ("random_search", g_rand), ("feedforward_only", g_ff)):
+  for key, g in sets:
     met = evaluate(nets, held, g)
     per[key] = met["stiffness_rel_rmse"]
     results[key] = {"gains": {n: float(getattr(g, n)) for n in tune.NAMES},
@@ -84,11 +102,12 @@ def run(args) -> int:
                     "diverged": int(np.sum(met["diverged"]))}
     bar.update(1)
   bar.close()
-  for other in ("initial", "random_search", "feedforward_only"):  # the same held-out scenarios under both gain sets
+  for other in [k for k, _ in sets if k != "gradient"]:  # the same held-out scenarios under both gain sets
     results["gradient"][f"paired_vs_{other}"] = e2e.paired(per["gradient"], per[other])
   doc = {"meta": {"mechanism": "tensegrity", "params": name, "seed": args.seed, "horizon_s": horizon,
                   "train_scenarios": int(train.amplitude.shape[0]), "held_out": args.held_out,
-                  "budget_evaluations": budget, "perturbed": dict(zip(names, sig)), "batch": args.batch, "lr": lr,
+                  "start": args.start, "budget_evaluations": budget, "sigma": args.sigma,
+                  "perturbed": dict(zip(names, sig)), "batch": args.batch, "lr": lr,
                   "gradient_plant": {"stiction_ratio": float(pg.stiction_ratio),
                                      "friction_velocity_m_per_s": float(pg.friction_velocity)}
                   if fw > 0 else "the plant itself", "estimators": origin,

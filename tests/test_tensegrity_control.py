@@ -237,3 +237,32 @@ def test_train_cli_refuses_pose_inputs_for_the_compensator(tmp_path):
   with pytest.raises(InputError, match=r"--inputs imu\+tension"):
     train_cmd.cmd_train(args, None, None)
   assert not (tmp_path / "c").exists(), "a refused command must not create its output"
+
+
+def test_tuning_starts_detuned_within_a_factor_ten_and_parses_explicit_gains():
+  from jaxtensegrity import tune
+  g = control.default_gains()
+  z0 = np.asarray(tune.to_log(g))
+  draws = np.stack([np.asarray(tune.to_log(tune.detuned(g, s))) for s in range(32)])
+  assert np.all(np.abs(draws - z0) <= np.log(tune.START_FACTOR) + 1e-12), "detuned start: within a factor 10 per gain"
+  assert np.all(np.ptp(draws, axis=0) > 0.5 * np.log(tune.START_FACTOR)), "detuned starts spread over the box"
+  np.testing.assert_array_equal(np.asarray(tune.to_log(tune.detuned(g, 3))), draws[3], err_msg="same seed, same start")
+  h = tune.with_values(g, "ki=0.1, bandwidth=4")
+  assert (float(h.ki), float(h.bandwidth), float(h.kp), float(h.excitation)) == (0.1, 4.0, 0.0, 1e-3)
+  for bad, msg in (("ki", "NAME=VALUE"), ("gain=1", "NAME=VALUE"), ("ki=x", "ki: 'x' is not a number"),
+                   ("kp=0", "kp: must be a finite number > 0")):
+    with pytest.raises(ValueError, match=msg):
+      tune.with_values(g, bad)
+
+
+def test_tune_cli_refuses_a_bad_start_before_writing(tmp_path):
+  import argparse
+
+  from scripts import tune_cmd, tune_tensegrity
+  from tendonsim.errors import InputError
+  ap = argparse.ArgumentParser()
+  tune_cmd.add_arguments(ap)
+  args = ap.parse_args(["--mechanism", "tensegrity", "--start", "ki=-1", "--out", str(tmp_path / "t")])
+  with pytest.raises(InputError, match="--start: ki: must be a finite number > 0, got -1"):
+    tune_tensegrity.run(args)
+  assert not (tmp_path / "t").exists(), "a refused command must not create its output"
