@@ -12,16 +12,19 @@ the wrong way (d loss / d log ki +36 and d / d log excitation -84 against
 central differences of -0.02 and +0.03); through the smoothed plant it matches
 central differences of that plant (h = 0.02 in log-gain) within 4 % on the two
 dominant gains. Gains tuned on the smoothed plant are evaluated on the plant.
-Baseline: random search around the incumbent in log space on the plant itself,
-with the same number of closed-loop scenario evaluations (a gradient
-evaluation of one scenario counts as one).
+Baseline: a (1+1) evolution strategy in log space on the plant itself, with
+the same number of closed-loop scenario evaluations (a gradient evaluation of
+one scenario counts as one).
 
-What tuning can reach here: with the period-averaged tension readings and the
-loaded pose map g(R, F_t) the feedback beats feed-forward alone (held-out
-relative RMSE 0.093 at the default gains against 0.110, seed 0), but the
-default gains sit on a shallow floor: the best neighbouring gains found by a
-grid score 0.085-0.089, one to three paired standard errors away, and on
-8-scenario minibatches neither tuner reliably gets there (README).
+What tuning can reach here (README): with the period-averaged tension readings
+and the loaded pose map g(R, F_t) the feedback beats feed-forward alone
+(held-out relative RMSE 0.093 at the default gains against 0.110, seed 0), and
+the default gains sit at the bottom of a flat landscape: on 256 held-out
+scenarios halving or doubling ki, the bandwidth or the excitation gate scores
+0.002-0.008 worse, raising kp to 0.03 at most 0.004 better (1.4 paired s.e.),
+and the smoothed plant's gradient there is zero within 1.5 standard errors.
+`detuned` starts (a factor up to 10 per gain) leave the tuners something to
+find.
 """
 
 import time

@@ -38,7 +38,8 @@ def add_arguments(parser) -> None:
   parser.add_argument("--horizon", type=float, default=None,
                       help=f"simulated seconds per scenario (default: gripper {HORIZON_S}, half grasp, half hold; "
                            "tensegrity 8)")
-  parser.add_argument("--train", type=int, default=64, help="training scenarios (default: 64)")
+  parser.add_argument("--train", type=int, default=64,
+                      help="training scenarios (default: 64; the tensegrity takes at least 4 x --batch)")
   parser.add_argument("--held-out", type=int, default=64, help="held-out scenarios (default: 64)")
   parser.add_argument("--population", type=int, default=4,
                       help="random search: incumbent + candidates per generation (default: 4)")

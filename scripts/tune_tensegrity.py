@@ -23,7 +23,7 @@ def start_gains(text: str, default, seed: int, tune):
 
 def run(args) -> int:
   from scripts import runtime
-  for name in ("steps", "batch", "held_out"):
+  for name in ("steps", "batch", "train", "held_out"):
     if getattr(args, name) < 1:
       raise InputError(f"--{name.replace('_', '-')}: must be >= 1, got {getattr(args, name)}")
   if args.starts:
@@ -57,7 +57,7 @@ def run(args) -> int:
   m = model.put_model(p)
   t1 = protocols.t1(p, n_points=11)
   sm = st.stiffness_model(p, t1.stiffness, t1.tensions)
-  train = e2e.training_batch(jax.random.PRNGKey(args.seed), max(64, 4 * args.batch), horizon)
+  train = e2e.training_batch(jax.random.PRNGKey(args.seed), max(args.train, 4 * args.batch), horizon)
   held = e2e.training_batch(jax.random.PRNGKey(50_000 + args.seed), args.held_out, horizon)
   names, sig = (), ()
   if args.perturbed:  # model error: the plant off the controller's model within the fit's intervals

@@ -266,3 +266,4 @@ def test_tune_cli_refuses_a_bad_start_before_writing(tmp_path):
   with pytest.raises(InputError, match="--start: ki: must be a finite number > 0, got -1"):
     tune_tensegrity.run(args)
   assert not (tmp_path / "t").exists(), "a refused command must not create its output"
+
