@@ -31,6 +31,10 @@ def main(argv=None) -> int:
   ap.add_argument("--models", default=None, help="pose_map/ and compensator/ checkpoints (default: train them)")
   ap.add_argument("--out", default=None, help="write the results here (JSON)")
   args = ap.parse_args(argv)
+  if args.n < 1:
+    ap.error(f"--n: must be >= 1, got {args.n}")
+  if args.out and os.path.exists(args.out):  # before the work, not after it
+    ap.error(f"--out: '{args.out}' exists; choose another path")
   from scripts import runtime
   runtime.setup(x64=True)
   with runtime.quiet_stdout():
