@@ -9,8 +9,9 @@ import numpy as np
 from tendonsim.errors import InputError
 
 
-def start_gains(text: str, default, seed: int, tune):
+def start_gains(text: str, default, seed: int):
   """The gains both tuners start from, from --start (default | detuned | NAME=VALUE,...)."""
+  from jaxtensegrity import tune
   if text == "default":
     return default
   if text == "detuned":
@@ -49,7 +50,7 @@ def run(args) -> int:
     from scripts import cli, plots, sweep_cmd
     from tendonsim import pytree_io
   g_default = control.default_gains()
-  g0 = start_gains(args.start, g_default, args.seed, tune)
+  g0 = start_gains(args.start, g_default, args.seed)
   p, name = cli.load_params("calibrated" if args.params == "design" else args.params, "tensegrity")
   progress = cli._progress(args.no_progress)
   pose, comp, origin = sweep_cmd.tensegrity_estimators(args, p, progress, float32=False)
