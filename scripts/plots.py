@@ -1,22 +1,19 @@
 """PNG plots of the reproduced figures (matplotlib, headless)."""
 
-import os
-import tempfile
-
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from tendonsim import pytree_io  # noqa: E402
+
 
 def _save(fig, path):
-  directory = os.path.dirname(os.path.abspath(path))
-  fd, tmp = tempfile.mkstemp(dir=directory, prefix=".tmp-", suffix=".png")
-  os.close(fd)
-  fig.savefig(tmp, dpi=130, bbox_inches="tight")
-  plt.close(fig)
-  os.replace(tmp, path)
+  try:
+    pytree_io.replace_via(path, lambda tmp: fig.savefig(tmp, dpi=130, bbox_inches="tight"))
+  finally:
+    plt.close(fig)
 
 
 def t1_curves(path, t1, paper_k):

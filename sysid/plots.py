@@ -5,13 +5,13 @@ from any program that has already chosen its own backend.
 """
 
 import os
-import tempfile
 
 import numpy as np
 from matplotlib.figure import Figure
 
 from sysid import experiments
 from sysid import logs as logmod
+from tendonsim import pytree_io
 
 
 def axis(log):
@@ -117,13 +117,4 @@ def residual_plots(prefix: str, logs, residuals, initial=None) -> list[str]:
 
 
 def _save(fig, path):
-  directory = os.path.dirname(os.path.abspath(path))
-  fd, tmp = tempfile.mkstemp(dir=directory, prefix=".tmp-", suffix=".png")
-  os.close(fd)
-  try:
-    fig.savefig(tmp, dpi=120)
-    os.replace(tmp, path)
-  except BaseException:
-    if os.path.exists(tmp):
-      os.unlink(tmp)
-    raise
+  pytree_io.replace_via(path, lambda tmp: fig.savefig(tmp, dpi=120))

@@ -115,17 +115,34 @@ def write_atomic(path: str, text: str, overwrite: bool = False) -> None:
   """Writes `text` to `path` through a temporary file and a rename."""
   if os.path.exists(path) and not overwrite:
     raise InputError(f"output '{path}' exists; pass --force to overwrite it")
-  directory = os.path.dirname(os.path.abspath(path))
-  os.makedirs(directory, exist_ok=True)
-  fd, tmp = tempfile.mkstemp(dir=directory, prefix=".tmp-", suffix=os.path.basename(path))
-  try:
-    with os.fdopen(fd, "w", encoding="utf-8") as fh:
+  os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+
+  def write(tmp):
+    with open(tmp, "w", encoding="utf-8") as fh:
       fh.write(text)
+  replace_via(path, write)
+
+
+def replace_via(path: str, write) -> None:
+  """Runs write(tmp) on a temporary file beside `path` (same name ending), then renames it onto `path`: the
+  file is whole or absent, and gets the mode a new file would (0666 less the umask, not mkstemp's 0600)."""
+  fd, tmp = tempfile.mkstemp(dir=os.path.dirname(os.path.abspath(path)), prefix=".tmp-",
+                             suffix=os.path.basename(path))
+  os.close(fd)
+  try:
+    os.chmod(tmp, 0o666 & ~_umask())
+    write(tmp)
     os.replace(tmp, path)
   except BaseException:
     if os.path.exists(tmp):
       os.unlink(tmp)
     raise
+
+
+def _umask() -> int:
+  mask = os.umask(0o022)
+  os.umask(mask)
+  return mask
 
 
 def dumps(obj: Any) -> str:

@@ -17,7 +17,6 @@ import glob
 import hashlib
 import json
 import os
-import tempfile
 import time
 import zipfile
 from collections.abc import Callable
@@ -146,15 +145,10 @@ def _load_chunk(path: str, rows: int) -> dict[str, np.ndarray] | None:
 
 def _save_chunk(path: str, res: dict[str, np.ndarray]) -> None:
   """np.savez through a temporary file and os.replace: a chunk file is whole or absent."""
-  fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path), prefix=".tmp-", suffix=".npz")
-  try:
-    with os.fdopen(fd, "wb") as fh:
+  def write(tmp):
+    with open(tmp, "wb") as fh:
       np.savez(fh, **res)
-    os.replace(tmp, path)
-  except BaseException:
-    if os.path.exists(tmp):
-      os.unlink(tmp)
-    raise
+  pytree_io.replace_via(path, write)
 
 
 def _put(host: np.ndarray, sharding: NamedSharding) -> jax.Array:

@@ -79,6 +79,24 @@ def test_existing_output_not_overwritten(tmp_path, capsys):
   assert cli.main(["export-mjcf", "--out", str(xml)]) == 2 and xml.read_text() == "mine", "export-mjcf needs --force"
 
 
+def test_atomic_writes_get_a_new_files_mode_and_leave_nothing_when_they_fail(tmp_path):
+  mask = os.umask(0o027)
+  try:
+    path = str(tmp_path / "out.json")
+    pytree_io.write_atomic(path, "{}\n")
+    assert os.stat(path).st_mode & 0o777 == 0o640, "mode 0666 less the umask 027, as open() would give"
+
+    def fail(tmp):
+      open(tmp, "w").write("half")
+      raise KeyboardInterrupt
+    with pytest.raises(KeyboardInterrupt):
+      pytree_io.replace_via(path, fail)
+  finally:
+    os.umask(mask)
+  assert open(path).read() == "{}\n", "an interrupted write leaves the old file whole"
+  assert sorted(os.listdir(tmp_path)) == ["out.json"], "and no temporary file beside it"
+
+
 def test_export_mjcf_loads_in_mujoco(tmp_path):
   import mujoco
   out = tmp_path / "joint.xml"
