@@ -10,7 +10,6 @@ smooth custom laws applied as `qfrc_applied` from the state of the same step;
 there are no MuJoCo contacts, limits or equality constraints (nefc == 0).
 """
 
-import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np

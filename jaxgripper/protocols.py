@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxgripper import control, friction, kinematics, model, springs
+from jaxgripper import control, friction, kinematics, model
 from jaxgripper.params import GripperParams
 
 G1_FORCES = (10.0, 35.0, 60.0, 85.0, 110.0)  # N

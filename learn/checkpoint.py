@@ -121,6 +121,50 @@ def restore(directory: str, step: int | None = None, dtype: str | None = None) -
   return nnx.merge(graphdef, state), config, meta.get("extra") or {}
 
 
+def describe(directory: str, step: int | None = None) -> tuple[nets.NetConfig, dict]:
+  """(config, extra) of checkpoint `step` (default: the newest complete one), from its config.json alone."""
+  meta = _meta(_find(directory, step))
+  return nets.NetConfig.from_dict(meta.get("config")), meta.get("extra") or {}
+
+
+def export_npz(path: str, models: dict[str, nets.MLP]) -> None:
+  """Writes named networks (config and state leaves) to one .npz, atomically: readable back by `import_npz`
+  without orbax, for machines with another orbax version."""
+  import json
+
+  arrays = {}
+  for name, model in models.items():
+    arrays[f"{name}.config"] = np.frombuffer(json.dumps(model.config.to_dict()).encode(), dtype=np.uint8)
+    for i, x in enumerate(jax.tree.leaves(nnx.state(model))):
+      arrays[f"{name}.{i:04d}"] = np.asarray(x)
+
+  def write(tmp):
+    with open(tmp, "wb") as fh:
+      np.savez(fh, **arrays)
+  pytree_io.replace_via(path, write)
+
+
+def import_npz(path: str, names: tuple[str, ...], dtype: str | None = None) -> list[nets.MLP]:
+  """The networks `names` back from `export_npz` (in `dtype`, default as saved), bit-identical."""
+  import json
+  import zipfile
+
+  try:
+    z = np.load(path)
+    out = []
+    for name in names:
+      cfg = nets.NetConfig.from_dict(json.loads(bytes(z[f"{name}.config"]).decode()))
+      if dtype is not None:
+        cfg = dataclasses.replace(cfg, dtype=dtype)
+      graphdef, state = nnx.split(nets.abstract(cfg))
+      leaves, treedef = jax.tree.flatten(state)
+      vals = [np.asarray(z[f"{name}.{i:04d}"]).astype(cfg.dtype) for i in range(len(leaves))]
+      out.append(nnx.merge(graphdef, jax.tree.unflatten(treedef, vals)))
+  except (OSError, ValueError, KeyError, zipfile.BadZipFile) as e:
+    raise InputError(f"network file '{path}': not an export with {', '.join(names)} ({type(e).__name__}: {e})") from None
+  return out
+
+
 def restore_opt_state(directory: str, step: int | None = None) -> list[np.ndarray] | None:
   """The optimiser state's leaves saved with checkpoint `step` (None if it has none); `train.fit` takes them."""
   path = _find(directory, step)

@@ -58,44 +58,16 @@ def rollout_baseline(p, n_batch: int, n_steps: int, threads: int):
 
 
 def export_models(models: str, path: str) -> None:
-  """Writes the two networks' configs and state leaves to one .npz (no orbax needed to read it back,
-  for machines with another orbax version)."""
-  import json as _json
-
-  import jax
-  import numpy as np
-  from flax import nnx
-
+  """Writes the two networks of DIR/pose_map, DIR/compensator to one .npz (`learn.checkpoint.export_npz`)."""
   from learn import checkpoint
-  arrays = {}
-  for name in ("pose_map", "compensator"):
-    model, cfg, _ = checkpoint.restore(os.path.join(models, name))
-    leaves = [np.asarray(x) for x in jax.tree.leaves(nnx.state(model))]
-    arrays[f"{name}.config"] = np.frombuffer(_json.dumps(cfg.to_dict()).encode(), dtype=np.uint8)
-    for i, x in enumerate(leaves):
-      arrays[f"{name}.{i:04d}"] = x
-  np.savez(path, **arrays)
+  checkpoint.export_npz(path, {name: checkpoint.restore(os.path.join(models, name))[0]
+                               for name in ("pose_map", "compensator")})
 
 
 def import_models(path: str, dtype: str):
   """The two networks back from `export_models`, in `dtype`."""
-  import json as _json
-
-  import numpy as np
-  import jax
-  from flax import nnx
-
-  from learn import nets
-  z = np.load(path)
-  out = []
-  for name in ("pose_map", "compensator"):
-    cfg = nets.NetConfig.from_dict(_json.loads(bytes(z[f"{name}.config"]).decode()))
-    cfg = nets.NetConfig(**{**cfg.to_dict(), "dtype": dtype})
-    graphdef, state = nnx.split(nets.abstract(cfg))
-    leaves, treedef = jax.tree.flatten(state)
-    vals = [np.asarray(z[f"{name}.{i:04d}"]).astype(dtype) for i in range(len(leaves))]
-    out.append(nnx.merge(graphdef, jax.tree.unflatten(treedef, vals)))
-  return out
+  from learn import checkpoint
+  return checkpoint.import_npz(path, ("pose_map", "compensator"), dtype)
 
 
 def main(argv=None) -> int:

@@ -193,15 +193,18 @@ def perturbation_sigmas(names=PERTURBED):
 
 def tensegrity_estimators(args, p, progress, float32: bool | None = None):
   """The pose map and compensator: restored from --models DIR (DIR/pose_map, DIR/compensator, as
-  `tendonsim reproduce` writes them under models/), else trained here (seeded, the small default size, the
+  `tendonsim reproduce` writes them under models/) or an .npz export of them, else trained here (seeded, the small default size, the
   pose map's inputs from --pose-inputs)."""
   from learn import checkpoint
   from learn import tensegrity as lt
   float32 = args.float32 if float32 is None else float32
   dtype = "float32" if float32 else None
-  if args.models:
+  if args.models and args.models.endswith(".npz"):  # `python -m scripts.bench_sweep --export`: no orbax needed
+    pose, comp = checkpoint.import_npz(args.models, ("pose_map", "compensator"), dtype)
+  elif args.models:
     pose, _, _ = checkpoint.restore(os.path.join(args.models, "pose_map"), dtype=dtype)
     comp, _, _ = checkpoint.restore(os.path.join(args.models, "compensator"), dtype=dtype)
+  if args.models:
     inputs = {v: k for k, v in lt.POSE_INPUTS.items()}.get(pose.config.in_dim, "?")
     return pose, comp, f"restored from {args.models} (pose map inputs {inputs})"
   if float32:

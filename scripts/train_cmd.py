@@ -72,6 +72,18 @@ def _prepare_out(args):
   os.makedirs(args.out, exist_ok=True)
 
 
+def _check_resume(args, checkpoint, settings) -> None:
+  """--resume continues the checkpoint's own run: the same pose-map inputs and network size, else a one-line error."""
+  cfg, extra = checkpoint.describe(args.out)
+  if args.network == "pose-map" and extra.get("inputs", "imu") != args.inputs:
+    raise InputError(f"--inputs {args.inputs}: the checkpoint in '{args.out}' was trained with --inputs "
+                     f"{extra.get('inputs', 'imu')}; resume with that, or pass --force to start over")
+  if (cfg.hidden, cfg.layers) != (settings.hidden, settings.layers):
+    raise InputError(f"--resume: the checkpoint in '{args.out}' has {cfg.layers} hidden layers of {cfg.hidden}, "
+                     f"these settings {settings.layers} of {settings.hidden} (--paper-size); resume with the same, "
+                     "or pass --force to start over")
+
+
 def cmd_train(args, load_params, progress) -> int:
   from scripts import runtime
   if args.network == "compensator" and not args.pose_map:
@@ -89,6 +101,8 @@ def cmd_train(args, load_params, progress) -> int:
   p, name = load_params(args.params, "tensegrity")
   settings = _settings(args, lt)
   _prepare_out(args)
+  if args.resume and not args.end_to_end and checkpoint.latest(args.out) is not None:
+    _check_resume(args, checkpoint, settings)
   if args.end_to_end:
     return _end_to_end(args, p, checkpoint, lt, pytree_io, progress)
 
@@ -146,7 +160,6 @@ def cmd_train(args, load_params, progress) -> int:
 
 def _end_to_end(args, p, checkpoint, lt, pytree_io, progress) -> int:
   import jax
-  import optax
 
   from jaxtensegrity import model as jmodel
   from jaxtensegrity import protocols

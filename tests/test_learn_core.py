@@ -69,6 +69,24 @@ def test_restore_is_bit_identical(trained, tmp_path):
     np.testing.assert_array_equal(a, b, err_msg="restored state (weights and normalisation)")
 
 
+def test_npz_export_is_bit_identical_and_bad_files_are_one_line(trained, tmp_path):
+  """`checkpoint.export_npz` / `import_npz`: the orbax-free copy the GPU runs load (`--models F.npz`)."""
+  model, _, x, _ = trained
+  path = str(tmp_path / "nets.npz")
+  checkpoint.export_npz(path, {"a": model})
+  back, = checkpoint.import_npz(path, ("a",))
+  assert back.config == CFG
+  np.testing.assert_array_equal(np.asarray(back(x)), np.asarray(model(x)), err_msg="imported predictions")
+  f32, = checkpoint.import_npz(path, ("a",), "float32")
+  np.testing.assert_allclose(np.asarray(f32(x.astype(np.float32))), np.asarray(model(x)), rtol=0, atol=1e-4,
+                             err_msg="float32 import of float64 weights, |prediction difference| (outputs ~3)")
+  with pytest.raises(InputError, match=r"not an export with a, b \(KeyError"):
+    checkpoint.import_npz(path, ("a", "b"))
+  (tmp_path / "junk.npz").write_text("not a zip")
+  with pytest.raises(InputError, match="junk.npz"):
+    checkpoint.import_npz(str(tmp_path / "junk.npz"), ("a",))
+
+
 def test_resume_from_checkpoint_continues_bit_for_bit(tmp_path):
   x, y = _data(n=120, seed=1)
   cfg = nets.NetConfig(3, 3, hidden=16, layers=2, name="resume")

@@ -1,5 +1,7 @@
 """Estimator, learned maps and the closed loop of the stiffness-controlled joint (paper §2.2-3.3)."""
 
+import os
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -12,8 +14,6 @@ from learn import tensegrity as lt
 
 @pytest.fixture(scope="module")
 def calibrated():
-  import os
-
   from jaxtensegrity import params
   return params.load(os.path.join(os.path.dirname(params.__file__), "data", "calibrated.json"))
 
@@ -237,6 +237,28 @@ def test_train_cli_refuses_pose_inputs_for_the_compensator(tmp_path):
   with pytest.raises(InputError, match=r"--inputs imu\+tension"):
     train_cmd.cmd_train(args, None, None)
   assert not (tmp_path / "c").exists(), "a refused command must not create its output"
+
+
+def test_train_cli_refuses_to_resume_a_checkpoint_of_other_inputs_or_size(tmp_path):
+  import argparse
+
+  from learn import checkpoint, nets
+  from scripts import train_cmd
+  from tendonsim.errors import InputError
+  ap = argparse.ArgumentParser()
+  train_cmd.add_arguments(ap.add_subparsers(dest="command"))
+  x = np.zeros((4, lt.POSE_INPUTS["imu"]))
+  y = np.zeros((4, lt.POSE_OUT))
+  for name, (hidden, layers), argv, msg in (
+      ("imu", (64, 4), ["--inputs", "imu+tension"], r"--inputs imu\+tension: .* trained with --inputs imu"),
+      ("size", (16, 2), [], r"--resume: .* 2 hidden layers of 16, these settings 4 of 64")):
+    cfg = nets.NetConfig(x.shape[1], y.shape[1], hidden=hidden, layers=layers, name="pose-map")
+    checkpoint.save(str(tmp_path / name), 50, nets.make(cfg, x, y, seed=0), cfg, {"epochs_done": 50, "inputs": "imu"})
+    before = sorted(os.listdir(tmp_path / name))
+    args = ap.parse_args(["train", "pose-map", "--out", str(tmp_path / name), "--resume", *argv])
+    with pytest.raises(InputError, match=msg):
+      train_cmd.cmd_train(args, lambda *a: (None, "calibrated"), None)
+    assert sorted(os.listdir(tmp_path / name)) == before, "a refused resume leaves the checkpoints as they were"
 
 
 def test_tuning_starts_detuned_within_a_factor_ten_and_parses_explicit_gains():
