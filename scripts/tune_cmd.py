@@ -41,8 +41,9 @@ def add_arguments(parser) -> None:
   parser.add_argument("--train", type=int, default=64,
                       help="training scenarios (default: 64; the tensegrity takes at least 4 x --batch)")
   parser.add_argument("--held-out", type=int, default=64, help="held-out scenarios (default: 64)")
-  parser.add_argument("--population", type=int, default=4,
-                      help="random search: incumbent + candidates per generation (default: 4)")
+  parser.add_argument("--population", type=int, default=None,
+                      help="gripper random search: incumbent + candidates per generation (default: 4; the "
+                           "tensegrity's is a (1+1) strategy)")
   parser.add_argument("--sigma", type=float, default=0.5,
                       help="random search: initial step in log-gain space (default: 0.5)")
   parser.add_argument("--starts", type=int, default=None,
@@ -149,6 +150,7 @@ def run_gripper(args) -> int:
   args.horizon = HORIZON_S if args.horizon is None else args.horizon
   args.lr = 0.25 if args.lr is None else args.lr
   args.starts = 4 if args.starts is None else args.starts
+  args.population = 4 if args.population is None else args.population
   _check(args)  # before any JAX work
   out = os.path.abspath(args.out)
   runtime.setup(x64=True)

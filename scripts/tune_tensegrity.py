@@ -29,10 +29,15 @@ def run(args) -> int:
       raise InputError(f"--{name.replace('_', '-')}: must be >= 1, got {getattr(args, name)}")
   if args.starts:
     raise InputError(f"--starts {args.starts}: screened starts are implemented for --mechanism gripper only")
+  if args.population is not None:
+    raise InputError(f"--population {args.population}: the tensegrity's random search is a (1+1) strategy; "
+                     "--population is for --mechanism gripper")
   horizon = 8.0 if args.horizon is None else args.horizon
   fw = 0.01 if args.friction_width is None else args.friction_width
   if not fw >= 0:
     raise InputError(f"--friction-width: must be >= 0 m/s, got {args.friction_width}")
+  if args.lr is not None and not args.lr > 0:
+    raise InputError(f"--lr: must be > 0, got {args.lr}")
   if not args.sigma > 0:
     raise InputError(f"--sigma: must be > 0, got {args.sigma}")
   out = os.path.abspath(args.out)

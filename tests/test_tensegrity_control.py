@@ -277,15 +277,18 @@ def test_tuning_starts_detuned_within_a_factor_ten_and_parses_explicit_gains():
       tune.with_values(g, bad)
 
 
-def test_tune_cli_refuses_a_bad_start_before_writing(tmp_path):
+@pytest.mark.parametrize("argv, msg", [
+    (["--start", "ki=-1"], "--start: ki: must be a finite number > 0, got -1"),
+    (["--population", "8"], r"--population 8: the tensegrity's random search is a \(1\+1\) strategy"),
+    (["--lr", "0"], "--lr: must be > 0, got 0")])
+def test_tune_cli_refuses_bad_options_before_writing(tmp_path, argv, msg):
   import argparse
 
   from scripts import tune_cmd, tune_tensegrity
   from tendonsim.errors import InputError
   ap = argparse.ArgumentParser()
   tune_cmd.add_arguments(ap)
-  args = ap.parse_args(["--mechanism", "tensegrity", "--start", "ki=-1", "--out", str(tmp_path / "t")])
-  with pytest.raises(InputError, match="--start: ki: must be a finite number > 0, got -1"):
+  args = ap.parse_args(["--mechanism", "tensegrity", *argv, "--out", str(tmp_path / "t")])
+  with pytest.raises(InputError, match=msg):
     tune_tensegrity.run(args)
   assert not (tmp_path / "t").exists(), "a refused command must not create its output"
-
