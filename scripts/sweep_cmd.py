@@ -43,7 +43,8 @@ def add_arguments(parser) -> None:
                            "after it, see jaxgripper/sweep.py)")
   parser.add_argument("--models", default=None,
                       help="tensegrity: directory with pose_map/ and compensator/ checkpoints (e.g. a reproduce "
-                           "output's models/); default: train the small networks first")
+                           "output's models/) or an .npz of them (python -m scripts.bench_sweep --export); default: "
+                           "train the small networks first")
   parser.add_argument("--pose-inputs", choices=("imu", "imu+tension"), default="imu+tension",
                       help="tensegrity, networks trained here (no --models): the pose map's inputs, the IMU alone "
                            "(the paper's z = g(R)) or with the tension readings (default; holds under load)")
@@ -193,8 +194,8 @@ def perturbation_sigmas(names=PERTURBED):
 
 def tensegrity_estimators(args, p, progress, float32: bool | None = None):
   """The pose map and compensator: restored from --models DIR (DIR/pose_map, DIR/compensator, as
-  `tendonsim reproduce` writes them under models/) or an .npz export of them, else trained here (seeded, the small default size, the
-  pose map's inputs from --pose-inputs)."""
+  `tendonsim reproduce` writes them under models/) or from an .npz export of them, else trained here
+  (seeded, the small default size, the pose map's inputs from --pose-inputs)."""
   from learn import checkpoint
   from learn import tensegrity as lt
   float32 = args.float32 if float32 is None else float32

@@ -55,7 +55,8 @@ def add_arguments(parser) -> None:
   parser.add_argument("--out", default="tune-out", help="output directory (default: tune-out)")
   parser.add_argument("--force", action="store_true", help="overwrite tune.json and tune.png in --out")
   parser.add_argument("--models", default=None,
-                      help="tensegrity: directory with pose_map/ and compensator/ checkpoints (default: train them)")
+                      help="tensegrity: directory with pose_map/ and compensator/ checkpoints, or an .npz of them "
+                           "(python -m scripts.bench_sweep --export) (default: train them)")
   parser.add_argument("--pose-inputs", choices=("imu", "imu+tension"), default="imu+tension",
                       help="tensegrity, networks trained here (no --models): the pose map's inputs, the IMU alone "
                            "(the paper's z = g(R)) or with the tension readings (default; holds under load)")

@@ -124,7 +124,8 @@ def run(args) -> int:
   os.makedirs(out, exist_ok=True)
   pytree_io.write_atomic(os.path.join(out, "tune.json"), pytree_io.dumps(doc), overwrite=True)
   plots.tune_curves(os.path.join(out, "tune.png"), doc)
-  line = ", ".join(f"{k} {v['stiffness_rel_rmse']['mean']:.4f}" for k, v in results.items())
+  fmt = lambda d: "no measurable scenario" if d["mean"] is None else f"{d['mean']:.4f}"
+  line = ", ".join(f"{k} {fmt(v['stiffness_rel_rmse'])}" for k, v in results.items())
   print(f"held-out relative stiffness RMSE (mean over {args.held_out}): {line}; wrote {out}/tune.json, tune.png",
         file=sys.stderr)
   return 0
