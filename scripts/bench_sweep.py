@@ -64,12 +64,6 @@ def export_models(models: str, path: str) -> None:
                                for name in ("pose_map", "compensator")})
 
 
-def import_models(path: str, dtype: str):
-  """The two networks back from `export_models`, in `dtype`."""
-  from learn import checkpoint
-  return checkpoint.import_npz(path, ("pose_map", "compensator"), dtype)
-
-
 def main(argv=None) -> int:
   ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   ap.add_argument("--models", required=True, help="directory with pose_map/ and compensator/ checkpoints, or an "
@@ -102,15 +96,11 @@ def main(argv=None) -> int:
 
     from jaxtensegrity import control, model, params, protocols, scenarios
     from jaxtensegrity import stiffness_tests as st
-    from learn import checkpoint
     from learn import tensegrity as lt
+    from scripts import sweep_cmd
   p = params.load(os.path.join(os.path.dirname(params.__file__), "data", "calibrated.json"))
-  if args.models.endswith(".npz"):
-    pose, comp = import_models(args.models, args.dtype)
-  else:
-    dtype = None if args.dtype == "float64" else "float32"
-    pose, _, _ = checkpoint.restore(os.path.join(args.models, "pose_map"), dtype=dtype)
-    comp, _, _ = checkpoint.restore(os.path.join(args.models, "compensator"), dtype=dtype)
+  pose, comp, _ = sweep_cmd.tensegrity_estimators(argparse.Namespace(models=args.models), p, None,
+                                                  float32=args.dtype == "float32")
   nets, pose_fn, comp_fn = lt.estimator_fns(pose, comp)
   m = model.put_model(p)
   t1 = protocols.t1(p, n_points=11)

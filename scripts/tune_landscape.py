@@ -65,10 +65,9 @@ def main(argv=None) -> int:
     gains = control.Gains(**{k: jnp.asarray(v) for k, v in zip(tune.NAMES, g)})
     r = np.asarray(ev(nets, held, gains)["stiffness_rel_rmse"])
     base = r if base is None else base
-    ok = np.isfinite(r) & np.isfinite(base)
-    d = r[ok] - base[ok]
-    row = {"gains": g, "mean": float(np.nanmean(r)), "n": int(np.isfinite(r).sum()), "paired": float(d.mean()),
-           "se": float(d.std() / np.sqrt(ok.sum()))}
+    d = e2e.paired(r, base)  # over the scenarios measurable under both gain sets
+    row = {"gains": g, "mean": float(np.nanmean(r)), "n": int(np.isfinite(r).sum()), "paired": d["mean"],
+           "se": d["std"] / np.sqrt(d["n"]) if d["n"] else None}
     out["grid"].append(row)
     print(json.dumps(row), flush=True)
   pg = tune.smoothed(p)
