@@ -10,16 +10,19 @@ from tendonsim.errors import InputError
 
 
 def start_gains(text: str, default, seed: int):
-  """The gains both tuners start from, from --start (default | detuned | NAME=VALUE,...)."""
+  """The gains both tuners start from, from --start (default | detuned | NAME=VALUE,...), as they start: through
+  their log-gains (`tune.to_log`), which raise kp to its floor (the default's kp = 0 included)."""
   from jaxtensegrity import tune
   if text == "default":
-    return default
-  if text == "detuned":
-    return tune.detuned(default, seed)
-  try:
-    return tune.with_values(default, text)
-  except ValueError as e:
-    raise InputError(f"--start: {e}") from None
+    g = default
+  elif text == "detuned":
+    g = tune.detuned(default, seed)
+  else:
+    try:
+      g = tune.with_values(default, text)
+    except ValueError as e:
+      raise InputError(f"--start: {e}") from None
+  return tune.from_log(tune.to_log(g))
 
 
 def run(args) -> int:
@@ -92,8 +95,7 @@ def run(args) -> int:
   sets = [("initial", g0), ("gradient", g_grad), ("random_search", g_rand)]
   # the reference no gain set should lose to: no feedback at all, the tension held at the feed-forward a + b K*
   sets.append(("feedforward_only", g0.replace(ki=0.0 * g0.ki, kp=0.0 * g0.kp)))
-  if args.start != "default":
-    sets.append(("default", g_default))
+  sets.append(("default", g_default))  # from --start default too: it differs from the start by kp's floor
   bar = progress(total=len(sets), desc="held-out evaluation", unit="gain set")
   results, per = {}, {}
   evaluate = scenarios.evaluator(p, p, m, sm, pose_fn, comp_fn, horizon, perturb_names=names)

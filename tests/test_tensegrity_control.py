@@ -277,6 +277,39 @@ def test_tuning_starts_detuned_within_a_factor_ten_and_parses_explicit_gains():
       tune.with_values(g, bad)
 
 
+def test_reported_start_is_where_both_tuners_start():
+  """The held-out "initial" row is `start_gains`; the tuners start from its log-gains (`tune.to_log`, which raises
+  kp to its floor). Before, a detuned kp below the floor (half the seeds) was reported but not tuned from."""
+  from jaxtensegrity import tune
+  from scripts import tune_tensegrity
+  g = control.default_gains()
+  for text, seed in (("default", 0), ("detuned", 3), ("detuned", 17), ("kp=1e-4", 0)):
+    g0 = tune_tensegrity.start_gains(text, g, seed)
+    back = tune.from_log(tune.to_log(g0))
+    for n in tune.NAMES:
+      np.testing.assert_allclose(float(getattr(back, n)), float(getattr(g0, n)), rtol=1e-12,
+                                 err_msg=f"--start {text} seed {seed}: {n} reported differs from the tuners' start")
+    assert float(g0.kp) >= tune.FLOOR["kp"] * (1 - 1e-12), f"--start {text}: kp {float(g0.kp)} below its floor"
+
+
+def test_tune_landscape_points_of_a_run():
+  """scripts.tune_landscape --run: the points it evaluates, from a tune.json's gains and gradient iterates."""
+  from jaxtensegrity import tune
+  from scripts import tune_landscape as tl
+  assert tl.NAMES == tune.NAMES, "tune_landscape spells the gain names as jaxtensegrity.tune does"
+  zs = [[np.log(0.02), np.log(1e-3), np.log(2.0), np.log(1e-3)]] + [[0.1 * i - 3, -7.0, 0.5, -7.0] for i in range(1, 31)]
+  gains = lambda kp: {"ki": 0.02, "kp": kp, "bandwidth": 2.0, "excitation": 1e-3}
+  run = {"history": {"gradient": {"log_gains": zs}},
+         "held_out": {k: {"gains": gains(2e-4)} for k in ("initial", "gradient", "random_search", "feedforward_only")}}
+  pts = tl._points(run, 10)
+  assert list(pts) == ["initial", "gradient", "random_search", "start_as_tuned", "iterate_10", "iterate_20"]
+  assert pts["start_as_tuned"]["kp"] == pytest.approx(1e-3) and pts["initial"]["kp"] == 2e-4
+  assert pts["iterate_20"]["ki"] == pytest.approx(np.exp(-1.0))
+  assert list(tl._points(run, 10, ["start_as_tuned", "gradient"])) == ["start_as_tuned", "gradient"], "first: base"
+  with pytest.raises(ValueError, match="names others than"):
+    tl._points(run, 10, ["iterate_7"])
+
+
 @pytest.mark.parametrize("argv, msg", [
     (["--start", "ki=-1"], "--start: ki: must be a finite number > 0, got -1"),
     (["--population", "8"], r"--population 8: the tensegrity's random search is a \(1\+1\) strategy"),
