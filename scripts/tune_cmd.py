@@ -66,8 +66,8 @@ def add_arguments(parser) -> None:
   parser.add_argument("--start", default="default",
                       help="tensegrity: the gains both tuners start from: default (control.default_gains), detuned "
                            "(each gain drawn log-uniformly within a factor 10 either way of the default, from --seed) "
-                           "or NAME=VALUE,... over the default, names ki, kp, bandwidth, excitation in SI units "
-                           "(default: default)")
+                           "or NAME=VALUE,... over the default, names ki, kp, bandwidth, excitation in SI units; "
+                           "kp is raised to its 1e-3 floor, the tuners' start (default: default)")
   parser.add_argument("--perturbed", action="store_true",
                       help="tensegrity: each training and held-out scenario's plant drawn within the sysid 95 %% "
                            "intervals (spring_k, d_fix, mu_sheath, as `sweep` draws them); the controller keeps the "
