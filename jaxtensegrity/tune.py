@@ -49,6 +49,11 @@ def from_log(z) -> control.Gains:
   return control.Gains(**{n: v[i] for i, n in enumerate(NAMES)})
 
 
+def as_tuned(g: control.Gains) -> control.Gains:
+  """g as the tuners start from it: through its log-gains, kp raised to its floor."""
+  return from_log(to_log(g))
+
+
 START_FACTOR = 10.0  # a detuned start draws each gain within this factor either way of the default (as the gripper's)
 
 

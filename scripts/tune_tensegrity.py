@@ -10,19 +10,17 @@ from tendonsim.errors import InputError
 
 
 def start_gains(text: str, default, seed: int):
-  """The gains both tuners start from, from --start (default | detuned | NAME=VALUE,...), as they start: through
-  their log-gains (`tune.to_log`), which raise kp to its floor (the default's kp = 0 included)."""
+  """The gains both tuners start from, from --start (default | detuned | NAME=VALUE,...). They start from its
+  log-gains (`tune.to_log`, kp raised to its floor); `tune.as_tuned` gives that point as gains."""
   from jaxtensegrity import tune
   if text == "default":
-    g = default
-  elif text == "detuned":
-    g = tune.detuned(default, seed)
-  else:
-    try:
-      g = tune.with_values(default, text)
-    except ValueError as e:
-      raise InputError(f"--start: {e}") from None
-  return tune.from_log(tune.to_log(g))
+    return default
+  if text == "detuned":
+    return tune.detuned(default, seed)
+  try:
+    return tune.with_values(default, text)
+  except ValueError as e:
+    raise InputError(f"--start: {e}") from None
 
 
 def run(args) -> int:
@@ -92,7 +90,9 @@ def run(args) -> int:
                                     progress=lambda i, l: (bar.set_postfix(loss=f"{l:.4g}"), bar.update(1)))
   bar.close()
   t_rand = time.perf_counter() - t0
-  sets = [("initial", g0), ("gradient", g_grad), ("random_search", g_rand)]
+  # "initial": where both tuners began (a kp below its floor, the default's 0 included, raised to it); the tuners
+  # were handed g0 itself, so runs before this row changed are reproduced bit for bit
+  sets = [("initial", tune.as_tuned(g0)), ("gradient", g_grad), ("random_search", g_rand)]
   # the reference no gain set should lose to: no feedback at all, the tension held at the feed-forward a + b K*
   sets.append(("feedforward_only", g0.replace(ki=0.0 * g0.ki, kp=0.0 * g0.kp)))
   sets.append(("default", g_default))  # from --start default too: it differs from the start by kp's floor

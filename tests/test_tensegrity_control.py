@@ -278,18 +278,19 @@ def test_tuning_starts_detuned_within_a_factor_ten_and_parses_explicit_gains():
 
 
 def test_reported_start_is_where_both_tuners_start():
-  """The held-out "initial" row is `start_gains`; the tuners start from its log-gains (`tune.to_log`, which raises
-  kp to its floor). Before, a detuned kp below the floor (half the seeds) was reported but not tuned from."""
+  """The held-out "initial" row is `tune.as_tuned` of the start: the point the tuners' log-gains (`tune.to_log`,
+  kp raised to its floor) begin at. Before, a detuned kp below the floor (half the seeds) was reported, not tuned."""
   from jaxtensegrity import tune
   from scripts import tune_tensegrity
   g = control.default_gains()
   for text, seed in (("default", 0), ("detuned", 3), ("detuned", 17), ("kp=1e-4", 0)):
     g0 = tune_tensegrity.start_gains(text, g, seed)
-    back = tune.from_log(tune.to_log(g0))
-    for n in tune.NAMES:
-      np.testing.assert_allclose(float(getattr(back, n)), float(getattr(g0, n)), rtol=1e-12,
-                                 err_msg=f"--start {text} seed {seed}: {n} reported differs from the tuners' start")
-    assert float(g0.kp) >= tune.FLOOR["kp"] * (1 - 1e-12), f"--start {text}: kp {float(g0.kp)} below its floor"
+    start = tune.as_tuned(g0)
+    np.testing.assert_allclose(np.asarray(tune.to_log(start)), np.asarray(tune.to_log(g0)), rtol=0, atol=1e-12,
+                               err_msg=f"--start {text} seed {seed}: the reported start is not where the tuners begin")
+    assert float(start.kp) >= tune.FLOOR["kp"] * (1 - 1e-12), f"--start {text}: kp {float(start.kp)} below its floor"
+    for n in ("ki", "bandwidth", "excitation"):
+      assert float(getattr(start, n)) == pytest.approx(float(getattr(g0, n)), rel=1e-12), f"--start {text}: {n} moved"
 
 
 def test_tune_landscape_points_of_a_run():
