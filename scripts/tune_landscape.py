@@ -8,12 +8,12 @@ over N training scenarios, with its standard error. As run for scripts/data/tune
 
   python -m scripts.tune_landscape --n 256 --models DIR --out F.json
 
-With --run DIR [DIR ...] (`tendonsim tune --mechanism tensegrity` outputs, calibrated set): each run's gain sets, the point
-both tuners started from (kp raised to its floor) and every --every-th iterate of its gradient descent, on N
-scenarios of the run's held-out key (its own draw when N is its --held-out), on the plant and on the smoothed plant
-the gradient was taken through, paired against the initial gains (or the first of --points); and the smoothed plant's gradient at the start
-over --gradient-n scenarios from its training key. Where a descent lost, it tells whether the smoothed plant misled
-it or its minibatch gradient was noise:
+With --run DIR [DIR ...] (`tendonsim tune --mechanism tensegrity` outputs, calibrated set): each run's gain sets,
+the point both tuners started from (kp raised to its floor) and every --every-th iterate of its gradient descent,
+on N scenarios of the run's held-out key (its own draw when N is its --held-out), on the plant and on the smoothed
+plant the gradient was taken through, paired against the initial gains (or the first of --points); and the smoothed
+plant's gradient at the start over --gradient-n scenarios from its training key. Where a descent lost, it tells
+whether the smoothed plant misled it or its minibatch gradient was noise:
 
   python -m scripts.tune_landscape --run DIR [DIR ...] --n 256 --every 10 --models DIR --out F.json
 """
@@ -55,8 +55,8 @@ def main(argv=None) -> int:
     ap.error(f"--every: must be >= 1, got {args.every}")
   if args.gradient_n < 0:
     ap.error(f"--gradient-n: must be >= 0, got {args.gradient_n}")
-  plants = args.plants.split(",")
-  if not plants or set(plants) - {"plant", "smoothed"}:
+  plant_names = args.plants.split(",")
+  if set(plant_names) - {"plant", "smoothed"}:
     ap.error(f"--plants: expected plant, smoothed or plant,smoothed, got '{args.plants}'")
   if args.out and os.path.exists(args.out):  # before the work, not after it
     ap.error(f"--out: '{args.out}' exists; choose another path")
@@ -74,8 +74,9 @@ def main(argv=None) -> int:
       runs.append((d, run, _points(run, args.every, args.points.split(",") if args.points else None)))
     except ValueError as e:
       ap.error(f"--points: {d}: {e}")
-    if run["meta"]["horizon_s"] != runs[0][1]["meta"]["horizon_s"]:
-      ap.error(f"--run: '{d}' has a {run['meta']['horizon_s']} s horizon, '{runs[0][0]}' {runs[0][1]['meta']['horizon_s']} s")
+    if run["meta"]["horizon_s"] != runs[0][1]["meta"]["horizon_s"]:  # one compilation serves them all
+      ap.error(f"--run: '{d}' has a {run['meta']['horizon_s']} s horizon, '{runs[0][0]}' "
+               f"{runs[0][1]['meta']['horizon_s']} s")
   from scripts import runtime
   runtime.setup(x64=True)
   with runtime.quiet_stdout():
@@ -93,7 +94,7 @@ def main(argv=None) -> int:
   horizon = 8.0
   if runs:  # one compilation serves every run
     horizon = float(runs[0][1]["meta"]["horizon_s"])
-    plants = evaluators(p, m, sm, pose_fn, comp_fn, horizon, args.plants.split(","))
+    plants = evaluators(p, m, sm, pose_fn, comp_fn, horizon, plant_names)
     out = {"runs": [diagnose(d, run, points, plants, args, p, m, sm, nets, pose_fn, comp_fn, origin)
                     for d, run, points in runs]}
   else:
@@ -185,7 +186,8 @@ def diagnose(path, run, points, plants, args, p, m, sm, nets, pose_fn, comp_fn, 
   for plant, ev in plants.items():
     base = None
     for k, g in points.items():
-      r = np.asarray(ev(nets, held, control.Gains(**{n: jnp.asarray(g[n]) for n in tune.NAMES}))["stiffness_rel_rmse"])
+      gains = control.Gains(**{n: jnp.asarray(g[n]) for n in tune.NAMES})
+      r = np.asarray(ev(nets, held, gains)["stiffness_rel_rmse"])
       base = r if base is None else base  # the first point
       row = _row(g, r, base)
       out["points"].setdefault(k, {})[plant] = row

@@ -23,6 +23,17 @@ def start_gains(text: str, default, seed: int):
     raise InputError(f"--start: {e}") from None
 
 
+def held_out_sets(g0, g_grad, g_rand, g_default) -> list:
+  """(name, gains) evaluated on the held-out scenarios. "initial" is where both tuners began, g0 with a kp below its
+  floor (the default's 0 included) raised to it (`tune.as_tuned`); the tuners are handed g0 itself, so runs from
+  before this row changed reproduce bit for bit."""
+  from jaxtensegrity import tune
+  return [("initial", tune.as_tuned(g0)), ("gradient", g_grad), ("random_search", g_rand),
+          # the reference no gain set should lose to: no feedback, the tension held at the feed-forward a + b K*
+          ("feedforward_only", g0.replace(ki=0.0 * g0.ki, kp=0.0 * g0.kp)),
+          ("default", g_default)]  # for --start default too: it differs from the start by kp's floor
+
+
 def run(args) -> int:
   from scripts import runtime
   for name in ("steps", "batch", "train", "held_out"):
@@ -90,12 +101,7 @@ def run(args) -> int:
                                     progress=lambda i, l: (bar.set_postfix(loss=f"{l:.4g}"), bar.update(1)))
   bar.close()
   t_rand = time.perf_counter() - t0
-  # "initial": where both tuners began (a kp below its floor, the default's 0 included, raised to it); the tuners
-  # were handed g0 itself, so runs before this row changed are reproduced bit for bit
-  sets = [("initial", tune.as_tuned(g0)), ("gradient", g_grad), ("random_search", g_rand)]
-  # the reference no gain set should lose to: no feedback at all, the tension held at the feed-forward a + b K*
-  sets.append(("feedforward_only", g0.replace(ki=0.0 * g0.ki, kp=0.0 * g0.kp)))
-  sets.append(("default", g_default))  # from --start default too: it differs from the start by kp's floor
+  sets = held_out_sets(g0, g_grad, g_rand, g_default)
   bar = progress(total=len(sets), desc="held-out evaluation", unit="gain set")
   results, per = {}, {}
   evaluate = scenarios.evaluator(p, p, m, sm, pose_fn, comp_fn, horizon, perturb_names=names)

@@ -278,19 +278,20 @@ def test_tuning_starts_detuned_within_a_factor_ten_and_parses_explicit_gains():
 
 
 def test_reported_start_is_where_both_tuners_start():
-  """The held-out "initial" row is `tune.as_tuned` of the start: the point the tuners' log-gains (`tune.to_log`,
-  kp raised to its floor) begin at. Before, a detuned kp below the floor (half the seeds) was reported, not tuned."""
+  """The held-out "initial" row is the point the tuners' log-gains (`tune.to_log`, kp raised to its floor) begin at.
+  Before, a detuned kp below the floor (half the seeds; seed 17's 6.5e-4) was reported but not tuned from."""
   from jaxtensegrity import tune
   from scripts import tune_tensegrity
   g = control.default_gains()
   for text, seed in (("default", 0), ("detuned", 3), ("detuned", 17), ("kp=1e-4", 0)):
     g0 = tune_tensegrity.start_gains(text, g, seed)
-    start = tune.as_tuned(g0)
-    np.testing.assert_allclose(np.asarray(tune.to_log(start)), np.asarray(tune.to_log(g0)), rtol=0, atol=1e-12,
+    sets = dict(tune_tensegrity.held_out_sets(g0, g0, g0, g))
+    start = np.exp(np.asarray(tune.to_log(g0)))  # where tune_gradient and tune_random begin
+    np.testing.assert_allclose([float(getattr(sets["initial"], n)) for n in tune.NAMES], start, rtol=1e-12,
                                err_msg=f"--start {text} seed {seed}: the reported start is not where the tuners begin")
-    assert float(start.kp) >= tune.FLOOR["kp"] * (1 - 1e-12), f"--start {text}: kp {float(start.kp)} below its floor"
-    for n in ("ki", "bandwidth", "excitation"):
-      assert float(getattr(start, n)) == pytest.approx(float(getattr(g0, n)), rel=1e-12), f"--start {text}: {n} moved"
+    assert float(sets["feedforward_only"].ki) == float(sets["feedforward_only"].kp) == 0.0, "feed-forward: no feedback"
+    assert float(sets["default"].kp) == 0.0 and float(sets["default"].ki) == float(g.ki), "the default row"
+  assert float(tune_tensegrity.start_gains("detuned", g, 17).kp) < tune.FLOOR["kp"], "the case the test is for"
 
 
 def test_tune_landscape_points_of_a_run():
@@ -298,7 +299,8 @@ def test_tune_landscape_points_of_a_run():
   from jaxtensegrity import tune
   from scripts import tune_landscape as tl
   assert tl.NAMES == tune.NAMES, "tune_landscape spells the gain names as jaxtensegrity.tune does"
-  zs = [[np.log(0.02), np.log(1e-3), np.log(2.0), np.log(1e-3)]] + [[0.1 * i - 3, -7.0, 0.5, -7.0] for i in range(1, 31)]
+  zs = [[np.log(0.02), np.log(1e-3), np.log(2.0), np.log(1e-3)]]
+  zs += [[0.1 * i - 3, -7.0, 0.5, -7.0] for i in range(1, 31)]
   gains = lambda kp: {"ki": 0.02, "kp": kp, "bandwidth": 2.0, "excitation": 1e-3}
   run = {"history": {"gradient": {"log_gains": zs}},
          "held_out": {k: {"gains": gains(2e-4)} for k in ("initial", "gradient", "random_search", "feedforward_only")}}
