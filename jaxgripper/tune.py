@@ -27,31 +27,23 @@ simply never stiffen; with it a faster ramp, and a faster inner loop, pay.
 Continuous in the gains; smooth in Kp1 and Kp2, piecewise smooth in the ramp
 rate (its derivative steps where a cycle's ramp value reaches f_st_end).
 
-Gradient: `jax.jacfwd` (forward mode) through the MJX loop. Three parameters
-make forward mode cheaper than reverse mode here (measured, 8 scenarios of
-2.5 s on CPU: 2.6 s against 4.2 s, and 77 s against 103 s to compile), and it
-stores no trajectory. Gradient-free baseline: a (1+lambda) evolution strategy
-in log-gain space with the same number of closed-loop scenario evaluations
-(one scenario's loss and gradient counts as one evaluation, as for the
-tensegrity's tuner, though it takes ~6x the time of a loss alone).
+Gradient: `jax.jacfwd` (forward mode) through the MJX loop: with three
+parameters forward mode is cheaper than reverse mode and stores no trajectory.
+Gradient-free baseline: a (1+lambda) evolution strategy in log-gain space with
+the same number of closed-loop scenario evaluations (one scenario's loss and
+gradient count as one evaluation, as for the tensegrity's tuner). Both run on
+`tendonsim.tuning`'s cores; `study` is the protocol of `tendonsim tune
+--mechanism gripper`.
 
-Limits, measured with the defaults of `tendonsim tune` (2.5 s, batches of 8,
-120 evaluations): each scenario's pinch settles into one of two equilibria
-(contact force at release e.g. 5.3 or 6.7 N for a 5 N setpoint; which one
-switches at gain values of its own), and the loss has two basins in Kp2: one
-near 1 1/s (training loss ~0.35 at Kp1 250, ramp 22 N/s) and one above
-~10 1/s (~0.15-0.2 with Kp1 700-1000 and a ramp >= 22 N/s), with a rise
-between 2 and 6 1/s where the local gradient from the design point (Kp2 = 2)
-points to the basin near 1 1/s. Past Kp1 ~1500 rad/(m s) a stiff inner loop lets
-some grasps go (loss ~100 each), which 8-scenario minibatches rarely show.
-Both tuners therefore keep Kp1 <= `kp1_max` (the blocked-finger inner loop's
-overshoot-free limit), and the gradient tuner can screen `starts`
-Latin-hypercube points before its descent (`tendonsim tune` uses 4). Over
-seeds 0-11 (0-5 chose that configuration, 6-11 confirm it) the screened
-gradient beats the (1+lambda) search on the held-out mean loss on 9 and the
-initial gains on 11; two of its three losses are seeds whose screening
-minibatch favoured the basin near 1 1/s. The README has the table.
+Limits: each scenario's pinch settles into one of two equilibria, which one
+switching at gain values of its own, so the loss has two basins in Kp2 and a
+local gradient from the design point can lead into the worse one; the gradient
+tuner can therefore screen `starts` Latin-hypercube points before its descent.
+A stiff inner loop lets grasps go (a minibatch rarely shows it), so both tuners
+keep Kp1 <= `kp1_max`. The measurements behind these limits are in
+docs/results.md.
 """
+
 
 import time
 
@@ -62,11 +54,11 @@ import optax
 from flax import struct
 
 from jaxgripper import control, kinematics, model, protocols
-from jaxgripper import sweep as gsweep
+from jaxgripper import scenarios as gscen
 from jaxgripper.params import GripperParams
-from tendonsim import smooth
+from tendonsim import smooth, tuning
 from tendonsim.starts import latin_hypercube
-from tendonsim.sweep import flag_bad
+from tendonsim.sweep import chunked, flag_bad
 
 Q2_SCALE = 0.1  # rad: a joint-2 drift of ~6 deg during the hold weighs like a 100 % force error
 F_ST_SCALE = 25.0  # N of co-contraction: the largest f_st_end the sweep draws
@@ -107,7 +99,7 @@ def kp1_max(p: GripperParams) -> float:
   into the springs (dx = r_a dtheta, thesis Eq. 8) and the command acts one cycle late, so the inner loop is
   x_k+1 = x_k - g x_k-1 with g = Kp1 r_a T: real roots (no overshoot) for g <= 1/4, unstable past g = 1. The
   bound is g = 1/4 (1029 rad/(m s) for the design's 7.5 mm pulley and 32.4 ms cycle; the design's Kp1 is g = 0.16).
-  Unbounded, both tuners went past it and lost held-out grasps (Kp1 2400-10600: g 0.6-2.6)."""
+  Past it the tuners lose held-out grasps."""
   return 0.25 / (float(p.r_a) * p.control_period)
 
 
@@ -123,25 +115,25 @@ def as_dict(g: Gains) -> dict:
   return {"kp1": float(g.kp1), "kp2": float(g.kp2), "ramp_rate": float(g.ramp_rate)}
 
 
-def apply(p: GripperParams, s: gsweep.Scenario, gains: Gains, horizon_s: float):
+def apply(p: GripperParams, s: gscen.Scenario, gains: Gains, horizon_s: float):
   """(parameters with the gains, the scenario's setpoints with the ramp at gains.ramp_rate)."""
   p = p.replace(kp1=gains.kp1, kp2=gains.kp2)
-  sp = gsweep.setpoints(p, s, horizon_s)
-  n, n1 = gsweep.cycles(p, horizon_s)
+  sp = gscen.setpoints(p, s, horizon_s)
+  n, n1 = gscen.cycles(p, horizon_s)
   tau = p.control_period * (jnp.arange(n) - n1)  # time since release at the start of each cycle
   return p, sp.replace(f_st=jnp.clip(gains.ramp_rate * tau, 0.0, s.f_st_end))
 
 
-def run_setpoints(p: GripperParams, m, s: gsweep.Scenario, sp: control.Setpoint, horizon_s: float):
+def run_setpoints(p: GripperParams, m, s: gscen.Scenario, sp: control.Setpoint, horizon_s: float):
   """`sweep.simulate`'s two phases with release=False and the given setpoints: (Trace, n1).
 
   p: the scenario's parameters (`sweep.scenario_params`) with the gains.
   """
-  _, n1 = gsweep.cycles(p, horizon_s)
+  _, n1 = gscen.cycles(p, horizon_s)
   c0 = jnp.stack([s.offset, jnp.asarray(protocols.g4_object_y(p), s.offset.dtype)])
-  d0 = model.make_data(p, m, gsweep.start_pose(p), None, c0,
-                       kinematics.theta_for_cocontraction(p, gsweep.START_COCONTRACTION))
-  fo = gsweep.pulse(p, s, horizon_s)
+  d0 = model.make_data(p, m, gscen.start_pose(p), None, c0,
+                       kinematics.theta_for_cocontraction(p, gscen.START_COCONTRACTION))
+  fo = gscen.pulse(p, s, horizon_s)
   head = lambda x: x[:n1]
   tail = lambda x: x[n1:]
   d1, tr1 = protocols.closed_loop(p, m, d0, jax.tree_util.tree_map(head, sp), anchor=c0, f_object=fo[:n1])
@@ -150,13 +142,13 @@ def run_setpoints(p: GripperParams, m, s: gsweep.Scenario, sp: control.Setpoint,
   return jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b]), tr1, tr2), n1
 
 
-def simulate(p_base: GripperParams, m, s: gsweep.Scenario, gains: Gains, horizon_s: float):
+def simulate(p_base: GripperParams, m, s: gscen.Scenario, gains: Gains, horizon_s: float):
   """One scenario with the tuned gains and ramp, the object held by the set-up: (Trace, n1)."""
-  p, sp = apply(gsweep.scenario_params(p_base, s), s, gains, horizon_s)
+  p, sp = apply(gscen.scenario_params(p_base, s), s, gains, horizon_s)
   return run_setpoints(p, m, s, sp, horizon_s)
 
 
-def loss_terms(p: GripperParams, s: gsweep.Scenario, tr: protocols.Trace, n1: int) -> dict:
+def loss_terms(p: GripperParams, s: gscen.Scenario, tr: protocols.Trace, n1: int) -> dict:
   """The loss's four terms (see the module docstring), each a mean over the hold-phase cycles.
 
   p: the scenario's parameters with the gains (the setpoint F* of the shortfall uses them).
@@ -179,21 +171,21 @@ def total(terms: dict) -> jax.Array:
   return terms["force"] + W_Q2 * terms["q2"] + W_ST * terms["stiffen"] + W_LOST * terms["lost"]
 
 
-def scenario_loss(z: jax.Array, p_base: GripperParams, m, s: gsweep.Scenario, horizon_s: float) -> jax.Array:
+def scenario_loss(z: jax.Array, p_base: GripperParams, m, s: gscen.Scenario, horizon_s: float) -> jax.Array:
   """The loss of one scenario at log-gains z (3,)."""
   gains = from_log(z)
-  p, sp = apply(gsweep.scenario_params(p_base, s), s, gains, horizon_s)
+  p, sp = apply(gscen.scenario_params(p_base, s), s, gains, horizon_s)
   tr, n1 = run_setpoints(p, m, s, sp, horizon_s)
   return total(loss_terms(p, s, tr, n1))
 
 
-def scenario_rows(z: jax.Array, p_base: GripperParams, m, s: gsweep.Scenario, horizon_s: float) -> dict:
+def scenario_rows(z: jax.Array, p_base: GripperParams, m, s: gscen.Scenario, horizon_s: float) -> dict:
   """One scenario at log-gains z: the loss, its terms and the sweep's metrics (`sweep.metrics`, `diverged`)."""
-  p, sp = apply(gsweep.scenario_params(p_base, s), s, from_log(z), horizon_s)
+  p, sp = apply(gscen.scenario_params(p_base, s), s, from_log(z), horizon_s)
   tr, n1 = run_setpoints(p, m, s, sp, horizon_s)
   terms = loss_terms(p, s, tr, n1)
-  out = {"loss": total(terms), **{"loss_" + k: v for k, v in terms.items()}, **gsweep.metrics(s, tr, n1)}
-  return flag_bad(out, (tr.qA, tr.qB, tr.obj, tr.F, tr.contact), bound=gsweep.STATE_BOUND)
+  out = {"loss": total(terms), **{"loss_" + k: v for k, v in terms.items()}, **gscen.metrics(s, tr, n1)}
+  return flag_bad(out, (tr.qA, tr.qB, tr.obj, tr.F, tr.contact), bound=gscen.STATE_BOUND)
 
 
 def _value_and_grad(z, p_base, m, s, horizon_s):
@@ -209,42 +201,17 @@ batch_rows = jax.jit(jax.vmap(scenario_rows, in_axes=(None, None, None, 0, None)
 batch_value_and_grad = jax.jit(jax.vmap(_value_and_grad, in_axes=(None, None, None, 0, None)), static_argnums=4)
 
 
-def minibatches(n: int, batch: int, count: int, seed: int) -> list[np.ndarray]:
-  """`count` index sets of `batch` distinct scenarios of n: successive slices of seeded permutations."""
-  if not 1 <= batch <= n:
-    raise ValueError(f"batch: must be in [1, {n}] (the training scenarios), got {batch}")
-  rng = np.random.default_rng(seed)
-  out, perm = [], np.empty(0, int)
-  while len(out) < count:
-    if perm.size < batch:
-      perm = rng.permutation(n)
-    out.append(perm[:batch])
-    perm = perm[batch:]
-  return out
+minibatches = tuning.minibatches
 
 
-def _take(scen: gsweep.Scenario, idx) -> gsweep.Scenario:
+def _take(scen: gscen.Scenario, idx) -> gscen.Scenario:
   return jax.tree_util.tree_map(lambda x: x[idx], scen)
-
-
-def robust_mean(g: np.ndarray, ok: np.ndarray, factor: float) -> tuple[np.ndarray, int]:
-  """Mean of the per-scenario gradients (batch, 3) over the usable rows: finite, not diverged, norm at most
-  `factor` times the median norm. A scenario near a switch between two grasp equilibria (see `tune_gradient`)
-  has a gradient orders of magnitude above the rest that says nothing about its neighbourhood.
-  Returns (mean, rows used)."""
-  norm = np.linalg.norm(g, axis=1)
-  ok = ok & np.all(np.isfinite(g), axis=1)
-  if ok.any():
-    ok &= norm <= factor * max(np.median(norm[ok]), 1e-12)
-  if not ok.any():
-    return np.zeros(g.shape[1]), 0
-  return g[ok].mean(axis=0), int(ok.sum())
 
 
 START_BOX = float(np.log(10.0))  # half-width of the starts' box in log-gain space: each gain / 10 ... x 10
 
 
-def screen(p_base: GripperParams, m, b: gsweep.Scenario, z0: jax.Array, starts: int, seed: int,
+def screen(p_base: GripperParams, m, b: gscen.Scenario, z0: jax.Array, starts: int, seed: int,
            horizon_s: float, half_width: float = START_BOX) -> tuple[jax.Array, dict]:
   """The start of the descent: z0 and `starts` Latin-hypercube points around it (`tendonsim.starts`), each
   evaluated on the minibatch b; the lowest mean loss wins. Costs (starts + 1) x batch evaluations.
@@ -259,7 +226,7 @@ def screen(p_base: GripperParams, m, b: gsweep.Scenario, z0: jax.Array, starts: 
   return jnp.asarray(cands[best]), {"log_gains": cands.tolist(), "loss": losses, "evaluations": evals, "best": best}
 
 
-def tune_gradient(p_base: GripperParams, m, train: gsweep.Scenario, gains0: Gains, *, steps: int, batch: int,
+def tune_gradient(p_base: GripperParams, m, train: gscen.Scenario, gains0: Gains, *, steps: int, batch: int,
                   lr: float, seed: int, horizon_s: float, outlier: float = 10.0, starts: int = 0, progress=None):
   """Adam on the log-gains, minibatches of `batch` training scenarios: (gains, history).
 
@@ -272,38 +239,28 @@ def tune_gradient(p_base: GripperParams, m, train: gsweep.Scenario, gains0: Gain
   is smooth, but each scenario's pinch settles into one of two equilibria
   (contact force at release e.g. 5.3 or 6.7 N for a 5 N setpoint) and which
   one switches at gain values of its own; the gradient sees the smooth part
-  and steep slopes near a switch, which `robust_mean` drops. The gains
+  and steep slopes near a switch, which `tendonsim.tuning.robust_mean` drops. The gains
   returned are the last iterate. history: cumulative evaluations, the
   minibatch loss at the gains before each step, rows used, seconds,
   log-gains, and the screening ("screen") when starts > 0.
   """
   if starts < 0 or (starts > 0 and steps < starts + 2):
     raise ValueError(f"starts: {starts} screened starts need steps >= starts + 2 (one Adam step), got {steps}")
-  tx = optax.adam(lr)
   n = train.force.shape[0]
   batches = minibatches(n, batch, steps - starts if starts else steps, seed)
-  hist = {"evaluations": [], "loss": [], "used": [], "seconds": [], "log_gains": []}
-  t0 = time.perf_counter()
-  z, spent = project(to_log(gains0), p_base), 0
+  z, spent, screened = project(to_log(gains0), p_base), 0, None
   if starts:
-    z, hist["screen"] = screen(p_base, m, _take(train, batches[0]), z, starts, seed, horizon_s)
+    z, screened = screen(p_base, m, _take(train, batches[0]), z, starts, seed, horizon_s)
     batches, spent = batches[1:], (starts + 1) * batch
-  state = tx.init(z)
-  hist["log_gains"].append(np.asarray(z).tolist())
-  for i, idx in enumerate(batches):
+
+  def value_and_grads(z, idx):
     v, g = batch_value_and_grad(z, p_base, m, _take(train, idx), horizon_s)
-    v, g = np.asarray(v), np.asarray(g)
-    ok = np.isfinite(v)
-    gm, used = robust_mean(g, ok, outlier)
-    upd, state = tx.update(jnp.asarray(gm), state, z)
-    z = project(optax.apply_updates(z, upd), p_base)  # projected gradient step: Kp1 stays at or below kp1_max
-    hist["evaluations"].append(spent + (i + 1) * batch)
-    hist["loss"].append(float(v[ok].mean()) if ok.any() else float("nan"))
-    hist["used"].append(used)
-    hist["seconds"].append(time.perf_counter() - t0)
-    hist["log_gains"].append(np.asarray(z).tolist())
-    if progress is not None:
-      progress(i, hist["loss"][-1])
+    return v, jnp.isfinite(v), g
+  tx = optax.chain(tuning.robust_mean(median_factor=outlier), optax.adam(lr))
+  z, hist = tuning.descend(value_and_grads, z, batches, tx, project=lambda z: project(z, p_base), spent=spent,
+                           progress=progress)
+  if screened is not None:
+    hist["screen"] = screened
   return from_log(z), hist
 
 
@@ -314,25 +271,10 @@ def _batch_loss(rows: dict) -> float:
   return float("inf") if bad.any() else float(v.mean())
 
 
-def generations(budget: int, batch: int, population: int) -> list[int]:
-  """Candidates per generation of `tune_random` (incumbent included): `budget` evaluations of minibatches of
-  `batch` in generations of `population`; a last generation of one (the incumbent alone) joins the one before."""
-  if budget < batch or budget % batch:
-    raise ValueError(f"budget: must be a positive multiple of batch = {batch}, got {budget}")
-  if population < 2:
-    raise ValueError(f"population: must be >= 2 (the incumbent and a candidate), got {population}")
-  runs = budget // batch
-  if runs < 2:
-    raise ValueError(f"budget: {budget} evaluations are one minibatch, the incumbent alone; need >= {2 * batch}")
-  q, r = divmod(runs, population)
-  gens = [population] * q + ([r] if r else [])
-  if gens[-1] == 1:
-    gens[-2] += 1
-    gens.pop()
-  return gens
+generations = tuning.generations
 
 
-def tune_random(p_base: GripperParams, m, train: gsweep.Scenario, gains0: Gains, *, budget: int, batch: int,
+def tune_random(p_base: GripperParams, m, train: gscen.Scenario, gains0: Gains, *, budget: int, batch: int,
                 seed: int, horizon_s: float, population: int = 4, sigma: float = 0.5, progress=None):
   """Derivative-free baseline: a (1+lambda) evolution strategy on the log-gains: (gains, history).
 
@@ -345,47 +287,20 @@ def tune_random(p_base: GripperParams, m, train: gsweep.Scenario, gains0: Gains,
   is spent exactly. history: cumulative evaluations and the loss of each
   candidate, and the incumbent after each generation.
   """
-  gens = generations(budget, batch, population)
+  sizes = generations(budget, batch, population)
   rng = np.random.default_rng(seed + 1)
-  z = project(np.asarray(to_log(gains0)), p_base)
-  n = train.force.shape[0]
-  hist = {"evaluations": [], "loss": [], "incumbent_loss": [], "incumbent_evaluations": [], "seconds": [],
-          "sigma": [], "log_gains": [z.tolist()]}
-  used, t0 = 0, time.perf_counter()
-  for k, (size, idx) in enumerate(zip(gens, minibatches(n, batch, len(gens), seed))):
-    b = _take(train, idx)
-    cands = [z] + [project(z + sigma * rng.standard_normal(z.shape[0]), p_base) for _ in range(size - 1)]
-    losses = []
-    for c in cands:
-      losses.append(_batch_loss(batch_rows(jnp.asarray(c), p_base, m, b, horizon_s)))
-      used += batch
-      hist["evaluations"].append(used)
-      hist["loss"].append(losses[-1])
-    best = int(np.argmin(losses))
-    sigma = sigma * (1.5 if best > 0 else 0.7)
-    z = cands[best]
-    hist["incumbent_loss"].append(losses[best])
-    hist["incumbent_evaluations"].append(used)
-    hist["seconds"].append(time.perf_counter() - t0)
-    hist["sigma"].append(sigma)
-    hist["log_gains"].append(z.tolist())
-    if progress is not None:
-      progress(k, losses[best])
-  assert used == budget, (used, budget)
+  batches = minibatches(train.force.shape[0], batch, len(sizes), seed)
+  loss = lambda c, idx: _batch_loss(batch_rows(jnp.asarray(c), p_base, m, _take(train, idx), horizon_s))
+  z, hist = tuning.evolve(loss, to_log(gains0), sizes, batches, rng, sigma=sigma,
+                          project=lambda z: project(z, p_base), progress=progress)
   return from_log(jnp.asarray(z)), hist
 
 
-def evaluate_rows(p_base: GripperParams, m, scen: gsweep.Scenario, gains: Gains, horizon_s: float,
+def evaluate_rows(p_base: GripperParams, m, scen: gscen.Scenario, gains: Gains, horizon_s: float,
                   chunk: int) -> dict:
   """Per-scenario rows (NumPy) of `scenario_rows` under the gains, in chunks of `chunk` (the last one padded)."""
-  n = scen.force.shape[0]
   z = to_log(gains)
-  parts = []
-  for i in range(0, n, chunk):
-    idx = np.minimum(np.arange(i, i + chunk), n - 1)  # pad by repeating the last row: one compiled shape
-    rows = batch_rows(z, p_base, m, _take(scen, idx), horizon_s)
-    parts.append({k: np.asarray(v)[: min(chunk, n - i)] for k, v in rows.items()})
-  return {k: np.concatenate([q[k] for q in parts]) for k in parts[0]}
+  return chunked(lambda b: batch_rows(z, p_base, m, b, horizon_s), scen, chunk, pad=True)
 
 
 SPREAD = ("loss", "loss_force", "loss_q2", "loss_stiffen", "loss_lost", "final_force_error", "q2_deviation",
@@ -405,8 +320,66 @@ def spread(rows: dict) -> dict:
   return out
 
 
-def evaluate(p_base: GripperParams, m, held_out: gsweep.Scenario, gains: Gains, horizon_s: float,
+def evaluate(p_base: GripperParams, m, held_out: gscen.Scenario, gains: Gains, horizon_s: float,
              chunk: int = 8) -> dict:
   """Held-out spreads (`spread`) under the gains; chunk: scenarios per compiled call (use the tuners' batch
   to reuse their compilation)."""
   return spread(evaluate_rows(p_base, m, held_out, gains, horizon_s, chunk))
+
+
+HORIZON_S = 2.5  # s: 1.25 s grasp, 1.25 s hold
+LR = 0.25
+POPULATION = 4
+STARTS = 4
+GAIN_SETS = ("initial", "gradient", "random")
+
+
+def _bar(progress, total, desc):
+  from tendonsim import progress as progress_
+  b = progress_.bar(progress, total=total, desc=desc, unit="step")
+  return b, (lambda i, loss: (b.set_postfix(loss=f"{loss:.4g}"), b.update(1)))
+
+
+def study(p: GripperParams, opts: tuning.TuneOptions, progress=None) -> dict:
+  """Gradient tuning (`tune_gradient`, `opts.starts` screened starts) against the (1+lambda) search
+  (`tune_random`, the same budget) from the design gains, then both and the initial set on held-out scenarios
+  (another draw of the sweep's generator), the object held by the set-up. Returns the tune.json document less the
+  front end's meta (parameter set, version, device)."""
+  horizon = HORIZON_S if opts.horizon is None else opts.horizon
+  lr, starts = (LR if opts.lr is None else opts.lr), (STARTS if opts.starts is None else opts.starts)
+  population = POPULATION if opts.population is None else opts.population
+  base = gscen.base_params(p)
+  gscen.cycles(base, horizon)  # a bad horizon is an error before any work
+  key = jax.random.PRNGKey(opts.seed)
+  train = gscen.scenarios(jax.random.fold_in(key, 0), opts.train, base, horizon)
+  held = gscen.scenarios(jax.random.fold_in(key, 1), opts.held_out, base, horizon)
+  m = model.put_model(base)
+  g0 = design_gains(base)
+  budget = opts.steps * opts.batch
+  wall, t0 = {}, time.perf_counter()
+  bar, cb = _bar(progress, opts.steps - (starts + 1 if starts else 0), "gradient tuning")
+  g_grad, h_grad = tune_gradient(base, m, train, g0, steps=opts.steps, batch=opts.batch, lr=lr, seed=opts.seed,
+                                 horizon_s=horizon, starts=starts, progress=cb)
+  bar.close()
+  wall["gradient_s"], t0 = time.perf_counter() - t0, time.perf_counter()
+  bar, cb = _bar(progress, len(generations(budget, opts.batch, population)), "random search")
+  g_rand, h_rand = tune_random(base, m, train, g0, budget=budget, batch=opts.batch, seed=opts.seed,
+                               horizon_s=horizon, population=population, sigma=opts.sigma, progress=cb)
+  bar.close()
+  wall["random_s"], t0 = time.perf_counter() - t0, time.perf_counter()
+  gains = {"initial": g0, "gradient": g_grad, "random": g_rand}
+  held_out = {n: evaluate(base, m, held, gains[n], horizon, chunk=opts.batch) for n in GAIN_SETS}
+  wall["held_out_s"] = time.perf_counter() - t0
+  steady = lambda s: float(np.mean(np.diff(s))) if len(s) > 1 else None  # the first step includes compilation
+  wall["gradient_step_s_steady"] = steady(h_grad["seconds"])
+  wall["random_generation_s_steady"] = steady(h_rand["seconds"])
+  meta = {"seed": opts.seed, "horizon_s": horizon, "grasp_s": gscen.grasp_time(horizon), "release": False,
+          "train": opts.train, "held_out": opts.held_out, "steps": opts.steps, "batch": opts.batch, "lr": lr,
+          "starts": starts, "population": population, "sigma0": opts.sigma, "wall_time_s": wall,
+          "loss": {"Q2_SCALE_rad": Q2_SCALE, "F_ST_SCALE_N": F_ST_SCALE, "W_Q2": W_Q2, "W_ST": W_ST,
+                   "W_LOST": W_LOST, "CONTACT_HOLD_N": CONTACT_HOLD}}
+  evals = {"gradient": h_grad["evaluations"][-1], "random": h_rand["evaluations"][-1], "budget": budget,
+           "held_out_per_gain_set": opts.held_out}
+  return {"meta": meta, "evaluations": evals, "gains": {n: as_dict(g) for n, g in gains.items()},
+          "gain_units": {"kp1": "rad/(m s)", "kp2": "1/s", "ramp_rate": "N/s"}, "held_out": held_out,
+          "history": {"gradient": h_grad, "random": h_rand}}

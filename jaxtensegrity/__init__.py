@@ -8,6 +8,13 @@ Modules, one stage each:
   statics    - the equilibrium solver (implicit gradients), Eq. (1) and Eq. (3)
   sensors    - tension hinges, IMU, EM tracker, encoders
   protocols  - the paper's experiments T1, T2
+  estimator  - the model-based force and stiffness estimator (Eq. 1, 3, 4)
+  datasets   - the networks' training samples
+  control    - the hybrid stiffness controller's closed loop (`ControlSetup`, `LoopState`, `closed_loop`)
+  experiments - the closed-loop experiments T3-T5 and the loop's setup recipe
+  scenarios  - disturbance scenarios, one scenario's run and metrics, the sweep
+  tune       - gain tuning through the closed loop; landscape - the tuner's held-out landscape
+  figures    - the paper's T1-T2 figures for `tendonsim reproduce`
 """
 
 from jaxtensegrity.params import JointParams, design, ideal, load, validate

@@ -16,9 +16,12 @@ by a displacement profile, through a stiff bilateral coupling (the robot is
 position-controlled; its force sensor reads the coupling force).
 """
 
+from typing import Any, Callable
+
 import jax
 import jax.numpy as jnp
 from flax import struct
+from mujoco import mjx
 
 from jaxtensegrity import estimator, geometry, model, sensors
 from jaxtensegrity.params import JointParams
@@ -138,17 +141,61 @@ def _holder(p, d):
   return k.B_o + arm, k.B_v + jnp.cross(k.B_w, arm), k.B_R_D
 
 
-def closed_loop(p: JointParams, p_ctrl: JointParams, m, d0, sm: StiffnessModel, gains: Gains,
-                dist: Disturbance, targets, segment: float, n_periods: int, key, nets, pose_fn, comp_fn,
-                use_compensator=0.0, cfg: LoopConfig = LoopConfig(), remat: bool = True,
-                truncate: bool = False):
-  """Runs the stiffness controller against the disturbance for n_periods control periods.
+MODES = {"model": 0.0, "compensated": 1.0}  # feedback mode -> weight of the compensator's F_tilde in Eq. (4)
 
-  p: the plant; p_ctrl: the controller's geometry model. m: `model.put_model(p)`
-  (traced physics written in here). d0: start state (at rest, sliders at
-  sm.slider0). targets (n,) N/m switch every `segment` s. nets: pytree
-  {"pose": ..., "comp": ...} of network parameters; pose_fn(params, euler, F_t) -> z,
-  comp_fn(params, x) -> F_tilde (pure functions, e.g. from `learn.nets.split`).
+
+def compensation(mode: str) -> float:
+  """The weight of F_tilde in the force estimate for a feedback mode: "model" (paper's mode 1, Eq. 3 alone) or
+  "compensated" (mode 2, Eq. 4). ValueError names the bad mode."""
+  if mode not in MODES:
+    raise ValueError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
+  return MODES[mode]
+
+
+@struct.dataclass
+class ControlSetup:
+  """Everything the closed loop needs besides the scenario, built once (`jaxtensegrity.experiments.control_setup`).
+
+  compensation is the traced weight of the compensator in Eq. (4) (`compensation(mode)`: 0 for "model",
+  1 for "compensated"), so both feedback modes share one compiled loop and a vmap can run them side by side.
+  """
+
+  plant: JointParams  # the simulated joint
+  ctrl: JointParams  # the controller's geometry model (may differ from the plant)
+  m: mjx.Model  # `model.put_model(plant)`; the traced physics is written in per run
+  d0: mjx.Data  # start state: at rest, sliders at sm.slider0
+  sm: StiffnessModel
+  gains: Gains
+  nets: Any  # {"pose": ..., "comp": ...} network parameters
+  compensation: Any  # () weight of F_tilde in Eq. (4), see `compensation`
+  pose_fn: Callable = struct.field(pytree_node=False)  # pose_fn(nets["pose"], euler, F_t) -> z (3,)
+  comp_fn: Callable = struct.field(pytree_node=False)  # comp_fn(nets["comp"], features (19,)) -> F_tilde (3,)
+  cfg: LoopConfig = struct.field(pytree_node=False, default=LoopConfig())
+
+  def with_mode(self, mode: str) -> "ControlSetup":
+    return self.replace(compensation=compensation(mode))
+
+
+@struct.dataclass
+class LoopState:
+  """The scan carry of `closed_loop`, one control period to the next."""
+
+  d: mjx.Data  # physics state
+  ts: Any  # tendon state the sensors read (period-averaged tensions when cfg.average_tensions)
+  F_buf: jax.Array  # (window, 3) N, estimated forces of the K_hat window
+  z_buf: jax.Array  # (window, 3) m, estimated holder positions
+  Fa_buf: jax.Array  # (window, 3) N, the arm's force (ground truth window)
+  za_buf: jax.Array  # (window, 3) m, true holder positions
+  integ: jax.Array  # () N, integral term
+  s_f: jax.Array  # () m, low-passed common slider offset
+  key: jax.Array  # PRNG key of the sensor noise
+
+
+def closed_loop(setup: ControlSetup, dist: Disturbance, targets, key, *, segment: float, n_periods: int,
+                remat: bool = True, truncate: bool = False):
+  """Runs the stiffness controller of `setup` against the disturbance for n_periods control periods.
+
+  targets (n,) N/m switch every `segment` s; key seeds the sensor noise.
   remat: `jax.checkpoint` each control period (memory ~ periods, not steps).
   truncate: stop gradients through the plant's state at each period boundary
   (truncated backpropagation: the controller's states keep theirs). The exact
@@ -157,7 +204,8 @@ def closed_loop(p: JointParams, p_ctrl: JointParams, m, d0, sm: StiffnessModel, 
   force within each period.
   Returns (final data, Record).
   """
-  m = model.apply_params(m, p)
+  p, p_ctrl, sm, gains, cfg, nets, d0 = setup.plant, setup.ctrl, setup.sm, setup.gains, setup.cfg, setup.nets, setup.d0
+  m = model.apply_params(setup.m, p)
   dt = p.timestep
   sub = int(round(cfg.control_period / dt))
   Tc = sub * dt
@@ -165,15 +213,15 @@ def closed_loop(p: JointParams, p_ctrl: JointParams, m, d0, sm: StiffnessModel, 
   dirn = dist.direction / jnp.linalg.norm(dist.direction)
   h0, _, _ = _holder(p, d0)
   alpha = 1.0 - jnp.exp(-2.0 * jnp.pi * gains.bandwidth * Tc)  # first-order low-pass at the bandwidth
-  pose_map = lambda e, f: pose_fn(nets["pose"], e, f)
-  comp = lambda x: comp_fn(nets["comp"], x)
+  pose_map = lambda e, f: setup.pose_fn(nets["pose"], e, f)
+  comp = lambda x: setup.comp_fn(nets["comp"], x)
 
   def sense(d, ts, k):
     k1, k2 = jax.random.split(k)
     _, _, R = _holder(p, d)
     F_t = sensors.tensions(p, ts.tension, ts.rate, k1, quantize=cfg.quantize)
     euler = sensors.imu(p, R, k2)
-    return estimator.estimate(p_ctrl, euler, F_t, pose_map, comp, use_compensator)
+    return estimator.estimate(p_ctrl, euler, F_t, pose_map, comp, setup.compensation)
 
   def push_force(d, t):
     h, hv, _ = _holder(p, d)
@@ -187,8 +235,9 @@ def closed_loop(p: JointParams, p_ctrl: JointParams, m, d0, sm: StiffnessModel, 
     d, ts = model.step(p, m, d, d.ctrl, f, D_h)
     return (d, ts, i), ((ts.tension, ts.rate) if cfg.average_tensions else None)
 
-  def period(carry, i):
-    d, ts, F_buf, z_buf, Fa_buf, za_buf, integ, s_f, key = carry
+  def period(c: LoopState, i):
+    d, ts, F_buf, z_buf, Fa_buf, za_buf, integ, s_f, key = (c.d, c.ts, c.F_buf, c.z_buf, c.Fa_buf, c.za_buf,
+                                                           c.integ, c.s_f, c.key)
     if truncate:
       d, ts = jax.lax.stop_gradient((d, ts))
     key, k = jax.random.split(key)
@@ -220,21 +269,20 @@ def closed_loop(p: JointParams, p_ctrl: JointParams, m, d0, sm: StiffnessModel, 
                  force=jnp.dot(dirn, f), k_hat=k_hat, k_true=k_true, trust=trust, k_target=k_star, tension_cmd=t_cmd,
                  tension=t_end, F_e=est.F_e, z_err=jnp.linalg.norm(est.z - z_true),
                  bend=jnp.arccos(jnp.clip(R[2, 2], -1.0, 1.0)))
-    return (d, ts, F_buf, z_buf, Fa_buf, za_buf, integ, s_f, key), rec
+    return LoopState(d=d, ts=ts, F_buf=F_buf, z_buf=z_buf, Fa_buf=Fa_buf, za_buf=za_buf, integ=integ, s_f=s_f,
+                     key=key), rec
 
   body = jax.checkpoint(period) if remat else period
   zero = jnp.zeros(3, d0.qpos.dtype)
   d_init, ts0 = model.step(p, m, d0, d0.ctrl, zero, D_h)  # one step to have a tendon state to sense
   est0 = sense(d_init, ts0, jax.random.fold_in(key, 1 << 20))
-  F_buf = jnp.broadcast_to(est0.F_e, (cfg.window, 3))
-  z_buf = jnp.broadcast_to(est0.z, (cfg.window, 3))
   zf = jnp.zeros((), d0.qpos.dtype)
   h_init, _, _ = _holder(p, d_init)
-  Fa_buf = jnp.zeros((cfg.window, 3), d0.qpos.dtype)
-  za_buf = jnp.broadcast_to(h_init, (cfg.window, 3))
-  carry = (d_init, ts0, F_buf, z_buf, Fa_buf, za_buf, zf, zf, key)
-  (dN, *_), rec = jax.lax.scan(body, carry, jnp.arange(n_periods))
-  return dN, rec
+  carry = LoopState(d=d_init, ts=ts0, F_buf=jnp.broadcast_to(est0.F_e, (cfg.window, 3)),
+                    z_buf=jnp.broadcast_to(est0.z, (cfg.window, 3)), Fa_buf=jnp.zeros((cfg.window, 3), d0.qpos.dtype),
+                    za_buf=jnp.broadcast_to(h_init, (cfg.window, 3)), integ=zf, s_f=zf, key=key)
+  last, rec = jax.lax.scan(body, carry, jnp.arange(n_periods))
+  return last.d, rec
 
 
 def cycle_stiffness(rec: Record, frequency, n_cycles: int, t0=0.0, min_range: float = 1e-3):

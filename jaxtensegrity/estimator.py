@@ -43,12 +43,12 @@ def compensator_features(L: jax.Array, F_t: jax.Array, F_hat: jax.Array) -> jax.
 
 
 def estimate(p: JointParams, euler: jax.Array, F_t: jax.Array, pose_map, compensator=None,
-             use_compensator=0.0) -> Estimate:
+             compensation=0.0) -> Estimate:
   """Estimator of paper Fig. 4 from IMU angles `euler` (3,) rad and tension readings F_t (4,) N.
 
   pose_map(euler, F_t) -> z (3,); compensator(features (19,)) -> F_tilde (3,).
-  use_compensator: 0 (feedback mode 1) or 1 (mode 2); a traced float, so both
-  modes share one compiled loop.
+  compensation: weight of F_tilde, 0 (feedback mode "model") or 1 ("compensated", `control.compensation`);
+  a traced float, so both modes share one compiled loop.
   """
   R = geometry.euler_zyx_to_matrix(euler)
   z = pose_map(euler, F_t)
@@ -57,7 +57,7 @@ def estimate(p: JointParams, euler: jax.Array, F_t: jax.Array, pose_map, compens
   if compensator is None:
     return Estimate(z=z, L=L, F_hat=F_hat, F_e=F_hat)
   F_tilde = compensator(compensator_features(L, F_t, F_hat))
-  return Estimate(z=z, L=L, F_hat=F_hat, F_e=F_hat + use_compensator * F_tilde)  # paper Eq. (4)
+  return Estimate(z=z, L=L, F_hat=F_hat, F_e=F_hat + compensation * F_tilde)  # paper Eq. (4)
 
 
 def window_stiffness(F: jax.Array, z: jax.Array, eps: float = 1e-12):

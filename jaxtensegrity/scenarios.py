@@ -15,8 +15,9 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from jaxtensegrity import control, stiffness_tests
+from jaxtensegrity import control, experiments
 from jaxtensegrity.params import JointParams
+from tendonsim import sweep as tsweep
 
 RANGES = {  # uniform draws, SI units
     "amplitude": (0.0, 0.008),  # m, paper §3.2: 0-8 mm
@@ -84,19 +85,18 @@ def disturbance(s: Scenario) -> control.Disturbance:
                    bump_time=s.bump_time, bump_height=s.bump_height, bump_width=s.bump_width)
 
 
-def run(p: JointParams, p_ctrl: JointParams, m, sm, s: Scenario, nets, pose_fn, comp_fn, horizon: float,
-        mode=1.0, gains=None, perturb_names=(), cfg: control.LoopConfig = control.LoopConfig(),
-        max_cycles: int = 8, remat: bool = False, truncate: bool = False):
-  """One scenario's closed loop and its metrics (scalars). The stiffness error uses every
-  excited loading half cycle (`control.cycle_stiffness`); targets switch every horizon / n_targets s."""
-  gains = control.default_gains() if gains is None else gains
-  q = plant(p, s, perturb_names)
-  d0 = stiffness_tests.start_state(q, m)
-  dist = disturbance(s)
-  n_periods = int(round(horizon / cfg.control_period))
+def run(setup: control.ControlSetup, s: Scenario, horizon: float, *, perturb_names=(), max_cycles: int = 8,
+        remat: bool = False, truncate: bool = False):
+  """One scenario's closed loop and its metrics (scalars). The plant is setup.plant with the scenario's
+  probe mass and perturbations (`plant`), started at rest at the T3 preload; the controller keeps its own
+  model. The stiffness error uses every excited loading half cycle (`control.cycle_stiffness`); targets
+  switch every horizon / n_targets s."""
+  q = plant(setup.plant, s, perturb_names)
+  d0 = experiments.start_state(q, setup.m)
+  n_periods = int(round(horizon / setup.cfg.control_period))
   segment = horizon / s.targets.shape[0]
-  _, rec = control.closed_loop(q, p_ctrl, m, d0, sm, gains, dist, s.targets, segment, n_periods, s.noise_key,
-                               nets, pose_fn, comp_fn, mode, cfg, remat=remat, truncate=truncate)
+  _, rec = control.closed_loop(setup.replace(plant=q, d0=d0), disturbance(s), s.targets, s.noise_key,
+                               segment=segment, n_periods=n_periods, remat=remat, truncate=truncate)
   t0 = jnp.mod(-s.phase / (2.0 * jnp.pi), 1.0) / s.frequency  # displacement minima: loading halves start there
   k, kt, valid = control.cycle_stiffness(rec, s.frequency, max_cycles, t0)
   n_valid = jnp.sum(valid)
@@ -125,20 +125,102 @@ def run(p: JointParams, p_ctrl: JointParams, m, sm, s: Scenario, nets, pose_fn, 
   }
 
 
-def evaluator(p: JointParams, p_ctrl: JointParams, m, sm, pose_fn, comp_fn, horizon: float, chunk: int = 64,
-              perturb_names=()):
-  """evaluate(nets, scen, gains) -> per-scenario metrics of `run` in mode 2 (NumPy), over a batch in chunks.
+def training_batch(key, n: int, horizon: float):
+  """Respiratory disturbances of 3-8 mm at 0.15-0.4 Hz with random phase, targets and noise."""
+  s = draw(key, n, horizon)
+  amp = 0.003 + 0.005 * jax.random.uniform(jax.random.fold_in(key, 99), (n,), jnp.float32).astype(s.amplitude.dtype)
+  z = jnp.zeros(n)
+  return s.replace(amplitude=amp, bump_height=z, drift=z)
+
+
+def held_out_batch(key, n: int, horizon: float):
+  """The comparison's disturbances: amplitudes over the whole 0-8 mm, 0.15-0.4 Hz, any phase, new targets
+  and noise seeds, no bumps or drift. Runs below ~1 mm have no cycle wide enough to measure
+  (`control.cycle_stiffness`) and drop out of the statistics (the report gives n)."""
+  s = draw(key, n, horizon)
+  z = jnp.zeros(n)
+  return s.replace(bump_height=z, drift=z)
+
+
+def evaluator(setup: control.ControlSetup, horizon: float, chunk: int = 64, perturb_names=()):
+  """evaluate(nets, scen, gains) -> per-scenario metrics of `run` (NumPy), over a batch in chunks.
 
   The networks' weights and the gains are traced arguments: one compilation serves every weight and gain
-  set (and every full chunk). perturb_names: the plant parameters the scenarios' `perturb` factors scale."""
-  run1 = jax.jit(jax.vmap(lambda nets, s, g: run(p, p_ctrl, m, sm, s, nets, pose_fn, comp_fn, horizon, 1.0, g,
+  set (and every full chunk); gains None takes setup.gains. perturb_names: the plant parameters the
+  scenarios' `perturb` factors scale."""
+  run1 = jax.jit(jax.vmap(lambda nets, s, g: run(setup.replace(nets=nets, gains=g), s, horizon,
                                                  perturb_names=perturb_names),
                           in_axes=(None, 0, None)))
 
   def evaluate(nets, scen, gains=None):
-    gains = control.default_gains() if gains is None else gains
-    n = scen.amplitude.shape[0]
-    parts = [jax.tree.map(np.asarray, run1(nets, jax.tree.map(lambda x: x[i:i + chunk], scen), gains))
-             for i in range(0, n, chunk)]
-    return {k: np.concatenate([q[k] for q in parts]) for k in parts[0]}
+    gains = setup.gains if gains is None else gains
+    return tsweep.chunked(lambda b: run1(nets, b, gains), scen, chunk)
   return evaluate
+
+
+HISTOGRAMS = ("stiffness_rmse", "stiffness_rel_rmse", "max_force", "max_bend", "min_tension", "max_pose_error")
+UNITS = {"stiffness_rmse": "N/m", "stiffness_rel_rmse": "1", "max_force": "N", "max_bend": "rad",
+         "min_tension": "N", "max_pose_error": "m", "amplitude": "m", "frequency": "Hz", "phase": "rad",
+         "drift": "m/s", "bump_time": "s", "bump_height": "m", "bump_width": "s",
+         "probe_mass_scale": "1", "target_1": "N/m", "target_2": "N/m"}
+FLAGS = ("diverged", "slack_or_collapse")
+
+
+def columns(s: Scenario, perturb_names=()) -> dict:
+  """A scenario batch as (N,) NumPy table columns: the disturbance, each target, each perturbation factor."""
+  out = {k: np.asarray(getattr(s, k)) for k in ("amplitude", "frequency", "phase", "drift", "bump_time",
+                                                 "bump_height", "bump_width", "probe_mass_scale")}
+  tg = np.asarray(s.targets)
+  for j in range(tg.shape[1]):
+    out[f"target_{j + 1}"] = tg[:, j]
+  pert = np.asarray(s.perturb)
+  for j, name in enumerate(perturb_names):
+    out[f"{name}_factor"] = pert[:, j]
+  return out
+
+
+def worst_row(rows) -> int | None:
+  """The healthy row with the largest relative stiffness RMSE; None if none has one."""
+  ok = ~np.asarray(rows["diverged"], bool)
+  rel = np.where(ok, np.asarray(rows["stiffness_rel_rmse"], float), np.nan)
+  return int(np.nanargmax(rel)) if np.isfinite(rel).any() else None
+
+
+def sweep_study(setup: control.ControlSetup, n: int, seed: int, horizon: float, *, perturb_names=(),
+                perturb_sigma=(), config: dict | None = None):
+  """The robustness sweep of n scenarios of `horizon` s drawn from seed (`draw`, the plant perturbed by
+  perturb_sigma on perturb_names) through setup's closed loop (`run`), as a `tendonsim.sweep.SweepStudy`.
+  config: what else identifies the run (the networks' origin and weights) for the resume check."""
+  from tendonsim import __version__, pytree_io
+  scen = draw(jax.random.PRNGKey(seed), n, horizon, perturb_sigma=perturb_sigma)
+  p = setup.plant
+  mode = 2 if float(setup.compensation) == control.MODES["compensated"] else 1
+  dtype = str(jnp.dtype(jnp.result_type(float)))
+  base = {"mechanism": "tensegrity", "params": pytree_io.content_hash(p), "horizon_s": horizon, "seed": seed,
+          "mode": mode, "dtype": dtype, "version": __version__}
+
+  def trace(worst):
+    s = jax.tree_util.tree_map(lambda x: x[worst], scen)
+    q = plant(p, s, perturb_names)
+    sq = setup.replace(plant=q, d0=experiments.start_state(q, setup.m))
+    rec = jax.jit(lambda s: control.closed_loop(sq, disturbance(s), s.targets, s.noise_key,
+                                                segment=horizon / s.targets.shape[0],
+                                                n_periods=int(round(horizon / setup.cfg.control_period)))[1])(s)
+    return "stiffness", dict(rec=jax.tree.map(np.asarray, rec),
+                             title=f"worst case: scenario {worst} (A = {1e3 * float(s.amplitude):.1f} mm, "
+                                   f"f = {float(s.frequency):.2f} Hz)")
+
+  steps = int(round(horizon / p.timestep))
+  return tsweep.SweepStudy(
+      fn=lambda s: run(setup, s, horizon, perturb_names=perturb_names), scenarios=scen, in_axes=0, config={**base, **(config or {})}, columns=columns(scen, perturb_names),
+      units=UNITS, histograms=HISTOGRAMS,
+      scatter=dict(file="map_rmse_amplitude_frequency.png", x=("amplitude", 1e3, "disturbance amplitude (mm)"),
+                   y=("frequency", 1.0, "frequency (Hz)"), c=("stiffness_rel_rmse", 1.0, "relative stiffness RMSE"),
+                   title="relative stiffness error over the disturbance (x: slack or collapse)",
+                   mark="slack_or_collapse"),
+      flag=("slack_or_collapse", "slack/collapse"), bool_rows=FLAGS,
+      title=f"tensegrity sweep: {n} scenarios, {horizon:g} s, mode {mode}",
+      meta={"horizon_s": horizon, "feedback_mode": mode, "perturbed": dict(zip(perturb_names, perturb_sigma)),
+            "steps_per_scenario": steps, "world_steps": n * steps,
+            "ranges": {k: list(map(float, v)) for k, v in RANGES.items()}},
+      worst=worst_row, trace=trace)

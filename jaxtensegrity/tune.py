@@ -1,30 +1,20 @@
 """Tuning the stiffness controller's gains (ki, kp, bandwidth, excitation) through the closed loop.
 
-Gradient: Adam on the log-gains (all positive), the exact reverse-mode
+Gradient: Adam on the log-gains (all positive) with the exact reverse-mode
 gradient (`jax.grad` through the whole MJX loop, `jax.checkpoint` per control
 period) of the mean squared relative stiffness error over a minibatch, taken
-on a smoothed plant (`smoothed`): the Stribeck excess off and the friction
-sign widened. Measured on 8 scenarios of 8 s (calibrated set): through the
-plant itself the exact gradient is ~1e73 (stick-slip makes the loop chaotic,
-each 50 ms period multiplying a perturbation by ~e), and the gradient truncated
-at each period cuts the feedback path plant -> sensors -> K_hat, so it points
-the wrong way (d loss / d log ki +36 and d / d log excitation -84 against
-central differences of -0.02 and +0.03); through the smoothed plant it matches
-central differences of that plant (h = 0.02 in log-gain) within 4 % on the two
-dominant gains. Gains tuned on the smoothed plant are evaluated on the plant.
-Baseline: a (1+1) evolution strategy in log space on the plant itself, with
-the same number of closed-loop scenario evaluations (a gradient evaluation of
-one scenario counts as one).
-
-What tuning can reach here (README): with the period-averaged tension readings
-and the loaded pose map g(R, F_t) the feedback beats feed-forward alone
-(held-out relative RMSE 0.093 at the default gains against 0.110, seed 0), and
-the default gains sit at the bottom of a flat landscape: on 256 held-out
-scenarios halving or doubling ki, the bandwidth or the excitation gate scores
-0.002-0.008 worse, raising kp to 0.03 at most 0.004 better (1.4 paired s.e.),
-and the smoothed plant's gradient there is zero within 1.5 standard errors.
-`detuned` starts (a factor up to 10 per gain) leave the tuners something to
-find.
+on a smoothed plant (`smoothed`: the Stribeck excess off, the friction sign
+widened). Through the plant itself the exact gradient is unusable: stick-slip
+makes the loop chaotic (a perturbation grows by about e per 50 ms period), and
+truncating the gradient at each period cuts the feedback path plant -> sensors
+-> K_hat. Gains tuned on the smoothed plant are evaluated on the plant.
+Baseline: a (1+1) evolution strategy in log space on the plant itself with the
+same number of closed-loop scenario evaluations (a gradient evaluation of one
+scenario counts as one). Both run on `tendonsim.tuning`'s cores; `study` is the
+whole protocol of `tendonsim tune --mechanism tensegrity`. `detuned` starts (a
+factor up to 10 per gain) leave the tuners something to find from the default
+gains, which sit in a flat landscape (`jaxtensegrity.landscape`; the measured
+landscape is in docs/results.md).
 """
 
 import time
@@ -35,6 +25,7 @@ import numpy as np
 import optax
 
 from jaxtensegrity import control, scenarios
+from tendonsim import tuning
 
 NAMES = ("ki", "kp", "bandwidth", "excitation")
 FLOOR = {"kp": 1e-3}  # N/(N/m): kp = 0 has no logarithm; tuning starts from this floor
@@ -91,11 +82,19 @@ def smoothed(p, friction_velocity: float = GRADIENT_FRICTION_VELOCITY):
                    friction_velocity=jnp.maximum(p.friction_velocity, friction_velocity))
 
 
-def scenario_loss(z, p, m, sm, s, nets, pose_fn, comp_fn, horizon, mode=1.0, truncate=False, perturb_names=()):
-  """Squared relative stiffness RMSE of one scenario (0 if unexcited or flagged), and the ok flag.
-  perturb_names: the plant parameters the scenario's `perturb` factors scale (the controller keeps p)."""
-  met = scenarios.run(p, p, m, sm, s, nets, pose_fn, comp_fn, horizon, mode, from_log(z), remat=True,
-                      truncate=truncate, perturb_names=perturb_names)
+def smoothed_setup(setup: control.ControlSetup, friction_velocity: float = GRADIENT_FRICTION_VELOCITY):
+  """setup with the plant and the controller's model both `smoothed` (0: setup itself)."""
+  if not friction_velocity > 0:
+    return setup
+  return setup.replace(plant=smoothed(setup.plant, friction_velocity), ctrl=smoothed(setup.ctrl, friction_velocity))
+
+
+def scenario_loss(z, setup: control.ControlSetup, s, horizon, *, truncate=False, perturb_names=()):
+  """Squared relative stiffness RMSE of one scenario under the log-gains z (0 if unexcited or flagged), and the
+  ok flag. perturb_names: the plant parameters the scenario's `perturb` factors scale (the controller keeps its
+  model)."""
+  met = scenarios.run(setup.replace(gains=from_log(z)), s, horizon, remat=True, truncate=truncate,
+                      perturb_names=perturb_names)
   ok = jnp.isfinite(met["stiffness_rel_rmse"]) & ~met["diverged"] & ~met["slack_or_collapse"]
   return jnp.where(ok, met["stiffness_rel_rmse"], 0.0) ** 2, ok
 
@@ -104,69 +103,130 @@ def _batch(scen, idx):
   return jax.tree.map(lambda x: x[idx], scen)
 
 
-def tune_gradient(p, m, sm, nets, pose_fn, comp_fn, train, gains0, *, steps, batch, lr, seed, horizon,
+def _mean_ok(loss, ok) -> float:
+  return float(jnp.sum(jnp.where(ok, loss, 0.0)) / jnp.maximum(jnp.sum(ok), 1))
+
+
+def tune_gradient(setup: control.ControlSetup, train, gains0, *, steps, batch, lr, seed, horizon,
                   clip: float = 1e3, friction_velocity: float = GRADIENT_FRICTION_VELOCITY, perturb_names=(),
                   progress=None):
-  """Returns (gains, history with cumulative evaluations and the minibatch loss of the smoothed plant).
+  """Adam on the log-gains over `steps` random minibatches of `batch` training scenarios (`tendonsim.tuning.descend`,
+  per-scenario gradients of norm >= clip dropped), the gradient taken through `smoothed_setup(setup,
+  friction_velocity)` (0: through the plant itself). Returns (gains, history)."""
+  sg = smoothed_setup(setup, friction_velocity)
+  per = jax.jit(jax.vmap(jax.value_and_grad(lambda z, s: scenario_loss(z, sg, s, horizon, perturb_names=perturb_names),
+                                            has_aux=True), in_axes=(None, 0)))
 
-  friction_velocity: the smoothed plant's friction-sign width (`smoothed`); 0 takes the gradient through
-  the plant itself."""
-  pg = smoothed(p, friction_velocity) if friction_velocity > 0 else p
-  per = jax.vmap(jax.value_and_grad(lambda z, s: scenario_loss(z, pg, m, sm, s, nets, pose_fn, comp_fn, horizon,
-                                                               perturb_names=perturb_names),
-                                    has_aux=True), in_axes=(None, 0))
-  per = jax.jit(per)
-  tx = optax.adam(lr)
-  z = to_log(gains0)
-  state = tx.init(z)
+  def value_and_grads(z, idx):
+    (loss, ok), g = per(z, _batch(train, idx))
+    return loss, ok, g
   rng = np.random.default_rng(seed)
   n = train.amplitude.shape[0]
-  hist = {"evaluations": [], "loss": [], "seconds": [], "log_gains": [np.asarray(z).tolist()]}
-  t0 = time.time()
-  for i in range(steps):
-    (loss, ok), g = per(z, _batch(train, rng.choice(n, batch, replace=False)))
-    good = ok & jnp.all(jnp.isfinite(g), axis=1) & (jnp.linalg.norm(g, axis=1) < clip)
-    gm = jnp.sum(jnp.where(good[:, None], g, 0.0), axis=0) / jnp.maximum(jnp.sum(good), 1)
-    upd, state = tx.update(gm, state, z)
-    z = optax.apply_updates(z, upd)
-    hist["log_gains"].append(np.asarray(z).tolist())
-    hist["evaluations"].append((i + 1) * batch)
-    hist["loss"].append(float(jnp.sum(jnp.where(ok, loss, 0.0)) / jnp.maximum(jnp.sum(ok), 1)))
-    hist["seconds"].append(time.time() - t0)
-    if progress is not None:
-      progress(i, hist["loss"][-1])
+  batches = [rng.choice(n, batch, replace=False) for _ in range(steps)]
+  tx = optax.chain(tuning.robust_mean(max_norm=clip), optax.adam(lr))
+  z, hist = tuning.descend(value_and_grads, to_log(gains0), batches, tx, progress=progress)
   return from_log(z), hist
 
 
-def tune_random(p, m, sm, nets, pose_fn, comp_fn, train, gains0, *, budget, batch, seed, horizon,
+def tune_random(setup: control.ControlSetup, train, gains0, *, budget, batch, seed, horizon,
                 sigma: float = 0.5, perturb_names=(), progress=None):
-  """(1+1) evolution strategy in log-gain space: each round evaluates the incumbent and one candidate,
-  incumbent + sigma N(0, I), on the same fresh minibatch (2 x `batch` evaluations); the candidate replaces the
-  incumbent when its loss there is lower. sigma grows by 1.5 after a success and shrinks by 0.7 otherwise (the
-  gripper's rule, `jaxgripper.tune.tune_random`)."""
-  run = jax.jit(jax.vmap(lambda z, s: scenario_loss(z, p, m, sm, s, nets, pose_fn, comp_fn, horizon,
-                                                    perturb_names=perturb_names),
+  """(1+1) evolution strategy in log-gain space on the plant itself (`tendonsim.tuning.evolve` with generations
+  of two): each generation evaluates the incumbent and one candidate on the same fresh random minibatch (2 x
+  `batch` evaluations; `budget` is spent in whole minibatches). Returns (gains, history)."""
+  run = jax.jit(jax.vmap(lambda z, s: scenario_loss(z, setup, s, horizon, perturb_names=perturb_names),
                          in_axes=(None, 0)))
-  rng = np.random.default_rng(seed + 1)
+  rng = np.random.default_rng(seed + 1)  # draws the minibatches and the candidates, in turn
   n = train.amplitude.shape[0]
-  z = to_log(gains0)
-  mean = lambda l, ok: float(jnp.sum(jnp.where(ok, l, 0.0)) / jnp.maximum(jnp.sum(ok), 1))
-  hist = {"evaluations": [], "loss": [], "seconds": [], "sigma": [], "log_gains": [np.asarray(z).tolist()]}
-  used, t0, i = 0, time.time(), 0
-  while used + 2 * batch <= budget:
-    b = _batch(train, rng.choice(n, batch, replace=False))
-    cand = z + sigma * jnp.asarray(rng.standard_normal(z.shape[0]))
-    l0, l1 = mean(*run(z, b)), mean(*run(cand, b))
-    used += 2 * batch
-    if l1 < l0:
-      z = cand
-    sigma *= 1.5 if l1 < l0 else 0.7
-    hist["evaluations"].append(used)
-    hist["loss"].append(min(l0, l1))
-    hist["seconds"].append(time.time() - t0)
-    hist["sigma"].append(sigma)
-    hist["log_gains"].append(np.asarray(z).tolist())
-    if progress is not None:
-      progress(i, hist["loss"][-1])
-    i += 1
-  return from_log(z), hist
+  sizes = tuning.generations(budget - budget % batch, batch, 2)
+  batches = (rng.choice(n, batch, replace=False) for _ in sizes)  # lazily: each before its candidates
+  z, hist = tuning.evolve(lambda z, idx: _mean_ok(*run(jnp.asarray(z), _batch(train, idx))), to_log(gains0),
+                          sizes, batches, rng, sigma=sigma, progress=progress)
+  return from_log(jnp.asarray(z)), hist
+
+
+def start_gains(text: str, default: control.Gains, seed: int) -> control.Gains:
+  """The gains both tuners start from: "default", "detuned" (`detuned`, from seed) or "NAME=VALUE,..." over the
+  default (`with_values`; ValueError names the bad part). They start from its log-gains (`to_log`, kp raised to its
+  floor); `as_tuned` gives that point as gains."""
+  if text == "default":
+    return default
+  if text == "detuned":
+    return detuned(default, seed)
+  return with_values(default, text)
+
+
+def held_out_sets(g0, g_grad, g_rand, g_default) -> list:
+  """(name, gains) evaluated on the held-out scenarios. "initial" is where both tuners began, g0 with a kp below its
+  floor (the default's 0 included) raised to it (`as_tuned`); the tuners are handed g0 itself."""
+  return [("initial", as_tuned(g0)), ("gradient", g_grad), ("random_search", g_rand),
+          # the reference no gain set should lose to: no feedback, the tension held at the feed-forward a + b K*
+          ("feedforward_only", g0.replace(ki=0.0 * g0.ki, kp=0.0 * g0.kp)),
+          ("default", g_default)]  # for a default start too: it differs from the start by kp's floor
+
+
+HORIZON = 8.0  # s per tuning scenario: two targets of 4 s
+LR = 0.1
+
+
+def _bar(progress, total, desc, unit):
+  from tendonsim import progress as progress_
+  b = progress_.bar(progress, total=total, desc=desc, unit=unit)
+  return b, (lambda i, loss: (b.set_postfix(loss=f"{loss:.4g}"), b.update(1)))
+
+
+def study(setup: control.ControlSetup, opts: tuning.TuneOptions, *, perturb_names=(), perturb_sigma=(),
+          progress=None) -> dict:
+  """Gradient tuning (`tune_gradient`, through the smoothed plant) against the random search (`tune_random`, same
+  budget) from `start_gains(opts.start)`, then every gain set of `held_out_sets` on held-out scenarios (the same
+  for all: paired differences). Training and held-out scenarios: `scenarios.training_batch` (the plant perturbed
+  on perturb_names by perturb_sigma when opts.perturbed). Returns the tune.json document less the front end's
+  meta (mechanism, parameter set, networks, device)."""
+  from tendonsim import stats
+  horizon = HORIZON if opts.horizon is None else opts.horizon
+  fw = GRADIENT_FRICTION_VELOCITY if opts.friction_width is None else opts.friction_width
+  lr = LR if opts.lr is None else opts.lr
+  g_default = control.default_gains()
+  g0 = start_gains(opts.start, g_default, opts.seed)
+  train = scenarios.training_batch(jax.random.PRNGKey(opts.seed), max(opts.train, 4 * opts.batch), horizon)
+  held = scenarios.training_batch(jax.random.PRNGKey(50_000 + opts.seed), opts.held_out, horizon)
+  names, sig = (), ()
+  if opts.perturbed:  # model error: the plant off the controller's model within the fit's intervals
+    names, sig = tuple(perturb_names), tuple(perturb_sigma)
+    draw = lambda k, s: s.replace(perturb=scenarios.draw(k, s.amplitude.shape[0], horizon, perturb_sigma=sig).perturb)
+    train = draw(jax.random.PRNGKey(70_000 + opts.seed), train)
+    held = draw(jax.random.PRNGKey(90_000 + opts.seed), held)
+  t0 = time.perf_counter()
+  bar, cb = _bar(progress, opts.steps, "gradient tuning", "step")
+  g_grad, h_grad = tune_gradient(setup, train, g0, steps=opts.steps, batch=opts.batch, lr=lr, seed=opts.seed,
+                                 horizon=horizon, friction_velocity=fw, perturb_names=names, progress=cb)
+  bar.close()
+  t_grad, t0 = time.perf_counter() - t0, time.perf_counter()
+  budget = opts.steps * opts.batch
+  bar, cb = _bar(progress, budget // (2 * opts.batch), "random search", "candidate")
+  g_rand, h_rand = tune_random(setup, train, g0, budget=budget, batch=opts.batch, seed=opts.seed, horizon=horizon,
+                               sigma=opts.sigma, perturb_names=names, progress=cb)
+  bar.close()
+  t_rand = time.perf_counter() - t0
+  sets = held_out_sets(g0, g_grad, g_rand, g_default)
+  evaluate = scenarios.evaluator(setup, horizon, perturb_names=names)
+  results, per = {}, {}
+  for key, g in sets:
+    met = evaluate(setup.nets, held, g)
+    per[key] = met["stiffness_rel_rmse"]
+    results[key] = {"gains": {n: float(getattr(g, n)) for n in NAMES},
+                    "stiffness_rel_rmse": stats.spread(met["stiffness_rel_rmse"]),
+                    "stiffness_rmse_N_per_m": stats.spread(met["stiffness_rmse"]),
+                    "max_force_N": stats.spread(met["max_force"]),
+                    "slack_or_collapse": int(np.sum(met["slack_or_collapse"])), "diverged": int(np.sum(met["diverged"]))}
+  for other in [k for k, _ in sets if k != "gradient"]:  # the same held-out scenarios under both gain sets
+    results["gradient"][f"paired_vs_{other}"] = stats.paired(per["gradient"], per[other])
+  pg = smoothed(setup.plant, fw)
+  meta = {"seed": opts.seed, "horizon_s": horizon, "train_scenarios": int(train.amplitude.shape[0]),
+          "held_out": opts.held_out, "start": opts.start, "budget_evaluations": budget, "sigma": opts.sigma,
+          "perturbed": dict(zip(names, sig)), "batch": opts.batch, "lr": lr,
+          "gradient_plant": {"stiction_ratio": float(pg.stiction_ratio),
+                             "friction_velocity_m_per_s": float(pg.friction_velocity)} if fw > 0 else "the plant itself",
+          "wall_time_s": {"gradient": t_grad, "random": t_rand},
+          "evaluations_used": {"gradient": h_grad["evaluations"][-1],
+                               "random": h_rand["evaluations"][-1] if h_rand["evaluations"] else 0}}
+  return {"meta": meta, "held_out": results, "history": {"gradient": h_grad, "random_search": h_rand}}

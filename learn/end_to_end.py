@@ -11,6 +11,7 @@ periods, not of steps. Training starts from the supervised compensator; by
 default only its output layer moves, and a validation batch picks the step kept.
 """
 
+import dataclasses
 import time
 
 import jax
@@ -19,37 +20,21 @@ import numpy as np
 import optax
 
 from jaxtensegrity import scenarios
+from tendonsim import stats, tuning
 
 
-def scenario_loss(comp_params, p, p_ctrl, m, sm, s, nets, pose_fn, comp_fn, horizon, gains=None,
-                  truncate: bool = True, estimate_weight: float = 1.0, control_weight: float = 1.0):
-  """One scenario's loss in mode 2 (0 when unexcited or flagged), and its metrics: the squared relative
-  stiffness RMSE of the control outcome plus estimate_weight times the squared relative error of the
-  closed-loop estimate K_hat against the window's true stiffness (the part of the outcome's error that
-  the compensator causes, with a gradient even while the tension sits at its limit)."""
-  nets = {"pose": nets["pose"], "comp": (comp_params, nets["comp"][1])}
-  met = scenarios.run(p, p_ctrl, m, sm, s, nets, pose_fn, comp_fn, horizon, 1.0, gains, remat=True,
-                      truncate=truncate)
+def scenario_loss(comp_params, setup, s, horizon, *, truncate: bool = True, estimate_weight: float = 1.0,
+                  control_weight: float = 1.0):
+  """One scenario's loss with the compensator's weights comp_params (0 when unexcited or flagged), and its
+  metrics: the squared relative stiffness RMSE of the control outcome plus estimate_weight times the squared
+  relative error of the closed-loop estimate K_hat against the window's true stiffness (the part of the
+  outcome's error that the compensator causes, with a gradient even while the tension sits at its limit).
+  setup: a `jaxtensegrity.control.ControlSetup` in the "compensated" mode."""
+  nets = {"pose": setup.nets["pose"], "comp": (comp_params, setup.nets["comp"][1])}
+  met = scenarios.run(setup.replace(nets=nets), s, horizon, remat=True, truncate=truncate)
   ok = jnp.isfinite(met["stiffness_rel_rmse"]) & ~met["diverged"] & ~met["slack_or_collapse"]
   loss = control_weight * met["stiffness_rel_rmse"] ** 2 + estimate_weight * met["estimate_rel_error"] ** 2
   return jnp.where(ok, loss, 0.0), (met, ok)
-
-
-def robust_mean(grads, ok, clip: float):
-  """Mean of the per-scenario gradients whose norm is finite and below `clip`.
-
-  Through stick-slip (the Stribeck excess is a negative damping) a scenario's
-  gradient can grow by many orders of magnitude within one control period;
-  such a gradient says nothing about the mean and is dropped, not rescaled.
-  Returns (mean gradient, number kept).
-  """
-  sq = sum(jnp.sum(g.reshape(g.shape[0], -1) ** 2, axis=1) for g in jax.tree.leaves(grads))
-  norm = jnp.sqrt(sq)
-  keep = ok & jnp.isfinite(norm) & (norm < clip)
-  w = keep / jnp.maximum(jnp.sum(keep), 1)
-  mean = jax.tree.map(lambda g: jnp.tensordot(w, jnp.where(keep.reshape((-1,) + (1,) * (g.ndim - 1)), g, 0.0),
-                                              axes=1), grads)
-  return mean, jnp.sum(keep)
 
 
 def trainable_labels(params, layers: str):
@@ -68,12 +53,29 @@ def trainable_labels(params, layers: str):
   return jax.tree_util.tree_map_with_path(label, params)
 
 
-def train(p, p_ctrl, m, sm, nets, pose_fn, comp_fn, key, *, steps: int, batch: int, horizon: float,
-          lr: float = 1e-3, clip: float = 1e3, gains=None, truncate: bool = True, estimate_weight: float = 1.0,
-          control_weight: float = 1.0, layers: str = "last", validation=None, eval_every: int = 10,
-          progress=None):
-  """Adam on the compensator's weights; a fresh scenario batch each step (drawn from key; no bumps
-  or drift, which belong to the held-out sweep, not to the stiffness loss).
+@dataclasses.dataclass(frozen=True)
+class Options:
+  """The end-to-end fine-tuning of the compensator and its held-out comparison."""
+
+  steps: int = 24  # optimiser steps
+  batch: int = 8  # scenarios per step
+  horizon: float = 8.0  # s per scenario
+  lr: float = 3e-3
+  held_out: int = 320  # held-out scenarios (~85 % have a measurable cycle)
+  validation: int = 64  # validation scenarios for early stopping (0: keep the last step)
+  eval_every: int = 4  # steps between validations
+  layers: str = "last"  # "last" (the output layer) or "all" (`trainable_labels`)
+  estimate_weight: float = 1.0  # weight of the stiffness-estimate error in the loss
+  control_weight: float = 1.0  # weight of the control outcome's error in the loss
+  clip: float = 1e3  # per-scenario gradients of this norm or more are dropped (`tendonsim.tuning.robust_mean`)
+  truncate: bool = True  # gradients truncated at each control period (`control.closed_loop`)
+  seed: int = 0
+
+
+def train(setup, key, opts: Options = Options(), validation=None, progress=None):
+  """Adam on the compensator's weights of setup (a "compensated" `ControlSetup`, its gains held) for opts.steps
+  steps; a fresh scenario batch each step (drawn from key; no bumps or drift, which belong to the held-out sweep,
+  not to the stiffness loss).
 
   validation: a scenario batch (disjoint from training and held-out) evaluated
   before the first step and every eval_every steps; the weights with the lowest
@@ -81,39 +83,42 @@ def train(p, p_ctrl, m, sm, nets, pose_fn, comp_fn, key, *, steps: int, batch: i
   supervised start is kept when no step improves on it.
   Returns (comp params, history). progress(step, loss, kept, seconds) after each step.
   """
+  nets, horizon = setup.nets, opts.horizon
+
   def per(cp, s, ew, cw):
-    return scenario_loss(cp, p, p_ctrl, m, sm, s, nets, pose_fn, comp_fn, horizon, gains, truncate, ew, cw)
+    return scenario_loss(cp, setup, s, horizon, truncate=opts.truncate, estimate_weight=ew, control_weight=cw)
   grad_fn = jax.jit(jax.vmap(jax.value_and_grad(per, has_aux=True), in_axes=(None, 0, None, None)))
   params = nets["comp"][0]
-  tx = optax.multi_transform({"train": optax.adam(lr), "freeze": optax.set_to_zero()},
-                             trainable_labels(params, layers))
+  tx = optax.chain(tuning.robust_mean(max_norm=opts.clip),  # per-scenario gradients of norm >= clip dropped
+                   optax.multi_transform({"train": optax.adam(opts.lr), "freeze": optax.set_to_zero()},
+                                         trainable_labels(params, opts.layers)))
   opt_state = tx.init(params)
   hist = {"step": [], "loss": [], "kept": [], "seconds": [], "val_step": [], "val_rel_rmse": [], "best_step": 0}
   score = None
   if validation is not None:
-    run_val = scenarios.evaluator(p, p_ctrl, m, sm, pose_fn, comp_fn, horizon)
+    run_val = scenarios.evaluator(setup, horizon)
 
     def score(cp):  # mean over the runs with a measurable cycle; inf when there is none
-      v = run_val({"pose": nets["pose"], "comp": (cp, nets["comp"][1])}, validation, gains)["stiffness_rel_rmse"]
+      v = run_val({"pose": nets["pose"], "comp": (cp, nets["comp"][1])}, validation)["stiffness_rel_rmse"]
       v = v[np.isfinite(v)]
       return float(v.mean()) if v.size else float("inf")
     best, best_score = params, score(params)
     hist["val_step"].append(0)
     hist["val_rel_rmse"].append(best_score)
   t0 = time.time()
-  ew, cw = jnp.asarray(estimate_weight), jnp.asarray(control_weight)
-  for i in range(steps):
-    b = training_batch(jax.random.fold_in(key, i), batch, horizon)
+  ew, cw = jnp.asarray(opts.estimate_weight), jnp.asarray(opts.control_weight)
+  for i in range(opts.steps):
+    b = training_batch(jax.random.fold_in(key, i), opts.batch, horizon)
     (loss, (_, ok)), g = grad_fn(params, b, ew, cw)
-    g, kept = robust_mean(g, ok, clip)
-    updates, opt_state = tx.update(g, opt_state, params)
+    updates, opt_state = tx.update(g, opt_state, params, ok=ok)
+    kept = tuning.kept(opt_state)
     params = optax.apply_updates(params, updates)
     mean_loss = float(jnp.sum(jnp.where(ok, loss, 0.0)) / max(int(jnp.sum(ok)), 1))
     hist["step"].append(i)
     hist["loss"].append(mean_loss)
     hist["kept"].append(int(kept))
     hist["seconds"].append(time.time() - t0)
-    if score is not None and ((i + 1) % eval_every == 0 or i + 1 == steps):
+    if score is not None and ((i + 1) % opts.eval_every == 0 or i + 1 == opts.steps):
       v = score(params)
       hist["val_step"].append(i + 1)
       hist["val_rel_rmse"].append(v)
@@ -122,40 +127,40 @@ def train(p, p_ctrl, m, sm, nets, pose_fn, comp_fn, key, *, steps: int, batch: i
     if progress is not None:
       progress(i, mean_loss, int(kept), time.time() - t0)
   if score is None:
-    hist["best_step"] = steps
+    hist["best_step"] = opts.steps
     return params, hist
   return best, hist
 
 
-def training_batch(key, n: int, horizon: float):
-  """Respiratory disturbances of 3-8 mm at 0.15-0.4 Hz with random phase, targets and noise."""
-  s = scenarios.draw(key, n, horizon)
-  amp = 0.003 + 0.005 * jax.random.uniform(jax.random.fold_in(key, 99), (n,), jnp.float32).astype(s.amplitude.dtype)
-  z = jnp.zeros(n)
-  return s.replace(amplitude=amp, bump_height=z, drift=z)
+training_batch, held_out_batch = scenarios.training_batch, scenarios.held_out_batch  # the scenario sets' home
+spread, paired = stats.spread, stats.paired
 
 
-def held_out_batch(key, n: int, horizon: float):
-  """The comparison's disturbances: amplitudes over the whole 0-8 mm, 0.15-0.4 Hz, any phase, new targets
-  and noise seeds, no bumps or drift. Runs below ~1 mm have no cycle wide enough to measure
-  (`control.cycle_stiffness`) and drop out of the statistics (the report gives n)."""
-  s = scenarios.draw(key, n, horizon)
-  z = jnp.zeros(n)
-  return s.replace(bump_height=z, drift=z)
+SPREAD = ("stiffness_rel_rmse", "stiffness_rmse", "estimate_rel_error")
 
 
-def spread(values) -> dict:
-  """Mean, standard deviation, median and 90th percentile over the finite values."""
-  v = np.asarray(values, dtype=float)
-  v = v[np.isfinite(v)]
-  if v.size == 0:
-    return {"n": 0, "mean": None, "std": None, "median": None, "p90": None}
-  return {"n": int(v.size), "mean": float(v.mean()), "std": float(v.std()), "median": float(np.median(v)),
-          "p90": float(np.percentile(v, 90))}
-
-
-def paired(new, old) -> dict:
-  """`spread` of new - old over the scenarios where both are finite, and the fraction where new is lower (improved)."""
-  d = np.asarray(new, dtype=float) - np.asarray(old, dtype=float)
-  ok = np.isfinite(d)
-  return {**spread(d), "fraction_improved": float(np.mean(d[ok] < 0)) if ok.any() else None}
+def study(setup, opts: Options, progress=None):
+  """`train` from setup's (supervised) compensator, then setup's loop with the supervised and the fine-tuned
+  weights on the same held-out scenarios (`held_out_batch`; validation from another key). Returns (fine-tuned
+  compensator parameters, report, held-out metrics before, after)."""
+  from tendonsim import progress as progress_
+  held = held_out_batch(jax.random.PRNGKey(10_000 + opts.seed), opts.held_out, opts.horizon)
+  val = (held_out_batch(jax.random.PRNGKey(20_000 + opts.seed), opts.validation, opts.horizon)
+         if opts.validation else None)
+  bar = progress_.bar(progress, total=opts.steps, desc="end-to-end", unit="step")
+  params, hist = train(setup, jax.random.PRNGKey(opts.seed), opts, validation=val,
+                       progress=lambda i, l, k, s: (bar.set_postfix(loss=f"{l:.4g}", kept=k), bar.update(1)))
+  bar.close()
+  evaluate = scenarios.evaluator(setup, opts.horizon)
+  tuned = {"pose": setup.nets["pose"], "comp": (params, setup.nets["comp"][1])}
+  before, after = evaluate(setup.nets, held), evaluate(tuned, held)
+  report = {"held_out_scenarios": opts.held_out, "validation_scenarios": opts.validation, "horizon_s": opts.horizon,
+            "steps": opts.steps, "batch": opts.batch, "lr": opts.lr, "layers": opts.layers,
+            "estimate_weight": opts.estimate_weight, "best_step": hist["best_step"], "history": hist,
+            "held_out_distribution": "amplitude 0-8 mm, 0.15-0.4 Hz, any phase, targets 0.26-0.36 N/mm, new noise "
+                                     "seeds, no bumps or drift; runs without a measurable cycle (< 1 mm) drop out",
+            "supervised": {k: stats.spread(before[k]) for k in SPREAD},
+            "end_to_end": {k: stats.spread(after[k]) for k in SPREAD},
+            "paired_difference": stats.paired(after["stiffness_rel_rmse"], before["stiffness_rel_rmse"]),
+            "grad_norm_clip": opts.clip, "optimizer": "adam"}
+  return params, report, before, after

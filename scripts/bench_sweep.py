@@ -18,43 +18,8 @@ import argparse
 import json
 import os
 import sys
-import time
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-
-def rollout_baseline(p, n_batch: int, n_steps: int, threads: int):
-  """World-steps/s of `mujoco.rollout` on the joint with native tendon springs, `threads` threads."""
-  import mujoco
-  import numpy as np
-  from mujoco import rollout
-
-  from jaxtensegrity import forces, model
-  xml = model.mjcf(p)
-  ref = np.asarray(forces.reference_lengths(p))
-  k_ser = float(np.mean(p.spring_k * p.cable_k / (p.spring_k + p.cable_k)))
-  pre = float(np.mean(p.spring_preload))
-  for i in range(3):  # one-sided spring: slack above the length where the take-up reaches zero
-    xml = xml.replace(f'<spatial name="t{i + 1}" width="0.0006"',
-                      f'<spatial name="t{i + 1}" width="0.0006" stiffness="{k_ser:.9g}" damping="1" '
-                      f'springlength="0 {ref[i] - pre:.9g}"')
-  xml = xml.replace('<spatial name="t4" width="0.0008"',
-                    f'<spatial name="t4" width="0.0008" stiffness="{float(p.central_k):.9g}" damping="15" '
-                    f'springlength="0 {float(p.central_length):.9g}"')
-  mj = mujoco.MjModel.from_xml_string(xml)
-  data = [mujoco.MjData(mj) for _ in range(threads)]
-  d0 = mujoco.MjData(mj)
-  state0 = np.zeros(mujoco.mj_stateSize(mj, mujoco.mjtState.mjSTATE_FULLPHYSICS))
-  mujoco.mj_getState(mj, d0, state0, mujoco.mjtState.mjSTATE_FULLPHYSICS)
-  init = np.tile(state0, (n_batch, 1))
-  ctrl = np.zeros((n_batch, n_steps, mj.nu))
-  with rollout.Rollout(nthread=threads) as r:
-    r.rollout([mj] * n_batch, data, init, ctrl[:, :10])  # warm-up
-    t0 = time.perf_counter()
-    st, _ = r.rollout([mj] * n_batch, data, init, ctrl)
-    dt = time.perf_counter() - t0
-  return {"batch": n_batch, "steps": n_steps, "threads": threads, "seconds": dt,
-          "world_steps_per_s": n_batch * n_steps / dt, "finite": bool(np.all(np.isfinite(st)))}
 
 
 def export_models(models: str, path: str) -> None:
@@ -91,44 +56,23 @@ def main(argv=None) -> int:
   runtime.setup(x64=args.dtype == "float64")
   with runtime.quiet_stdout():
     import jax
-    import jax.numpy as jnp
     import numpy as np
 
-    from jaxtensegrity import control, model, params, protocols, scenarios
-    from jaxtensegrity import stiffness_tests as st
-    from learn import tensegrity as lt
-    from scripts import sweep_cmd
+    from jaxtensegrity import benchmark, params, scenarios
+    from learn import setup as ls
   p = params.load(os.path.join(os.path.dirname(params.__file__), "data", "calibrated.json"))
-  pose, comp, _ = sweep_cmd.tensegrity_estimators(argparse.Namespace(models=args.models), p, None,
-                                                  float32=args.dtype == "float32")
-  nets, pose_fn, comp_fn = lt.estimator_fns(pose, comp)
-  m = model.put_model(p)
-  t1 = protocols.t1(p, n_points=11)
-  sm = st.stiffness_model(p, t1.stiffness, t1.tensions)
+  pose, comp, _ = ls.restore_maps(args.models, "float32" if args.dtype == "float32" else None)
+  setup = ls.control_setup(p, pose, comp, t1_points=11)
   H = args.horizon
   steps = int(round(H / p.timestep))
   dev = jax.devices()[0]
   res = {"device": str(dev.device_kind), "platform": dev.platform, "devices": len(jax.devices()),
          "host_cpus": os.cpu_count(), "dtype": args.dtype, "horizon_s": H, "steps_per_scenario": steps,
          "jax": jax.__version__, "sweep": [], "timestep_s": p.timestep}
-  run = jax.jit(jax.vmap(lambda s: scenarios.run(p, p, m, sm, s, nets, pose_fn, comp_fn, H, 1.0)))
+  run = jax.jit(jax.vmap(lambda s: scenarios.run(setup, s, H)))
   for i, b in enumerate(int(x) for x in args.batches.split(",")):
     scen = scenarios.draw(jax.random.PRNGKey(args.seed), b, H)
-    t0 = time.perf_counter()
-    out = run(scen)
-    jax.block_until_ready(out)
-    first = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    out = run(scen)
-    jax.block_until_ready(out)
-    dt = time.perf_counter() - t0
-    row = {"batch": b, "compile_and_first_s": first, "compile_s": first - dt, "seconds": dt,
-           "world_steps_per_s": b * steps / dt, "diverged": int(np.sum(out["diverged"]))}
-    try:
-      row["peak_bytes"] = int(dev.memory_stats().get("peak_bytes_in_use", 0))
-    except Exception:  # CPU devices keep no memory statistics
-      import resource
-      row["peak_rss_bytes"] = int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)
+    out, row = benchmark.throughput(run, scen, steps)
     res["sweep"].append(row)
     print(json.dumps(row), flush=True)
     if i == 0 and args.save_rows:
@@ -147,24 +91,12 @@ def main(argv=None) -> int:
     print(json.dumps({"float32_vs_float64": cmp}), flush=True)
 
   if args.grad_batch > 0:
-    from jaxtensegrity import tune
     scen = scenarios.draw(jax.random.PRNGKey(args.seed + 1), args.grad_batch, H)
-    z = tune.to_log(control.default_gains())
-    fwd = jax.jit(lambda z, s: jnp.sum(jax.vmap(lambda q: tune.scenario_loss(z, p, m, sm, q, nets, pose_fn, comp_fn,
-                                                                                H, truncate=False)[0])(s)))
-    grad = jax.jit(jax.grad(fwd))
-    times = {}
-    for name, f in (("forward", fwd), ("gradient", grad)):
-      jax.block_until_ready(f(z, scen))
-      t0 = time.perf_counter()
-      jax.block_until_ready(f(z, scen))
-      times[name] = time.perf_counter() - t0
-    res["gradient"] = {"batch": args.grad_batch, "horizon_s": H, **times, "ratio": times["gradient"] / times["forward"],
-                       "remat": "jax.checkpoint per 50 ms control period"}
+    res["gradient"] = benchmark.gradient_cost(setup, scen, H)
     print(json.dumps({"gradient": res["gradient"]}), flush=True)
 
   if args.rollout_batch > 0:
-    res["mujoco_rollout"] = rollout_baseline(p, args.rollout_batch, args.rollout_steps, args.threads)
+    res["mujoco_rollout"] = benchmark.rollout_baseline(p, args.rollout_batch, args.rollout_steps, args.threads)
     print(json.dumps({"mujoco_rollout": res["mujoco_rollout"]}), flush=True)
     best = max(r["world_steps_per_s"] for r in res["sweep"])
     res["speedup_vs_rollout"] = best / res["mujoco_rollout"]["world_steps_per_s"]

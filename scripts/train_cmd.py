@@ -84,6 +84,11 @@ def _check_resume(args, checkpoint, settings) -> None:
                      "or pass --force to start over")
 
 
+def run(args) -> int:
+  from scripts import frontend
+  return cmd_train(args, frontend.load_params, frontend.progress(args.no_progress))
+
+
 def cmd_train(args, load_params, progress) -> int:
   from scripts import runtime
   if args.network == "compensator" and not args.pose_map:
@@ -94,8 +99,7 @@ def cmd_train(args, load_params, progress) -> int:
     raise InputError(f"--inputs {args.inputs}: applies to the pose map only (the compensator's inputs are fixed)")
   runtime.setup(x64=True)
   with runtime.quiet_stdout():
-    import jax
-    from learn import checkpoint, nets, train
+    from learn import checkpoint, supervised
     from learn import tensegrity as lt
     from tendonsim import pytree_io
   p, name = load_params(args.params, "tensegrity")
@@ -104,77 +108,30 @@ def cmd_train(args, load_params, progress) -> int:
   if args.resume and not args.end_to_end and checkpoint.latest(args.out) is not None:
     _check_resume(args, checkpoint, settings)
   if args.end_to_end:
-    return _end_to_end(args, p, checkpoint, lt, pytree_io, progress)
-
-  if args.network == "pose-map":
-    data, x, _ = lt.pose_training_data(p, args.seed, args.inputs)
-    x, y = x[data.ok], data.z[data.ok]
-    in_dim, out_dim = lt.POSE_INPUTS[args.inputs], lt.POSE_OUT
-  else:
-    pose, _, _ = checkpoint.restore(args.pose_map)
-    data = lt.load_dataset(p, p, pose, args.seed)
-    x, y = data.features[data.ok], data.target[data.ok]
-    in_dim, out_dim = lt.COMP_IN, lt.COMP_OUT
-  cfg = nets.NetConfig(in_dim=in_dim, out_dim=out_dim, hidden=settings.hidden, layers=settings.layers,
-                       activation=settings.activation, name=args.network)
-  model = nets.make(cfg, x, y, seed=args.seed)
-  start, opt_state = 0, None
-  last = checkpoint.latest(args.out) if args.resume else None
-  if last is not None:
-    model, _, extra = checkpoint.restore(args.out, last)
-    opt_state = checkpoint.restore_opt_state(args.out, last)
-    start = int(extra["epochs_done"])
-    print(f"resuming from epoch {start}", file=sys.stderr)
-  bar = progress(total=settings.epochs, initial=start, desc=f"train {args.network}", unit="epoch")
+    return _end_to_end(args, p, progress)
+  job = supervised.Job(network=args.network, out=args.out, seed=args.seed, settings=settings, inputs=args.inputs,
+                       pose_map=args.pose_map, save_every=args.save_every, resume=args.resume)
   meta = {"params": name, "seed": args.seed, "settings": settings.__dict__}
   if args.network == "pose-map":
     meta["inputs"] = args.inputs
-
-  def on_epoch(epoch, state):
-    done = epoch + 1
-    if done % args.save_every == 0 or done == settings.epochs:
-      checkpoint.save(args.out, done, model, cfg, {"epochs_done": done, **meta}, opt_state=state)
-
-  try:
-    hist = train.fit(model, x, y, epochs=settings.epochs, batch_size=settings.batch_size, lr=settings.lr,
-                     seed=args.seed, weight_decay=settings.weight_decay, opt_state=opt_state, start_epoch=start,
-                     on_epoch=on_epoch, progress=lambda e, tl, vl: (bar.set_postfix(loss=f"{tl:.4g}", val=f"{vl:.4g}"),
-                                                                    bar.update(1)))
-  finally:
-    bar.close()
-  import numpy as np
-  val = np.asarray(hist["val_indices"], dtype=int)
-  if args.network == "pose-map":
-    truth = data.z_true[data.ok][val]
-    err = np.linalg.norm(np.asarray(model(jax.numpy.asarray(x[val]))) - truth, axis=1)
-    metrics = {"held_out_rmse_3d_m": float(np.sqrt(np.mean(err ** 2))), "held_out_max_3d_m": float(err.max())}
-  else:
-    metrics = train.evaluate(model, x[val], y[val])
-  report = {**meta, "network": args.network, "samples": int(x.shape[0]), "held_out": int(val.size),
-            "metrics": metrics, "final_train_loss": hist["train_loss"][-1] if hist["train_loss"] else None}
+  model, report, start = supervised.run(p, job, meta, progress)
+  if start:
+    print(f"resumed from epoch {start}", file=sys.stderr)
   pytree_io.write_atomic(os.path.join(args.out, "report.json"), pytree_io.dumps(report), overwrite=True)
   print(f"wrote {args.out} (checkpoint step {settings.epochs}) and report.json: "
-        + ", ".join(f"{k} {v:.4g}" for k, v in metrics.items() if isinstance(v, float)), file=sys.stderr)
+        + ", ".join(f"{k} {v:.4g}" for k, v in report["metrics"].items() if isinstance(v, float)), file=sys.stderr)
   return 0
 
 
-def _end_to_end(args, p, checkpoint, lt, pytree_io, progress) -> int:
-  import jax
-
-  from jaxtensegrity import model as jmodel
-  from jaxtensegrity import protocols
-  from jaxtensegrity import stiffness_tests as st
+def _end_to_end(args, p, progress) -> int:
+  from learn import checkpoint, nets
   from learn import end_to_end as e2e
-  from learn import nets
+  from learn import setup as ls
+  from scripts import plots
+  from tendonsim import pytree_io
   if checkpoint.latest(args.out) is None:
     raise InputError(f"--end-to-end starts from a supervised compensator: none in '{args.out}' "
                      "(run `tendonsim train compensator` there first)")
-  pose, _, _ = checkpoint.restore(args.pose_map)
-  comp, cfg, extra = checkpoint.restore(args.out)
-  nets_, pose_fn, comp_fn = lt.estimator_fns(pose, comp)
-  m = jmodel.put_model(p)
-  t1 = protocols.t1(p)
-  sm = st.stiffness_model(p, t1.stiffness, t1.tensions)
   for name, v, lo in (("--steps", args.steps, 1), ("--batch", args.batch, 1), ("--held-out", args.held_out, 1),
                        ("--validation", args.validation, 0), ("--eval-every", args.eval_every, 1)):
     if v < lo:
@@ -183,41 +140,22 @@ def _end_to_end(args, p, checkpoint, lt, pytree_io, progress) -> int:
     raise InputError(f"--horizon: must be > 0 s, got {args.horizon}")
   if not args.estimate_weight >= 0:
     raise InputError(f"--estimate-weight: must be >= 0, got {args.estimate_weight}")
-  held = e2e.held_out_batch(jax.random.PRNGKey(10_000 + args.seed), args.held_out, args.horizon)
-  val = (e2e.held_out_batch(jax.random.PRNGKey(20_000 + args.seed), args.validation, args.horizon)
-         if args.validation else None)
-  bar = progress(total=args.steps, desc="end-to-end", unit="step")
   lr = 3e-3 if args.lr is None else args.lr
   if not lr > 0:
     raise InputError(f"--lr: must be > 0, got {lr}")
-  params, hist = e2e.train(p, p, m, sm, nets_, pose_fn, comp_fn, jax.random.PRNGKey(args.seed), steps=args.steps,
-                           batch=args.batch, horizon=args.horizon, lr=lr, estimate_weight=args.estimate_weight,
-                           layers=args.layers, validation=val, eval_every=args.eval_every,
-                           progress=lambda i, l, k, s: (bar.set_postfix(loss=f"{l:.4g}", kept=k), bar.update(1)))
-  bar.close()
-  tuned = nets.merge(comp, params, nets.split(comp)[2])
-  nets2, _, _ = lt.estimator_fns(pose, tuned)
-  from jaxtensegrity import scenarios
-  evaluate = scenarios.evaluator(p, p, m, sm, pose_fn, comp_fn, args.horizon)
-  before, after = evaluate(nets_, held), evaluate(nets2, held)
+  pose, _, _ = checkpoint.restore(args.pose_map)
+  comp, cfg, extra = checkpoint.restore(args.out)
+  opts = e2e.Options(steps=args.steps, batch=args.batch, horizon=args.horizon, lr=lr, held_out=args.held_out,
+                     validation=args.validation, eval_every=args.eval_every, layers=args.layers,
+                     estimate_weight=args.estimate_weight, seed=args.seed)
+  params, report, before, after = e2e.study(ls.control_setup(p, pose, comp), opts, progress)
   step = checkpoint.latest(args.out) + args.steps
-  checkpoint.save(args.out, step, tuned, cfg, {**extra, "end_to_end": hist})
-  report = {"held_out_scenarios": args.held_out, "validation_scenarios": args.validation, "horizon_s": args.horizon,
-            "steps": args.steps, "batch": args.batch, "lr": lr, "layers": args.layers,
-            "estimate_weight": args.estimate_weight, "best_step": hist["best_step"], "history": hist,
-            "held_out_distribution": "amplitude 0-8 mm, 0.15-0.4 Hz, any phase, targets 0.26-0.36 N/mm, new noise "
-                                     "seeds, no bumps or drift; runs without a measurable cycle (< 1 mm) drop out",
-            "supervised": {k: e2e.spread(before[k]) for k in ("stiffness_rel_rmse", "stiffness_rmse",
-                                                               "estimate_rel_error")},
-            "end_to_end": {k: e2e.spread(after[k]) for k in ("stiffness_rel_rmse", "stiffness_rmse",
-                                                              "estimate_rel_error")},
-            "paired_difference": e2e.paired(after["stiffness_rel_rmse"], before["stiffness_rel_rmse"]),
-            "grad_norm_clip": 1e3, "optimizer": "adam"}
+  checkpoint.save(args.out, step, nets.merge(comp, params, nets.split(comp)[2]), cfg,
+                  {**extra, "end_to_end": report["history"]})
   pytree_io.write_atomic(os.path.join(args.out, "end_to_end.json"), pytree_io.dumps(report), overwrite=True)
-  from scripts import plots
   plots.end_to_end_curves(os.path.join(args.out, "end_to_end.png"), report, before, after)
   b, a = report["supervised"]["stiffness_rel_rmse"], report["end_to_end"]["stiffness_rel_rmse"]
   fmt = lambda d: "no excited cycles" if d["n"] == 0 else f"{d['mean']:.4f} +- {d['std']:.4f}"
   print(f"held-out relative stiffness RMSE: supervised {fmt(b)}, end-to-end {fmt(a)} (n = {a['n']}, best step "
-        f"{hist['best_step']} of {args.steps}); wrote {args.out}/end_to_end.json and end_to_end.png", file=sys.stderr)
+        f"{report['best_step']} of {args.steps}); wrote {args.out}/end_to_end.json and end_to_end.png", file=sys.stderr)
   return 0

@@ -1,29 +1,24 @@
-"""`tendonsim tune --mechanism gripper`: gradient tuning of the pinch controller's gains against random search.
+"""`tendonsim tune`: gradient tuning of a controller's gains through the closed loop against random search.
 
-  tendonsim tune --mechanism gripper [--steps 15] [--batch 8] [--lr 0.25] [--horizon 2.5] [--train 64]
-                 [--held-out 64] [--starts 4] [--seed 0] [--params design|calibrated|PATH] [--out DIR] [--force]
-                 [--no-progress]
+  tendonsim tune --mechanism gripper|tensegrity [--steps 15] [--batch 8] [--lr ...] [--horizon ...] [--train 64]
+                 [--held-out 64] [--seed 0] [--params design|calibrated|PATH] [--out DIR] [--force] [--no-progress]
 
-Tunes Kp1, Kp2 and the co-contraction ramp rate (jaxgripper/tune.py) by Adam
-on the closed-loop loss gradient over minibatches of training scenarios, and
-by a (1+lambda) evolution strategy with the same number of closed-loop
-scenario evaluations; then evaluates the initial and both tuned sets on
-held-out scenarios (another draw of the sweep's generator). The object is held
-by the set-up throughout (the sweep's --supported mode). DIR gets tune.json
-(gains, held-out spreads, evaluation counts, histories, wall times, device) and
-tune.png. The defaults take a few minutes on a 2-core CPU, most of it compilation.
+The study is the mechanism's (`jaxgripper.tune.study`: Kp1, Kp2 and the co-contraction ramp rate, the object held
+by the set-up; `jaxtensegrity.tune.study`: ki, kp, bandwidth and excitation gate through the smoothed plant): Adam
+on the loss gradient over minibatches of training scenarios, an evolution strategy with the same number of
+closed-loop scenario evaluations, then the gain sets on held-out scenarios. DIR gets tune.json (gains, held-out
+spreads, evaluation counts, histories, wall times, device) and tune.png.
 """
 
+import dataclasses
 import os
 import sys
-import time
-
-import numpy as np
 
 from tendonsim.errors import InputError
 
-HORIZON_S = 2.5  # s: 1.25 s grasp, 1.25 s hold
-NAMES = ("initial", "gradient", "random")
+HORIZON_S = 2.5  # s: the gripper's default, jaxgripper.tune.HORIZON_S (importing it pulls JAX into --help)
+ONLY = {"tensegrity": {"start": "default", "friction_width": None, "perturbed": False, "models": None},
+        "gripper": {"population": None, "starts": None}}  # options one mechanism reads, with their defaults
 
 
 def add_arguments(parser) -> None:
@@ -76,27 +71,38 @@ def add_arguments(parser) -> None:
 
 
 def _check(args) -> None:
-  if args.mechanism != "gripper":
-    raise InputError(f"--mechanism {args.mechanism}: run_gripper tunes the gripper only")
-  if args.start != "default":
-    raise InputError(f"--start {args.start}: implemented for --mechanism tensegrity only (the gripper screens "
-                     "--starts)")
+  """Bad options as one-line errors, before any work."""
+  other = "gripper" if args.mechanism == "tensegrity" else "tensegrity"
+  for name, default in ONLY[other].items():
+    if getattr(args, name) != default:
+      flag = "--" + name.replace("_", "-")
+      why = {"starts": "screened starts are implemented for --mechanism gripper only",
+             "population": "the tensegrity's random search is a (1+1) strategy; --population is for --mechanism "
+                           "gripper",
+             "perturbed": "plant perturbations are implemented for --mechanism tensegrity only",
+             "start": "implemented for --mechanism tensegrity only (the gripper screens --starts)"}.get(
+                 name, f"applies to --mechanism {other} only")
+      raise InputError(f"{flag} {getattr(args, name)}: {why}" if name != "perturbed" else f"{flag}: {why}")
   for name in ("steps", "batch", "train", "held_out"):
     if getattr(args, name) < 1:
       raise InputError(f"--{name.replace('_', '-')}: must be >= 1, got {getattr(args, name)}")
-  if args.batch > args.train:
-    raise InputError(f"--batch: {args.batch} is more than the {args.train} training scenarios (--train)")
-  if args.steps < 2:
-    raise InputError(f"--steps: the random search needs >= 2 minibatch evaluations, got {args.steps}")
-  if args.population < 2:
-    raise InputError(f"--population: must be >= 2, got {args.population}")
-  if args.perturbed:
-    raise InputError("--perturbed: plant perturbations are implemented for --mechanism tensegrity only")
-  if args.starts < 0 or (args.starts and args.steps < args.starts + 2):
-    raise InputError(f"--starts: {args.starts} starts need --steps >= {args.starts + 2} (one Adam step after the "
-                     f"screening), got {args.steps}")
-  if not args.lr > 0 or not args.sigma > 0:
-    raise InputError(f"--lr and --sigma: must be > 0, got {args.lr} and {args.sigma}")
+  if args.lr is not None and not args.lr > 0:
+    raise InputError(f"--lr: must be > 0, got {args.lr}")
+  if not args.sigma > 0:
+    raise InputError(f"--sigma: must be > 0, got {args.sigma}")
+  if args.friction_width is not None and not args.friction_width >= 0:
+    raise InputError(f"--friction-width: must be >= 0 m/s, got {args.friction_width}")
+  if args.mechanism == "gripper":  # the gripper's minibatches are slices of permutations of the training set
+    starts = 4 if args.starts is None else args.starts
+    if args.batch > args.train:
+      raise InputError(f"--batch: {args.batch} is more than the {args.train} training scenarios (--train)")
+    if args.steps < 2:
+      raise InputError(f"--steps: the random search needs >= 2 minibatch evaluations, got {args.steps}")
+    if args.population is not None and args.population < 2:
+      raise InputError(f"--population: must be >= 2, got {args.population}")
+    if starts < 0 or (starts and args.steps < starts + 2):
+      raise InputError(f"--starts: {starts} starts need --steps >= {starts + 2} (one Adam step after the "
+                       f"screening), got {args.steps}")
   out = os.path.abspath(args.out)
   if os.path.exists(out) and not os.path.isdir(out):
     raise InputError(f"output '{args.out}' exists and is not a directory")
@@ -105,133 +111,32 @@ def _check(args) -> None:
       raise InputError(f"output '{os.path.join(args.out, f)}' exists; pass --force to overwrite it")
 
 
-def plot(path, hist_grad, hist_rand, held, title) -> None:
-  """Minibatch loss over closed-loop evaluations for both tuners; held-out loss terms per gain set."""
-  import matplotlib.pyplot as plt
-
-  from jaxgripper import tune
-  from scripts.plots import _save  # sets the headless backend
-  fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.2), gridspec_kw={"width_ratios": [1.4, 1]})
-  sc = hist_grad.get("screen")
-  if sc:  # the screened starts, one minibatch each, before the first Adam step
-    a.plot(sc["evaluations"], sc["loss"], "s", color="C0", mfc="none", ms=5,
-           label="gradient: screened starts (the best starts the descent)")
-  a.plot(hist_grad["evaluations"], hist_grad["loss"], "o-", ms=3, label="gradient (Adam): minibatch loss at the step")
-  rl = np.asarray(hist_rand["loss"], float)
-  a.plot(hist_rand["evaluations"], np.where(np.isfinite(rl), rl, np.nan), "x", color="C1", ms=4,
-         label="random search: each candidate")
-  a.step(hist_rand["incumbent_evaluations"], hist_rand["incumbent_loss"], where="post", color="C1",
-         label="random search: incumbent")
-  a.set_xlabel("closed-loop scenario evaluations")
-  a.set_ylabel("training loss (minibatch mean)")
-  a.grid(alpha=0.3)
-  a.legend(fontsize=7)
-  terms = (("loss_force", 1.0, "force"), ("loss_q2", tune.W_Q2, "q2 drift"), ("loss_stiffen", tune.W_ST, "stiffening"),
-           ("loss_lost", tune.W_LOST, "letting go"))
-  x = np.arange(len(NAMES))
-  bottom = np.zeros(len(NAMES))
-  for k, w, label in terms:
-    v = np.array([w * held[n][k]["mean"] for n in NAMES])
-    b.bar(x, v, bottom=bottom, label=label)
-    bottom += v
-  b.errorbar(x, [held[n]["loss"]["mean"] for n in NAMES],
-             yerr=[held[n]["loss"]["std"] / np.sqrt(held[n]["n"] - held[n]["diverged"]) for n in NAMES],
-             fmt="none", color="k", capsize=4, label="mean +- s.e.")
-  b.set_xticks(x, NAMES)
-  b.set_ylabel("held-out loss (mean, by term)")
-  b.legend(fontsize=7)
-  b.grid(alpha=0.3, axis="y")
-  fig.suptitle(title, fontsize=9)
-  fig.tight_layout()
-  _save(fig, path)
-
-
-def run_gripper(args) -> int:
+def run(args) -> int:
   from scripts import runtime
-  args.horizon = HORIZON_S if args.horizon is None else args.horizon
-  args.lr = 0.25 if args.lr is None else args.lr
-  args.starts = 4 if args.starts is None else args.starts
-  args.population = 4 if args.population is None else args.population
-  _check(args)  # before any JAX work
-  out = os.path.abspath(args.out)
+  _check(args)
   runtime.setup(x64=True)
   with runtime.quiet_stdout():
     import jax
-    from tqdm import tqdm
 
-    from jaxgripper import model, tune
-    from jaxgripper import sweep as gsweep
-    from scripts import cli
-    from tendonsim import __version__, pytree_io
-  p, name = cli.load_params(args.params, "gripper")
-  base = gsweep.base_params(p)
-  gsweep.cycles(base, args.horizon)  # a bad horizon is an error before any work
-  key = jax.random.PRNGKey(args.seed)
-  train = gsweep.scenarios(jax.random.fold_in(key, 0), args.train, base, args.horizon)
-  held = gsweep.scenarios(jax.random.fold_in(key, 1), args.held_out, base, args.horizon)
-  m = model.put_model(base)
-  g0 = tune.design_gains(base)
-  budget = args.steps * args.batch
-  bar = lambda total, desc: tqdm(total=total, desc=desc, unit="step", disable=args.no_progress, file=sys.stderr,
-                                 dynamic_ncols=True)
-
-  def progress(b):
-    def f(i, loss):
-      b.set_postfix(loss=f"{loss:.4g}")
-      b.update(1)
-    return f
-
-  wall = {}
-  t0 = time.perf_counter()
-  b = bar(args.steps - (args.starts + 1 if args.starts else 0), "gradient tuning")
-  g_grad, h_grad = tune.tune_gradient(base, m, train, g0, steps=args.steps, batch=args.batch, lr=args.lr,
-                                      seed=args.seed, horizon_s=args.horizon, starts=args.starts,
-                                      progress=progress(b))
-  b.close()
-  wall["gradient_s"] = time.perf_counter() - t0
-  t0 = time.perf_counter()
-  b = bar(len(tune.generations(budget, args.batch, args.population)), "random search")
-  g_rand, h_rand = tune.tune_random(base, m, train, g0, budget=budget, batch=args.batch, seed=args.seed,
-                                    horizon_s=args.horizon, population=args.population, sigma=args.sigma,
-                                    progress=progress(b))
-  b.close()
-  wall["random_s"] = time.perf_counter() - t0
-  gains = {"initial": g0, "gradient": g_grad, "random": g_rand}
-  held_out = {}
-  t0 = time.perf_counter()
-  b = bar(len(NAMES), "held-out evaluation")
-  for n in NAMES:
-    held_out[n] = tune.evaluate(base, m, held, gains[n], args.horizon, chunk=args.batch)
-    b.update(1)
-  b.close()
-  wall["held_out_s"] = time.perf_counter() - t0
-  # steady per-step times (the first step of each includes compilation)
-  steady = lambda s: float(np.mean(np.diff(s))) if len(s) > 1 else None
-  wall["gradient_step_s_steady"] = steady(h_grad["seconds"])
-  wall["random_generation_s_steady"] = steady(h_rand["seconds"])
-
-  meta = {"mechanism": "gripper", "version": __version__, "git_commit": cli._git_commit(), "params": name,
-          "params_hash": pytree_io.content_hash(p), "seed": args.seed, "horizon_s": args.horizon,
-          "grasp_s": gsweep.grasp_time(args.horizon), "release": False, "train": args.train,
-          "held_out": args.held_out, "steps": args.steps, "batch": args.batch, "lr": args.lr, "starts": args.starts,
-          "population": args.population, "sigma0": args.sigma, "dtype": "float64",
-          "device": str(jax.devices()[0].device_kind), "platform": jax.devices()[0].platform, "jax": jax.__version__,
-          "wall_time_s": wall,
-          "loss": {"Q2_SCALE_rad": tune.Q2_SCALE, "F_ST_SCALE_N": tune.F_ST_SCALE, "W_Q2": tune.W_Q2,
-                   "W_ST": tune.W_ST, "W_LOST": tune.W_LOST, "CONTACT_HOLD_N": tune.CONTACT_HOLD}}
-  evals = {"gradient": h_grad["evaluations"][-1], "random": h_rand["evaluations"][-1], "budget": budget,
-           "held_out_per_gain_set": args.held_out}
-  doc = {"meta": meta, "evaluations": evals, "gains": {n: tune.as_dict(g) for n, g in gains.items()},
-         "gain_units": {"kp1": "rad/(m s)", "kp2": "1/s", "ramp_rate": "N/s"}, "held_out": held_out,
-         "history": {"gradient": h_grad, "random": h_rand}}
+    from learn import mechanisms
+    from scripts import frontend, tune_plots
+    from tendonsim import __version__, pytree_io, tuning
+  mech = mechanisms.get(args.mechanism)
+  opts = tuning.TuneOptions(**{f.name: getattr(args, f.name) for f in dataclasses.fields(tuning.TuneOptions)})
+  try:
+    mech.check_tune(opts)
+  except ValueError as e:
+    raise InputError(f"--{e}") from None
+  p, name = frontend.load_params(mech.study_params if args.params == "design" else args.params, args.mechanism)
+  inputs = mechanisms.TuneInputs(models=args.models, pose_inputs=args.pose_inputs)
+  doc = mech.tune(p, opts, inputs, frontend.progress(args.no_progress))
+  doc["meta"] = {"mechanism": args.mechanism, "version": __version__, "git_commit": frontend.git_commit(),
+                 "params": name, "params_hash": pytree_io.content_hash(p), **doc["meta"], "dtype": "float64",
+                 "device": str(jax.devices()[0].device_kind), "platform": jax.devices()[0].platform,
+                 "jax": jax.__version__}
+  out = os.path.abspath(args.out)
   os.makedirs(out, exist_ok=True)
   pytree_io.write_atomic(os.path.join(out, "tune.json"), pytree_io.dumps(doc), overwrite=args.force)
-  plot(os.path.join(out, "tune.png"), h_grad, h_rand, held_out,
-       f"gripper gain tuning: {budget} training evaluations each, {args.held_out} held-out scenarios, "
-       f"{args.horizon:g} s, object held by the set-up")
-  L = {n: held_out[n]["loss"]["mean"] for n in NAMES}
-  print(f"wrote {out}/tune.json and tune.png: held-out loss (mean over {args.held_out}) initial {L['initial']:.4g}, "
-        f"gradient {L['gradient']:.4g}, random search {L['random']:.4g}; {budget} evaluations each; "
-        f"{wall['gradient_s']:.0f} s gradient, {wall['random_s']:.0f} s random search, "
-        f"{wall['held_out_s']:.0f} s held-out", file=sys.stderr)
+  line = tune_plots.PLOTS[args.mechanism](os.path.join(out, "tune.png"), doc)
+  print(f"wrote {out}/tune.json and tune.png: {line}", file=sys.stderr)
   return 0

@@ -138,3 +138,25 @@ def log_residual(p, logs, items, apply):
       out += [(pred[c] - meas[c]) / noise[c] for c in meas]
     return jnp.concatenate([jnp.ravel(r) for r in out])
   return res
+
+
+def fit_logs(p, logs, names, *, iterations: int = 60, on_step=None):
+  """Levenberg-Marquardt fit of the parameters `names` (e.g. "spring_a", "constant_loss[0:2]") of p to bench logs,
+  from p moved inside the bounds. on_step(step, parameters, cost) after each accepted step (e.g. to keep the last
+  good parameters). Returns (fitted parameters, summary: fit, initial, fitted, ci95, corr, cost history;
+  statistics of `fit.statistics`, its "r" the noise-weighted residuals at the fit)."""
+  import numpy as np
+
+  from sysid import fit
+  items = fit.parse(type(p), list(names))
+  theta0 = fit.start_inside(items, fit.values(p, items))
+  res = log_residual(p, logs, items, fit.apply)
+  cb = None if on_step is None else (lambda k, z, cost: on_step(k, fit.apply(p, items, fit.decode(items, z)), cost))
+  z, hist = fit.levenberg_marquardt(lambda z: res(fit.decode(items, z)), fit.encode(items, jnp.asarray(theta0)),
+                                    iterations=iterations, callback=cb)
+  theta = fit.decode(items, z)
+  st = fit.statistics(res, theta)
+  summary = {"fit": [it.name for it in items], "initial": fit.values(p, items).tolist(),
+             "fitted": [float(v) for v in theta], "ci95": np.asarray(st["ci95"]).tolist(),
+             "corr": np.asarray(st["corr"]).tolist(), "cost": hist}
+  return fit.apply(p, items, theta), summary, st

@@ -44,7 +44,7 @@ def parse(cls, names: list[str], bounds: dict[str, tuple[float, float]] | None =
   for raw in names:
     m = _NAME.match(raw.strip())
     if not m or m.group(1) not in fields:
-      raise InputError(f"--fit: unknown parameter '{raw}'")
+      raise InputError(f"fit: unknown parameter '{raw}'")
     meta = fields[m.group(1)].metadata
     shape = tuple(meta.get("shape", ()))
     index = None
@@ -52,7 +52,7 @@ def parse(cls, names: list[str], bounds: dict[str, tuple[float, float]] | None =
       i = int(m.group(2))
       j = int(m.group(3)) if m.group(3) is not None else i + 1
       if not shape or not (0 <= i < j <= shape[0]):
-        raise InputError(f"--fit: index of '{raw}' out of range for shape {list(shape)}")
+        raise InputError(f"fit: index of '{raw}' out of range for shape {list(shape)}")
       index = (i, j)
     lo, hi = (bounds or {}).get(raw, (meta.get("lo"), meta.get("hi")))
     items.append(Item(m.group(1), index, lo, hi))

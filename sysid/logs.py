@@ -21,7 +21,7 @@ import os
 import numpy as np
 
 from tendonsim import pytree_io
-from tendonsim.errors import InputError
+from tendonsim.errors import InputError, OutputExists
 
 FORMAT = "tendonsim-log/1"
 LAYOUTS = {
@@ -113,7 +113,7 @@ def write(csv_path: str, mechanism: str, protocol: str, columns: dict, noise: di
   """Writes a log and its sidecar, each through a temporary file and a rename."""
   layout = LAYOUTS[(mechanism, protocol)]
   if os.path.exists(csv_path) and not overwrite:
-    raise InputError(f"output '{csv_path}' exists; pass --force to overwrite it")
+    raise OutputExists(f"output '{csv_path}' exists")
   buf = io.StringIO()
   w = csv.writer(buf)
   w.writerow(list(layout))

@@ -1,6 +1,6 @@
 """Fits to the documents' reported figures (`tendonsim sysid --target paper`).
 
-Tensegrity: T1, the stiffness 0.2873 -> 0.3554 N/mm over 3 -> 12 N; the paper
+Tensegrity: T1, the stiffness at 3 and 12 N (`tendonsim.targets`); the paper
 regresses stiffness on tension linearly, so its line gives the targets at 6 and
 9 N. Gripper: G1's stiffness ranges (joints 1 and 2 at 10 and 110 N) and G3's
 efficiencies (positions 2-4 at 20 and 90 N). Residuals are divided by a
@@ -13,12 +13,13 @@ import jax.numpy as jnp
 from jaxgripper import protocols as gprot
 from jaxtensegrity import protocols as tprot
 from sysid import fit
+from tendonsim import targets
 
-T1_PAPER = (0.2873, 0.3554)  # N/mm at 3 and 12 N
+T1_PAPER = (targets.TENSEGRITY["T1"][3.0], targets.TENSEGRITY["T1"][12.0])  # N/mm at 3 and 12 N
 T1_SIGMA = 0.002  # N/mm: the last digit the paper reports, with margin
-G1_PAPER = {"k1": (0.46, 1.39), "k2": (0.25, 0.72)}  # N m/rad at 10 and 110 N
+G1_PAPER = {"k1": targets.GRIPPER["G1.k1"], "k2": targets.GRIPPER["G1.k2"]}  # N m/rad at 10 and 110 N
 G1_SIGMA = 0.02  # relative
-G3_PAPER = ((0.72, 0.61, 0.54), (0.95, 0.92, 0.90))  # at 20 and 90 N
+G3_PAPER = (targets.GRIPPER["G3"][20.0], targets.GRIPPER["G3"][90.0])  # at 20 and 90 N
 G3_SIGMA = 0.01  # absolute efficiency
 
 TENSEGRITY_FIT = ("spring_k", "d_fix", "mu_sheath")
@@ -59,3 +60,58 @@ def gripper_residual(p, items):
     r3 = (gprot.g3(q) - jnp.array(G3_PAPER)).ravel() / G3_SIGMA
     return jnp.concatenate([r1, r3])
   return res
+
+
+def perturbation_sigmas(names=TENSEGRITY_FIT):
+  """Relative 1-sigma of each fitted tensegrity parameter from the shipped fit's 95 % intervals
+  (data/paper_fit.json; independent draws), for `jaxtensegrity.scenarios.draw`'s perturb_sigma."""
+  import json
+  import os
+  with open(os.path.join(os.path.dirname(__file__), "data", "paper_fit.json")) as f:
+    fit_ = json.load(f)["tensegrity"]
+  sig = []
+  for n in names:
+    i = fit_["names"].index(n)
+    sig.append(fit_["ci95"][i] / 1.96 / abs(fit_["fitted"][i]))
+  return tuple(sig)
+
+
+def fit_target(mechanism: str, p, names, bounds, make_residual, *, iterations: int = 40, on_step=None):
+  """Levenberg-Marquardt fit of the parameters `names` of p to the documents' figures (`make_residual(p, items)`),
+  from p (moved inside its bounds). on_step(step, parameters, cost) after each accepted step.
+  Returns (summary dict: names, initial, fitted, ci95, corr, eig, directions, residuals_sigma, cost history,
+  seconds, bounds; the fitted parameters)."""
+  import time
+
+  import numpy as np
+  items = fit.parse(type(p), list(names), bounds)
+  theta0 = fit.start_inside(items, fit.values(p, items))
+  res = make_residual(p, items)
+
+  def callback(k, z, cost):
+    if on_step is not None:
+      on_step(k, fit.apply(p, items, fit.decode(items, z)), cost)
+
+  t0 = time.perf_counter()
+  z, history = fit.levenberg_marquardt(lambda z: res(fit.decode(items, z)), fit.encode(items, jnp.asarray(theta0)),
+                                       iterations=iterations, callback=callback)
+  theta = np.asarray(fit.decode(items, z))
+  fitted = fit.apply(p, items, jnp.asarray(theta))
+  stats = fit.statistics(res, jnp.asarray(theta))
+  return {"mechanism": mechanism, "names": [it.name for it in items], "initial": fit.values(p, items).tolist(),
+          "fitted": theta.tolist(), "ci95": stats["ci95"].tolist(), "corr": stats["corr"].tolist(),
+          "eig": stats["eig"].tolist(), "directions": stats["directions"].tolist(),
+          "residuals_sigma": stats["r"].tolist(), "cost": history, "seconds": time.perf_counter() - t0,
+          "bounds": [[it.lo, it.hi] for it in items]}, fitted
+
+
+def fit_documents(on_step=None) -> dict:
+  """Both mechanisms' design sets fitted to the documents' figures (`fit_target`): {mechanism: (summary, fitted
+  parameters)}. on_step(mechanism, step, parameters, cost) after each accepted step."""
+  from jaxgripper import params as gparams
+  from jaxtensegrity import params as tparams
+  cb = lambda mech: None if on_step is None else (lambda k, q, cost: on_step(mech, k, q, cost))
+  return {"tensegrity": fit_target("tensegrity", tparams.design(), TENSEGRITY_FIT, TENSEGRITY_BOUNDS,
+                                   tensegrity_residual, on_step=cb("tensegrity")),
+          "gripper": fit_target("gripper", gparams.design(), GRIPPER_FIT, GRIPPER_BOUNDS, gripper_residual,
+                                on_step=cb("gripper"))}

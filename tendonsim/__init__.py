@@ -1,9 +1,15 @@
 """Shared, mechanism-independent pieces of tendonsim.
 
 The mechanism packages (`jaxtensegrity`, `jaxgripper`) import from here; this
-package imports none of them. It holds what both need once: the pytree <-> JSON
-helpers with validation, the smooth one-sided functions used by the force laws,
-and the error type the command line turns into one-line messages.
+package imports none of them. It holds what both need once:
+  pytree_io  - the pytree <-> JSON helpers with validation
+  smooth     - the smooth one-sided functions used by the force laws
+  errors     - the error types the command line turns into one-line messages
+  sweep      - chunked, resumable, sharded sweeps (`SweepStudy`, `run`)
+  tuning     - the tuner core: a robust gradient mean (optax), descent, an evolution strategy
+  targets    - the documents' reported figures
+  stats      - spreads and paired differences over per-scenario values
+  progress   - the progress-bar protocol of long calls
 """
 
 __version__ = "0.1.0"

@@ -17,7 +17,7 @@ from typing import Any, TypeVar
 import numpy as np
 from flax import struct
 
-from tendonsim.errors import InputError
+from tendonsim.errors import InputError, OutputExists
 
 T = TypeVar("T")
 
@@ -114,7 +114,7 @@ def read_json(path: str, what: str) -> Any:
 def write_atomic(path: str, text: str, overwrite: bool = False) -> None:
   """Writes `text` to `path` through a temporary file and a rename."""
   if os.path.exists(path) and not overwrite:
-    raise InputError(f"output '{path}' exists; pass --force to overwrite it")
+    raise OutputExists(f"output '{path}' exists")
   os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
 
   def write(tmp):

@@ -12,6 +12,7 @@ over the healthy rows only.
 Mechanism-agnostic: this module imports no mechanism package.
 """
 
+import dataclasses
 import functools
 import glob
 import hashlib
@@ -28,14 +29,14 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from tendonsim import pytree_io
-from tendonsim.errors import InputError
+from tendonsim.errors import InputError, OutputExists
 
 AXIS = "scenarios"  # name of the mesh axis the batch is split over
 MANIFEST = "manifest.json"
 CHUNKS = "chunks"
 FORMAT = "tendonsim.sweep/1"
-MIN_ROWS_PER_DEVICE = 2  # XLA compiles a batch axis of size 1 to different code (results differ by ~1e-14);
-# from 2 rows per device on, the gripper's rows came out bit-identical for every chunk size and device count tried
+MIN_ROWS_PER_DEVICE = 2  # XLA compiles a batch axis of size 1 to different code (results differ in the last bits);
+# from 2 rows per device on a row does not depend on the chunk size or the device count (tests/test_sweep.py)
 
 
 def flag_bad(metrics: dict, state: Any, bound: float = 1e6) -> dict:
@@ -122,7 +123,7 @@ def _open_store(out_dir: str, manifest: dict, overwrite: bool) -> None:
   if not overwrite and (old is not None or old_chunks):
     what = ("chunks but no manifest" if old is None else
             "; ".join(f"{k} {old.get(k)!r} there, {manifest[k]!r} now" for k in keys if old.get(k) != manifest[k]))
-    raise InputError(f"sweep directory '{out_dir}' holds a different sweep ({what}); pass --force to discard it")
+    raise OutputExists(f"sweep directory '{out_dir}' holds a different sweep ({what})", "discard it")
   for f in old_chunks + glob.glob(os.path.join(out_dir, CHUNKS, ".tmp-*")):
     os.unlink(f)
   os.makedirs(os.path.join(out_dir, CHUNKS), exist_ok=True)
@@ -284,8 +285,8 @@ def run(fn: Callable[[Any], dict], scenarios: Any, *, chunk: int, out_dir: str |
     info.update(stats)
   names = list(results[0])
   if any(list(r) != names for r in results):
-    raise InputError(f"sweep directory '{out_dir}': its chunks hold other metrics than this sweep's "
-                     f"({sorted(names)}); pass --force to discard them")
+    raise OutputExists(f"sweep directory '{out_dir}': its chunks hold other metrics than this sweep's "
+                       f"({sorted(names)})", "discard them")
   return {name: np.concatenate([r[name] for r in results]) for name in names}
 
 
@@ -336,3 +337,53 @@ def summary(rows: dict[str, np.ndarray], flag: str = "diverged") -> dict:
                   max=float(good.max()))
     out["metrics"][k] = stat
   return out
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepStudy:
+  """One mechanism's robustness sweep, ready for `run`: what to map, over which scenarios, and how to read the rows.
+
+  A mechanism builds it (`jaxgripper.scenarios.sweep_study`, `jaxtensegrity.scenarios.sweep_study`); a front end
+  runs it with `run` and writes `table`, `summary` and plots from its fields without knowing the mechanism.
+  """
+
+  fn: Callable[[Any], dict]  # one scenario -> {metric: scalar}
+  scenarios: Any  # the batch, leading axis N
+  in_axes: Any  # `run`'s in_axes for the batch
+  config: dict  # what determines the rows besides the scenarios (the resume check, `run`)
+  columns: dict  # scenario parameters as (N,) NumPy columns for the table, beyond those fn echoes
+  units: dict  # column -> SI unit
+  histograms: tuple  # metrics to histogram
+  scatter: dict  # sweep_plots.scatter_map's x, y, c specs, title, file and optional mark
+  flag: tuple  # (row flag counted in the headline, its words), e.g. ("grasp_lost", "lost")
+  title: str  # one line describing the sweep (plot titles)
+  meta: dict  # the mechanism's part of summary.json's meta
+  worst: Callable[[dict], int | None]  # rows -> the healthy row that failed worst (None: all diverged)
+  trace: Callable[[int], tuple]  # row index -> (plot kind, its arguments) of the worst case's record
+  bool_rows: tuple = ()  # row columns read back as booleans
+
+
+def table(study: SweepStudy, rows: dict) -> dict:
+  """The sweep's table: the scenario index, the scenario columns, then the rows."""
+  n = len(next(iter(rows.values())))
+  return {"scenario": np.arange(n), **study.columns, **as_read(study, rows)}
+
+
+def as_read(study: SweepStudy, rows: dict) -> dict:
+  """rows with the study's boolean columns as NumPy booleans."""
+  return {k: (np.asarray(v).astype(bool) if k in study.bool_rows else v) for k, v in rows.items()}
+
+
+def chunked(fn: Callable[[Any], Any], batch: Any, chunk: int, *, pad: bool = False) -> Any:
+  """fn over a pytree batch (leading axis n on every leaf) in chunks of `chunk` rows, in one process and without
+  saving (`run` is the resumable, sharded form). pad: fill the last chunk by repeating its last row, so that every
+  call has one shape (one compilation), and drop the padding. Returns fn's output pytree with NumPy leaves
+  concatenated in row order. The chunk size can change a row's last bits (XLA compiles each batch shape apart)."""
+  n = jax.tree.leaves(batch)[0].shape[0]
+  parts = []
+  for i in range(0, n, chunk):
+    m = min(chunk, n - i)
+    idx = np.minimum(np.arange(i, i + chunk), n - 1) if pad else np.arange(i, i + m)
+    out = fn(jax.tree.map(lambda x: x[idx], batch))
+    parts.append(jax.tree.map(lambda v: np.asarray(v)[:m], out))
+  return jax.tree.map(lambda *xs: np.concatenate(xs), *parts)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from jaxgripper import model, params, tune
-from jaxgripper import sweep as gsweep
+from jaxgripper import scenarios as gscen
 from tendonsim.errors import InputError
 
 HORIZON = 0.4  # s: 0.2 s grasp, 0.2 s hold (6 controller cycles), the ramp unsaturated at these rates
@@ -23,9 +23,9 @@ FD_RTOL, FD_ATOL = 1e-5, 1e-9
 
 @pytest.fixture(scope="module")
 def setup():
-  base = gsweep.base_params(params.design())
+  base = gscen.base_params(params.design())
   m = model.put_model(base)
-  scen = gsweep.scenarios(jax.random.PRNGKey(3), BATCH, base, HORIZON)
+  scen = gscen.scenarios(jax.random.PRNGKey(3), BATCH, base, HORIZON)
   return base, m, scen
 
 
@@ -130,14 +130,6 @@ def test_latin_hypercube_puts_one_start_in_every_slice_of_every_axis():
     latin_hypercube(np.random.default_rng(0), n, center, 0.0)
 
 
-def test_robust_mean_drops_nonfinite_and_outlier_rows():
-  g = np.array([[1.0, 0.0, 0.0], [1.2, 0.0, 0.0], [np.nan, 0.0, 0.0], [500.0, 0.0, 0.0], [0.8, 0.0, 0.0]])
-  mean, used = tune.robust_mean(g, np.ones(5, bool), factor=10.0)
-  assert used == 3 and mean[0] == pytest.approx(1.0), (mean, used)
-  mean, used = tune.robust_mean(g, np.zeros(5, bool), factor=10.0)
-  assert used == 0 and np.all(mean == 0)
-
-
 def test_cli_refuses_to_overwrite_without_force(tmp_path):
   from scripts import tune_cmd
   ap = argparse.ArgumentParser()
@@ -145,11 +137,11 @@ def test_cli_refuses_to_overwrite_without_force(tmp_path):
   (tmp_path / "tune.json").write_text("{}")
   args = ap.parse_args(["--mechanism", "gripper", "--out", str(tmp_path)])
   with pytest.raises(InputError, match="--force"):
-    tune_cmd.run_gripper(args)
+    tune_cmd.run(args)
   with pytest.raises(InputError, match="--batch"):
-    tune_cmd.run_gripper(ap.parse_args(["--mechanism", "gripper", "--out", str(tmp_path / "x"), "--batch", "9",
+    tune_cmd.run(ap.parse_args(["--mechanism", "gripper", "--out", str(tmp_path / "x"), "--batch", "9",
                                         "--train", "8"]))
   with pytest.raises(InputError, match="--perturbed"):
-    tune_cmd.run_gripper(ap.parse_args(["--mechanism", "gripper", "--out", str(tmp_path / "x"), "--perturbed"]))
+    tune_cmd.run(ap.parse_args(["--mechanism", "gripper", "--out", str(tmp_path / "x"), "--perturbed"]))
   with pytest.raises(InputError, match="--starts"):
-    tune_cmd.run_gripper(ap.parse_args(["--mechanism", "gripper", "--out", str(tmp_path / "x"), "--starts", "14"]))
+    tune_cmd.run(ap.parse_args(["--mechanism", "gripper", "--out", str(tmp_path / "x"), "--starts", "14"]))

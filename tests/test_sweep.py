@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from jaxgripper import model, params
-from jaxgripper import sweep as gsweep
+from jaxgripper import scenarios as gscen
 from tendonsim import sweep
 from tendonsim.errors import InputError
 
@@ -22,7 +22,7 @@ BAD = [1, 4]  # one row in each chunk
 CONFIG = {"test": "tests/test_sweep.py", "horizon_s": HORIZON}
 # float32 vs float64, largest differences measured on these 6 scenarios (0.4 s): 1.8e-5 N, 1.1e-3 rad (q2 while
 # the fingers snap shut after the object drops), 1.1e-6 m, 6e-9 s. On 512 scenarios of the 3.5 s run the flags agree
-# everywhere, but rows where a finger snaps off the object differ after it (up to 5 N): see jaxgripper/sweep.py
+# everywhere, but rows where a finger snaps off the object differ after it (up to 5 N): see jaxgripper/scenarios.py
 F32_ATOL = {"N": 1e-3, "rad": 5e-3, "m": 1e-5, "s": 1e-6}
 F32_RTOL = 5e-3
 
@@ -35,15 +35,15 @@ cache = (os.environ.get("JAX_COMPILATION_CACHE_DIR")
          or os.path.join(os.path.expanduser("~"), ".cache", "tendonsim", "jax"))
 jax.config.update("jax_compilation_cache_dir", cache)
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
-from jaxgripper import model, params, sweep as gsweep
+from jaxgripper import model, params, scenarios as gscen
 from tendonsim import sweep
 horizon, n, chunk = float(sys.argv[3]), int(sys.argv[4]), int(sys.argv[5])
-base = gsweep.base_params(params.design())
+base = gscen.base_params(params.design())
 m = model.put_model(base)
-scen = gsweep.scenarios(jax.random.PRNGKey(0), n, base, horizon)
+scen = gscen.scenarios(jax.random.PRNGKey(0), n, base, horizon)
 info = {}
-rows = sweep.run(lambda s: gsweep.run_one(base, m, s, horizon), scen, chunk=chunk, out_dir=None, config={},
-                 in_axes=gsweep.IN_AXES, info=info)
+rows = sweep.run(lambda s: gscen.run_one(base, m, s, horizon), scen, chunk=chunk, out_dir=None, config={},
+                 in_axes=gscen.IN_AXES, info=info)
 np.savez(sys.argv[1], **rows)
 print("INFO " + json.dumps({"devices": info["devices"], "chunk": info["chunk"], "x64": jax.config.jax_enable_x64}))
 """
@@ -63,43 +63,43 @@ def _subprocess(tmp_path, dtype, devices):
 
 @pytest.fixture(scope="module")
 def gripper():
-  base = gsweep.base_params(params.design())
+  base = gscen.base_params(params.design())
   m = model.put_model(base)
-  fn = lambda s: gsweep.run_one(base, m, s, HORIZON)  # one function object: one compilation for the module
-  return fn, gsweep.scenarios(jax.random.PRNGKey(0), N, base, HORIZON)
+  fn = lambda s: gscen.run_one(base, m, s, HORIZON)  # one function object: one compilation for the module
+  return fn, gscen.scenarios(jax.random.PRNGKey(0), N, base, HORIZON)
 
 
 @pytest.fixture(scope="module")
 def clean(gripper, tmp_path_factory):
   fn, scen = gripper
   rows = sweep.run(fn, scen, chunk=CHUNK, out_dir=str(tmp_path_factory.mktemp("clean")), config=CONFIG,
-                   in_axes=gsweep.IN_AXES)
+                   in_axes=gscen.IN_AXES)
   assert not rows["diverged"].any(), f"the clean batch must not diverge: {rows['diverged']}"
   return rows
 
 
 def test_scenarios_are_seeded_and_in_range(gripper):
   fn, scen = gripper
-  base = gsweep.base_params(params.design())
-  again = gsweep.scenarios(jax.random.PRNGKey(0), N, base, HORIZON)
-  other = gsweep.scenarios(jax.random.PRNGKey(1), N, base, HORIZON)
-  for k in gsweep.RANGES:
+  base = gscen.base_params(params.design())
+  again = gscen.scenarios(jax.random.PRNGKey(0), N, base, HORIZON)
+  other = gscen.scenarios(jax.random.PRNGKey(1), N, base, HORIZON)
+  for k in gscen.RANGES:
     np.testing.assert_array_equal(np.asarray(getattr(again, k)), np.asarray(getattr(scen, k)), err_msg=f"{k}: same key")
     assert not np.array_equal(np.asarray(getattr(other, k)), np.asarray(getattr(scen, k))), f"{k}: another key"
-  big = gsweep.scenarios(jax.random.PRNGKey(2), 2000, base)
+  big = gscen.scenarios(jax.random.PRNGKey(2), 2000, base)
   d, x = np.asarray(big.diameter), np.asarray(big.offset)
   assert 0.025 <= d.min() and d.max() <= 0.065, "diameter 25-65 mm"
   assert 0.1 <= float(big.mass.min()) and float(big.mass.max()) <= 0.4, "mass 100-400 g"
-  assert np.all(np.abs(x) + 0.5 * d <= gsweep.centre_clearance(base) - gsweep.CLEARANCE_MARGIN + 1e-9), \
+  assert np.all(np.abs(x) + 0.5 * d <= gscen.centre_clearance(base) - gscen.CLEARANCE_MARGIN + 1e-9), \
       "every placement starts clear of the fingers"
-  assert np.all(np.asarray(big.pulse_start) >= gsweep.grasp_time(gsweep.HORIZON_S)), "the pulse comes after release"
+  assert np.all(np.asarray(big.pulse_start) >= gscen.grasp_time(gscen.HORIZON_S)), "the pulse comes after release"
 
 
 def test_diverging_rows_are_flagged_and_leave_the_others_bit_identical(gripper, clean):
   fn, scen = gripper
   bad = scen.replace(pulse_force=scen.pulse_force.at[BAD[0]].set(jnp.nan),  # NaN parameter
                      mass=scen.mass.at[BAD[1]].set(1e-9))  # absurd: the fixture's 1e4 N/m makes explicit Euler explode
-  got = sweep.run(fn, bad, chunk=CHUNK, out_dir=None, config={}, in_axes=gsweep.IN_AXES)
+  got = sweep.run(fn, bad, chunk=CHUNK, out_dir=None, config={}, in_axes=gscen.IN_AXES)
   assert got["diverged"].tolist() == [i in BAD for i in range(N)], f"flagged rows: {got['diverged']}"
   keep = np.setdiff1d(np.arange(N), BAD)
   for k in clean:
@@ -123,14 +123,14 @@ def test_sharded_over_four_host_devices_equals_one_device(clean, tmp_path):
 def test_float32_agrees_with_float64(clean, tmp_path):
   rows, info = _subprocess(tmp_path, "float32", 1)
   assert not info["x64"] and rows["max_contact_force"].dtype == np.float32
-  for k in gsweep.RANGES:
+  for k in gscen.RANGES:
     np.testing.assert_array_equal(rows[k].astype(np.float64), clean[k], err_msg=f"scenario '{k}': drawn in float32")
   for k in ("grasp_lost", "diverged"):
     np.testing.assert_array_equal(rows[k], clean[k], err_msg=k)
   for k in ("max_contact_force", "grasp_force", "final_force_error", "time_to_loss", "max_displacement",
             "q2_deviation"):
-    np.testing.assert_allclose(rows[k].astype(np.float64), clean[k], rtol=F32_RTOL, atol=F32_ATOL[gsweep.UNITS[k]],
-                               err_msg=f"'{k}' ({gsweep.UNITS[k]}): float32 vs float64")
+    np.testing.assert_allclose(rows[k].astype(np.float64), clean[k], rtol=F32_RTOL, atol=F32_ATOL[gscen.UNITS[k]],
+                               err_msg=f"'{k}' ({gscen.UNITS[k]}): float32 vs float64")
 
 
 def test_interrupted_sweep_resumes_to_the_same_table(gripper, clean, tmp_path):
@@ -141,11 +141,11 @@ def test_interrupted_sweep_resumes_to_the_same_table(gripper, clean, tmp_path):
     raise KeyboardInterrupt
 
   with pytest.raises(KeyboardInterrupt):
-    sweep.run(fn, scen, chunk=CHUNK, out_dir=out, config=CONFIG, progress=stop, in_axes=gsweep.IN_AXES)
+    sweep.run(fn, scen, chunk=CHUNK, out_dir=out, config=CONFIG, progress=stop, in_axes=gscen.IN_AXES)
   assert sorted(os.listdir(os.path.join(out, "chunks"))) == ["chunk_00000.npz"], "the first chunk is kept, whole"
   seen, info = [], {}
   resumed = sweep.run(fn, scen, chunk=CHUNK, out_dir=out, config=CONFIG, progress=lambda d, n, e: seen.append(d),
-                      in_axes=gsweep.IN_AXES, info=info)
+                      in_axes=gscen.IN_AXES, info=info)
   assert (info["loaded"], info["computed"], seen) == (CHUNK, N - CHUNK, [CHUNK, N]), "chunk 0 loaded, not recomputed"
   a, b = str(tmp_path / "uninterrupted.csv"), str(tmp_path / "resumed.csv")
   sweep.write_table(a, {"scenario": np.arange(N), **clean})
@@ -155,12 +155,12 @@ def test_interrupted_sweep_resumes_to_the_same_table(gripper, clean, tmp_path):
     sweep.write_table(a, clean)
 
   info = {}
-  sweep.run(fn, scen, chunk=CHUNK, out_dir=out, config=CONFIG, in_axes=gsweep.IN_AXES, info=info)
+  sweep.run(fn, scen, chunk=CHUNK, out_dir=out, config=CONFIG, in_axes=gscen.IN_AXES, info=info)
   assert (info["loaded"], info["computed"]) == (N, 0), "a finished sweep is only loaded"
   with pytest.raises(InputError, match="holds a different sweep.*config_hash") as e:
-    sweep.run(fn, scen, chunk=CHUNK, out_dir=out, config=dict(CONFIG, horizon_s=1.0), in_axes=gsweep.IN_AXES)
+    sweep.run(fn, scen, chunk=CHUNK, out_dir=out, config=dict(CONFIG, horizon_s=1.0), in_axes=gscen.IN_AXES)
   assert "\n" not in str(e.value), "one-line message"
   info = {}
-  sweep.run(fn, scen, chunk=CHUNK, out_dir=out, config=dict(CONFIG, horizon_s=1.0), in_axes=gsweep.IN_AXES,
+  sweep.run(fn, scen, chunk=CHUNK, out_dir=out, config=dict(CONFIG, horizon_s=1.0), in_axes=gscen.IN_AXES,
             overwrite=True, info=info)
   assert (info["loaded"], info["computed"]) == (0, N), "overwrite starts afresh"

@@ -7,8 +7,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxtensegrity import control, estimator, geometry, model, protocols, scenarios, statics
-from jaxtensegrity import stiffness_tests as st
+from jaxtensegrity import control, estimator, geometry, scenarios, statics
+from jaxtensegrity import experiments as st
+from learn import setup as ls
 from learn import tensegrity as lt
 
 
@@ -95,26 +96,26 @@ def test_compensator_reduces_the_static_force_error(compensator):
   assert rep["eq4_force_error_rms_N"] < 0.2 * rep["eq3_force_error_rms_N"], rep
 
 
-def loop_parts(calibrated, pose_map, compensator):
-  """(nets, pose_fn, comp_fn, model, stiffness model) shared by the closed-loop tests."""
-  p = calibrated
-  nets, pose_fn, comp_fn = lt.estimator_fns(pose_map[0], compensator[0])
-  m = model.put_model(p)
-  t1 = protocols.t1(p, n_points=6)
-  return nets, pose_fn, comp_fn, m, st.stiffness_model(p, t1.stiffness, t1.tensions)
+def loop_setup(calibrated, pose_map, compensator, cfg=control.LoopConfig()):
+  """The closed-loop tests' `ControlSetup` ("compensated"), its stiffness model from a 6-point T1."""
+  return ls.control_setup(calibrated, pose_map[0], compensator[0], cfg=cfg, t1_points=6)
+
+
+def at_preload(setup, tension0=4.0):
+  """setup started at rest under tension0 N, its stiffness model's operating point moved there."""
+  d0 = st.start_state(setup.plant, setup.m, tension0)
+  return setup.replace(d0=d0, sm=setup.sm.replace(tension0=jnp.asarray(tension0), slider0=d0.act))
 
 
 @pytest.fixture(scope="module")
 def short_loop(calibrated, pose_map, compensator):
   """A 1 s closed loop under a 2 Hz, 4 mm disturbance, with a 10-sample window; the loss is the relative
   error of the two loading half cycles' stiffness against the target."""
-  p = calibrated
-  nets, pose_fn, comp_fn, m, sm = loop_parts(calibrated, pose_map, compensator)
-  d0 = st.start_state(p, m, 4.0)
-  sm = sm.replace(tension0=jnp.asarray(4.0), slider0=d0.act)
-  dist = control.t3_disturbance(0.004, 2.0)
   cfg = control.LoopConfig(window=10, quantize=False)  # ADC rounding has no derivative; FD would see its steps
-  gains = control.default_gains().replace(ki=jnp.asarray(0.3))
+  setup = at_preload(loop_setup(calibrated, pose_map, compensator, cfg))
+  setup = setup.replace(gains=setup.gains.replace(ki=jnp.asarray(0.3)))
+  nets = setup.nets
+  dist = control.t3_disturbance(0.004, 2.0)
 
   def loss(eps):
     prm, rest = nets["comp"]
@@ -122,8 +123,8 @@ def short_loop(calibrated, pose_map, compensator):
     is_out_kernel = lambda path: "'out'" in str(path) and "kernel" in str(path)
     prm = jax.tree_util.tree_map_with_path(lambda path, x: x * (1.0 + eps) if is_out_kernel(path) else x, prm)
     n2 = {"pose": nets["pose"], "comp": (prm, rest)}
-    _, rec = control.closed_loop(p, p, m, d0, sm, gains, dist, jnp.array([300.0]), 1.0, 20,
-                                 jax.random.PRNGKey(0), n2, pose_fn, comp_fn, 1.0, cfg)
+    _, rec = control.closed_loop(setup.replace(nets=n2), dist, jnp.array([300.0]), jax.random.PRNGKey(0),
+                                 segment=1.0, n_periods=20)
     k, kt, valid = control.cycle_stiffness(rec, 2.0, 2)
     return jnp.sum(jnp.where(valid, ((k - kt) / kt) ** 2, 0.0)), rec
   return jax.jit(loss), nets
@@ -143,16 +144,13 @@ def test_period_averaged_tensions_track_the_arm_force_better(calibrated, pose_ma
   capstan friction chatters within a period while the motion is slow, and the last step alone aliases that
   into the force estimate. Over 2 s of a breath-like push (0.25 Hz) the estimated force must follow the arm's
   force more closely with the average."""
-  p = calibrated
-  nets, pose_fn, comp_fn, m, sm = loop_parts(calibrated, pose_map, compensator)
-  d0 = st.start_state(p, m, 4.0)
-  sm = sm.replace(tension0=jnp.asarray(4.0), slider0=d0.act)
+  setup = at_preload(loop_setup(calibrated, pose_map, compensator))
   dist = control.t3_disturbance(0.004, 0.25)
 
   def force_error(average):
     cfg = control.LoopConfig(window=10, average_tensions=average)
-    _, rec = control.closed_loop(p, p, m, d0, sm, control.default_gains(), dist, jnp.array([300.0]), 2.0, 40,
-                                 jax.random.PRNGKey(0), nets, pose_fn, comp_fn, 1.0, cfg)
+    _, rec = control.closed_loop(setup.replace(cfg=cfg), dist, jnp.array([300.0]), jax.random.PRNGKey(0),
+                                 segment=2.0, n_periods=40)
     # F_e is sensed at the start of a period, the arm force recorded at its end: pair each with the previous record
     e = np.asarray(rec.F_e[1:, 0]) - np.asarray(rec.force[:-1])
     return float(np.std(e))
@@ -174,10 +172,9 @@ def test_closed_loop_gradient_matches_central_differences(short_loop):
 
 def test_scenarios_flag_rows_on_their_own(calibrated, pose_map, compensator):
   """A scenario with an absurd (diverging) amplitude is flagged; its neighbours' metrics are bit-identical."""
-  p = calibrated
-  nets, pose_fn, comp_fn, m, sm = loop_parts(calibrated, pose_map, compensator)
+  setup = loop_setup(calibrated, pose_map, compensator)
   s = scenarios.draw(jax.random.PRNGKey(5), 3, 1.0)
-  run = jax.jit(jax.vmap(lambda s: scenarios.run(p, p, m, sm, s, nets, pose_fn, comp_fn, 1.0)))
+  run = jax.jit(jax.vmap(lambda s: scenarios.run(setup, s, 1.0)))
   clean = run(s)
   bad = run(s.replace(amplitude=s.amplitude.at[1].set(jnp.nan)))
   assert bool(bad["diverged"][1]) and not bool(clean["diverged"][1])
@@ -202,17 +199,14 @@ def test_gain_gradient_through_the_smoothed_plant_matches_central_differences(ca
   """`tune.smoothed`: the exact gradient of a 1 s closed-loop stiffness loss w.r.t. the log-gains, through the
   whole loop (no truncation), against central differences on the same smoothed plant."""
   from jaxtensegrity import tune
-  p = tune.smoothed(calibrated)
-  nets, pose_fn, comp_fn, m, sm = loop_parts(calibrated, pose_map, compensator)
-  d0 = st.start_state(p, m, 4.0)
-  sm = sm.replace(tension0=jnp.asarray(4.0), slider0=d0.act)
+  setup = loop_setup(calibrated, pose_map, compensator, control.LoopConfig(window=10, quantize=False))
+  setup = at_preload(tune.smoothed_setup(setup))
   dist = control.t3_disturbance(0.004, 2.0)
-  cfg = control.LoopConfig(window=10, quantize=False)
   z0 = tune.to_log(control.default_gains().replace(ki=jnp.asarray(0.3)))
 
   def loss(z):
-    _, rec = control.closed_loop(p, p, m, d0, sm, tune.from_log(z), dist, jnp.array([300.0]), 1.0, 20,
-                                 jax.random.PRNGKey(0), nets, pose_fn, comp_fn, 1.0, cfg)
+    _, rec = control.closed_loop(setup.replace(gains=tune.from_log(z)), dist, jnp.array([300.0]),
+                                 jax.random.PRNGKey(0), segment=1.0, n_periods=20)
     k, kt, valid = control.cycle_stiffness(rec, 2.0, 2)
     return jnp.sum(jnp.where(valid, ((k - kt) / kt) ** 2, 0.0))
   f = jax.jit(loss)
@@ -281,36 +275,33 @@ def test_reported_start_is_where_both_tuners_start():
   """The held-out "initial" row is the point the tuners' log-gains (`tune.to_log`, kp raised to its floor) begin at.
   Before, a detuned kp below the floor (half the seeds; seed 17's 6.5e-4) was reported but not tuned from."""
   from jaxtensegrity import tune
-  from scripts import tune_tensegrity
   g = control.default_gains()
   for text, seed in (("default", 0), ("detuned", 3), ("detuned", 17), ("kp=1e-4", 0)):
-    g0 = tune_tensegrity.start_gains(text, g, seed)
-    sets = dict(tune_tensegrity.held_out_sets(g0, g0, g0, g))
+    g0 = tune.start_gains(text, g, seed)
+    sets = dict(tune.held_out_sets(g0, g0, g0, g))
     start = np.exp(np.asarray(tune.to_log(g0)))  # where tune_gradient and tune_random begin
     np.testing.assert_allclose([float(getattr(sets["initial"], n)) for n in tune.NAMES], start, rtol=1e-12,
                                err_msg=f"--start {text} seed {seed}: the reported start is not where the tuners begin")
     assert float(sets["feedforward_only"].ki) == float(sets["feedforward_only"].kp) == 0.0, "feed-forward: no feedback"
     assert float(sets["default"].kp) == 0.0 and float(sets["default"].ki) == float(g.ki), "the default row"
-  assert float(tune_tensegrity.start_gains("detuned", g, 17).kp) < tune.FLOOR["kp"], "the case the test is for"
+  assert float(tune.start_gains("detuned", g, 17).kp) < tune.FLOOR["kp"], "the case the test is for"
 
 
 def test_tune_landscape_points_of_a_run():
   """scripts.tune_landscape --run: the points it evaluates, from a tune.json's gains and gradient iterates."""
-  from jaxtensegrity import tune
-  from scripts import tune_landscape as tl
-  assert tl.NAMES == tune.NAMES, "tune_landscape spells the gain names as jaxtensegrity.tune does"
+  from jaxtensegrity import landscape as tl
   zs = [[np.log(0.02), np.log(1e-3), np.log(2.0), np.log(1e-3)]]
   zs += [[0.1 * i - 3, -7.0, 0.5, -7.0] for i in range(1, 31)]
   gains = lambda kp: {"ki": 0.02, "kp": kp, "bandwidth": 2.0, "excitation": 1e-3}
   run = {"history": {"gradient": {"log_gains": zs}},
          "held_out": {k: {"gains": gains(2e-4)} for k in ("initial", "gradient", "random_search", "feedforward_only")}}
-  pts = tl._points(run, 10)
+  pts = tl.points(run, 10)
   assert list(pts) == ["initial", "gradient", "random_search", "start_as_tuned", "iterate_10", "iterate_20"]
   assert pts["start_as_tuned"]["kp"] == pytest.approx(1e-3) and pts["initial"]["kp"] == 2e-4
   assert pts["iterate_20"]["ki"] == pytest.approx(np.exp(-1.0))
-  assert list(tl._points(run, 10, ["start_as_tuned", "gradient"])) == ["start_as_tuned", "gradient"], "first: base"
+  assert list(tl.points(run, 10, ["start_as_tuned", "gradient"])) == ["start_as_tuned", "gradient"], "first: base"
   with pytest.raises(ValueError, match="names others than"):
-    tl._points(run, 10, ["iterate_7"])
+    tl.points(run, 10, ["iterate_7"])
 
 
 @pytest.mark.parametrize("argv, msg", [
@@ -320,11 +311,11 @@ def test_tune_landscape_points_of_a_run():
 def test_tune_cli_refuses_bad_options_before_writing(tmp_path, argv, msg):
   import argparse
 
-  from scripts import tune_cmd, tune_tensegrity
+  from scripts import tune_cmd
   from tendonsim.errors import InputError
   ap = argparse.ArgumentParser()
   tune_cmd.add_arguments(ap)
   args = ap.parse_args(["--mechanism", "tensegrity", *argv, "--out", str(tmp_path / "t")])
   with pytest.raises(InputError, match=msg):
-    tune_tensegrity.run(args)
+    tune_cmd.run(args)
   assert not (tmp_path / "t").exists(), "a refused command must not create its output"

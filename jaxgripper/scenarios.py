@@ -29,13 +29,10 @@ from the base set, by `model.put_model(p_base)`):
 Static (pytree_node=False; they, and the horizon, fix the scan lengths and
 must not be traced): `timestep`, `control_period`.
 
-Float32 (x64 off) against float64, 512 scenarios of the default 3.5 s run in
-each mode: the grasp_lost and diverged flags agree in every row and
-time_to_loss to 1e-7 s; forces before any event agree to 2e-5 N (median),
-8e-4 N (p99). Where a finger snaps off the object or the object drops, what
-follows differs: grasp force at release by up to 5 N in 3 rows of 512,
-largest contact force by > 0.01 N in 7 (held) and 23 (released) rows, the
-free-fall displacement by up to 0.4 m of 14-29 m. Use float64 for numbers.
+Float32 (x64 off) agrees with float64 on the flags and, before any event, on
+the forces to about 1e-4 N; where a finger snaps off the object or the object
+drops, what follows differs (docs/results.md has the comparison). Use float64
+for numbers.
 """
 
 import jax
@@ -234,3 +231,59 @@ def run_one(p_base: GripperParams, m, s: Scenario, horizon_s: float = HORIZON_S,
   out = {k: getattr(s, k) for k in RANGES}
   out.update(metrics(s, tr, n1))
   return flag_bad(out, (tr.qA, tr.qB, tr.obj, tr.F, tr.contact), bound=STATE_BOUND)
+
+
+def worst_row(rows) -> int | None:
+  """The healthy row that failed worst: the earliest grasp loss (ties: largest contact force); if none was lost,
+  the largest final force error. None if every row diverged."""
+  ok = ~np.asarray(rows["diverged"], bool)
+  if not ok.any():
+    return None
+  idx = np.flatnonzero(ok)
+  lost = np.asarray(rows["grasp_lost"], bool)[idx]
+  if lost.any():
+    idx = idx[lost]
+    order = np.lexsort((-np.asarray(rows["max_contact_force"])[idx], np.asarray(rows["time_to_loss"])[idx]))
+    return int(idx[order[0]])
+  return int(idx[np.argmax(np.abs(np.asarray(rows["final_force_error"])[idx]))])
+
+
+HISTOGRAMS = ("max_contact_force", "grasp_force", "final_force_error", "time_to_loss", "max_displacement",
+              "q2_deviation")
+
+
+def sweep_study(p: GripperParams, n: int, seed: int, horizon_s: float = HORIZON_S, release: bool = True):
+  """The robustness sweep of n scenarios drawn from seed on the base set of p (`run_one`), as a
+  `tendonsim.sweep.SweepStudy`. release: let the object go after the grasp (Exp. 5), else held (Exp. 4)."""
+  from tendonsim import __version__, pytree_io
+  from tendonsim import sweep as tsweep
+  base = base_params(p)
+  cycles(base, horizon_s)  # a bad horizon is an error before any work
+  scen = scenarios(jax.random.PRNGKey(seed), n, base, horizon_s)
+  m = model.put_model(base)
+  dtype = str(jnp.dtype(jnp.result_type(float)))
+  config = {"mechanism": "gripper", "params": pytree_io.content_hash(p), "horizon_s": horizon_s, "seed": seed,
+            "release": release, "dtype": dtype, "version": __version__}
+
+  def trace(worst):
+    s = jax.tree_util.tree_map(lambda x: x[worst], scen)
+    tr, n1 = jax.jit(lambda s: simulate(base, m, s, horizon_s, release))(s)
+    tr = {k: np.asarray(getattr(tr, k)) for k in ("t", "contact", "obj", "qA", "qB")}
+    start, dur = float(s.pulse_start), float(s.pulse_duration)
+    return "grasp", dict(tr=tr, t_release=tr["t"][n1 - 1], force=float(s.force), pulse=(start, start + dur),
+                         title=f"worst case: scenario {worst} (d = {1e3 * float(s.diameter):.1f} mm, "
+                               f"m = {1e3 * float(s.mass):.0f} g, x0 = {1e3 * float(s.offset):+.1f} mm, "
+                               f"pulse {float(s.pulse_force):.2f} N at {np.degrees(float(s.pulse_angle)):.0f} deg)")
+
+  mode = "released after the grasp" if release else "held by the set-up"
+  return tsweep.SweepStudy(
+      fn=lambda s: run_one(base, m, s, horizon_s, release), scenarios=scen, in_axes=IN_AXES, config=config,
+      columns={}, units=UNITS, histograms=HISTOGRAMS,
+      scatter=dict(file="map_force_diameter_mass.png", x=("diameter", 1e3, "object diameter (mm)"),
+                   y=("mass", 1e3, "object mass (g)"), c=("max_contact_force", 1.0, "largest contact force (N)"),
+                   title="largest contact force over object diameter and mass (x: grasp lost)"),
+      flag=("grasp_lost", "lost"), title=f"gripper sweep: {n} scenarios, {horizon_s:g} s, object {mode}",
+      meta={"horizon_s": horizon_s, "grasp_s": grasp_time(horizon_s), "release": release,
+            "thresholds": {"contact_min_N": CONTACT_MIN, "displacement_max_m": DISPLACEMENT_MAX,
+                           "state_bound": STATE_BOUND}, "ranges": RANGES},
+      worst=worst_row, trace=trace)

@@ -8,24 +8,14 @@ import numpy as np
 
 from jaxgripper import contact, friction, model, protocols, springs
 from jaxgripper.params import GripperParams
+from tendonsim import progress as progress_
+from tendonsim import targets
 
-PAPER = {
-    "G1.k1": (0.46, 1.39), "G1.k2": (0.25, 0.72), "G1.ratio": (1.84, 1.93),  # N m/rad, thesis §VI
-    "G3": {20.0: (0.72, 0.61, 0.54), 90.0: (0.95, 0.92, 0.90)},  # thesis Exp. 2
-    "G4.force": 10.0, "G4.change_rel": 0.092, "G4.k_factor": 3.0, "G4.q2_dev": 0.025,  # thesis Exp. 4 (sim holds 10 N; prototype +-9.2 %)
-    "G5.mass": 0.4,  # kg, thesis Exp. 5 / Table 7.1 (prototype)
-    "G6.slow": 5.0, "G6.fast": 10.0, "G6.mean": 3.0,  # deg, thesis Exp. 1 (prototype)
-}
-
-
-def _rel(sim, paper):
-  if paper is None or sim is None:
-    return None
-  return (sim - paper) / paper
+PAPER = targets.GRIPPER
 
 
 def _fig(fid, quantity, units, paper, sim, note="", params=None, x=None):
-  rel = [_rel(s, q) for s, q in zip(sim, paper)] if isinstance(sim, list) else _rel(sim, paper)
+  rel = [targets.rel_diff(s, q) for s, q in zip(sim, paper)] if isinstance(sim, list) else targets.rel_diff(sim, paper)
   f = {"id": fid, "quantity": quantity, "units": units, "paper": paper, "sim": sim, "rel_diff": rel,
        "params": params or {}, "note": note}
   if x is not None:
@@ -33,12 +23,12 @@ def _fig(fid, quantity, units, paper, sim, note="", params=None, x=None):
   return f
 
 
-def run(p: GripperParams, seed: int, progress):
+def run(p: GripperParams, seed: int, progress=None):
   del seed  # the gripper protocols draw no noise: the same parameters give the same numbers
   timings, raw, figs = {}, {}, []
   fmax = max(protocols.G1_FORCES)
   springs.require_travel(p, jnp.array([fmax, fmax, 2 * fmax]), f"G1's {fmax:g} N co-contraction")
-  bar = progress(total=6, desc="gripper protocols", unit="protocol")
+  bar = progress_.bar(progress, total=6, desc="gripper protocols", unit="protocol")
 
   t0 = time.perf_counter()
   cams = {}

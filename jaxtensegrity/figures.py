@@ -8,29 +8,31 @@ import numpy as np
 
 from jaxtensegrity import model, protocols
 from jaxtensegrity.params import JointParams
+from tendonsim import progress as progress_
+from tendonsim import targets
 
-PAPER = {
-    "T1": {3.0: 0.2873, 12.0: 0.3554},  # N/mm at tension N, paper §3.1
-    "T2": 11.0,  # Hz, paper Fig. 5
-}
+PAPER = targets.TENSEGRITY
 SENSITIVITY = ("spring_k", "cable_k", "d_fix", "central_bend", "mu_hole", "r_distal")
 
 
-def _rel(sim, paper):
-  return None if paper is None else (sim - paper) / paper
-
-
-def run(p: JointParams, seed: int, progress) -> tuple[list[dict], dict, dict]:
-  """Returns (figures, raw results for plots and report, wall time per protocol)."""
+def run(p: JointParams, seed: int, progress=None) -> tuple[list[dict], dict, dict]:
+  """T1 and T2 on p (T2's sensor noise from seed). Returns (figures, raw results for plots and report, wall time
+  per protocol). progress: a bar factory (`tendonsim.progress`)."""
   timings, raw, figures = {}, {}, []
+  t1(p, progress, timings, raw, figures)
+  t2(p, seed, progress, timings, raw, figures)
+  return figures, raw, timings
 
-  # --- T1 ---
+
+def t1(p: JointParams, progress, timings: dict, raw: dict, figures: list) -> None:
+  """T1's stiffness over tension, its gain, the sensitivities to six parameters (+10 %) and the frictionless
+  stiffness, into raw["T1"], figures and timings["T1"]."""
   t0 = time.perf_counter()
   direction = jnp.array([1.0, 0.0, 0.0])
   deflections = jnp.linspace(0.0, protocols.T1_DEFLECTION, 21)
   push = jax.jit(lambda p, t: protocols.t1_push(p, t, direction, deflections))
   rows = []
-  bar = progress(total=len(protocols.T1_TENSIONS), desc="T1 load-deflection", unit="tension")
+  bar = progress_.bar(progress, total=len(protocols.T1_TENSIONS), desc="T1 load-deflection", unit="tension")
   for tension in protocols.T1_TENSIONS:
     force, slope, icpt, eq = push(p, tension)
     rows.append((np.asarray(force), float(slope), float(icpt), eq))
@@ -53,18 +55,18 @@ def run(p: JointParams, seed: int, progress) -> tuple[list[dict], dict, dict]:
   figures.append({
       "id": "T1", "quantity": "joint stiffness (least-squares slope of force over a 5 mm push)", "units": "N/mm",
       "x": {"name": "tendon tension", "units": "N", "values": list(protocols.T1_TENSIONS)},
-      "paper": paper, "sim": sim, "rel_diff": [_rel(s, q) for s, q in zip(sim, paper)],
+      "paper": paper, "sim": sim, "rel_diff": [targets.rel_diff(s, q) for s, q in zip(sim, paper)],
       "params": {"push_direction_base": [1.0, 0.0, 0.0], "deflection_m": protocols.T1_DEFLECTION,
                  "points": 21, "fit_range_m": [protocols.T1_FIT_FROM, protocols.T1_DEFLECTION], "friction": "quasi-static, mobilised by sliding since the push began"},
       "note": "paper gives the end points only (0.2873 at 3 N, 0.3554 at 12 N)"})
   gain_paper = (PAPER["T1"][12.0] - PAPER["T1"][3.0]) / 9.0
   figures.append({
       "id": "T1.gain", "quantity": "stiffness gain dK/dT (regression K = c + d T)", "units": "N/mm per N",
-      "paper": gain_paper, "sim": t1["K_of_tension"][1], "rel_diff": _rel(t1["K_of_tension"][1], gain_paper),
+      "paper": gain_paper, "sim": t1["K_of_tension"][1], "rel_diff": targets.rel_diff(t1["K_of_tension"][1], gain_paper),
       "params": {}, "note": "paper value from its two end points"})
 
   # sensitivities: the same compiled push, parameters moved by +10 %
-  bar = progress(total=len(SENSITIVITY), desc="T1 sensitivities", unit="param")
+  bar = progress_.bar(progress, total=len(SENSITIVITY), desc="T1 sensitivities", unit="param")
   sens = {}
   for name in SENSITIVITY:
     v = getattr(p, name)
@@ -78,7 +80,9 @@ def run(p: JointParams, seed: int, progress) -> tuple[list[dict], dict, dict]:
   t1["stiffness_frictionless"] = [float(push(no_friction, t)[1]) for t in protocols.T1_TENSIONS]
   timings["T1"] = time.perf_counter() - t0
 
-  # --- T2 ---
+
+def t2(p: JointParams, seed: int, progress, timings: dict, raw: dict, figures: list) -> None:
+  """T2's tip frequency response and -3 dB bandwidth, into raw["T2"], figures and timings["T2"]."""
   t0 = time.perf_counter()
   p2 = protocols.t2_params(p)
   m = model.put_model(p2)
@@ -87,7 +91,7 @@ def run(p: JointParams, seed: int, progress) -> tuple[list[dict], dict, dict]:
   key = jax.random.PRNGKey(seed)
   mag_fn = jax.jit(lambda p, m, key, f: protocols.t2_magnitude(p, m, key, f, horizon))
   chunks = np.array_split(freqs, 3)
-  bar = progress(total=len(freqs), desc="T2 frequency response", unit="freq")
+  bar = progress_.bar(progress, total=len(freqs), desc="T2 frequency response", unit="freq")
   mags, tmins, bads = [], [], []
   for c in chunks:
     mg, tmn, bd = mag_fn(p2, m, key, jnp.asarray(c))
@@ -107,7 +111,7 @@ def run(p: JointParams, seed: int, progress) -> tuple[list[dict], dict, dict]:
   figures.append({
       "id": "T2", "quantity": "-3 dB bandwidth of the tip position", "units": "Hz",
       "paper": PAPER["T2"], "sim": bw if np.isfinite(bw) else None,
-      "rel_diff": _rel(bw, PAPER["T2"]) if np.isfinite(bw) else None,
+      "rel_diff": targets.rel_diff(bw, PAPER["T2"]) if np.isfinite(bw) else None,
       "params": {"pretension_N": 2.0, "slider_amplitude_m": 0.001, "tip_extension_m": 0.1,
                  "payload_kg": 0.015, "horizon_s": horizon},
       "note": "None: no -3 dB crossing below 15 Hz" if not np.isfinite(bw) else ""})
@@ -117,4 +121,3 @@ def run(p: JointParams, seed: int, progress) -> tuple[list[dict], dict, dict]:
       "paper": None, "sim": t2["magnitude_db"], "rel_diff": None, "params": {},
       "note": "the paper plots this curve (Fig. 5) without tabulating it"})
   timings["T2"] = time.perf_counter() - t0
-  return figures, raw, timings

@@ -4,8 +4,8 @@ T3: the arm moves the holder 0-8 mm at 0.25 Hz; the target stiffness steps
 through 0.28, 0.30, 0.32, 0.34 N/mm, three cycles (12 s) each, from a 2 N
 preload; the achieved stiffness of each cycle is the least-squares slope of
 the arm's force over displacement in the cycle's first half, and the RMSE over
-the cycles is the figure, for feedback mode 1 (Eq. 3 only) and mode 2 (with the
-compensator, Eq. 4).
+the cycles is the figure, for the feedback modes "model" (the paper's mode 1, Eq. 3 only) and
+"compensated" (mode 2, with the compensator, Eq. 4).
 T4: the largest contact (arm) force over the T3 run; the paper keeps it under 6 N.
 T5: an impulsive disturbance (< 0.2 s) from the tissue under a probe held by
 the joint at 0.30 N/mm, against the probe rigidly held by an arm in free-drive
@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxtensegrity import control, model, statics
+from jaxtensegrity import control, model, protocols, statics
 from jaxtensegrity.params import JointParams
 
 T3_TARGETS = (280.0, 300.0, 320.0, 340.0)  # N/m, paper §3.2
@@ -45,8 +45,23 @@ def stiffness_model(p: JointParams, k_of_t1, t1_tensions, tension0: float = T3_P
 
 
 def start_state(p: JointParams, m, tension0=T3_PRELOAD):
+  """The joint at rest under `tension0` N per actuation tendon, sliders at their pretension positions."""
   eq = statics.pretension(p, tension0)
   return model.make_data(p, m, eq.B_o, eq.rotvec, eq.motor_pos)
+
+
+def control_setup(p: JointParams, nets, pose_fn, comp_fn, *, mode: str = "compensated",
+                  gains: control.Gains | None = None, cfg: control.LoopConfig = control.LoopConfig(),
+                  t1_points: int = 21) -> control.ControlSetup:
+  """The closed loop's setup on plant p: the controller's stiffness model from T1 on the same joint (paper
+  §3.1), the start state at the T3 preload, the default gains unless given, and the estimator's networks. The
+  controller's geometry model is p too (`.replace(ctrl=...)` for another)."""
+  m = model.put_model(p)
+  t1 = protocols.t1(p, n_points=t1_points)
+  return control.ControlSetup(plant=p, ctrl=p, m=m, d0=start_state(p, m), sm=stiffness_model(p, t1.stiffness,
+                                                                                           t1.tensions),
+                              gains=control.default_gains() if gains is None else gains, nets=nets,
+                              compensation=control.compensation(mode), pose_fn=pose_fn, comp_fn=comp_fn, cfg=cfg)
 
 
 @struct.dataclass
@@ -70,24 +85,22 @@ def t3_metrics(rec: control.Record, frequency: float, n_targets: int, cycles_per
   return k, kt, per_target, rmse, jnp.max(jnp.abs(rec.force)), bad
 
 
-def t3(p: JointParams, p_ctrl: JointParams, m, sm: control.StiffnessModel, key, nets, pose_fn, comp_fn,
-       modes=(0.0, 1.0), gains=None, targets=T3_TARGETS, segment: float = T3_SEGMENT,
-       amplitude: float = 0.008, frequency: float = 0.25,
-       cfg: control.LoopConfig = control.LoopConfig()) -> T3Result:
-  """T3 and T4 for each feedback mode (0: model-based, 1: with compensator), in one vmap."""
-  gains = control.default_gains() if gains is None else gains
+def t3(setup: control.ControlSetup, key, modes=("model", "compensated"), targets=T3_TARGETS,
+       segment: float = T3_SEGMENT, amplitude: float = 0.008, frequency: float = 0.25) -> T3Result:
+  """T3 and T4 for each feedback mode (`control.MODES`), in one vmap, from rest at the T3 preload (the start
+  state recomputed from setup.plant, so that a traced plant carries into it)."""
+  setup = setup.replace(d0=start_state(setup.plant, setup.m))
   dist = control.t3_disturbance(amplitude, frequency)
   targets = jnp.asarray(targets)
-  n_periods = int(round(segment * targets.shape[0] / cfg.control_period))
-  d0 = start_state(p, m)
+  n_periods = int(round(segment * targets.shape[0] / setup.cfg.control_period))
   per = int(round(segment * frequency))
 
-  def one(mode):
-    _, rec = control.closed_loop(p, p_ctrl, m, d0, sm, gains, dist, targets, segment, n_periods, key,
-                                 nets, pose_fn, comp_fn, mode, cfg, remat=False)
+  def one(w):
+    _, rec = control.closed_loop(setup.replace(compensation=w), dist, targets, key, segment=segment,
+                                 n_periods=n_periods, remat=False)
     return rec, t3_metrics(rec, frequency, targets.shape[0], per)
 
-  rec, (k, kt, per_t, rmse, fmax, bad) = jax.vmap(one)(jnp.asarray(modes))
+  rec, (k, kt, per_t, rmse, fmax, bad) = jax.vmap(one)(jnp.asarray([control.compensation(m) for m in modes]))
   return T3Result(cycle_stiffness=k, cycle_target=kt[0], target_stiffness=per_t, rmse=rmse, max_force=fmax,
                   diverged=bad, record=rec)
 
@@ -135,17 +148,59 @@ def rigid_peak(s: ImpulseSetup, dt: float = 1e-4):
   return jnp.max(F)
 
 
-def t5(p: JointParams, p_ctrl: JointParams, m, sm: control.StiffnessModel, key, nets, pose_fn, comp_fn,
-       setup: ImpulseSetup | None = None, mode: float = 1.0, gains=None,
-       cfg: control.LoopConfig = control.LoopConfig()):
+def t5(setup: control.ControlSetup, key, impulse: ImpulseSetup | None = None):
   """T5: peak contact force with the joint (closed loop at 0.30 N/mm, arm holding still) and with
   the rigid free-drive arm. Returns (joint peak N, rigid peak N, record)."""
-  setup = impulse_setup() if setup is None else setup
-  gains = control.default_gains() if gains is None else gains
-  dist = _pulse_disturbance(setup)
-  n_periods = int(round(setup.duration / cfg.control_period))
-  d0 = start_state(p, m, sm.a + sm.b * T5_TARGET)  # settled at the model's tension for 0.30 N/mm
+  impulse = impulse_setup() if impulse is None else impulse
+  dist = _pulse_disturbance(impulse)
+  n_periods = int(round(impulse.duration / setup.cfg.control_period))
+  sm = setup.sm
+  d0 = start_state(setup.plant, setup.m, sm.a + sm.b * T5_TARGET)  # settled at the model's tension for 0.30 N/mm
   sm = sm.replace(tension0=sm.a + sm.b * T5_TARGET, slider0=d0.act)
-  _, rec = control.closed_loop(p, p_ctrl, m, d0, sm, gains, dist, jnp.asarray([T5_TARGET]), setup.duration,
-                               n_periods, key, nets, pose_fn, comp_fn, mode, cfg, remat=False)
-  return jnp.max(rec.force), rigid_peak(setup), rec
+  _, rec = control.closed_loop(setup.replace(sm=sm, d0=d0), dist, jnp.asarray([T5_TARGET]), key,
+                               segment=impulse.duration, n_periods=n_periods, remat=False)
+  return jnp.max(rec.force), rigid_peak(impulse), rec
+
+
+def t3_summary(r: T3Result, sm: control.StiffnessModel, targets=T3_TARGETS) -> dict:
+  """T3's result as plain lists, in N/mm where the paper uses them (the report's and the plot's input)."""
+  import numpy as np
+  rmse = np.asarray(r.rmse) / 1e3
+  rec = jax.tree.map(np.asarray, r.record)
+  half = len(rec.t[0]) // 2
+  return {"targets": [t / 1e3 for t in targets], "rmse": rmse.tolist(),
+          "per_target": (np.asarray(r.target_stiffness) / 1e3).tolist(),
+          "cycles": (np.asarray(r.cycle_stiffness) / 1e3).tolist(),
+          "cycle_target": (np.asarray(r.cycle_target) / 1e3).tolist(),
+          "reduction": float(1.0 - rmse[1] / rmse[0]), "diverged": np.asarray(r.diverged).tolist(),
+          "max_force": np.asarray(r.max_force).tolist(),
+          "stiffness_model": {"a_N": float(sm.a), "b_N_per_N_per_mm": float(sm.b) * 1e3},
+          "tension_limits_N": [float(sm.t_min), float(sm.t_max)],
+          "t": rec.t[0].tolist(), "push_mm": (rec.push[0] * 1e3).tolist(),
+          "force": rec.force.tolist(), "k_hat": (rec.k_hat / 1e3).tolist(), "trust": rec.trust.tolist(),
+          "tension_cmd": rec.tension_cmd.tolist(), "tension": rec.tension[:, :, :3].mean(axis=2).tolist(),
+          "pose_error_max_mm": (rec.z_err.max(axis=1) * 1e3).tolist(),
+          "k_hat_mean_last_half": [float(np.mean(rec.k_hat[i, half:]) / 1e3) for i in range(rec.k_hat.shape[0])]}
+
+
+def t5_summary(joint, rigid, rec: control.Record, impulse: ImpulseSetup) -> dict:
+  """T5's result as plain numbers and lists (N, s)."""
+  import numpy as np
+  return {"joint_peak_N": float(joint), "rigid_peak_N": float(rigid), "t": np.asarray(rec.t).tolist(),
+          "force": np.asarray(rec.force).tolist(),
+          "setup": {k: float(getattr(impulse, k)) for k in ("tissue_k", "tissue_c", "height", "width", "time",
+                                                           "arm_mass", "arm_damping")}}
+
+
+def run_t3(setup: control.ControlSetup, seed: int) -> dict:
+  """`t3_summary` of T3 in both feedback modes, jitted with the networks' weights traced, noise from seed."""
+  r = jax.jit(lambda key, n: t3(setup.replace(nets=n), key))(jax.random.PRNGKey(seed), setup.nets)
+  return t3_summary(r, setup.sm)
+
+
+def run_t5(setup: control.ControlSetup, seed: int, impulse: ImpulseSetup | None = None) -> dict:
+  """`t5_summary` of T5 in setup's feedback mode, jitted with the networks' weights traced, noise from seed."""
+  impulse = impulse_setup() if impulse is None else impulse
+  joint, rigid, rec = jax.jit(lambda key, n: t5(setup.replace(nets=n), key, impulse))(jax.random.PRNGKey(seed),
+                                                                                       setup.nets)
+  return t5_summary(joint, rigid, rec, impulse)

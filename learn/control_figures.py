@@ -1,0 +1,61 @@
+"""The joint paper's closed-loop figures T3-T5 (`tendonsim reproduce`): train the two maps, run the stiffness
+controller (`jaxtensegrity.experiments`), assemble the figures against the paper's values."""
+
+import os
+import time
+
+from jaxtensegrity import experiments as ex
+from jaxtensegrity.params import JointParams
+from learn import setup as ls
+from learn import tensegrity as lt
+from tendonsim import targets
+
+PAPER = targets.TENSEGRITY
+
+
+def run(p: JointParams, seed: int, out_dir: str | None = None, settings: lt.TrainSettings = lt.TrainSettings(),
+        pose_inputs: str = "imu", progress=None):
+  """Returns (figures, raw, timings). The maps' checkpoints go under out_dir (None: not saved).
+  pose_inputs, progress: see `learn.setup.train_maps`."""
+  timings, raw, figures = {}, {}, []
+  t0 = time.perf_counter()
+  pose, comp, pose_rep, comp_rep = ls.train_maps(p, seed, settings, pose_inputs=pose_inputs, progress=progress)
+  if out_dir is not None:
+    ls.save_maps(out_dir, settings.epochs, pose, comp, pose_rep, comp_rep)
+  timings["T3.training"] = time.perf_counter() - t0
+  raw["pose_map"], raw["compensator"] = pose_rep, comp_rep
+
+  t0 = time.perf_counter()
+  # the controller's stiffness model comes from T1 on the same joint, as in the paper
+  setup = ls.control_setup(p, pose, comp)
+  raw["T3"] = ex.run_t3(setup, seed)
+  rmse, per_target, reduction = raw["T3"]["rmse"], raw["T3"]["per_target"], raw["T3"]["reduction"]
+  timings["T3"] = time.perf_counter() - t0
+  params = {"disturbance": "0-8 mm at 0.25 Hz along T1's push direction, bilateral arm coupling 2e4 N/m",
+            "targets_N_per_mm": raw["T3"]["targets"], "segment_s": ex.T3_SEGMENT, "preload_N": ex.T3_PRELOAD,
+            "control": "20 Hz sensing, 2 s window for Eq. (1), 2 Hz command bandwidth, integral gain 0.03 N/(N/m)/s",
+            "ground_truth": "least-squares slope of the arm's force over displacement in each cycle's first half"}
+  for i, name in enumerate(("mode1", "mode2")):
+    figures.append({"id": f"T3.{name}", "quantity": f"stiffness-control RMSE over the 12 cycles, feedback mode {i + 1}",
+                    "units": "N/mm", "paper": PAPER[f"T3.{name}"], "sim": float(rmse[i]),
+                    "rel_diff": targets.rel_diff(float(rmse[i]), PAPER[f"T3.{name}"]), "params": params,
+                    "note": "achieved per target: " + ", ".join(f"{v:.4f}" for v in per_target[i])})
+  figures.append({"id": "T3.reduction", "quantity": "RMSE reduction of mode 2 over mode 1", "units": "1",
+                  "paper": PAPER["T3.reduction"], "sim": reduction, "rel_diff": targets.rel_diff(reduction, PAPER["T3.reduction"]),
+                  "params": {}, "note": ""})
+  fmax = float(max(raw["T3"]["max_force"]))
+  figures.append({"id": "T4", "quantity": "largest contact force over the T3 run (both modes)", "units": "N",
+                  "paper": PAPER["T4"], "sim": fmax, "rel_diff": targets.rel_diff(fmax, PAPER["T4"]), "params": {},
+                  "note": "paper: stays below 6 N; " + ("met" if fmax < PAPER["T4"] else "NOT met")})
+
+  t0 = time.perf_counter()
+  raw["T5"] = ex.run_t5(setup, seed + 1)
+  joint, rigid = raw["T5"]["joint_peak_N"], raw["T5"]["rigid_peak_N"]
+  ratio = rigid / joint - 1.0
+  figures.append({"id": "T5", "quantity": "rigid free-drive peak contact force over the joint's", "units": "1",
+                  "paper": PAPER["T5.rigid_over_joint"], "sim": ratio, "rel_diff": targets.rel_diff(ratio, PAPER["T5.rigid_over_joint"]),
+                  "params": raw["T5"]["setup"],
+                  "note": f"peaks: joint {joint:.2f} N, rigid {rigid:.2f} N (paper: joint 7.24 N, with a scanning preload "
+                          "the paper does not give; here the pulse force alone)"})
+  timings["T5"] = time.perf_counter() - t0
+  return figures, raw, timings

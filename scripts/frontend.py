@@ -1,0 +1,49 @@
+"""What every command of the front end shares: parameter sets by name, progress bars, the git commit."""
+
+import os
+import subprocess
+import sys
+
+from tendonsim.errors import InputError
+
+MECHANISMS = ("tensegrity", "gripper")  # learn.mechanisms.REGISTRY's names
+
+
+def params_module(mechanism: str):
+  from learn import mechanisms
+  return mechanisms.get(mechanism).params
+
+
+def load_params(spec: str, mechanism: str = "tensegrity"):
+  """design | calibrated | a path: the mechanism's parameter set and its name."""
+  params = params_module(mechanism)
+  if spec == "design":
+    return params.design(), "design"
+  if spec == "calibrated":
+    path = os.path.join(os.path.dirname(params.__file__), "data", "calibrated.json")
+    if not os.path.exists(path):
+      raise InputError(f"parameter set 'calibrated' for the {mechanism} is not shipped yet: it comes from "
+                       "`tendonsim sysid --target paper`; use --params design or a file")
+    return params.load(path), "calibrated"
+  return params.load(spec), os.path.abspath(spec)
+
+
+def git_commit() -> str:
+  here = os.path.dirname(os.path.abspath(__file__))
+  try:
+    out = subprocess.run(["git", "-C", here, "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=5)
+    return out.stdout.strip() or "unknown"
+  except (OSError, subprocess.SubprocessError):
+    return "unknown"
+
+
+def progress(disabled: bool):
+  """A tqdm factory on stderr: progress(total=..., desc=..., unit=...) -> bar."""
+  from tqdm import tqdm
+  return lambda **kw: tqdm(disable=disabled, file=sys.stderr, dynamic_ncols=True, **kw)
+
+
+
+def model_module(mechanism: str):
+  from learn import mechanisms
+  return mechanisms.get(mechanism).model

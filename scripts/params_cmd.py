@@ -1,0 +1,96 @@
+"""`tendonsim params`, `export-mjcf` and `simulate`: a parameter file, the generated MJCF, a simulated bench log."""
+
+import json
+import os
+import sys
+
+from scripts import frontend
+from tendonsim.errors import InputError
+
+
+def add_arguments(sub) -> None:
+  e = sub.add_parser("export-mjcf", help="write the generated MJCF (opens in `python -m mujoco.viewer`)",
+                     description="Write the MJCF generated from a parameter set.")
+  e.add_argument("--mechanism", choices=frontend.MECHANISMS, default="tensegrity")
+  e.add_argument("--params", default="design", help="design | calibrated | PATH (default: design)")
+  e.add_argument("--out", default=None, help="output file (default: MECHANISM.xml)")
+  e.add_argument("--seed", type=int, default=0, help="unused; accepted for uniformity")
+  e.add_argument("--force", action="store_true", help="overwrite an existing file")
+  sm = sub.add_parser("simulate", help="run a protocol and write a bench log with the set's sensor noise",
+                      description="Simulate a protocol and write LOG.csv with its JSON sidecar.")
+  sm.add_argument("--mechanism", choices=frontend.MECHANISMS, required=True)
+  sm.add_argument("--protocol", required=True, help="tensegrity: load_deflection; gripper: spring_force_deflection, "
+                                                      "tension_route, torque_deflection")
+  sm.add_argument("--params", default="design", help="design | calibrated | PATH (default: design)")
+  sm.add_argument("--seed", type=int, default=0, help="noise seed (default: 0)")
+  sm.add_argument("--out", required=True, help="LOG.csv to write (LOG.csv.json beside it)")
+  sm.add_argument("--force", action="store_true", help="overwrite an existing log")
+  pp = sub.add_parser("params", help="print or write a full parameter file",
+                      description="Print or write a full parameter file (design defaults, optionally changed).")
+  pp.add_argument("--mechanism", choices=frontend.MECHANISMS, required=True)
+  pp.add_argument("--params", default="design", help="design | calibrated | PATH (default: design)")
+  pp.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="change a parameter (JSON value)")
+  pp.add_argument("--out", default=None, help="write here instead of printing")
+  pp.add_argument("--seed", type=int, default=0, help="unused; accepted for uniformity")
+  pp.add_argument("--force", action="store_true", help="overwrite an existing file")
+
+
+def run_export_mjcf(args) -> int:
+  from scripts import runtime
+  from tendonsim import pytree_io
+  args.out = args.out or f"{args.mechanism}.xml"
+  if os.path.exists(args.out) and not args.force:
+    raise InputError(f"output '{args.out}' exists; pass --force to overwrite it")
+  with runtime.quiet_stdout():
+    model = frontend.model_module(args.mechanism)
+  p, _ = frontend.load_params(args.params, args.mechanism)
+  text = model.mjcf(p)
+  model.mj_model(p)  # fails loudly here, not in the viewer, if the MJCF is bad
+  pytree_io.write_atomic(args.out, text, overwrite=True)
+  print(f"wrote {args.out}; view it with: python -m mujoco.viewer --mjcf={args.out}", file=sys.stderr)
+  return 0
+
+
+def run_simulate(args) -> int:
+  from scripts import runtime
+  runtime.setup(x64=True)
+  with runtime.quiet_stdout():
+    import jax
+
+    from sysid import experiments, logs
+  if args.protocol not in experiments.SIMULATED[args.mechanism]:
+    raise InputError(f"--protocol: '{args.protocol}' is not simulated for the {args.mechanism} "
+                     f"(choose from {', '.join(experiments.SIMULATED[args.mechanism])})")
+  if os.path.exists(args.out) and not args.force:
+    raise InputError(f"output '{args.out}' exists; pass --force to overwrite it")
+  p, name = frontend.load_params(args.params, args.mechanism)
+  cols, noise = experiments.simulate(p, args.mechanism, args.protocol, jax.random.PRNGKey(args.seed))
+  logs.write(args.out, args.mechanism, args.protocol, cols, noise,
+             {"simulated": True, "params": name, "seed": args.seed}, overwrite=True)
+  print(f"wrote {args.out} and {args.out}.json", file=sys.stderr)
+  return 0
+
+
+def run_params(args) -> int:
+  from scripts import runtime
+  from tendonsim import pytree_io
+  with runtime.quiet_stdout():
+    p, _ = frontend.load_params(args.params, args.mechanism)
+  mod = frontend.params_module(args.mechanism)
+  data = pytree_io.to_dict(p)
+  for item in args.set:
+    name, sep, value = item.partition("=")
+    if not sep or name not in data:
+      raise InputError(f"--set: expected NAME=VALUE with a known parameter name, got '{item}'")
+    try:
+      data[name] = json.loads(value)
+    except json.JSONDecodeError:
+      raise InputError(f"--set {name}: value '{value}' is not a number or JSON list") from None
+  q = mod.validate(pytree_io.from_dict(type(p), data, "--set"))
+  text = mod.to_json(q)
+  if args.out:
+    pytree_io.write_atomic(args.out, text, overwrite=args.force)
+    print(f"wrote {args.out}", file=sys.stderr)
+  else:
+    sys.stdout.write(text)
+  return 0

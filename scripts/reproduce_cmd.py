@@ -1,0 +1,105 @@
+"""`tendonsim reproduce`: the documents' experiments in simulation, figures.json, report.md and the plots."""
+
+import os
+import shutil
+import sys
+import tempfile
+
+from scripts import frontend
+from tendonsim.errors import InputError
+
+
+def add_arguments(sub) -> None:
+  r = sub.add_parser("reproduce", help="run the documents' protocols and write figures.json, report.md and plots",
+                     description="Run the documents' experiments in simulation and compare with their figures.")
+  r.add_argument("--mechanism", choices=frontend.MECHANISMS + ("all",), default="all",
+                 help="which mechanism (default: all built)")
+  r.add_argument("--params", default="design", help="design | calibrated | PATH to a parameter file (default: design)")
+  r.add_argument("--out", default="reproduce-out", help="output directory (default: reproduce-out)")
+  r.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default: 0)")
+  r.add_argument("--force", action="store_true", help="replace an existing output directory")
+  r.add_argument("--no-progress", action="store_true", help="no progress bars")
+  r.add_argument("--paper-size", action="store_true", help="T3-T5 with the paper's 10 x 100 networks (slower)")
+  r.add_argument("--pose-inputs", choices=("imu", "imu+tension"), default="imu",
+                 help="T3-T5 pose map: z = g(R) from the IMU (the paper's, default) or g(R, F_t) with the tension "
+                      "readings too, trained on the static loads as well (beyond the paper; holds under load)")
+
+
+def _tensegrity_protocols(work, part, name, plots, report):
+  from tendonsim import targets
+  part.raw["T1"]["set"] = name
+  plots.t1_curves(os.path.join(work, "t1_force_deflection.png"), part.raw["T1"], targets.TENSEGRITY["T1"])
+  plots.t2_bode(os.path.join(work, "t2_bode.png"), part.raw["T2"], targets.TENSEGRITY["T2"])
+  return report.tensegrity_section(part.figures, part.raw, name)
+
+
+def _tensegrity_control(work, part, name, plots, report):
+  plots.t3_control(os.path.join(work, "t3_stiffness_control.png"), part.raw["T3"])
+  plots.t5_impulse(os.path.join(work, "t5_impulse.png"), part.raw["T5"])
+  return report.control_section(part.figures, part.raw)
+
+
+def _gripper_protocols(work, part, name, plots, report):
+  from tendonsim import targets
+  raw = part.raw
+  plots.cam(os.path.join(work, "cam_spring.png"), raw["cam"])
+  plots.g1_family(os.path.join(work, "g1_torque_deflection.png"), raw["G1"])
+  plots.g3_route(os.path.join(work, "g3_tension_route.png"), raw["G3"], targets.GRIPPER["G3"])
+  plots.g4_traces(os.path.join(work, "g4_stiffening.png"), raw["G4"])
+  plots.grasp(os.path.join(work, "g5_grasp.png"), raw["G5"]["outlines"], raw["G5"]["obj"], raw["G5"]["radius"],
+              "G5: pinch of the 50 mm, 120 N/m cylinder before release")
+  return report.gripper_section(part.figures, raw, name)
+
+
+# (mechanism, part of its reproduction) -> writes that part's plots, returns its report section
+WRITERS = {("tensegrity", "protocols"): _tensegrity_protocols, ("tensegrity", "control"): _tensegrity_control,
+           ("gripper", "protocols"): _gripper_protocols}
+
+
+def run(args) -> int:
+  from scripts import runtime
+  out = os.path.abspath(args.out)
+  if os.path.exists(out) and not args.force:
+    raise InputError(f"output directory '{args.out}' exists; pass --force to replace it")
+  mechanisms = frontend.MECHANISMS if args.mechanism == "all" else (args.mechanism,)
+  if args.params not in ("design", "calibrated") and len(mechanisms) > 1:
+    raise InputError("--params PATH holds one mechanism's parameters: pass --mechanism tensegrity or gripper with it")
+  runtime.setup(x64=True)
+  with runtime.quiet_stdout():
+    import jax
+
+    from learn import mechanisms as registry
+    from scripts import plots, report
+    from tendonsim import __version__, pytree_io
+  sets = {m: frontend.load_params(args.params, m) for m in mechanisms}  # validate every input before any work
+  os.makedirs(os.path.dirname(out), exist_ok=True)
+  work = tempfile.mkdtemp(dir=os.path.dirname(out), prefix=".tmp-reproduce-")
+  try:
+    progress = frontend.progress(args.no_progress)
+    figures, sections, timings, param_meta = [], [], {}, {}
+    options = registry.ReproduceOptions(paper_size=args.paper_size, pose_inputs=args.pose_inputs)
+    for mech in mechanisms:
+      p, name = sets[mech]
+      for part in registry.get(mech).reproduce(p, args.seed, options, os.path.join(work, "models"), progress):
+        sections.append(WRITERS[mech, part.name](work, part, name, plots, report))
+        figures += part.figures
+        timings.update(part.timings)
+      param_meta[mech] = {"name": name, "hash": pytree_io.content_hash(p)}
+    meta = {"version": __version__, "git_commit": frontend.git_commit(),
+            "params": dict(next(iter(param_meta.values())), by_mechanism=param_meta), "seed": args.seed,
+            "mechanisms": list(mechanisms), "wall_time_s": timings, "jax": jax.__version__,
+            "device": str(jax.devices()[0].device_kind), "x64": bool(jax.config.jax_enable_x64)}
+    pytree_io.write_atomic(os.path.join(work, "figures.json"), pytree_io.dumps({"meta": meta, "figures": figures}))
+    pytree_io.write_atomic(os.path.join(work, "report.md"), report.report(meta, sections))
+    if os.path.exists(out):
+      old = out + ".old-" + str(os.getpid())
+      os.rename(out, old)
+      os.rename(work, out)
+      shutil.rmtree(old, ignore_errors=True)
+    else:
+      os.rename(work, out)
+  except BaseException:
+    shutil.rmtree(work, ignore_errors=True)
+    raise
+  print(f"wrote {out}/figures.json, report.md and plots", file=sys.stderr)
+  return 0

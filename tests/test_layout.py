@@ -1,0 +1,101 @@
+"""The house has one direction (STYLE.md §9): the import graph, read from the source with `ast`, has no cycle;
+no library package imports the command line; the mechanism packages import neither each other nor the layers
+above them."""
+
+import ast
+import os
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+PACKAGES = ("tendonsim", "jaxtensegrity", "jaxgripper", "learn", "sysid", "scripts")
+# package -> the project packages it may import (its own always)
+ALLOWED = {"tendonsim": set(), "jaxtensegrity": {"tendonsim"}, "jaxgripper": {"tendonsim"},
+           "learn": {"tendonsim", "jaxtensegrity", "jaxgripper", "sysid"},
+           "sysid": {"tendonsim", "jaxtensegrity", "jaxgripper"},
+           "scripts": {"tendonsim", "jaxtensegrity", "jaxgripper", "learn", "sysid"}}
+
+
+def _modules():
+  """{module name: path} of every project module."""
+  out = {}
+  for pkg in PACKAGES:
+    for dirpath, _, files in os.walk(os.path.join(ROOT, pkg)):
+      for f in files:
+        if f.endswith(".py"):
+          rel = os.path.relpath(os.path.join(dirpath, f), ROOT)[:-3].replace(os.sep, ".")
+          out[rel[:-len(".__init__")] if rel.endswith(".__init__") else rel] = os.path.join(dirpath, f)
+  return out
+
+
+def _imports(path: str, mods: dict) -> set:
+  """The project modules a file imports, at any depth (function-level imports too)."""
+  found = set()
+  for node in ast.walk(ast.parse(open(path).read(), path)):
+    if isinstance(node, ast.Import):
+      names = [a.name for a in node.names]
+    elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+      names = [node.module] + [f"{node.module}.{a.name}" for a in node.names]
+    else:
+      continue
+    for n in names:
+      while n and n not in mods:
+        n = n.rpartition(".")[0]
+      if n:
+        found.add(n)
+  return found
+
+
+@pytest.fixture(scope="module")
+def graph():
+  mods = _modules()
+  return {m: _imports(p, mods) - {m} for m, p in mods.items()}
+
+
+def test_packages_import_only_below_themselves(graph):
+  bad = [(m, d) for m, deps in graph.items() for d in deps
+         if d.split(".")[0] != m.split(".")[0] and d.split(".")[0] not in ALLOWED[m.split(".")[0]]]
+  assert not bad, f"imports against the layering (module -> module): {bad}"
+
+
+def test_import_graph_has_no_cycle(graph):
+  """Package __init__ modules aside (a package imports its own modules to re-export them)."""
+  edges = {m: {d for d in deps if not m.startswith(d + ".")} for m, deps in graph.items()}
+  state, stack = {}, []
+
+  def visit(m):
+    state[m] = "open"
+    stack.append(m)
+    for d in sorted(edges.get(m, ())):
+      if state.get(d) == "open":
+        raise AssertionError("import cycle: " + " -> ".join(stack[stack.index(d):] + [d]))
+      if d not in state:
+        visit(d)
+    stack.pop()
+    state[m] = "done"
+  for m in sorted(edges):
+    if m not in state:
+      visit(m)
+
+
+def test_command_modules_are_thin():
+  """Each command module of the front end stays small: argparse, one library call, write, plot, print."""
+  long = {}
+  for f in os.listdir(os.path.join(ROOT, "scripts")):
+    if f.endswith("_cmd.py") or f == "cli.py":
+      n = sum(1 for _ in open(os.path.join(ROOT, "scripts", f)))
+      if n > 170:
+        long[f] = n
+  assert not long, f"command modules past 170 lines: {long}"
+
+
+def test_figure_comparison_names_what_differs():
+  from tendonsim import compare
+  a = {"figures": [{"id": "T1", "sim": [0.28, 0.35], "paper": [0.2873, 0.3554], "rel_diff": None},
+                   {"id": "G5.mass", "sim": None, "paper": 0.4, "rel_diff": None}]}
+  b = {"figures": [{"id": "T1", "sim": [0.28, 0.35 * (1 + 2e-9)], "paper": [0.2873, 0.3554], "rel_diff": None},
+                   {"id": "G5.mass", "sim": None, "paper": 0.4, "rel_diff": None}]}
+  assert compare.differences(a, a) == []
+  assert compare.differences(a, b, rtol=1e-8) == []
+  assert compare.differences(a, b, rtol=1e-9) == [f"T1.sim[1]: 0.35 vs {0.35 * (1 + 2e-9)!r}"]
+  assert compare.differences(a, {"figures": a["figures"][:1]}) == ["G5.mass: only in the first"]
