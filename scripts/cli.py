@@ -157,8 +157,9 @@ def cmd_reproduce(args) -> int:
       from scripts import control_figures as cf
       settings = lt.TrainSettings.paper() if args.paper_size else lt.TrainSettings()
       figs, raw, t = cf.run(p, args.seed, progress, os.path.join(work, "models"), settings, args.pose_inputs)
-      plots.t3_control(os.path.join(work, "t3_stiffness_control.png"), raw["T3"])
-      plots.t5_impulse(os.path.join(work, "t5_impulse.png"), raw["T5"])
+      plots.t3_control(os.path.join(work, "t3_stiffness_control.png"), raw["T3"],
+                       (cf.PAPER["T3.mode1"], cf.PAPER["T3.mode2"]))
+      plots.t5_impulse(os.path.join(work, "t5_impulse.png"), raw["T5"], cf.PAPER["T5.rigid_over_joint"])
       sections.append(report.control_section(figs, raw))
       figures += figs
       timings.update(t)
@@ -168,11 +169,12 @@ def cmd_reproduce(args) -> int:
       p, name = sets["gripper"]
       figs, raw, t = gf.run(p, args.seed, progress)
       plots.cam(os.path.join(work, "cam_spring.png"), raw["cam"])
-      plots.g1_family(os.path.join(work, "g1_torque_deflection.png"), raw["G1"])
+      plots.g1_family(os.path.join(work, "g1_torque_deflection.png"), raw["G1"], gf.PAPER)
       plots.g3_route(os.path.join(work, "g3_tension_route.png"), raw["G3"], gf.PAPER["G3"])
-      plots.g4_traces(os.path.join(work, "g4_stiffening.png"), raw["G4"])
-      plots.grasp(os.path.join(work, "g5_grasp.png"), raw["G5"]["outlines"], raw["G5"]["obj"], raw["G5"]["radius"],
-                  "G5: pinch of the 50 mm, 120 N/m cylinder before release")
+      limit = lambda fid: report.CRITERIA[fid].value
+      plots.g4_traces(os.path.join(work, "g4_stiffening.png"), raw["G4"], change=limit("G4.change"),
+                      q2_dev=limit("G4.q2_dev"), factor=limit("G4.k2_factor"))
+      plots.g5_grasp(os.path.join(work, "g5_grasp.png"), raw["G5"], gf.PAPER["G5.mass"])
       sections.append(report.gripper_section(figs, raw, name))
       figures += figs
       timings.update(t)
@@ -182,6 +184,7 @@ def cmd_reproduce(args) -> int:
             "params": dict(first, by_mechanism=param_meta), "seed": args.seed,
             "mechanisms": list(mechanisms), "wall_time_s": timings, "jax": jax.__version__,
             "device": str(jax.devices()[0].device_kind), "x64": bool(jax.config.jax_enable_x64)}
+    figures = [report.judged(f) for f in figures]  # each with its tolerance and verdict
     pytree_io.write_atomic(os.path.join(work, "figures.json"), pytree_io.dumps({"meta": meta, "figures": figures}))
     pytree_io.write_atomic(os.path.join(work, "report.md"), report.report(meta, sections))
     if os.path.exists(out):

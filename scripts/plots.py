@@ -68,58 +68,109 @@ def cam(path, cams):
   _save(fig, path)
 
 
-def g1_family(path, g1):
-  fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+def g1_family(path, g1, paper=None):
+  """Torque-deflection per co-contraction force, and the stiffness over force beside the thesis's ranges.
+
+  paper: {"G1.k1": (min, max), "G1.k2": (min, max)} in N m/rad, drawn as bands.
+  """
+  fig, axes = plt.subplots(1, 3, figsize=(14, 4), layout="constrained")
   dq = np.asarray(g1["dq"])
   for i, f in enumerate(g1["forces"]):
     axes[0].plot(dq, -np.asarray(g1["tau1"][i]), label=f"{f:g} N: k1 = {g1['k1'][i]:.3f}")
     axes[1].plot(dq, -np.asarray(g1["tau2"][i]), label=f"{f:g} N: k2 = {g1['k2'][i]:.3f}")
   for ax, j in zip(axes, (1, 2)):
     ax.set_xlabel(f"deflection q{j} (rad)"); ax.set_ylabel(f"restoring torque -tau{j} (N m)")
-    ax.set_title(f"G1 joint {j} torque-deflection (stiffness N m/rad)"); ax.grid(alpha=0.3); ax.legend(fontsize=7)
+    ax.set_title(f"G1 joint {j} torque-deflection", fontsize=10); ax.grid(alpha=0.3); ax.legend(fontsize=7)
+  forces = np.asarray(g1["forces"])
+  for j, col in ((1, "C0"), (2, "C1")):
+    axes[2].plot(forces, g1[f"k{j}"], "o-", color=col, label=f"sim k{j}")
+    if paper is not None:
+      lo, hi = paper[f"G1.k{j}"]
+      axes[2].axhspan(lo, hi, color=col, alpha=0.15, label=f"thesis k{j} range {lo:g}-{hi:g}")
+  axes[2].set_xlabel("co-contraction tendon force (N)"); axes[2].set_ylabel("stiffness (N m/rad)")
+  axes[2].set_title("G1 stiffness: simulation and thesis §VI", fontsize=10)
+  axes[2].grid(alpha=0.3); axes[2].legend(fontsize=7)
   _save(fig, path)
 
 
 def g3_route(path, g3, paper):
-  fig, ax = plt.subplots(figsize=(6, 4))
-  for t, col in ((20.0, "C0"), (90.0, "C1")):
+  """Tension along tendon 1 over the spring's, simulated and measured (thesis Exp. 2), at 20 N and 90 N.
+
+  Where the simulated curves coincide (a proportional loss gives the same ratio at both tensions) the 20 N one
+  is drawn wide and light under the 90 N one, so both stay visible.
+  """
+  fig, ax = plt.subplots(figsize=(6.5, 4.2))
+  style = {20.0: dict(color="C0", lw=5, ms=10, alpha=0.45, zorder=2), 90.0: dict(color="C1", lw=1.5, ms=4, zorder=3)}
+  for t in (20.0, 90.0):
     along = [t] + list(g3["along"][t])
-    ax.plot(range(len(along)), np.asarray(along) / t, "o-", color=col, label=f"sim, spring at {t:g} N")
-    ax.plot([0, 2, 4, 8], [1.0] + list(paper[t]), "s--", color=col, mfc="none", label=f"thesis Exp. 2, {t:g} N")
+    ax.plot(range(len(along)), np.asarray(along) / t, "o-", label=f"sim, spring at {t:g} N", **style[t])
+    ax.plot([0, 2, 4, 8], [1.0] + list(paper[t]), "s--", color=style[t]["color"], mfc="none", zorder=4,
+            label=f"thesis Exp. 2, {t:g} N")
   ax.set_xticks(range(9))
   ax.set_xticklabels(["spring", "wp1", "wp2", "wp3", "wp4", "diff", "pin", "J1", "pin"], fontsize=7)
+  ax.set_xlabel("routing element along tendon 1 (thesis positions 2, 3, 4 at wp2, wp4 and the last pin)")
   ax.set_ylabel("tension / spring tension"); ax.set_title("G3 tension along tendon 1"); ax.grid(alpha=0.3)
   ax.legend(fontsize=7)
   _save(fig, path)
 
 
-def g4_traces(path, g4):
-  fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
+def g4_traces(path, g4, start=15.0, end=25.0, change=0.10, q2_dev=0.025, factor=3.0):
+  """Contact force, q2 and k2 through the pinch, with the thesis's limits while stiffening (start-end s):
+  force within +-change of its value at start, q2 within +-q2_dev rad, k2 reaching factor x its start value."""
+  fig, axes = plt.subplots(3, 1, figsize=(7, 7.5), sharex=True, layout="constrained")
   t = np.asarray(g4["t"])
-  axes[0].plot(t, g4["contact"]); axes[0].axhline(10.0, color="k", ls=":", lw=1); axes[0].set_ylabel("contact force (N)")
-  axes[1].plot(t, np.asarray(g4["q2"]) - np.asarray(g4["q2"])[np.argmin(np.abs(t - 15.0))])
-  axes[1].set_ylabel("q2 - q2(15 s) (rad)")
-  axes[2].plot(t, g4["k2"]); axes[2].set_ylabel("k2, Eq. (11) (N m/rad)"); axes[2].set_xlabel("time (s)")
+  i0 = int(np.argmin(np.abs(t - start)))
+  f0 = np.asarray(g4["contact"])[i0]
+  axes[0].plot(t, g4["contact"], label="sim")
+  axes[0].axhline(10.0, color="k", ls=":", lw=1, label="setpoint 10 N")
+  axes[0].fill_between([start, t[-1]], (1 - change) * f0, (1 + change) * f0, color="C2", alpha=0.2,
+                       label=f"thesis: change < {100 * change:g} %")
+  axes[0].set_ylabel("contact force (N)")
+  axes[1].plot(t, np.asarray(g4["q2"]) - np.asarray(g4["q2"])[i0], label="sim")
+  axes[1].fill_between([start, t[-1]], -q2_dev, q2_dev, color="C2", alpha=0.2, label=f"thesis: < {q2_dev:g} rad")
+  axes[1].set_ylabel(f"q2 - q2({start:g} s) (rad)")
+  k2 = np.asarray(g4["k2"])
+  axes[2].plot(t, k2, label="sim")
+  axes[2].axhline(factor * k2[i0], color="C2", ls="--", lw=1.2, label=f"thesis: x{factor:g} = {factor * k2[i0]:.3f}")
+  axes[2].set_ylabel("k2, Eq. (11) (N m/rad)"); axes[2].set_xlabel("time (s)")
   for ax in axes:
-    ax.axvspan(15.0, 25.0, color="gray", alpha=0.15); ax.grid(alpha=0.3)
-  axes[0].set_title("G4 pinch at 10 N, co-contraction ramp 15-25 s")
+    ax.axvspan(start, end, color="gray", alpha=0.12); ax.grid(alpha=0.3); ax.legend(fontsize=7, loc="lower right")
+  axes[0].set_title(f"G4 pinch at 10 N, co-contraction ramp {start:g}-{end:g} s (grey)")
   _save(fig, path)
 
 
-def grasp(path, outlines, obj, radius, title):
-  """Draws the fingers (list of polylines, m) and the object (circle) in the gripper plane."""
-  fig, ax = plt.subplots(figsize=(4.5, 5))
-  for line in outlines:
+def g5_grasp(path, g5, paper_mass=0.4, hold_time=3.0):
+  """The grasp before release, and per mass tried whether it was held and after how long it was lost."""
+  fig, axes = plt.subplots(1, 2, figsize=(10, 4.8), layout="constrained", gridspec_kw={"width_ratios": [1, 1.6]})
+  ax = axes[0]
+  for line in g5["outlines"]:
     line = 1e3 * np.asarray(line)
     ax.plot(line[:, 0], line[:, 1], "-", color="C0", lw=6, solid_capstyle="round")
-  ax.add_patch(plt.Circle(1e3 * np.asarray(obj), 1e3 * radius, color="C1", alpha=0.5))
+  ax.add_patch(plt.Circle(1e3 * np.asarray(g5["obj"]), 1e3 * g5["radius"], color="C1", alpha=0.5))
   ax.axhline(0.0, color="gray", lw=3)
-  ax.set_aspect("equal"); ax.set_xlabel("x (mm)"); ax.set_ylabel("y (mm)"); ax.set_title(title, fontsize=9)
-  ax.grid(alpha=0.3)
+  ax.set_aspect("equal"); ax.set_xlabel("x (mm)"); ax.set_ylabel("y (mm)"); ax.grid(alpha=0.3)
+  ax.set_title(f"pinch at 2 N before release\n(contact force {g5['grasp_force']:.2f} N)", fontsize=9)
+  masses = 1e3 * np.asarray(g5["masses"])
+  held = np.asarray(g5["held"], bool)
+  lost = np.asarray([v if v is not None and np.isfinite(v) else np.nan for v in g5["lost_after_s"]], float)
+  ax = axes[1]
+  width = 0.6 * np.min(np.diff(masses)) if len(masses) > 1 else 50.0
+  if held.any():
+    ax.bar(masses[held], np.full(held.sum(), hold_time), width=width, color="C2",
+           label=f"held for the {hold_time:g} s after release")
+  if (~held).any():
+    ax.bar(masses[~held], np.nan_to_num(lost[~held], nan=0.0), width=width, color="C3",
+           label="dropped: time to loss after release")
+  ax.axvline(1e3 * paper_mass, color="k", ls="--", lw=1, label=f"thesis: heaviest held {1e3 * paper_mass:g} g")
+  ax.set_xlabel("object mass (g)"); ax.set_ylabel("time held after release (s)"); ax.set_ylim(0, 1.15 * hold_time)
+  heaviest = g5["heaviest"]
+  ax.set_title("G5: 50 mm, 120 N/m cylinder; heaviest held: "
+               + (f"{1e3 * heaviest:g} g" if heaviest is not None else "none"), fontsize=9)
+  ax.grid(alpha=0.3); ax.legend(fontsize=7, loc="upper right")
   _save(fig, path)
 
 
-def t3_control(path, t3):
+def t3_control(path, t3, paper_rmse=None):
   """Paper Fig. 7-8: the arm's displacement and force, and the controlled stiffness per cycle, both modes."""
   fig, axes = plt.subplots(3, 1, figsize=(8, 8.5), sharex=True)
   t = np.asarray(t3["t"])
@@ -134,7 +185,8 @@ def t3_control(path, t3):
   period = 4.0
   centres = period * (np.arange(len(t3["cycle_target"])) + 0.25)
   for i in range(2):
-    axes[1].plot(centres, t3["cycles"][i], "o-", ms=4, label=f"mode {i + 1}: RMSE {t3['rmse'][i]:.4f} N/mm")
+    doc = "" if paper_rmse is None else f" (paper {paper_rmse[i]:g})"
+    axes[1].plot(centres, t3["cycles"][i], "o-", ms=4, label=f"mode {i + 1}: RMSE {t3['rmse'][i]:.4f} N/mm{doc}")
     axes[1].plot(t, t3["k_hat"][i], lw=0.6, alpha=0.6, label=f"estimate K^, mode {i + 1}")
   axes[1].step(centres, t3["cycle_target"], where="mid", color="k", lw=1.2, label="target")
   axes[1].set_ylim(0.0, max(0.5, 1.2 * max(t3["cycle_target"])))
@@ -151,11 +203,15 @@ def t3_control(path, t3):
   _save(fig, path)
 
 
-def t5_impulse(path, t5):
-  """Paper Fig. 10: contact force under the impulsive disturbance (joint; rigid peak marked)."""
+def t5_impulse(path, t5, paper_ratio=None):
+  """Paper Fig. 10: contact force under the impulsive disturbance (joint; rigid peak marked), and the rigid peak
+  the paper's ratio (rigid over joint - 1) would give on this joint's peak."""
   fig, ax = plt.subplots(figsize=(6, 3.8))
   ax.plot(t5["t"], t5["force"], label=f"tensegrity joint at 0.30 N/mm: peak {t5['joint_peak_N']:.2f} N")
   ax.axhline(t5["rigid_peak_N"], color="C3", ls="--", label=f"rigid, free-drive arm: peak {t5['rigid_peak_N']:.2f} N")
+  if paper_ratio is not None:
+    want = (1 + paper_ratio) * t5["joint_peak_N"]
+    ax.axhline(want, color="k", ls=":", label=f"rigid peak at the paper's +{100 * paper_ratio:.1f} %: {want:.2f} N")
   ax.set_xlabel("time (s)")
   ax.set_ylabel("contact force (N)")
   ax.set_title("T5 impulsive disturbance")
@@ -166,7 +222,7 @@ def t5_impulse(path, t5):
 
 def tune_curves(path, doc):
   """Minibatch loss over closed-loop evaluations for both tuners, and the held-out result per gain set."""
-  fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+  fig, axes = plt.subplots(1, 2, figsize=(11, 3.8), layout="constrained")
   for key, label in (("gradient", "gradient (Adam, log-gains)"), ("random_search", "random search")):
     h = doc["history"][key]
     axes[0].plot(h["evaluations"], h["loss"], "o-", ms=3, label=label)
@@ -177,9 +233,11 @@ def tune_curves(path, doc):
   nan = lambda v: float("nan") if v is None else v  # no measurable held-out scenario: an empty bar
   means = [nan(doc["held_out"][k]["stiffness_rel_rmse"]["mean"]) for k in names]
   stds = [nan(doc["held_out"][k]["stiffness_rel_rmse"]["std"]) for k in names]
-  axes[1].bar(names, means, yerr=stds, capsize=4, color=["gray", "C0", "C1", "C2", "C3"][:len(names)])
-  axes[1].tick_params(axis="x", labelsize=7)
-  axes[1].set_ylabel("held-out relative stiffness RMSE")
+  colours = ["gray", "C0", "C1", "C2", "C3", "C4", "C5"]
+  axes[1].barh(range(len(names)), means, xerr=stds, capsize=4, color=[colours[i % len(colours)] for i in range(len(names))])
+  axes[1].set_yticks(range(len(names)), [n.replace("_", " ") for n in names], fontsize=8)
+  axes[1].invert_yaxis()
+  axes[1].set_xlabel("held-out relative stiffness RMSE (mean +- std)")
   for a in axes:
     a.grid(alpha=0.3)
   _save(fig, path)

@@ -1,4 +1,7 @@
-"""figures.json and report.md from the reproduced figures."""
+"""figures.json and report.md from the reproduced figures: each figure beside the document's, its tolerance and
+verdict."""
+
+import dataclasses
 
 import numpy as np
 
@@ -21,12 +24,111 @@ def _pct(v):
   return f"{100 * v:+.1f} %"
 
 
+@dataclasses.dataclass(frozen=True)
+class Criterion:
+  """What a figure is held to.
+
+  kind: "rel" (|sim - doc| <= value |doc| for every element the document gives), "abs" (|sim - doc| <= value),
+  "max" (sim < value: a bound the document states) or "min" (sim >= value).
+  """
+  kind: str
+  value: float
+  why: str
+
+
+# The documents' own words where they state a bound; elsewhere a tolerance on the document's value, wider
+# where the document's number is read off a plot or is a prototype's.
+CRITERIA = {
+    "T1": Criterion("rel", 0.10, "measured stiffness at 3 and 12 N"),
+    "T1.gain": Criterion("rel", 0.25, "slope from the paper's two end points"),
+    "T2": Criterion("rel", 0.20, "'about 11 Hz', read off paper Fig. 5"),
+    "T3.mode1": Criterion("rel", 0.25, "RMSE of 12 measured cycles"),
+    "T3.mode2": Criterion("rel", 0.25, "RMSE of 12 measured cycles"),
+    "T3.reduction": Criterion("min", 0.5, "the compensator halves mode 1's RMSE (paper 53.7 %)"),
+    "T4": Criterion("max", 6.0, "paper: contact force stays below 6 N"),
+    "T5": Criterion("rel", 0.25, "one measured pulse; arm and tissue not given"),
+    "CAM": Criterion("max", 0.01, "Eq. (23) is built to give a x^2 + c; 1 % for integration and roller geometry"),
+    "G1.k1": Criterion("rel", 0.10, "thesis simulation, both ends of the range"),
+    "G1.k2": Criterion("rel", 0.10, "thesis simulation, both ends of the range"),
+    "G1.ratio": Criterion("rel", 0.05, "thesis simulation, both ends of the range"),
+    "G3.20N": Criterion("abs", 0.05, "measured efficiencies (thesis Exp. 2)"),
+    "G3.90N": Criterion("abs", 0.05, "measured efficiencies (thesis Exp. 2)"),
+    "G4.force": Criterion("rel", 0.05, "the thesis's simulation holds 10 N"),
+    "G4.change": Criterion("max", 0.10, "thesis: < 10 % force change while stiffening"),
+    "G4.k2_factor": Criterion("min", 3.0, "thesis: stiffness x3"),
+    "G4.q2_dev": Criterion("max", 0.025, "thesis: < 0.025 rad joint deviation"),
+    "G5.mass": Criterion("min", 0.4, "thesis: every object tried was held, the heaviest 400 g"),
+    "G6.slow": Criterion("max", 5.0, "thesis prototype: error within +-5 deg"),
+    "G6.fast": Criterion("max", 10.0, "thesis prototype: error within +-10 deg"),
+    "G6.mean": Criterion("abs", 1.0, "thesis prototype: mean about 3 deg"),
+}
+
+
+def _pairs(f):
+  sim, doc = f["sim"], f["paper"]
+  if isinstance(doc, (list, tuple)):
+    sims = sim if isinstance(sim, (list, tuple)) else [sim] * len(doc)
+    return [(s, d) for s, d in zip(sims, doc) if d is not None]
+  return [(sim, doc)]
+
+
+def _finite(v):
+  return v is not None and np.isfinite(v)
+
+
+def verdict(f, c: Criterion):
+  """"met" or "missed" for figure f under criterion c (a missing or non-finite simulated value misses)."""
+  if c.kind in ("max", "min"):
+    sims = f["sim"] if isinstance(f["sim"], (list, tuple)) else [f["sim"]]
+    ok = all(_finite(s) and (s < c.value if c.kind == "max" else s >= c.value) for s in sims)
+  else:
+    pairs = _pairs(f)
+    scale = (lambda d: abs(d)) if c.kind == "rel" else (lambda d: 1.0)
+    ok = bool(pairs) and all(_finite(s) and abs(s - d) <= c.value * scale(d) for s, d in pairs)
+  return "met" if ok else "missed"
+
+
+def judged(f) -> dict:
+  """The figure with `document` (its value as the document states it), `tolerance` and `verdict` added.
+
+  A bound ("< 6 N") is shown as the bound and gets no relative difference; a figure without a criterion gets
+  verdict None.
+  """
+  c = CRITERIA.get(f["id"])
+  g = dict(f)
+  if c is None:
+    g.update(document=_fmt(f["paper"]), tolerance=None, verdict=None)
+  elif c.kind in ("max", "min"):
+    g.update(document=f"{'<' if c.kind == 'max' else '>='} {c.value:g}", rel_diff=None,
+             tolerance={"kind": c.kind, "value": c.value, "text": "bound", "why": c.why}, verdict=verdict(f, c))
+  else:
+    text = f"+-{100 * c.value:g} %" if c.kind == "rel" else f"+-{c.value:g}"
+    g.update(document=_fmt(f["paper"]), tolerance={"kind": c.kind, "value": c.value, "text": text, "why": c.why},
+             verdict=verdict(f, c))
+  return g
+
+
+def _diff(g):
+  c = CRITERIA.get(g["id"])
+  if c is not None and c.kind == "abs":
+    return ", ".join(f"{s - d:+.3g}" if _finite(s) else "-" for s, d in _pairs(g))
+  return _pct(g["rel_diff"])
+
+
 def figure_table(figures) -> str:
-  lines = ["| id | quantity | units | paper | sim | rel. diff |", "|---|---|---|---|---|---|"]
+  lines = ["| id | quantity | units | document | sim | difference | tolerance | verdict | basis of the tolerance |",
+           "|---|---|---|---|---|---|---|---|---|"]
+  counts = {"met": 0, "missed": 0}
   for f in figures:
     if f["id"].endswith(".bode"):
       continue
-    lines.append(f"| {f['id']} | {f['quantity']} | {f['units']} | {_fmt(f['paper'])} | {_fmt(f['sim'])} | {_pct(f['rel_diff'])} |")
+    g = f if "verdict" in f else judged(f)
+    tol = g["tolerance"]["text"] if g["tolerance"] else "-"
+    if g["verdict"]:
+      counts[g["verdict"]] += 1
+    lines.append(f"| {g['id']} | {g['quantity']} | {g['units']} | {g['document']} | {_fmt(g['sim'])} | {_diff(g)} "
+                 f"| {tol} | {g['verdict'] or 'not judged'} | {g['tolerance']['why'] if g['tolerance'] else '-'} |")
+  lines += ["", f"{counts['met']} met, {counts['missed']} missed."]
   return "\n".join(lines)
 
 

@@ -54,6 +54,8 @@ def test_reproduce_writes_figures(reproduced):
   assert np.all(np.diff(t1["sim"]) > 0), "stiffness rises with tension (paper §3.1)"
   assert abs(t1["rel_diff"][0] - (t1["sim"][0] - 0.2873) / 0.2873) < 1e-12
   assert figs["T2"]["paper"] == 11.0 and figs["T2"]["sim"] is not None and 1.0 < figs["T2"]["sim"] < 15.0
+  assert all(f["verdict"] in ("met", "missed") for i, f in figs.items() if i != "T2.bode"), "every figure judged"
+  assert figs["T4"]["document"] == "< 6" and figs["T4"]["rel_diff"] is None, "T4 is a bound"
   for png in ("t1_force_deflection.png", "t2_bode.png"):
     assert (reproduced / png).stat().st_size > 10_000, png
   report = (reproduced / "report.md").read_text()
