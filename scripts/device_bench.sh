@@ -1,5 +1,5 @@
 #!/bin/bash
-# The closed-loop sweep benchmark on one GPU, as run for scripts/data/bench_sweep_h100_*.json (through the device
+# The closed-loop sweep benchmark on one GPU, as run for docs/data/bench_sweep_h100_*.json (through the device
 # tool): float64 at 4096 scenarios, then float32 at 4096 and 16384 compared row by row with it (both rows saved);
 # each run measures `mujoco.rollout` on every host core and the gradient's cost in the same process. The networks
 # come as one .npz (`python -m scripts.bench_sweep --models DIR --export F.npz`: the image's orbax may not read

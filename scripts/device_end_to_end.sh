@@ -1,5 +1,5 @@
 #!/bin/bash
-# The end-to-end comparison on one GPU, as run for scripts/data/end_to_end_h100.json (through the device tool):
+# The end-to-end comparison on one GPU, as run for docs/data/end_to_end_h100.json (through the device tool):
 # supervised pose map and compensator by `tendonsim train`, then `train compensator --end-to-end` with the
 # arguments given, 256 held-out and 256 validation scenarios of 8 s. Needs mujoco and mujoco-mjx wheels for the
 # machine's Python in .whl/ (the device image has JAX, flax, optax, orbax, matplotlib, tqdm).

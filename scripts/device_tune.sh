@@ -1,5 +1,5 @@
 #!/bin/bash
-# `tendonsim tune --mechanism tensegrity` at GPU batch sizes, as run for scripts/data/tune_tensegrity_h100*.json
+# `tendonsim tune --mechanism tensegrity` at GPU batch sizes, as run for docs/data/tune_tensegrity_h100*.json
 # (through the device tool); the arguments are passed to tune. Without --models tune trains the two networks
 # there; `--models F.npz` (`python -m scripts.bench_sweep --models DIR --export F.npz`) loads the ones trained
 # here without orbax (the image's may not read checkpoints written here). Needs mujoco and mujoco-mjx wheels for

@@ -4,7 +4,7 @@ Evaluates a fixed set of gain points (one gain at a time by factors 2-3, and a f
 scenarios of 8 s (the tuner's held-out draw for seed 0, mode 2) and prints each one's mean relative stiffness RMSE
 with its paired difference from the default gains; then the gradient of the tuner's loss (mean squared and mean
 relative RMSE) w.r.t. the log-gains at the default, through the smoothed plant (`jaxtensegrity.tune.smoothed`),
-over N training scenarios, with its standard error. As run for scripts/data/tune_tensegrity_landscape_cpu.json:
+over N training scenarios, with its standard error. As run for docs/data/tune_tensegrity_landscape_cpu.json:
 
   python -m scripts.tune_landscape --n 256 --models DIR --out F.json
 
