@@ -2,6 +2,7 @@
 
   tendonsim reproduce [--mechanism tensegrity] [--params design|calibrated|PATH] [--out DIR] [--seed S]
   tendonsim export-mjcf [--params ...] [--out FILE]
+  tendonsim replay [--mechanism tensegrity|gripper] [--seconds S] [--out FILE.gif] [--viewer]
 
 Bad input ends with a one-line `error: ...` and exit status 2.
 """
@@ -35,8 +36,11 @@ def _parser() -> argparse.ArgumentParser:
                  help="T3-T5 pose map: z = g(R) from the IMU (the paper's, default) or g(R, F_t) with the tension "
                       "readings too, trained on the static loads as well (beyond the paper; holds under load)")
 
-  e = sub.add_parser("export-mjcf", help="write the generated MJCF (opens in `python -m mujoco.viewer`)",
-                     description="Write the MJCF generated from a parameter set.")
+  e = sub.add_parser("export-mjcf", help="write the generated MJCF (bodies, tendons, motors; not the custom forces)",
+                     description="Write the MJCF generated from a parameter set. The tendon, spring, friction and "
+                                 "contact forces are custom laws applied from JAX and are not in the file: opened "
+                                 "alone in `python -m mujoco.viewer` and simulated, the model flies apart. To watch "
+                                 "a simulated run, use `tendonsim replay`.")
   e.add_argument("--mechanism", choices=MECHANISMS, default="tensegrity")
   e.add_argument("--params", default="design", help="design | calibrated | PATH (default: design)")
   e.add_argument("--out", default=None, help="output file (default: MECHANISM.xml)")
@@ -84,6 +88,8 @@ def _parser() -> argparse.ArgumentParser:
                       description="Gradient tuning of the controller gains over training scenarios, a random-search "
                                   "baseline with the same number of closed-loop evaluations, held-out metrics of both.")
   tune_cmd.add_arguments(tu)
+  from scripts import replay_cmd
+  replay_cmd.add_arguments(sub, MECHANISMS)
   return ap
 
 
@@ -216,7 +222,9 @@ def cmd_export_mjcf(args) -> int:
   text = model.mjcf(p)
   model.mj_model(p)  # fails loudly here, not in the viewer, if the MJCF is bad
   pytree_io.write_atomic(args.out, text, overwrite=True)
-  print(f"wrote {args.out}; view it with: python -m mujoco.viewer --mjcf={args.out}", file=sys.stderr)
+  print(f"wrote {args.out}: the model's structure only; the custom forces are not in it, so simulated alone (e.g. "
+        f"python -m mujoco.viewer --mjcf={args.out}) it flies apart; watch a simulated run with `tendonsim replay`",
+        file=sys.stderr)
   return 0
 
 
@@ -358,11 +366,16 @@ def cmd_train(args) -> int:
   return train_cmd.cmd_train(args, load_params, _progress(args.no_progress))
 
 
+def cmd_replay(args) -> int:
+  from scripts import replay_cmd
+  return replay_cmd.run(args, load_params)
+
+
 def main(argv=None) -> int:
   args = _parser().parse_args(argv)
   handlers = {"reproduce": cmd_reproduce, "export-mjcf": cmd_export_mjcf, "sysid": cmd_sysid, "params": cmd_params,
               "simulate": cmd_simulate, "train": cmd_train,
-              "sweep": cmd_sweep, "tune": cmd_tune}
+              "sweep": cmd_sweep, "tune": cmd_tune, "replay": cmd_replay}
   try:
     return handlers[args.command](args)
   except InputError as e:
