@@ -2,6 +2,7 @@
 
   tendonsim reproduce [--mechanism tensegrity] [--params design|calibrated|PATH] [--out DIR] [--seed S]
   tendonsim export-mjcf [--params ...] [--out FILE]
+  tendonsim replay [--mechanism tensegrity|gripper] [--seconds S] [--out FILE.gif] [--viewer]
   tendonsim sysid | simulate | params | train | sweep | tune ...   (tendonsim COMMAND --help)
 
 Bad input ends with a one-line `error: ...` and exit status 2.
@@ -10,12 +11,13 @@ Bad input ends with a one-line `error: ...` and exit status 2.
 import argparse
 import sys
 
-from scripts import params_cmd, reproduce_cmd, sweep_cmd, sysid_cmd, train_cmd, tune_cmd
+from scripts import frontend, params_cmd, replay_cmd, reproduce_cmd, sweep_cmd, sysid_cmd, train_cmd, tune_cmd
 from tendonsim.errors import InputError, OutputExists
 
 HANDLERS = {"reproduce": reproduce_cmd.run, "export-mjcf": params_cmd.run_export_mjcf, "sysid": sysid_cmd.run,
             "params": params_cmd.run_params, "simulate": params_cmd.run_simulate, "train": train_cmd.run,
-            "sweep": sweep_cmd.run, "tune": tune_cmd.run}
+            "sweep": sweep_cmd.run, "tune": tune_cmd.run,
+            "replay": lambda args: replay_cmd.run(args, frontend.load_params)}
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -33,6 +35,7 @@ def _parser() -> argparse.ArgumentParser:
                       description="Gradient tuning of the controller gains over training scenarios, a random-search "
                                   "baseline with the same number of closed-loop evaluations, held-out metrics of both.")
   tune_cmd.add_arguments(tu)
+  replay_cmd.add_arguments(sub, frontend.MECHANISMS)
   return ap
 
 

@@ -9,8 +9,11 @@ from tendonsim.errors import InputError
 
 
 def add_arguments(sub) -> None:
-  e = sub.add_parser("export-mjcf", help="write the generated MJCF (opens in `python -m mujoco.viewer`)",
-                     description="Write the MJCF generated from a parameter set.")
+  e = sub.add_parser("export-mjcf", help="write the generated MJCF (bodies, tendons, motors; not the custom forces)",
+                     description="Write the MJCF generated from a parameter set. The tendon, spring, friction and "
+                                 "contact forces are custom laws applied from JAX and are not in the file: opened "
+                                 "alone in `python -m mujoco.viewer` and simulated, the model flies apart. To watch "
+                                 "a simulated run, use `tendonsim replay`.")
   e.add_argument("--mechanism", choices=frontend.MECHANISMS, default="tensegrity")
   e.add_argument("--params", default="design", help="design | calibrated | PATH (default: design)")
   e.add_argument("--out", default=None, help="output file (default: MECHANISM.xml)")
@@ -47,7 +50,9 @@ def run_export_mjcf(args) -> int:
   text = model.mjcf(p)
   model.mj_model(p)  # fails loudly here, not in the viewer, if the MJCF is bad
   pytree_io.write_atomic(args.out, text, overwrite=True)
-  print(f"wrote {args.out}; view it with: python -m mujoco.viewer --mjcf={args.out}", file=sys.stderr)
+  print(f"wrote {args.out}: the model's structure only; the custom forces are not in it, so simulated alone (e.g. "
+        f"python -m mujoco.viewer --mjcf={args.out}) it flies apart; watch a simulated run with `tendonsim replay`",
+        file=sys.stderr)
   return 0
 
 

@@ -34,8 +34,10 @@ def _tensegrity_protocols(work, part, name, plots, report):
 
 
 def _tensegrity_control(work, part, name, plots, report):
-  plots.t3_control(os.path.join(work, "t3_stiffness_control.png"), part.raw["T3"])
-  plots.t5_impulse(os.path.join(work, "t5_impulse.png"), part.raw["T5"])
+  from tendonsim import targets
+  paper = targets.TENSEGRITY
+  plots.t3_control(os.path.join(work, "t3_stiffness_control.png"), part.raw["T3"], (paper["T3.mode1"], paper["T3.mode2"]))
+  plots.t5_impulse(os.path.join(work, "t5_impulse.png"), part.raw["T5"], paper["T5.rigid_over_joint"])
   return report.control_section(part.figures, part.raw)
 
 
@@ -43,11 +45,12 @@ def _gripper_protocols(work, part, name, plots, report):
   from tendonsim import targets
   raw = part.raw
   plots.cam(os.path.join(work, "cam_spring.png"), raw["cam"])
-  plots.g1_family(os.path.join(work, "g1_torque_deflection.png"), raw["G1"])
+  plots.g1_family(os.path.join(work, "g1_torque_deflection.png"), raw["G1"], targets.GRIPPER)
   plots.g3_route(os.path.join(work, "g3_tension_route.png"), raw["G3"], targets.GRIPPER["G3"])
-  plots.g4_traces(os.path.join(work, "g4_stiffening.png"), raw["G4"])
-  plots.grasp(os.path.join(work, "g5_grasp.png"), raw["G5"]["outlines"], raw["G5"]["obj"], raw["G5"]["radius"],
-              "G5: pinch of the 50 mm, 120 N/m cylinder before release")
+  limit = lambda fid: report.CRITERIA[fid].value
+  plots.g4_traces(os.path.join(work, "g4_stiffening.png"), raw["G4"], change=limit("G4.change"),
+                  q2_dev=limit("G4.q2_dev"), factor=limit("G4.k2_factor"))
+  plots.g5_grasp(os.path.join(work, "g5_grasp.png"), raw["G5"], targets.GRIPPER["G5.mass"])
   return report.gripper_section(part.figures, raw, name)
 
 
@@ -89,6 +92,7 @@ def run(args) -> int:
             "params": dict(next(iter(param_meta.values())), by_mechanism=param_meta), "seed": args.seed,
             "mechanisms": list(mechanisms), "wall_time_s": timings, "jax": jax.__version__,
             "device": str(jax.devices()[0].device_kind), "x64": bool(jax.config.jax_enable_x64)}
+    figures = [report.judged(f) for f in figures]  # each with its tolerance and verdict
     pytree_io.write_atomic(os.path.join(work, "figures.json"), pytree_io.dumps({"meta": meta, "figures": figures}))
     pytree_io.write_atomic(os.path.join(work, "report.md"), report.report(meta, sections))
     if os.path.exists(out):
