@@ -1,8 +1,11 @@
 """The registry of mechanisms: each answers to the same names, so a front end or a study never branches on one.
 
 A `Mechanism` holds its parameter module (design(), load(path), save(), validate(), to_json()), its model module
-(mjcf(p), mj_model(p), put_model(p)) and its studies: the documents' figures (`reproduce`), the robustness sweep
-and the gain tuning (`sweep` and `tune`, see `learn.studies`).
+(mjcf(p), mj_model(p), put_model(p)), the pieces of one closed-loop scenario in the manner of MuJoCo Playground
+(`default_config()`; `prepare(p, config)` -> the simulated loop; `scenarios(key, config)` -> (batch, in_axes) for
+one `jax.vmap`; `run_one(loop, scenario, config)` -> metrics; `loss(loop, scenario, log_gains, config)` -> the
+tuner's loss), and its studies: the documents' figures (`reproduce`), the robustness sweep (`sweep`) and the gain
+tuning (`tune`).
 """
 
 import dataclasses
@@ -55,6 +58,11 @@ class Mechanism:
   gain_names: tuple  # the tuned gains, in their log-vector's order
   check_tune: Callable  # (TuneOptions) -> None; ValueError "field: why" for options it cannot run
   study_params: str  # the parameter set sweeps and tuning use when given "design" (the identified joint: calibrated)
+  default_config: Callable  # () -> SweepOptions with the mechanism's defaults filled in
+  prepare: Callable  # (p, SweepOptions, progress) -> the closed loop one scenario runs on
+  scenarios: Callable  # (key, SweepOptions) -> (scenario batch, in_axes)
+  run_one: Callable  # (loop, scenario, SweepOptions) -> {metric: scalar}
+  loss: Callable  # (loop, scenario, log-gains, SweepOptions) -> the tuner's loss of one scenario
 
   @property
   def params(self) -> ModuleType:
@@ -84,6 +92,7 @@ def _gripper_reproduce(p, seed: int, options: ReproduceOptions, models_dir, prog
 
 
 TENSEGRITY_SWEEP_HORIZON = 12.0  # s: a T3 segment's length
+GRIPPER_SWEEP_HORIZON = 3.5  # s: 1.5 s grasp, 2 s hold (jaxgripper.scenarios.HORIZON_S)
 
 
 def _tensegrity_sweep(p, options: SweepOptions, progress=None):
@@ -151,11 +160,63 @@ def _gripper_tune(p, opts, inputs: TuneInputs = TuneInputs(), progress=None) -> 
   return tune.study(p, opts, progress)
 
 
+def _tensegrity_prepare(p, config: SweepOptions, progress=None):
+  """The `ControlSetup` on p with the networks of `learn.setup.estimators`."""
+  from learn import setup as ls
+  pose, comp, _ = ls.estimators(p, models=config.models, seed=config.seed, pose_inputs=config.pose_inputs,
+                                dtype="float32" if config.float32 else None, progress=progress)
+  return ls.control_setup(p, pose, comp, mode=config.mode, t1_points=11)
+
+
+def _tensegrity_scenarios(key, config: SweepOptions):
+  from jaxtensegrity import scenarios
+  from sysid import paper
+  s = scenarios.draw(key, config.n, config.horizon, perturb_sigma=paper.perturbation_sigmas(paper.TENSEGRITY_FIT))
+  return s, scenarios.in_axes(s)
+
+
+def _tensegrity_run_one(setup, s, config: SweepOptions):
+  from jaxtensegrity import scenarios
+  from sysid import paper
+  return scenarios.run(setup, s, config.horizon, perturb_names=paper.TENSEGRITY_FIT)
+
+
+def _tensegrity_loss(setup, s, z, config: SweepOptions):
+  from jaxtensegrity import tune
+  return tune.scenario_loss(z, setup, s, config.horizon)[0]
+
+
+def _gripper_prepare(p, config: SweepOptions, progress=None):
+  """(the base set, its MJX model)."""
+  from jaxgripper import model, scenarios
+  base = scenarios.base_params(p)
+  return base, model.put_model(base)
+
+
+def _gripper_scenarios(key, config: SweepOptions):
+  from jaxgripper import params, scenarios
+  return scenarios.scenarios(key, config.n, scenarios.base_params(params.design()), config.horizon), scenarios.IN_AXES
+
+
+def _gripper_run_one(loop, s, config: SweepOptions):
+  from jaxgripper import scenarios
+  return scenarios.run_one(*loop, s, config.horizon, config.release)
+
+
+def _gripper_loss(loop, s, z, config: SweepOptions):
+  from jaxgripper import tune
+  return tune.scenario_loss(z, *loop, s, config.horizon)
+
+
 REGISTRY = {
     "tensegrity": Mechanism("tensegrity", "jaxtensegrity", _tensegrity_reproduce, _tensegrity_sweep, _tensegrity_tune,
-                            ("ki", "kp", "bandwidth", "excitation"), _tensegrity_check_tune, "calibrated"),
+                            ("ki", "kp", "bandwidth", "excitation"), _tensegrity_check_tune, "calibrated",
+                            lambda: SweepOptions(horizon=TENSEGRITY_SWEEP_HORIZON), _tensegrity_prepare,
+                            _tensegrity_scenarios, _tensegrity_run_one, _tensegrity_loss),
     "gripper": Mechanism("gripper", "jaxgripper", _gripper_reproduce, _gripper_sweep, _gripper_tune,
-                         ("kp1", "kp2", "ramp_rate"), lambda opts: None, "design"),
+                         ("kp1", "kp2", "ramp_rate"), lambda opts: None, "design",
+                         lambda: SweepOptions(horizon=GRIPPER_SWEEP_HORIZON), _gripper_prepare, _gripper_scenarios,
+                         _gripper_run_one, _gripper_loss),
 }
 
 

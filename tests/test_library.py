@@ -74,3 +74,22 @@ def test_library_errors_name_no_flag(tmp_path):
   with pytest.raises(OutputExists) as e:
     pytree_io.write_atomic(str(path), "{}")
   assert "--" not in str(e.value) and e.value.action == "overwrite it"
+
+
+def test_both_mechanisms_draw_scenarios_through_the_same_interface():
+  """default_config() and scenarios(key, config) -> (batch, in_axes) as one jax.vmap takes them (no simulation)."""
+  import jax
+
+  from learn import mechanisms
+  for name in mechanisms.REGISTRY:
+    m = mechanisms.get(name)
+    cfg = m.default_config()
+    assert cfg.horizon > 0, name
+    batch, in_axes = m.scenarios(jax.random.PRNGKey(0), dataclasses_replace(cfg, n=3))
+    sizes = jax.tree.leaves(jax.tree.map(lambda x, a: x.shape[a], batch, in_axes))
+    assert sizes and all(s == 3 for s in sizes), (name, sizes)
+
+
+def dataclasses_replace(obj, **kw):
+  import dataclasses
+  return dataclasses.replace(obj, **kw)
