@@ -383,3 +383,18 @@ def study(p: GripperParams, opts: tuning.TuneOptions, progress=None) -> dict:
   return {"meta": meta, "evaluations": evals, "gains": {n: as_dict(g) for n, g in gains.items()},
           "gain_units": {"kp1": "rad/(m s)", "kp2": "1/s", "ramp_rate": "N/s"}, "held_out": held_out,
           "history": {"gradient": h_grad, "random": h_rand}}
+
+
+def check(opts: tuning.TuneOptions) -> None:
+  """ValueError "field: why" for options `study` cannot run (its minibatches are slices of permutations of the
+  training set; the random search needs two minibatches; the descent one step after the screening)."""
+  starts = STARTS if opts.starts is None else opts.starts
+  if opts.batch > opts.train:
+    raise ValueError(f"batch: {opts.batch} is more than the {opts.train} training scenarios (train)")
+  if opts.steps < 2:
+    raise ValueError(f"steps: the random search needs >= 2 minibatch evaluations, got {opts.steps}")
+  if opts.population is not None and opts.population < 2:
+    raise ValueError(f"population: must be >= 2, got {opts.population}")
+  if starts < 0 or (starts and opts.steps < starts + 2):
+    raise ValueError(f"starts: {starts} starts need steps >= {starts + 2} (one Adam step after the screening), "
+                     f"got {opts.steps}")

@@ -154,6 +154,11 @@ def _tensegrity_check_tune(opts) -> None:
     raise ValueError(f"start: {e}") from None
 
 
+def _gripper_check_tune(opts) -> None:
+  from jaxgripper import tune
+  tune.check(opts)
+
+
 def _gripper_tune(p, opts, inputs: TuneInputs = TuneInputs(), progress=None) -> dict:
   """`jaxgripper.tune.study`; the inputs do not apply."""
   from jaxgripper import tune
@@ -214,7 +219,7 @@ REGISTRY = {
                             lambda: SweepOptions(horizon=TENSEGRITY_SWEEP_HORIZON), _tensegrity_prepare,
                             _tensegrity_scenarios, _tensegrity_run_one, _tensegrity_loss),
     "gripper": Mechanism("gripper", "jaxgripper", _gripper_reproduce, _gripper_sweep, _gripper_tune,
-                         ("kp1", "kp2", "ramp_rate"), lambda opts: None, "design",
+                         ("kp1", "kp2", "ramp_rate"), _gripper_check_tune, "design",
                          lambda: SweepOptions(horizon=GRIPPER_SWEEP_HORIZON), _gripper_prepare, _gripper_scenarios,
                          _gripper_run_one, _gripper_loss),
 }

@@ -17,8 +17,14 @@ import sys
 from tendonsim.errors import InputError
 
 HORIZON_S = 2.5  # s: the gripper's default, jaxgripper.tune.HORIZON_S (importing it pulls JAX into --help)
-ONLY = {"tensegrity": {"start": "default", "friction_width": None, "perturbed": False, "models": None},
-        "gripper": {"population": None, "starts": None}}  # options one mechanism reads, with their defaults
+ONLY = {  # options one mechanism reads: their default, and why the other refuses them
+    "tensegrity": {"start": ("default", "implemented for --mechanism tensegrity only (the gripper screens --starts)"),
+                   "friction_width": (None, "applies to --mechanism tensegrity only"),
+                   "perturbed": (False, "plant perturbations are implemented for --mechanism tensegrity only"),
+                   "models": (None, "applies to --mechanism tensegrity only")},
+    "gripper": {"population": (None, "the tensegrity's random search is a (1+1) strategy; --population is for "
+                                     "--mechanism gripper"),
+                "starts": (None, "screened starts are implemented for --mechanism gripper only")}}
 
 
 def add_arguments(parser) -> None:
@@ -71,18 +77,12 @@ def add_arguments(parser) -> None:
 
 
 def _check(args) -> None:
-  """Bad options as one-line errors, before any work."""
+  """Bad options as one-line errors, before any work (the mechanism's own checks follow in `run`)."""
   other = "gripper" if args.mechanism == "tensegrity" else "tensegrity"
-  for name, default in ONLY[other].items():
-    if getattr(args, name) != default:
-      flag = "--" + name.replace("_", "-")
-      why = {"starts": "screened starts are implemented for --mechanism gripper only",
-             "population": "the tensegrity's random search is a (1+1) strategy; --population is for --mechanism "
-                           "gripper",
-             "perturbed": "plant perturbations are implemented for --mechanism tensegrity only",
-             "start": "implemented for --mechanism tensegrity only (the gripper screens --starts)"}.get(
-                 name, f"applies to --mechanism {other} only")
-      raise InputError(f"{flag} {getattr(args, name)}: {why}" if name != "perturbed" else f"{flag}: {why}")
+  for name, (default, why) in ONLY[other].items():
+    v = getattr(args, name)
+    if v != default:
+      raise InputError(f"--{name.replace('_', '-')}{'' if isinstance(v, bool) else f' {v}'}: {why}")
   for name in ("steps", "batch", "train", "held_out"):
     if getattr(args, name) < 1:
       raise InputError(f"--{name.replace('_', '-')}: must be >= 1, got {getattr(args, name)}")
@@ -92,17 +92,9 @@ def _check(args) -> None:
     raise InputError(f"--sigma: must be > 0, got {args.sigma}")
   if args.friction_width is not None and not args.friction_width >= 0:
     raise InputError(f"--friction-width: must be >= 0 m/s, got {args.friction_width}")
-  if args.mechanism == "gripper":  # the gripper's minibatches are slices of permutations of the training set
-    starts = 4 if args.starts is None else args.starts
-    if args.batch > args.train:
-      raise InputError(f"--batch: {args.batch} is more than the {args.train} training scenarios (--train)")
-    if args.steps < 2:
-      raise InputError(f"--steps: the random search needs >= 2 minibatch evaluations, got {args.steps}")
-    if args.population is not None and args.population < 2:
-      raise InputError(f"--population: must be >= 2, got {args.population}")
-    if starts < 0 or (starts and args.steps < starts + 2):
-      raise InputError(f"--starts: {starts} starts need --steps >= {starts + 2} (one Adam step after the "
-                       f"screening), got {args.steps}")
+
+
+def _check_out(args) -> None:
   out = os.path.abspath(args.out)
   if os.path.exists(out) and not os.path.isdir(out):
     raise InputError(f"output '{args.out}' exists and is not a directory")
@@ -114,6 +106,7 @@ def _check(args) -> None:
 def run(args) -> int:
   from scripts import runtime
   _check(args)
+  _check_out(args)
   runtime.setup(x64=True)
   with runtime.quiet_stdout():
     import jax
@@ -125,8 +118,9 @@ def run(args) -> int:
   opts = tuning.TuneOptions(**{f.name: getattr(args, f.name) for f in dataclasses.fields(tuning.TuneOptions)})
   try:
     mech.check_tune(opts)
-  except ValueError as e:
-    raise InputError(f"--{e}") from None
+  except ValueError as e:  # "field: why" -> "--field: why"
+    field, _, why = str(e).partition(":")
+    raise InputError(f"--{field.replace('_', '-')}:{why}") from None
   p, name = frontend.load_params(mech.study_params if args.params == "design" else args.params, args.mechanism)
   inputs = mechanisms.TuneInputs(models=args.models, pose_inputs=args.pose_inputs)
   doc = mech.tune(p, opts, inputs, frontend.progress(args.no_progress))
