@@ -71,6 +71,15 @@ class Options:
   truncate: bool = True  # gradients truncated at each control period (`control.closed_loop`)
   seed: int = 0
 
+  def __post_init__(self):
+    for name, lo in (("steps", 1), ("batch", 1), ("held_out", 1), ("validation", 0), ("eval_every", 1)):
+      if getattr(self, name) < lo:
+        raise ValueError(f"{name}: must be >= {lo}, got {getattr(self, name)}")
+    for name, v, ok, bound in (("horizon", self.horizon, self.horizon > 0, "> 0 s"), ("lr", self.lr, self.lr > 0, "> 0"),
+                               ("estimate_weight", self.estimate_weight, self.estimate_weight >= 0, ">= 0")):
+      if not ok:
+        raise ValueError(f"{name}: must be {bound}, got {v}")
+
 
 def train(setup, key, opts: Options = Options(), validation=None, progress=None):
   """Adam on the compensator's weights of setup (a "compensated" `ControlSetup`, its gains held) for opts.steps

@@ -47,3 +47,9 @@ def progress(disabled: bool):
 def model_module(mechanism: str):
   from learn import mechanisms
   return mechanisms.get(mechanism).model
+
+
+def flag_error(e: ValueError) -> InputError:
+  """A library's "field: why" as the command line's "--field: why"."""
+  field, _, why = str(e).partition(":")
+  return InputError(f"--{field.replace('_', '-')}:{why}")

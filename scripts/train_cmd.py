@@ -127,27 +127,20 @@ def _end_to_end(args, p, progress) -> int:
   from learn import checkpoint, nets
   from learn import end_to_end as e2e
   from learn import setup as ls
-  from scripts import plots
+  from scripts import frontend, plots
   from tendonsim import pytree_io
   if checkpoint.latest(args.out) is None:
     raise InputError(f"--end-to-end starts from a supervised compensator: none in '{args.out}' "
                      "(run `tendonsim train compensator` there first)")
-  for name, v, lo in (("--steps", args.steps, 1), ("--batch", args.batch, 1), ("--held-out", args.held_out, 1),
-                       ("--validation", args.validation, 0), ("--eval-every", args.eval_every, 1)):
-    if v < lo:
-      raise InputError(f"{name}: must be >= {lo}, got {v}")
-  if not args.horizon > 0:
-    raise InputError(f"--horizon: must be > 0 s, got {args.horizon}")
-  if not args.estimate_weight >= 0:
-    raise InputError(f"--estimate-weight: must be >= 0, got {args.estimate_weight}")
-  lr = 3e-3 if args.lr is None else args.lr
-  if not lr > 0:
-    raise InputError(f"--lr: must be > 0, got {lr}")
+  try:
+    opts = e2e.Options(steps=args.steps, batch=args.batch, horizon=args.horizon, held_out=args.held_out,
+                       lr=3e-3 if args.lr is None else args.lr, validation=args.validation,
+                       eval_every=args.eval_every, layers=args.layers, estimate_weight=args.estimate_weight,
+                       seed=args.seed)
+  except ValueError as e:
+    raise frontend.flag_error(e) from None
   pose, _, _ = checkpoint.restore(args.pose_map)
   comp, cfg, extra = checkpoint.restore(args.out)
-  opts = e2e.Options(steps=args.steps, batch=args.batch, horizon=args.horizon, lr=lr, held_out=args.held_out,
-                     validation=args.validation, eval_every=args.eval_every, layers=args.layers,
-                     estimate_weight=args.estimate_weight, seed=args.seed)
   params, report, before, after = e2e.study(ls.control_setup(p, pose, comp), opts, progress)
   step = checkpoint.latest(args.out) + args.steps
   checkpoint.save(args.out, step, nets.merge(comp, params, nets.split(comp)[2]), cfg,

@@ -118,9 +118,8 @@ def run(args) -> int:
   opts = tuning.TuneOptions(**{f.name: getattr(args, f.name) for f in dataclasses.fields(tuning.TuneOptions)})
   try:
     mech.check_tune(opts)
-  except ValueError as e:  # "field: why" -> "--field: why"
-    field, _, why = str(e).partition(":")
-    raise InputError(f"--{field.replace('_', '-')}:{why}") from None
+  except ValueError as e:
+    raise frontend.flag_error(e) from None
   p, name = frontend.load_params(mech.study_params if args.params == "design" else args.params, args.mechanism)
   inputs = mechanisms.TuneInputs(models=args.models, pose_inputs=args.pose_inputs)
   doc = mech.tune(p, opts, inputs, frontend.progress(args.no_progress))
