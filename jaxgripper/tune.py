@@ -70,6 +70,9 @@ CONTACT_WIDTH = 0.1  # N, smoothing width of that penalty
 RAMP_DESIGN = 25.0 / (protocols.G4_STOP - protocols.G4_START)  # N/s, Exp. 4: 0 -> 25 N over 10 s
 
 
+NAMES = ("kp1", "kp2", "ramp_rate")  # the log-gain vector's order
+
+
 @struct.dataclass
 class Gains:
   """The tuned controller settings (all positive; tuned in log space)."""

@@ -27,6 +27,7 @@ import optax
 from jaxtensegrity import control, scenarios
 from tendonsim import tuning
 
+Gains = control.Gains  # the tuned gains (both mechanisms' tune modules name them Gains, NAMES, to_log, from_log)
 NAMES = ("ki", "kp", "bandwidth", "excitation")
 FLOOR = {"kp": 1e-3}  # N/(N/m): kp = 0 has no logarithm; tuning starts from this floor
 
@@ -230,3 +231,11 @@ def study(setup: control.ControlSetup, opts: tuning.TuneOptions, *, perturb_name
           "evaluations_used": {"gradient": h_grad["evaluations"][-1],
                                "random": h_rand["evaluations"][-1] if h_rand["evaluations"] else 0}}
   return {"meta": meta, "held_out": results, "history": {"gradient": h_grad, "random_search": h_rand}}
+
+
+def check(opts: tuning.TuneOptions) -> None:
+  """ValueError "field: why" for options `study` cannot run: a start `start_gains` cannot read."""
+  try:
+    start_gains(opts.start, control.default_gains(), opts.seed)
+  except ValueError as e:
+    raise ValueError(f"start: {e}") from None

@@ -146,17 +146,9 @@ def _tensegrity_tune(p, opts, inputs: TuneInputs = TuneInputs(), progress=None) 
   return doc
 
 
-def _tensegrity_check_tune(opts) -> None:
-  from jaxtensegrity import control, tune
-  try:
-    tune.start_gains(opts.start, control.default_gains(), opts.seed)
-  except ValueError as e:
-    raise ValueError(f"start: {e}") from None
-
-
-def _gripper_check_tune(opts) -> None:
-  from jaxgripper import tune
-  tune.check(opts)
+def _check_tune(package: str):
+  """The mechanism's `tune.check`."""
+  return lambda opts: importlib.import_module(f"{package}.tune").check(opts)
 
 
 def _gripper_tune(p, opts, inputs: TuneInputs = TuneInputs(), progress=None) -> dict:
@@ -215,11 +207,11 @@ def _gripper_loss(loop, s, z, config: SweepOptions):
 
 REGISTRY = {
     "tensegrity": Mechanism("tensegrity", "jaxtensegrity", _tensegrity_reproduce, _tensegrity_sweep, _tensegrity_tune,
-                            ("ki", "kp", "bandwidth", "excitation"), _tensegrity_check_tune, "calibrated",
+                            ("ki", "kp", "bandwidth", "excitation"), _check_tune("jaxtensegrity"), "calibrated",
                             lambda: SweepOptions(horizon=TENSEGRITY_SWEEP_HORIZON), _tensegrity_prepare,
                             _tensegrity_scenarios, _tensegrity_run_one, _tensegrity_loss),
     "gripper": Mechanism("gripper", "jaxgripper", _gripper_reproduce, _gripper_sweep, _gripper_tune,
-                         ("kp1", "kp2", "ramp_rate"), _gripper_check_tune, "design",
+                         ("kp1", "kp2", "ramp_rate"), _check_tune("jaxgripper"), "design",
                          lambda: SweepOptions(horizon=GRIPPER_SWEEP_HORIZON), _gripper_prepare, _gripper_scenarios,
                          _gripper_run_one, _gripper_loss),
 }

@@ -104,3 +104,14 @@ def test_end_to_end_options_refuse_bad_values_naming_the_field():
     with pytest.raises(ValueError, match=msg) as e:
       e2e.Options(**kw)
   assert str(frontend.flag_error(e.value)) == "--estimate-weight: must be >= 0, got -1.0"
+
+
+def test_the_tune_modules_are_symmetric():
+  import importlib
+
+  from learn import mechanisms
+  for name, m in mechanisms.REGISTRY.items():
+    tune = importlib.import_module(f"{m.package}.tune")
+    for attr in ("Gains", "NAMES", "to_log", "from_log", "tune_gradient", "tune_random", "study", "check"):
+      assert hasattr(tune, attr), f"{m.package}.tune.{attr}"
+    assert tune.NAMES == m.gain_names, name
