@@ -2,7 +2,7 @@
 
 Every control period the controller reads the tension sensors (averaged over
 the period: a boxcar anti-alias filter) and samples the IMU,
-estimates the applied force (Eq. 3, plus the compensator in mode 2, Eq. 4) and
+estimates the applied force (Eq. 3, plus the compensator in the "compensated" mode, Eq. 4) and
 the holder position (pose map), and updates the stiffness estimate K_hat (Eq. 1)
 over a sliding window. The data-driven stiffness model (T1's regression,
 tension = a + b K) gives the feed-forward tension for the target; an integral
