@@ -58,7 +58,7 @@ def t1(p: JointParams, progress, timings: dict, raw: dict, figures: list) -> Non
       "paper": paper, "sim": sim, "rel_diff": [targets.rel_diff(s, q) for s, q in zip(sim, paper)],
       "params": {"push_direction_base": [1.0, 0.0, 0.0], "deflection_m": protocols.T1_DEFLECTION,
                  "points": 21, "fit_range_m": [protocols.T1_FIT_FROM, protocols.T1_DEFLECTION], "friction": "quasi-static, mobilised by sliding since the push began"},
-      "note": "paper gives the end points only (0.2873 at 3 N, 0.3554 at 12 N)"})
+      "note": f"paper gives the end points only ({PAPER['T1'][3.0]} at 3 N, {PAPER['T1'][12.0]} at 12 N)"})
   gain_paper = (PAPER["T1"][12.0] - PAPER["T1"][3.0]) / 9.0
   figures.append({
       "id": "T1.gain", "quantity": "stiffness gain dK/dT (regression K = c + d T)", "units": "N/mm per N",

@@ -2,6 +2,11 @@
 
 import numpy as np
 
+from tendonsim import targets
+
+T = targets.TENSEGRITY
+K3, K12 = T["T1"][3.0], T["T1"][12.0]  # N/mm, the paper's T1 end points
+
 
 def _fmt(v, digits=4):
   if v is None:
@@ -38,10 +43,10 @@ def tensegrity_section(figures, raw, set_name) -> str:
   sens_line = ", ".join(f"`{n}` {100 * v:+.1f} %" for n, v in sorted(sens.items(), key=lambda kv: -abs(kv[1])))
   out = [f"## Tensegrity joint ({set_name} parameters)", "", figure_table(figures), ""]
   out += ["### T1 load-deflection", "",
-          f"Stiffness {k[0]:.4f} -> {k[-1]:.4f} N/mm over 3 -> 12 N (paper 0.2873 -> 0.3554): "
-          f"{100 * (k[0] / 0.2873 - 1):+.1f} % at 3 N and {100 * (k[-1] / 0.3554 - 1):+.1f} % at 12 N. "
+          f"Stiffness {k[0]:.4f} -> {k[-1]:.4f} N/mm over 3 -> 12 N (paper {K3} -> {K12}): "
+          f"{100 * (k[0] / K3 - 1):+.1f} % at 3 N and {100 * (k[-1] / K12 - 1):+.1f} % at 12 N. "
           f"The simulated stiffness rises by {100 * (k[-1] / k[0] - 1):.1f} % over the range, the paper's by "
-          f"{100 * (0.3554 / 0.2873 - 1):.1f} %.",
+          f"{100 * (K12 / K3 - 1):.1f} %.",
           "",
           f"Regression used by the controller (paper §3.1): tension = {t1['tension_of_K'][0]:.3f} + "
           f"{t1['tension_of_K'][1]:.3f} K (N, K in N/mm); K = {t1['K_of_tension'][0]:.4f} + "
@@ -208,11 +213,12 @@ def control_section(figures, raw) -> str:
          f"Achieved stiffness per target (N/mm), mode 1: {', '.join(f'{v:.4f}' for v in t3['per_target'][0])}; "
          f"mode 2: {', '.join(f'{v:.4f}' for v in t3['per_target'][1])} (targets "
          f"{', '.join(f'{v:.2f}' for v in t3['targets'])}). RMSE {r1:.4f} -> {r2:.4f} N/mm "
-         f"({100 * t3['reduction']:.1f} % reduction; paper 0.0337 -> 0.0156, 53.7 %). Mean estimate K^ over the "
+         f"({100 * t3['reduction']:.1f} % reduction; paper {T['T3.mode1']} -> {T['T3.mode2']}, "
+         f"{100 * T['T3.reduction']:.1f} %). Mean estimate K^ over the "
          f"second half: mode 1 {t3['k_hat_mean_last_half'][0]:.3f}, mode 2 {t3['k_hat_mean_last_half'][1]:.3f} N/mm; "
          f"largest pose-map error during the run {t3['pose_error_max_mm'][0]:.2f} / {t3['pose_error_max_mm'][1]:.2f} mm.",
          "",
-         ("Why mode 1 misses the paper's figure: " if r1 > 2 * 0.0337 else "What limits mode 1: ")
+         ("Why mode 1 misses the paper's figure: " if r1 > 2 * T["T3.mode1"] else "What limits mode 1: ")
          + "Eq. (3) sums the four tendon forces along directions "
          "computed from the pose map, and the central tendon (8 mm long, carrying about three times an actuation "
          "tension) turns a pose error dz into a force error of roughly T4 dz / l4: at 0.5 mm and 20 N that is "
