@@ -178,7 +178,7 @@ def t3_control(path, t3, paper_rmse=None):
   axes[0].set_ylabel("displacement (mm)")
   ax = axes[0].twinx()
   for i in range(2):
-    ax.plot(t, t3["force"][i], lw=0.8, label=f"force, mode {i + 1}")
+    ax.plot(t, t3["force"][i], lw=0.8, color=f"C{i}", label=f"force, mode {i + 1}")
   ax.set_ylabel("arm force (N)")
   ax.legend(fontsize=7, loc="upper right")
   axes[0].set_title("T3: 0.25 Hz, 0-8 mm disturbance; targets 0.28-0.34 N/mm, 12 s each")
@@ -186,15 +186,17 @@ def t3_control(path, t3, paper_rmse=None):
   centres = period * (np.arange(len(t3["cycle_target"])) + 0.25)
   for i in range(2):
     doc = "" if paper_rmse is None else f" (paper {paper_rmse[i]:g})"
-    axes[1].plot(centres, t3["cycles"][i], "o-", ms=4, label=f"mode {i + 1}: RMSE {t3['rmse'][i]:.4f} N/mm{doc}")
-    axes[1].plot(t, t3["k_hat"][i], lw=0.6, alpha=0.6, label=f"estimate K^, mode {i + 1}")
+    axes[1].plot(centres, t3["cycles"][i], "o-", ms=4, color=f"C{i}",
+                 label=f"mode {i + 1}: RMSE {t3['rmse'][i]:.4f} N/mm{doc}")
+    axes[1].plot(t, t3["k_hat"][i], lw=0.6, alpha=0.5, color=f"C{i}", label=f"estimate K^, mode {i + 1}")
   axes[1].step(centres, t3["cycle_target"], where="mid", color="k", lw=1.2, label="target")
   axes[1].set_ylim(0.0, max(0.5, 1.2 * max(t3["cycle_target"])))
   axes[1].set_ylabel("stiffness (N/mm)")
   axes[1].legend(fontsize=7, ncol=2)
   for i in range(2):
-    axes[2].plot(t, t3["tension_cmd"][i], lw=1, label=f"command, mode {i + 1}")
-    axes[2].plot(t, t3["tension"][i], lw=0.6, alpha=0.7, label=f"mean actuation tension, mode {i + 1}")
+    axes[2].plot(t, t3["tension_cmd"][i], lw=1.2, color=f"C{i}", label=f"command, mode {i + 1}")
+    axes[2].plot(t, t3["tension"][i], lw=0.6, alpha=0.6, color=f"C{i}", ls="--",
+                 label=f"mean actuation tension, mode {i + 1}")
   axes[2].set_xlabel("time (s)")
   axes[2].set_ylabel("tension (N)")
   axes[2].legend(fontsize=7, ncol=2)
