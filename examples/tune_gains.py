@@ -1,0 +1,12 @@
+# Adam on the gripper's log-gains (Kp1, Kp2, co-contraction ramp) with the closed loop's forward-mode gradient.
+import jax
+from jaxgripper import model, params, sweep as gsweep, tune
+
+jax.config.update("jax_enable_x64", True)
+base = gsweep.base_params(params.design())
+m, horizon = model.put_model(base), 1.0  # s
+train = gsweep.scenarios(jax.random.PRNGKey(0), 4, base, horizon)
+g0 = tune.design_gains(base)
+gains, history = tune.tune_gradient(base, m, train, g0, steps=3, batch=2, lr=0.25, seed=0, horizon_s=horizon)
+print(f"design {tune.as_dict(g0)} -> tuned {tune.as_dict(gains)}; minibatch loss before each step: "
+      + ", ".join(f"{v:.4f}" for v in history["loss"]))
