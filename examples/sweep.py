@@ -1,6 +1,6 @@
 # 16 random grasps (object size, stiffness, mass, offset, setpoints, a push after release) in one vmapped call.
 import jax
-from jaxgripper import model, params, sweep as gsweep
+from jaxgripper import model, params, scenarios as gsweep
 from tendonsim import sweep
 
 jax.config.update("jax_enable_x64", True)

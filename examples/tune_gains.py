@@ -1,6 +1,6 @@
 # Adam on the gripper's log-gains (Kp1, Kp2, co-contraction ramp) with the closed loop's forward-mode gradient.
 import jax
-from jaxgripper import model, params, sweep as gsweep, tune
+from jaxgripper import model, params, scenarios as gsweep, tune
 
 jax.config.update("jax_enable_x64", True)
 base = gsweep.base_params(params.design())
