@@ -311,22 +311,12 @@ def cmd_sysid(args) -> int:
 
 
 def cmd_params(args) -> int:
-  import json
-
   from scripts import runtime
   from tendonsim import pytree_io
   with runtime.quiet_stdout():
     p, _ = load_params(args.params, args.mechanism)
   mod = _params_module(args.mechanism)
-  data = pytree_io.to_dict(p)
-  for item in args.set:
-    name, sep, value = item.partition("=")
-    if not sep or name not in data:
-      raise InputError(f"--set: expected NAME=VALUE with a known parameter name, got '{item}'")
-    try:
-      data[name] = json.loads(value)
-    except json.JSONDecodeError:
-      raise InputError(f"--set {name}: value '{value}' is not a number or JSON list") from None
+  data = pytree_io.set_values(type(p), pytree_io.to_dict(p), args.set)  # a scalar fills a vector field
   q = mod.validate(pytree_io.from_dict(type(p), data, "--set"))
   text = mod.to_json(q)
   if args.out:

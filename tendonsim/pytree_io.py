@@ -1,9 +1,12 @@
 """Parameter pytrees <-> JSON, with validation at the point of entry.
 
 A mechanism's parameters are one `flax.struct.dataclass`. Each array field is
-declared with `param(units, lo, hi, shape)`; those bounds are checked once,
-when a set is made or loaded, and a violation raises `InputError` with a
-one-line message naming the field and the value.
+declared with `param(units, lo, hi, shape)` and each static float with
+`static_param(default, units, lo, hi)`; every field has both bounds (the upper
+one argued in its comment). They are checked once, when a set is made or
+loaded, and a violation raises `InputError` with a one-line message naming the
+field and the value. The file format (strict types, units, `base`) is
+`tendonsim.schema`'s.
 """
 
 import dataclasses
@@ -17,6 +20,7 @@ from typing import Any, TypeVar
 import numpy as np
 from flax import struct
 
+from tendonsim import schema
 from tendonsim.errors import InputError
 
 T = TypeVar("T")
@@ -29,6 +33,16 @@ def param(units: str, lo: float | None = None, hi: float | None = None,
       units=units, lo=lo, hi=hi, shape=shape, lo_open=lo_open, doc=doc))
 
 
+def static_param(default: float, units: str, lo: float, hi: float, lo_open: bool = True):
+  """A static (non-differentiable) float field, e.g. a timestep: changing it recompiles."""
+  return struct.field(pytree_node=False, default=default, metadata=dict(
+      units=units, lo=lo, hi=hi, shape=(), lo_open=lo_open, static=True))
+
+
+def static_fields(cls) -> list[dataclasses.Field]:
+  return [f for f in dataclasses.fields(cls) if f.metadata.get("static")]
+
+
 def array_fields(cls) -> list[dataclasses.Field]:
   return [f for f in dataclasses.fields(cls) if f.metadata.get("pytree_node", True)
           and "units" in f.metadata]
@@ -36,42 +50,52 @@ def array_fields(cls) -> list[dataclasses.Field]:
 
 def check_field(name: str, value: Any, meta: dict) -> np.ndarray:
   """Converts one field to float64 and checks its shape, finiteness and bounds."""
+  if isinstance(value, (bool, np.bool_, str, bytes)) or value is None:
+    raise InputError(f"parameter '{name}': expected a number or list of numbers, got {schema.show(value)}")
   try:
     arr = np.asarray(value, dtype=np.float64)
-  except (TypeError, ValueError):
-    raise InputError(f"parameter '{name}': expected a number or list of numbers, got {value!r}") from None
+  except (TypeError, ValueError, OverflowError):
+    raise InputError(f"parameter '{name}': expected a number or list of numbers, got {schema.show(value)}") from None
   shape = tuple(meta.get("shape", ()))
   if arr.shape != shape:
-    raise InputError(f"parameter '{name}': expected shape {list(shape)}, got {list(arr.shape)} ({value!r})")
+    raise InputError(f"parameter '{name}': expected shape {list(shape)}, got {list(arr.shape)} ({schema.show(value)})")
   if not np.all(np.isfinite(arr)):
-    raise InputError(f"parameter '{name}': must be finite, got {arr.tolist()!r}")
+    raise InputError(f"parameter '{name}': must be finite, got {schema.show(arr)}")
   lo, hi = meta.get("lo"), meta.get("hi")
   if lo is not None:
     bad = arr <= lo if meta.get("lo_open") else arr < lo
     if np.any(bad):
       rel = ">" if meta.get("lo_open") else ">="
-      raise InputError(f"parameter '{name}': must be {rel} {lo} {meta['units']}, got {arr.tolist()!r}")
+      raise InputError(f"parameter '{name}': must be {rel} {lo} {meta['units']}, got {schema.show(arr)}")
   if hi is not None and np.any(arr > hi):
-    raise InputError(f"parameter '{name}': must be <= {hi} {meta['units']}, got {arr.tolist()!r}")
+    raise InputError(f"parameter '{name}': must be <= {hi} {meta['units']}, got {schema.show(arr)}")
   return arr
 
 
-def from_dict(cls: type[T], data: dict, name: str) -> T:
-  """Builds `cls` from a plain dict: every array field present, none unknown."""
+def from_dict(cls: type[T], data: dict, name: str, units: dict | None = None, base: Any = None) -> T:
+  """Builds `cls` from JSON values (see `tendonsim.schema`): strict types and shapes, values given in
+  `units` converted to each field's unit, every field present unless `base` (a `cls`) supplies it."""
   if not isinstance(data, dict):
     raise InputError(f"{name}: expected a JSON object of parameters, got {type(data).__name__}")
   fields = {f.name: f for f in dataclasses.fields(cls)}
-  unknown = sorted(set(data) - set(fields))
-  if unknown:
-    raise InputError(f"{name}: unknown parameter '{unknown[0]}'")
+  for key in list(data) + list(units or {}):
+    if key not in fields:
+      raise schema.unknown_key(name, key, fields)
   values = {}
   for f in dataclasses.fields(cls):
     if f.name not in data:
-      raise InputError(f"{name}: missing parameter '{f.name}'")
-    if "units" in f.metadata:
-      values[f.name] = check_field(f.name, data[f.name], f.metadata)
-    else:
+      if base is None:
+        raise InputError(f"{name}: missing parameter '{f.name}' (or name a base set, \"base\": \"design\")")
+      values[f.name] = getattr(base, f.name)
+      continue
+    meta = f.metadata
+    if "units" not in meta:
       values[f.name] = data[f.name]
+      continue
+    factor = schema.conversion(f.name, units[f.name], meta["units"]) if f.name in (units or {}) else 1.0
+    arr = schema.strict_array(f.name, data[f.name], tuple(meta.get("shape", ()))) * factor
+    arr = check_field(f.name, arr, meta)
+    values[f.name] = float(arr) if meta.get("static") else arr
   return cls(**values)
 
 
@@ -80,7 +104,7 @@ def to_dict(params: Any) -> dict:
   out = {}
   for f in dataclasses.fields(params):
     v = getattr(params, f.name)
-    if "units" in f.metadata:
+    if "units" in f.metadata and not f.metadata.get("static"):
       arr = np.asarray(v, dtype=np.float64)
       out[f.name] = arr.tolist() if arr.ndim else float(arr)
     else:
@@ -89,7 +113,7 @@ def to_dict(params: Any) -> dict:
 
 
 def units(cls) -> dict[str, str]:
-  return {f.name: f.metadata["units"] for f in array_fields(cls)}
+  return {f.name: f.metadata["units"] for f in dataclasses.fields(cls) if "units" in f.metadata}
 
 
 def content_hash(params: Any) -> str:
@@ -100,15 +124,34 @@ def content_hash(params: Any) -> str:
 
 def read_json(path: str, what: str) -> Any:
   """Reads a JSON file; a missing or malformed file gives a one-line InputError."""
-  try:
-    with open(path, encoding="utf-8") as fh:
-      text = fh.read()
-  except OSError as e:
-    raise InputError(f"{what} '{path}': cannot read ({e.strerror})") from None
+  text = read_text(path, what)
   try:
     return json.loads(text)  # NaN/Infinity parse, so that field validation can name the field
   except json.JSONDecodeError as e:
     raise InputError(f"{what} '{path}': not valid JSON (line {e.lineno}, column {e.colno}: {e.msg})") from None
+  except RecursionError:
+    raise InputError(f"{what} '{path}': JSON nested too deeply") from None
+
+
+MAX_INPUT_BYTES = 256 * 2**20
+
+
+def read_text(path: str, what: str) -> str:
+  """A UTF-8 text file's contents; unreadable, oversized, binary or non-UTF-8 files give a one-line InputError."""
+  try:
+    if os.path.isdir(path):
+      raise InputError(f"{what} '{path}': is a directory")
+    if os.path.getsize(path) > MAX_INPUT_BYTES:
+      raise InputError(f"{what} '{path}': larger than {MAX_INPUT_BYTES >> 20} MiB")
+    with open(path, encoding="utf-8") as fh:
+      text = fh.read()
+  except OSError as e:
+    raise InputError(f"{what} '{path}': cannot read ({e.strerror})") from None
+  except UnicodeDecodeError as e:
+    raise InputError(f"{what} '{path}': not UTF-8 text (byte {e.start})") from None
+  if "\x00" in text:
+    raise InputError(f"{what} '{path}': binary (NUL byte), not text")
+  return text
 
 
 def write_atomic(path: str, text: str, overwrite: bool = False) -> None:
@@ -164,20 +207,45 @@ def _finite(obj):
   return obj
 
 
-def load_file(cls: type[T], path: str, mechanism: str, static: tuple[str, ...] = ()) -> T:
-  """Reads a parameter file written by a mechanism's `to_json` (or a bare dict of parameters).
+def load_file(cls: type[T], path: str, mechanism: str, bases: dict | None = None) -> T:
+  """Reads a parameter file (`tendonsim.schema`'s format, or a bare dict of every parameter).
 
-  static: non-array fields (floats) converted here; validation of values is the caller's.
+  bases: name -> function returning that shipped set, for files that name a
+  `base`. Cross-field validation is the caller's.
   """
-  data = read_json(path, "parameter file")
-  if isinstance(data, dict) and "params" in data:
-    if data.get("mechanism", mechanism) != mechanism:
-      raise InputError(f"parameter file '{path}': mechanism is '{data.get('mechanism')}', expected '{mechanism}'")
-    data = data["params"]
-  for key in static:
-    if isinstance(data, dict) and key in data:
-      try:
-        data = dict(data, **{key: float(data[key])})
-      except (TypeError, ValueError):
-        raise InputError(f"parameter '{key}': expected a number, got {data[key]!r}") from None
-  return from_dict(cls, data, f"parameter file '{path}'")
+  where = f"parameter file '{path}'"
+  base, units_, data = schema.split_file(read_json(path, "parameter file"), where, mechanism)
+  start = None
+  if base is not None:
+    if base not in (bases or {}):
+      raise InputError(f"{where}: base '{base}' is not available for the {mechanism}")
+    start = bases[base]()
+  return from_dict(cls, data, where, units_, start)
+
+
+def file_text(mechanism: str, cls, p) -> str:
+  """The parameter file the tool writes for p, checked to reload to the same values (no null, no rounding)."""
+  text = dumps({"mechanism": mechanism, "units": units(cls), "params": to_dict(p)})
+  again = from_dict(cls, json.loads(text)["params"], "written parameter file")
+  if to_dict(again) != to_dict(p):
+    raise InputError(f"parameter set for the {mechanism} does not survive a JSON round trip")
+  return text
+
+
+def set_values(cls, data: dict, assignments: list[str], where: str = "--set") -> dict:
+  """data (a `to_dict` view) with NAME=VALUE assignments applied; VALUE is JSON, a scalar fills a vector field."""
+  fields = {f.name: f for f in dataclasses.fields(cls) if "units" in f.metadata}
+  out = dict(data)
+  for item in assignments:
+    name, sep, value = item.partition("=")
+    name = name.strip()
+    if not sep:
+      raise InputError(f"{where}: expected NAME=VALUE, got {schema.show(item)}")
+    if name not in fields:
+      raise schema.unknown_key(where, name, fields)
+    try:
+      parsed = json.loads(value, parse_constant=lambda c: float(c))
+    except (json.JSONDecodeError, RecursionError):
+      raise InputError(f"{where} {name}: value {schema.show(value)} is not a number or JSON list") from None
+    out[name] = schema.broadcast(name, parsed, tuple(fields[name].metadata.get("shape", ())))
+  return out
