@@ -29,64 +29,64 @@ class GripperParams:
   """Gripper parameters (see the module docstring for the plane and signs)."""
 
   # --- geometry (thesis Table I) ---
-  r_a: np.ndarray = param("m", 0.0, 0.1, lo_open=True)  # actuator pulley radius, 7.5 mm; <= 0.1 m: a pulley in a 10 mm wide finger; 0.1 m is a hand
-  r1: np.ndarray = param("m", 0.0, 0.1, lo_open=True)  # joint-1 pulley radius, 7.5 mm; <= 0.1 m: a pulley in a 10 mm wide finger
-  r2: np.ndarray = param("m", 0.0, 0.1, lo_open=True)  # joint-2 pulley radius, 7.5 mm; <= 0.1 m: a pulley in a 10 mm wide finger
-  r4: np.ndarray = param("m", 0.0, 0.1, lo_open=True)  # differential pulley radius (Eq. 12-13 assume r4 = r1 = r2); <= 0.1 m: a pulley in a 10 mm wide finger
-  L0: np.ndarray = param("m", 0.0, 0.5, lo_open=True)  # base length between the joints 1, 40 mm; <= 0.5 m: a hand-sized gripper
-  L1: np.ndarray = param("m", 0.0, 0.5, lo_open=True)  # proximal phalanx, 47.5 mm; <= 0.5 m: a hand-sized gripper
-  L2: np.ndarray = param("m", 0.0, 0.5, lo_open=True)  # middle phalanx, 47.5 mm (the distal quarter circle follows); <= 0.5 m: a hand-sized gripper
-  width: np.ndarray = param("m", 0.0, 0.1, lo_open=True)  # phalanx width W1 = W2 = W3, 10 mm; radius of the distal quarter circle; <= 0.1 m: a finger
-  q_min: np.ndarray = param("rad", -math.pi, math.pi, shape=(2,))  # joint limits (opening) of joints 1, 2; within half a turn
-  q_max: np.ndarray = param("rad", -math.pi, math.pi, shape=(2,))  # joint limits (closing): 90 deg each; within half a turn
-  limit_k: np.ndarray = param("N m/rad", 0.0, 1e4, lo_open=True)  # stiffness of the smooth joint stops (printed end stops); <= 1e4 N m/rad: a steel stop; the explicit step cannot hold stiffer
-  limit_width: np.ndarray = param("rad", 0.0, 1.0, lo_open=True)  # smoothing width of the joint stops; <= 1 rad, wider than the joints' range is no stop
-  phalanx_mass: np.ndarray = param("kg", 0.0, 10.0, lo_open=True, shape=(2,))  # PLA 10x10x47.5 mm at 100 % infill ~6 g, plus rods and pulleys; <= 10 kg: a finger
-  joint_damping: np.ndarray = param("N m s/rad", 0.0, 100.0, shape=(2,))  # bushing viscous drag of joints 1, 2; <= 100 N m s/rad: the motor could not move the finger
-  joint_friction: np.ndarray = param("N m", 0.0, 100.0, shape=(2,))  # bushing Coulomb torque of joints 1, 2 (G1 ignores it); <= 100 N m: 100x the largest actuation torque
-  gravity: np.ndarray = param("m/s^2", -100.0, 100.0, shape=(2,))  # in the gripper plane; fingers point down; within 10 g per axis: any pose on Earth, with margin for a robot arm's < 2 g
+  r_a: np.ndarray = param("m", 0.0, lo_open=True, limit=0.1)  # actuator pulley radius, 7.5 mm; <= 0.1 m: a pulley in a 10 mm wide finger; 0.1 m is a hand
+  r1: np.ndarray = param("m", 0.0, lo_open=True, limit=0.1)  # joint-1 pulley radius, 7.5 mm; <= 0.1 m: a pulley in a 10 mm wide finger
+  r2: np.ndarray = param("m", 0.0, lo_open=True, limit=0.1)  # joint-2 pulley radius, 7.5 mm; <= 0.1 m: a pulley in a 10 mm wide finger
+  r4: np.ndarray = param("m", 0.0, lo_open=True, limit=0.1)  # differential pulley radius (Eq. 12-13 assume r4 = r1 = r2); <= 0.1 m: a pulley in a 10 mm wide finger
+  L0: np.ndarray = param("m", 0.0, lo_open=True, limit=0.5)  # base length between the joints 1, 40 mm; <= 0.5 m: a hand-sized gripper
+  L1: np.ndarray = param("m", 0.0, lo_open=True, limit=0.5)  # proximal phalanx, 47.5 mm; <= 0.5 m: a hand-sized gripper
+  L2: np.ndarray = param("m", 0.0, lo_open=True, limit=0.5)  # middle phalanx, 47.5 mm (the distal quarter circle follows); <= 0.5 m: a hand-sized gripper
+  width: np.ndarray = param("m", 0.0, lo_open=True, limit=0.1)  # phalanx width W1 = W2 = W3, 10 mm; radius of the distal quarter circle; <= 0.1 m: a finger
+  q_min: np.ndarray = param("rad", shape=(2,), limit=(-math.pi, math.pi))  # joint limits (opening) of joints 1, 2; within half a turn
+  q_max: np.ndarray = param("rad", shape=(2,), limit=(-math.pi, math.pi))  # joint limits (closing): 90 deg each; within half a turn
+  limit_k: np.ndarray = param("N m/rad", 0.0, lo_open=True, limit=1e4)  # stiffness of the smooth joint stops (printed end stops); <= 1e4 N m/rad: a steel stop; the explicit step cannot hold stiffer
+  limit_width: np.ndarray = param("rad", 0.0, lo_open=True, limit=1.0)  # smoothing width of the joint stops; <= 1 rad, wider than the joints' range is no stop
+  phalanx_mass: np.ndarray = param("kg", 0.0, lo_open=True, shape=(2,), limit=10.0)  # PLA 10x10x47.5 mm at 100 % infill ~6 g, plus rods and pulleys; <= 10 kg: a finger
+  joint_damping: np.ndarray = param("N m s/rad", 0.0, shape=(2,), limit=100.0)  # bushing viscous drag of joints 1, 2; <= 100 N m s/rad: the motor could not move the finger
+  joint_friction: np.ndarray = param("N m", 0.0, shape=(2,), limit=100.0)  # bushing Coulomb torque of joints 1, 2 (G1 ignores it); <= 100 N m: 100x the largest actuation torque
+  gravity: np.ndarray = param("m/s^2", shape=(2,), limit=(-100.0, 100.0))  # in the gripper plane; fingers point down; within 10 g per axis: any pose on Earth, with margin for a robot arm's < 2 g
 
   # --- non-linear springs (thesis Eq. 7, §V) ---
-  spring_a: np.ndarray = param("N/m^2", 0.0, 1e9)  # a = 2 N/cm^2 (springs 1, 2; spring 3 has 2a); <= 1e9 N/m^2: 1e5x the cam's 2 N/cm^2
-  spring_b: np.ndarray = param("N/m", 0.0, 1e6)  # b = 0: Eq. (23) designs the cam for a x^2 + c; <= 1e6 N/m: a steel bar, no longer a spring
-  spring_c: np.ndarray = param("N", 0.0, 1e4)  # c = 1 N; <= 10 kN: the fishing line breaks two orders earlier
-  spring_x0: np.ndarray = param("m", -1.0, 1.0)  # deflection offset of Eq. (7); 0 for the cam design; within 1 m, beyond the 8 cm travel
-  spring_travel: np.ndarray = param("m", 0.0, 1.0, lo_open=True)  # cam contour length: the linear springs reach 8 cm at most (thesis §4.1); <= 1 m: 12x the 8 cm the linear springs reach
-  tendon_k: np.ndarray = param("N/m", 0.0, 1e9, lo_open=True)  # multi-strand PE fishing line, ~0.5 m per route (thesis §VIII: it stretches); <= 1e9 N/m: 1 mm steel wire 20 mm long; a 0.5 m line is softer
+  spring_a: np.ndarray = param("N/m^2", 0.0, limit=1e9)  # a = 2 N/cm^2 (springs 1, 2; spring 3 has 2a); <= 1e9 N/m^2: 1e5x the cam's 2 N/cm^2
+  spring_b: np.ndarray = param("N/m", 0.0, limit=1e6)  # b = 0: Eq. (23) designs the cam for a x^2 + c; <= 1e6 N/m: a steel bar, no longer a spring
+  spring_c: np.ndarray = param("N", 0.0, limit=1e4)  # c = 1 N; <= 10 kN: the fishing line breaks two orders earlier
+  spring_x0: np.ndarray = param("m", limit=(-1.0, 1.0))  # deflection offset of Eq. (7); 0 for the cam design; within 1 m, beyond the 8 cm travel
+  spring_travel: np.ndarray = param("m", 0.0, lo_open=True, limit=1.0)  # cam contour length: the linear springs reach 8 cm at most (thesis §4.1); <= 1 m: 12x the 8 cm the linear springs reach
+  tendon_k: np.ndarray = param("N/m", 0.0, lo_open=True, limit=1e9)  # multi-strand PE fishing line, ~0.5 m per route (thesis §VIII: it stretches); <= 1e9 N/m: 1 mm steel wire 20 mm long; a 0.5 m line is softer
 
   # --- friction along each tendon (thesis Eq. 14-15, Exp. 2) ---
-  wrist_wrap: np.ndarray = param("rad", 0.0, 20 * math.pi, shape=(4,))  # the four bearing pulleys in the wrist: 0.25 pi each; double winding adds 2 pi on the last two; <= 10 turns
-  bearing_fd: np.ndarray = param("1", 0.0, 1.0)  # rolling-bearing friction-moment coefficient f_d, deep-groove ball bearing ~0.0015; <= 1: 600x a deep-groove bearing's f_d
-  bearing_d: np.ndarray = param("m", 0.0, 0.1, lo_open=True)  # bearing diameter d (3 x 10 mm bearings: mean 6.5 mm); <= 0.1 m: a bearing in a hand-sized wrist
-  pulley_r: np.ndarray = param("m", 0.0, 0.1, lo_open=True)  # radius r_p of the wrist pulleys, 7.5 mm; <= 0.1 m: a pulley in a hand-sized wrist
-  bushing_mu: np.ndarray = param("1", 0.0, 2.0)  # Igus plastic bushing on a 2 mm aluminium rod, mu ~0.15; <= 2: rubber on rough surfaces is the highest dry friction
-  bushing_rj: np.ndarray = param("m", 0.0, 0.05, lo_open=True)  # journal radius r_j: the 2 mm rods, 1 mm; <= 50 mm: a journal in a 10 mm finger
-  pin_mu: np.ndarray = param("1", 0.0, 2.0)  # line slipping over a printed routing pin (Eq. 14), ~0.15; <= 2: rubber on rough surfaces is the highest dry friction
-  pin_wrap: np.ndarray = param("rad", 0.0, 2 * math.pi)  # wrap at each routing pin in the phalanges: 30 deg (alternating pins); <= one turn at one pin
-  constant_loss: np.ndarray = param("N", 0.0, 1e3, shape=(8,))  # Coulomb-like loss per route element (friction.route_etas order); the thesis's model has none (Exp. 2 shows one); <= 1 kN: the fishing line breaks an order earlier
-  friction_velocity: np.ndarray = param("m/s", 0.0, 1.0, lo_open=True)  # smooth-sign width of the sliding velocity; <= 1 m/s, 10x the fastest tendon slide
+  wrist_wrap: np.ndarray = param("rad", 0.0, shape=(4,), limit=20 * math.pi)  # the four bearing pulleys in the wrist: 0.25 pi each; double winding adds 2 pi on the last two; <= 10 turns
+  bearing_fd: np.ndarray = param("1", 0.0, limit=1.0)  # rolling-bearing friction-moment coefficient f_d, deep-groove ball bearing ~0.0015; <= 1: 600x a deep-groove bearing's f_d
+  bearing_d: np.ndarray = param("m", 0.0, lo_open=True, limit=0.1)  # bearing diameter d (3 x 10 mm bearings: mean 6.5 mm); <= 0.1 m: a bearing in a hand-sized wrist
+  pulley_r: np.ndarray = param("m", 0.0, lo_open=True, limit=0.1)  # radius r_p of the wrist pulleys, 7.5 mm; <= 0.1 m: a pulley in a hand-sized wrist
+  bushing_mu: np.ndarray = param("1", 0.0, limit=2.0)  # Igus plastic bushing on a 2 mm aluminium rod, mu ~0.15; <= 2: rubber on rough surfaces is the highest dry friction
+  bushing_rj: np.ndarray = param("m", 0.0, lo_open=True, limit=0.05)  # journal radius r_j: the 2 mm rods, 1 mm; <= 50 mm: a journal in a 10 mm finger
+  pin_mu: np.ndarray = param("1", 0.0, limit=2.0)  # line slipping over a printed routing pin (Eq. 14), ~0.15; <= 2: rubber on rough surfaces is the highest dry friction
+  pin_wrap: np.ndarray = param("rad", 0.0, limit=2 * math.pi)  # wrap at each routing pin in the phalanges: 30 deg (alternating pins); <= one turn at one pin
+  constant_loss: np.ndarray = param("N", 0.0, shape=(8,), limit=1e3)  # Coulomb-like loss per route element (friction.route_etas order); the thesis's model has none (Exp. 2 shows one); <= 1 kN: the fishing line breaks an order earlier
+  friction_velocity: np.ndarray = param("m/s", 0.0, lo_open=True, limit=1.0)  # smooth-sign width of the sliding velocity; <= 1 m/s, 10x the fastest tendon slide
   relax_fraction: np.ndarray = param("1", 0.0, 1.0)  # viscoelastic relaxation of line tension at a pause (Exp. 2), fraction
-  relax_time: np.ndarray = param("s", 0.0, 1e4, lo_open=True)  # its time constant; <= 1e4 s: slower relaxation is no relaxation within a grasp
+  relax_time: np.ndarray = param("s", 0.0, lo_open=True, limit=1e4)  # its time constant; <= 1e4 s: slower relaxation is no relaxation within a grasp
 
   # --- differential and remote sensing (thesis §III-D, §VIII-C) ---
   outlet_angle: np.ndarray = param("rad", -0.5, 0.5)  # non-parallel differential outlet: about 7 deg in the prototype
-  encoder_resolution: np.ndarray = param("rad", 0.0, 1.0)  # AMS AS5048A, 14 bit; <= 1 rad: 2 bits per turn
+  encoder_resolution: np.ndarray = param("rad", 0.0, limit=1.0)  # AMS AS5048A, 14 bit; <= 1 rad: 2 bits per turn
 
   # --- motors and control (thesis §IV, §VIII-C) ---
-  motor_speed_max: np.ndarray = param("rad/s", 0.0, 1e3, lo_open=True)  # Dynamixel MX-64 no-load speed, 63 rpm; <= 1e3 rad/s: 10 krpm at the output of a geared servo
-  motor_tau: np.ndarray = param("s", 0.0, 10.0, lo_open=True)  # low-level velocity loop lag; <= 10 s: 300 controller cycles
-  kp1: np.ndarray = param("rad/(m s)", 0.0, 1e6)  # inner loop on spring deflection: 0.2 s time constant; <= 1e6 rad/(m s): 1e3x the 0.2 s design loop
-  kp2: np.ndarray = param("1/s", 0.0, 1e4)  # outer loop on q2, kept below the inner loop (K1 e1 > K2 e2); <= 1e4 1/s: 1e4x the design outer loop
+  motor_speed_max: np.ndarray = param("rad/s", 0.0, lo_open=True, limit=1e3)  # Dynamixel MX-64 no-load speed, 63 rpm; <= 1e3 rad/s: 10 krpm at the output of a geared servo
+  motor_tau: np.ndarray = param("s", 0.0, lo_open=True, limit=10.0)  # low-level velocity loop lag; <= 10 s: 300 controller cycles
+  kp1: np.ndarray = param("rad/(m s)", 0.0, limit=1e6)  # inner loop on spring deflection: 0.2 s time constant; <= 1e6 rad/(m s): 1e3x the 0.2 s design loop
+  kp2: np.ndarray = param("1/s", 0.0, limit=1e4)  # outer loop on q2, kept below the inner loop (K1 e1 > K2 e2); <= 1e4 1/s: 1e4x the design outer loop
 
   # --- object (thesis §III-F, Exp. 4-5) ---
   object_radius: np.ndarray = param("m", 0.0125, 0.0325)  # 25-65 mm across
-  object_mass: np.ndarray = param("kg", 0.0, 100.0, lo_open=True)  # 100-400 g; <= 100 kg, 250x the heaviest object
-  object_a: np.ndarray = param("N/m^2", 0.0, 1e9)  # contact spring F = a d^2 + b d (thesis §6); <= 1e9 N/m^2: a hard object, beyond the soft-contact model
-  object_b: np.ndarray = param("N/m", 0.0, 1e7)  # ECOFLEX 20 cylinder: about 120 N/m; <= 1e7 N/m: a hard object, beyond the soft-contact model
-  object_damping: np.ndarray = param("N s/m", 0.0, 1e5)  # contact damping of the soft object; <= 1e5 N s/m, far beyond critical for the object
-  contact_width: np.ndarray = param("m", 0.0, 0.01, lo_open=True)  # smoothing width of contact onset; <= 10 mm, the object's smallest radius
-  contact_mu: np.ndarray = param("1", 0.0, 10.0)  # tangential friction at the contacts; not in the thesis's model (0 = its model); silicone on PLA ~0.8; <= 10: adhesive tape; silicone on PLA is 0.8
-  contact_slip: np.ndarray = param("m/s", 0.0, 1.0, lo_open=True)  # regularising slip speed of that friction (creep below it); <= 1 m/s, beyond the fingertips' speed
+  object_mass: np.ndarray = param("kg", 0.0, lo_open=True, limit=100.0)  # 100-400 g; <= 100 kg, 250x the heaviest object
+  object_a: np.ndarray = param("N/m^2", 0.0, limit=1e9)  # contact spring F = a d^2 + b d (thesis §6); <= 1e9 N/m^2: a hard object, beyond the soft-contact model
+  object_b: np.ndarray = param("N/m", 0.0, limit=1e7)  # ECOFLEX 20 cylinder: about 120 N/m; <= 1e7 N/m: a hard object, beyond the soft-contact model
+  object_damping: np.ndarray = param("N s/m", 0.0, limit=1e5)  # contact damping of the soft object; <= 1e5 N s/m, far beyond critical for the object
+  contact_width: np.ndarray = param("m", 0.0, lo_open=True, limit=0.01)  # smoothing width of contact onset; <= 10 mm, the object's smallest radius
+  contact_mu: np.ndarray = param("1", 0.0, limit=10.0)  # tangential friction at the contacts; not in the thesis's model (0 = its model); silicone on PLA ~0.8; <= 10: adhesive tape; silicone on PLA is 0.8
+  contact_slip: np.ndarray = param("m/s", 0.0, lo_open=True, limit=1.0)  # regularising slip speed of that friction (creep below it); <= 1 m/s, beyond the fingertips' speed
 
   control_period: float = pytree_io.static_param(0.0324, "s", 1e-3, 1.0)  # the thesis's controller cycle; <= 1 s: the motor closes the fingers in ~0.3 s, a slower loop drops the object; >= 1 ms, the servo bus's fastest cycle
   timestep: float = pytree_io.static_param(6e-4, "s", 1e-5, 2e-3)  # 54 steps per controller cycle; <= 2 ms: the explicit step on the 2e4 N/m tendon and 10 g phalanx (2/omega ~ 1.4 ms); >= 10 us: seconds of grasp are then 1e5+ steps, beyond a reverse-mode tape's memory

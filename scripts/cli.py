@@ -126,8 +126,8 @@ def _progress(disabled):
 def cmd_reproduce(args) -> int:
   from scripts import runtime
   out = os.path.abspath(args.out)
-  if os.path.exists(out) and not args.force:
-    raise InputError(f"output directory '{args.out}' exists; pass --force to replace it")
+  from tendonsim import outputs
+  outputs.check_dir(args.out, args.force)
   mechanisms = MECHANISMS if args.mechanism == "all" else (args.mechanism,)
   if args.params not in ("design", "calibrated") and len(mechanisms) > 1:
     raise InputError("--params PATH holds one mechanism's parameters: pass --mechanism tensegrity or gripper with it")
@@ -202,8 +202,8 @@ def cmd_export_mjcf(args) -> int:
   from scripts import runtime
   from tendonsim import pytree_io
   args.out = args.out or f"{args.mechanism}.xml"
-  if os.path.exists(args.out) and not args.force:
-    raise InputError(f"output '{args.out}' exists; pass --force to overwrite it")
+  from tendonsim import outputs
+  outputs.check_files([args.out], args.force)
   with runtime.quiet_stdout():
     if args.mechanism == "tensegrity":
       from jaxtensegrity import model
@@ -219,6 +219,8 @@ def cmd_export_mjcf(args) -> int:
 
 def cmd_simulate(args) -> int:
   from scripts import runtime
+  from tendonsim import outputs
+  outputs.check_files([args.out, args.out + ".json"], args.force)  # the log and its sidecar, before any work
   runtime.setup(x64=True)
   with runtime.quiet_stdout():
     import jax
@@ -226,8 +228,6 @@ def cmd_simulate(args) -> int:
   if args.protocol not in experiments.SIMULATED[args.mechanism]:
     raise InputError(f"--protocol: '{args.protocol}' is not simulated for the {args.mechanism} "
                      f"(choose from {', '.join(experiments.SIMULATED[args.mechanism])})")
-  if os.path.exists(args.out) and not args.force:
-    raise InputError(f"output '{args.out}' exists; pass --force to overwrite it")
   p, name = load_params(args.params, args.mechanism)
   cols, noise = experiments.simulate(p, args.mechanism, args.protocol, jax.random.PRNGKey(args.seed))
   logs.write(args.out, args.mechanism, args.protocol, cols, noise,
@@ -240,8 +240,10 @@ def cmd_sysid_logs(args) -> int:
   from scripts import runtime
   if not args.mechanism or not args.fit:
     raise InputError("sysid with logs needs --mechanism and --fit NAME[,NAME...]")
-  if os.path.exists(args.out) and not args.force and args.init != args.out:
-    raise InputError(f"output '{args.out}' exists; pass --force to overwrite it (or --init it to resume)")
+  from sysid import plots as sysid_plots
+  from tendonsim import outputs
+  owned = [args.out, args.out + ".fit.json"] + sysid_plots.residual_paths(args.out, args.logs)
+  outputs.check_files(owned, args.force, replaceable=owned if args.init == args.out else ())  # resuming: its own
   runtime.setup(x64=True)
   with runtime.quiet_stdout():
     import jax
@@ -250,6 +252,8 @@ def cmd_sysid_logs(args) -> int:
     from sysid import experiments, fit, logs
     from tendonsim import pytree_io
   loaded = [logs.load(pth) for pth in args.logs]  # every log validated before any work
+  for note in filter(None, (lg.masked_note() for lg in loaded)):
+    print(note, file=sys.stderr)
   for lg in loaded:
     if lg.mechanism != args.mechanism:
       raise InputError(f"log '{lg.path}': mechanism '{lg.mechanism}', expected '{args.mechanism}'")
@@ -274,16 +278,20 @@ def cmd_sysid_logs(args) -> int:
   finally:
     bar.close()
   theta = fit.decode(items, z)
+  st = fit.statistics(res, theta)  # a non-finite residual is an InputError here, not a "fit"
   mod.save(np_tree(fit.apply(p, items, theta)), args.out, overwrite=True)
-  st = fit.statistics(res, theta)
+  test = fit.assess(p, items, st, lambda its: experiments.log_residual(p, loaded, its, fit.apply))
   summary = {"fit": [it.name for it in items], "initial": fit.values(p, items).tolist(),
              "fitted": [float(v) for v in theta], "ci95": st["ci95"].tolist(), "corr": st["corr"].tolist(),
-             "cost": hist, "logs": args.logs}
+             "cost": hist, "logs": args.logs, "test": test,
+             "masked_rows": {lg.path: lg.masked for lg in loaded if lg.masked}}
   pytree_io.write_atomic(args.out + ".fit.json", pytree_io.dumps(summary), overwrite=True)
-  from sysid import plots as sysid_plots
   pngs = sysid_plots.residual_plots(args.out, loaded, np.asarray(st["r"]))  # the fit's residuals: nothing recompiled
-  for n, v, c in zip(summary["fit"], summary["fitted"], summary["ci95"]):
-    print(f"{n} = {v:.6g} +- {c:.3g} (95 %)", file=sys.stderr)
+  for line in fit.interval_lines(summary["fit"], theta, st):
+    print(line, file=sys.stderr)
+  print(f"chi^2/dof {test['reduced_chi2']:.3g} on {test['dof']} dof, p = {test['p_value']:.3g}", file=sys.stderr)
+  for line in test["warnings"]:
+    print(f"warning: {line}", file=sys.stderr)
   print(f"wrote {args.out}, {args.out}.fit.json and {len(pngs)} residual plots ({args.out}.residuals-*.png)",
         file=sys.stderr)
   return 0
@@ -296,8 +304,8 @@ def cmd_sysid(args) -> int:
       raise InputError("sysid needs bench logs or --target paper")
     return cmd_sysid_logs(args)
   out = os.path.abspath(args.out)
-  if os.path.exists(out) and not args.force:
-    raise InputError(f"output directory '{args.out}' exists; pass --force to replace it")
+  from tendonsim import outputs
+  outputs.check_dir(args.out, args.force)
   runtime.setup(x64=True)
   with runtime.quiet_stdout():
     from scripts import sysid_paper
@@ -312,7 +320,9 @@ def cmd_sysid(args) -> int:
 
 def cmd_params(args) -> int:
   from scripts import runtime
-  from tendonsim import pytree_io
+  from tendonsim import outputs, pytree_io
+  if args.out:
+    outputs.check_files([args.out], args.force)
   with runtime.quiet_stdout():
     p, _ = load_params(args.params, args.mechanism)
   mod = _params_module(args.mechanism)

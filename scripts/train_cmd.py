@@ -63,12 +63,14 @@ def _settings(args, lt):
   return s
 
 
+OWNED = ("step_*", ".tmp*", "report.json", "end_to_end.json", "end_to_end.png")  # what train writes in --out
+
+
 def _prepare_out(args):
-  if os.path.exists(args.out) and not (args.force or args.resume or args.end_to_end):
-    raise InputError(f"output directory '{args.out}' exists; pass --resume to continue or --force to replace it")
-  if args.force and os.path.exists(args.out) and not args.end_to_end:
-    import shutil
-    shutil.rmtree(args.out)
+  from tendonsim import outputs
+  outputs.check_dir(args.out, args.force, resume=args.resume or args.end_to_end)
+  if args.force and not args.end_to_end:
+    outputs.clear_owned(args.out, OWNED)  # only what train wrote: other files in --out stay
   os.makedirs(args.out, exist_ok=True)
 
 

@@ -66,17 +66,7 @@ def predict(p, protocol, inputs):
       return -gkin.actuation_torque(p, theta, jnp.stack([0.0 * q2, q2]))[1]
     return {"torque": jax.vmap(one)(jnp.asarray(inputs["f_st"]), jnp.asarray(inputs["q2"]))}
   if protocol == "static_loads":
-    eq0 = tstat.pretension(p, STATIC_PRETENSION)
-    x0 = jnp.concatenate([eq0.B_o, eq0.rotvec])
-    loads = jnp.stack([jnp.asarray(inputs[c]) for c in ("fx", "fy", "fz")], axis=1)
-
-    def one(f):
-      eq = tstat.equilibrium(p, eq0.motor_pos, f_ext=f, x0=x0)
-      clean = p.replace(tension_noise=jnp.zeros_like(jnp.asarray(p.tension_noise)))  # the log's noise is added by `simulate`
-      t = tsens.tensions(clean, eq.tension, jnp.zeros(4), jax.random.PRNGKey(0), quantize=False)
-      e = tgeom.matrix_to_euler_zyx(eq.B_R_D) + p.imu_bias
-      return t, e
-    t, e = jax.vmap(one)(loads)
+    t, e, _, _ = _static_loads(p, inputs)
     return {"t1": t[:, 0], "t2": t[:, 1], "t3": t[:, 2], "t4": t[:, 3], "roll": e[:, 0], "pitch": e[:, 1], "yaw": e[:, 2]}
   if protocol == "load_deflection":
     t_in, d_in = np.asarray(inputs["tension_set"]), np.asarray(inputs["deflection"])
@@ -88,21 +78,57 @@ def predict(p, protocol, inputs):
   raise KeyError(protocol)
 
 
+def _static_loads(p, inputs):
+  """Tension readings, Euler angles, collapse flags and solve residuals (N) of the static-load equilibria."""
+  eq0 = tstat.pretension(p, STATIC_PRETENSION)
+  x0 = jnp.concatenate([eq0.B_o, eq0.rotvec])
+  loads = jnp.stack([jnp.asarray(inputs[c]) for c in ("fx", "fy", "fz")], axis=1)
+
+  def one(f):
+    eq = tstat.equilibrium(p, eq0.motor_pos, f_ext=f, x0=x0)
+    clean = p.replace(tension_noise=jnp.zeros_like(jnp.asarray(p.tension_noise)))  # the log's noise is added by `simulate`
+    t = tsens.tensions(clean, eq.tension, jnp.zeros(4), jax.random.PRNGKey(0), quantize=False)
+    e = tgeom.matrix_to_euler_zyx(eq.B_R_D) + p.imu_bias
+    return t, e, eq.collapsed | eq0.collapsed, eq.residual_norm
+  return jax.vmap(one)(loads)
+
+
+def validity(p, protocol, inputs):
+  """Per row: (valid, solve residual in N) for protocols that solve an equilibrium, else None.
+
+  A static-load row is invalid when its equilibrium collapsed (a tendon below
+  `statics.SLACK_TENSION`, a bend past `max_bend`) or its solve did not
+  converge (merit above `statics.RESIDUAL_TOL`): the model predicts no
+  measurable pose there, so a fit must not use it.
+  """
+  if protocol != "static_loads":
+    return None
+  _, _, collapsed, res = _static_loads(p, inputs)
+  return ~np.asarray(collapsed), np.asarray(res)
+
+
 def simulate(p, mechanism, protocol, key, inputs=None, noise=None):
-  """Inputs and noisy measurements of one protocol run: the columns of a log, and the noise used."""
+  """Inputs and noisy measurements of one protocol run: the columns of a log, and the noise used.
+
+  Protocols that solve equilibria add the columns `valid` (1/0, see
+  `validity`) and `solve_residual` (N).
+  """
   inputs = default_inputs(mechanism, protocol) if inputs is None else inputs
   noise = DEFAULT_NOISE[protocol] if noise is None else noise
   clean = predict(p, protocol, inputs)
   cols = {k: np.asarray(v) for k, v in inputs.items()}
   for i, (name, v) in enumerate(clean.items()):
     cols[name] = np.asarray(v) + noise[name] * np.asarray(jax.random.normal(jax.random.fold_in(key, i), np.shape(v)))
+  valid = validity(p, protocol, inputs)
+  if valid is not None:
+    cols["valid"], cols["solve_residual"] = valid[0].astype(np.float64), valid[1]
   return cols, noise
 
 
 def measured_columns(log) -> list[str]:
   """The log's measured columns, in the order `log_residual` stacks them."""
   from sysid import logs as logmod
-  return [c for c in log.columns if c not in logmod.INPUTS[log.protocol]]
+  return [c for c in log.columns if c not in logmod.INPUTS[log.protocol] and c not in logmod.VALIDITY]
 
 
 def split_residual(logs, r) -> list[dict]:

@@ -40,6 +40,8 @@ class Item:
 def parse(cls, names: list[str], bounds: dict[str, tuple[float, float]] | None = None) -> list[Item]:
   """Fit items from names, with the field's own bounds unless `bounds` overrides them."""
   fields = {f.name: f for f in pytree_io.array_fields(cls)}
+  if not names:
+    raise InputError("--fit: no parameter named (expected NAME[,NAME...])")
   items = []
   for raw in names:
     m = _NAME.match(raw.strip())
@@ -55,8 +57,19 @@ def parse(cls, names: list[str], bounds: dict[str, tuple[float, float]] | None =
         raise InputError(f"--fit: index of '{raw}' out of range for shape {list(shape)}")
       index = (i, j)
     lo, hi = (bounds or {}).get(raw, (meta.get("lo"), meta.get("hi")))
-    items.append(Item(m.group(1), index, lo, hi))
+    item = Item(m.group(1), index, lo, hi)
+    for prev in items:
+      if _overlap(prev, item, shape):
+        raise InputError(f"--fit: '{item.name}' overlaps '{prev.name}' (each value may be fitted once)")
+    items.append(item)
   return items
+
+
+def _overlap(a: Item, b: Item, shape) -> bool:
+  if a.field != b.field:
+    return False
+  span = lambda it: set(range(*it.index)) if it.index else set(range(shape[0] if shape else 1))
+  return bool(span(a) & span(b))
 
 
 def _to_z(item: Item, v):
@@ -255,27 +268,152 @@ def levenberg_marquardt(residual: Callable, z0, iterations: int = 30, lam: float
   return s.z, history
 
 
+IDENTIFIABLE_RCOND = 1e-10  # eigenvalue of the scaled Hessian, relative to the largest, below which a direction is null
+IDENTIFIABLE_ABS = 1e-6  # and absolute: a relative standard deviation above 1000 (1e5 %) is no determination
+ALPHA = 0.01  # the chi^2 test's level: p below it rejects the model
+
+
 def statistics(residual_theta: Callable, theta, n_dof_override: int | None = None):
   """Gauss-Newton statistics at theta (physical units).
 
   residual_theta: residuals already divided by their noise (so a good fit has
   cost ~ m - n). Returns covariance, 95 % half-widths, correlation, the
-  eigen-directions of the scaled Hessian with their eigenvalues (small ones
-  are unidentifiable combinations), and the residuals at theta.
+  eigen-directions of the scaled Hessian (d r / d log theta) with their
+  eigenvalues, the residuals at theta, and the chi^2 test of the fit:
+  chi2 = |r|^2 on dof = m - (identifiable directions) degrees of freedom, its reduced value and
+  p-value P(chi^2_dof > chi2) (the regularised upper incomplete gamma).
+
+  The covariance is inverted on the identifiable directions only (eigenvalue
+  above IDENTIFIABLE_RCOND of the largest and IDENTIFIABLE_ABS); a parameter
+  with a component above 0.1 along a null direction is `identifiable` False
+  and its half-width NaN, never the 0 a pseudo-inverse gives. The covariance
+  is scaled by max(reduced chi^2, 1) (a misfit widens, never narrows, it).
   """
-  r, J = jax.jit(value_and_jacobian(residual_theta))(jnp.asarray(theta))
+  theta = jnp.asarray(theta)
+  r, J = jax.jit(value_and_jacobian(residual_theta))(theta)
+  r, J = np.asarray(r, dtype=np.float64), np.asarray(J, dtype=np.float64)
+  if not (np.all(np.isfinite(r)) and np.all(np.isfinite(J))):
+    bad = int(np.argmax(~np.isfinite(r))) if not np.all(np.isfinite(r)) else -1
+    where = f"residual {bad} is {r[bad]}" if bad >= 0 else "its Jacobian is not finite"
+    raise InputError(f"fit: the model cannot be evaluated at the fitted values ({where})")
   m, n = J.shape
-  dof = n_dof_override if n_dof_override is not None else max(m - n, 1)
-  s2 = float(jnp.sum(r**2)) / dof
-  H = J.T @ J
-  scale = jnp.where(jnp.abs(theta) > 0, jnp.abs(theta), 1.0)
-  Hs = H * jnp.outer(scale, scale)
-  w, V = jnp.linalg.eigh(Hs)
-  cov = jnp.linalg.pinv(H) * max(s2, 1.0) if m > n else jnp.linalg.pinv(H)
-  sd = jnp.sqrt(jnp.clip(jnp.diag(cov), 0.0))
-  corr = cov / jnp.outer(jnp.where(sd > 0, sd, 1.0), jnp.where(sd > 0, sd, 1.0))
-  return {"cov": np.asarray(cov), "ci95": 1.959964 * np.asarray(sd), "corr": np.asarray(corr),
-          "eig": np.asarray(w), "directions": np.asarray(V), "s2": s2, "m": m, "n": n, "r": np.asarray(r)}
+  scale = np.where(np.abs(np.asarray(theta)) > 0, np.abs(np.asarray(theta)), 1.0)
+  Js = J * scale
+  w, V = np.linalg.eigh(Js.T @ Js)
+  good = w > max(IDENTIFIABLE_RCOND * max(float(w[-1]), 0.0), IDENTIFIABLE_ABS)
+  dof = n_dof_override if n_dof_override is not None else max(m - int(np.sum(good)), 1)  # null directions fit nothing
+  chi2 = float(r @ r)
+  s2 = chi2 / dof
+  null = V[:, ~good]
+  identifiable = np.sum(null**2, axis=1) <= 0.01
+  inv = np.where(good, 1.0 / np.where(good, w, 1.0), 0.0)
+  cov = (V * inv) @ V.T * np.outer(scale, scale) * (max(s2, 1.0) if m > n else 1.0)
+  sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+  sd = np.where(identifiable, sd, np.nan)
+  safe = np.where(sd > 0, sd, 1.0)
+  corr = np.where(np.outer(identifiable, identifiable), cov / np.outer(safe, safe), np.nan)
+  p_value = float(jax.scipy.special.gammaincc(0.5 * dof, 0.5 * chi2)) if m > n else float("nan")
+  return {"cov": cov, "ci95": 1.959964 * sd, "corr": corr, "eig": w, "directions": V, "s2": s2, "m": m, "n": n,
+          "r": r, "J": J, "chi2": chi2, "dof": dof, "reduced_chi2": s2, "p_value": p_value, "identifiable": identifiable}
+
+
+def verdict(names: list[str], st: dict, suggest: list[str] = (), alpha: float = ALPHA) -> dict:
+  """The chi^2 test's reading of a fit, for the terminal and `.fit.json`.
+
+  rejected: the p-value is below alpha (the model, with these parameters
+  free, does not explain the logs within their noise); warnings: one line
+  each, the misfit (naming `suggest`, the most sensitive parameters left out)
+  and every parameter that is not identifiable.
+  """
+  rejected = bool(st["p_value"] < alpha)
+  warnings = []
+  if rejected:
+    hint = f"; consider fitting {', '.join(suggest)}" if suggest else ""
+    warnings.append(f"the model does not explain these logs (chi^2/dof {st['reduced_chi2']:.3g}, "
+                    f"p = {st['p_value']:.2g} < {alpha}); intervals are not trustworthy{hint}")
+  lost = [nm for nm, ok in zip(names, st["identifiable"]) if not ok]
+  if lost:
+    warnings.append(f"{', '.join(lost)}: not identifiable from these logs (the residuals do not determine "
+                    f"{'it' if len(lost) == 1 else 'them'}); fix {'it' if len(lost) == 1 else 'them'} or add a log "
+                    "that depends on it")
+  return {"chi2": st["chi2"], "dof": st["dof"], "reduced_chi2": st["reduced_chi2"], "p_value": st["p_value"],
+          "alpha": alpha, "rejected": rejected, "identifiable": [bool(v) for v in st["identifiable"]],
+          "suggest": list(suggest), "warnings": warnings}
+
+
+def assess(params, items: list[Item], st: dict, residual_builder: Callable, alpha: float = ALPHA) -> dict:
+  """`verdict` of a fit, with the most sensitive parameters left out named when the model is rejected.
+
+  residual_builder(items) -> theta -> residuals, as for `sensitivities`
+  (evaluated only on rejection: a correct fit pays nothing).
+  """
+  suggest = []
+  if st["p_value"] < alpha:
+    suggest = sensitivities(residual_builder, params, items, st)
+  return verdict([it.name for it in items], st, suggest, alpha)
+
+
+def interval_lines(names, theta, st) -> list[str]:
+  """`name = value +- half-width (95 %)`, or `not identifiable from these logs`, one line per parameter."""
+  out = []
+  for nm, v, c, ok in zip(names, np.asarray(theta), st["ci95"], st["identifiable"]):
+    out.append(f"{nm} = {v:.6g} +- {c:.3g} (95 %)" if ok else f"{nm} = {v:.6g}: not identifiable from these logs")
+  return out
+
+
+def entries(cls, exclude: list[Item]) -> list[Item]:
+  """Every entry of every array field (field[i] for vectors) not covered by `exclude`, unbounded."""
+  taken = {}
+  for it in exclude:
+    taken.setdefault(it.field, set()).update(range(*it.index) if it.index else {"all"})
+  out = []
+  for f in pytree_io.array_fields(cls):
+    shape = tuple(f.metadata.get("shape", ()))
+    if "all" in taken.get(f.name, set()):
+      continue
+    if not shape:
+      out.append(Item(f.name, None, None, None))
+    else:
+      out += [Item(f.name, (i, i + 1), None, None) for i in range(shape[0]) if i not in taken.get(f.name, set())]
+  return out
+
+
+def sensitivities(residual_builder: Callable, params, fitted: list[Item], st: dict, top: int = 3) -> list[str]:
+  """The `top` parameters left out of a fit that would explain most of its remaining residual.
+
+  residual_builder(items) -> theta -> residuals (e.g. `experiments.log_residual`
+  with the logs bound); st: the fit's `statistics`. Each candidate (every
+  entry of every array field left out, and each vector field as a whole) is
+  scored by the linearised drop of chi^2 its freeing would give: its Jacobian
+  column, with the fitted columns projected out, against the residual,
+  (j . r)^2 / |j|^2. The score is independent of units and of the value, and
+  a candidate confounded with the fitted ones scores nothing.
+  """
+  items = entries(type(params), fitted)
+  theta = jnp.asarray(values(params, items))
+  Jo = np.asarray(jax.jit(jax.jacfwd(residual_builder(items)))(theta))
+  fields = {}
+  for k, it in enumerate(items):
+    fields.setdefault(it.field, []).append(k)
+  cols, names = [Jo[:, k] for k in range(len(items))], [it.name for it in items]
+  for f, ks in fields.items():
+    if len(ks) > 1 or items[ks[0]].index is not None:
+      cols.append(Jo[:, ks].sum(axis=1))
+      names.append(f)
+  C = np.stack(cols, axis=1)
+  C = np.where(np.isfinite(C), C, 0.0)
+  Q, _ = np.linalg.qr(st["J"]) if st["J"].size else (np.zeros((C.shape[0], 0)), None)
+  Cp = C - Q @ (Q.T @ C)
+  norm2 = np.sum(Cp**2, axis=0)
+  ok = norm2 > 1e-12 * np.maximum(np.sum(C**2, axis=0), 1e-300)
+  score = np.where(ok, (Cp.T @ st["r"])**2 / np.where(ok, norm2, 1.0), 0.0)
+  best = {}
+  for nm, sc in zip(names, score):
+    f = nm.split("[")[0]
+    if sc > best.get(f, (0.0, ""))[0]:
+      best[f] = (float(sc), nm)
+  ranked = sorted(best.values(), key=lambda v: -v[0])
+  return [nm for sc, nm in ranked[:top] if sc > 0]
 
 
 def start_inside(items: list[Item], theta, margin: float = 0.01) -> np.ndarray:

@@ -107,13 +107,17 @@ def residual_plots(prefix: str, logs, residuals, initial=None) -> list[str]:
   """
   parts = experiments.split_residual(logs, residuals)
   before = experiments.split_residual(logs, initial) if initial is not None else [None] * len(logs)
-  paths = []
-  for k, (lg, r, r0) in enumerate(zip(logs, parts, before)):
-    stem = os.path.splitext(os.path.basename(lg.path))[0].strip("<>") or lg.protocol
-    path = f"{prefix}.residuals-{k}-{stem}.png"
+  paths = residual_paths(prefix, [lg.path for lg in logs], [lg.protocol for lg in logs])
+  for lg, r, r0, path in zip(logs, parts, before, paths):
     _save(figure(lg, r, r0), path)
-    paths.append(path)
   return paths
+
+
+def residual_paths(prefix: str, log_paths, protocols=None) -> list[str]:
+  """The files `residual_plots` writes for these logs (known before the fit, so they can be checked first)."""
+  protocols = protocols or ["log"] * len(log_paths)
+  return [f"{prefix}.residuals-{k}-{os.path.splitext(os.path.basename(p))[0].strip('<>') or pr}.png"
+          for k, (p, pr) in enumerate(zip(log_paths, protocols))]
 
 
 def _save(fig, path):

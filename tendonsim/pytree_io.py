@@ -1,9 +1,9 @@
 """Parameter pytrees <-> JSON, with validation at the point of entry.
 
 A mechanism's parameters are one `flax.struct.dataclass`. Each array field is
-declared with `param(units, lo, hi, shape)` and each static float with
-`static_param(default, units, lo, hi)`; every field has both bounds (the upper
-one argued in its comment). They are checked once, when a set is made or
+declared with `param(units, lo, hi, shape, limit=...)` and each static float
+with `static_param(default, units, lo, hi)`; every field has a lower and an
+upper bound (`bounds`; the upper one argued in its comment). They are checked once, when a set is made or
 loaded, and a violation raises `InputError` with a one-line message naming the
 field and the value. The file format (strict types, units, `base`) is
 `tendonsim.schema`'s.
@@ -27,10 +27,28 @@ T = TypeVar("T")
 
 
 def param(units: str, lo: float | None = None, hi: float | None = None,
-          shape: tuple[int, ...] = (), lo_open: bool = False, doc: str = ""):
-  """A differentiable array field with its units, bounds and shape."""
+          shape: tuple[int, ...] = (), lo_open: bool = False, doc: str = "",
+          limit: float | tuple[float, float] | None = None):
+  """A differentiable array field with its units, bounds and shape.
+
+  lo, hi: the model's own bounds (a friction ratio below 1, a bend beyond 90
+  deg); fits stay inside them. limit: the plausibility range, an upper bound
+  or (lower, upper) where the model has none, argued in the field's comment;
+  a value outside is an input error, but fits are not bounded by it.
+  """
+  lim = limit if isinstance(limit, tuple) else (None, limit)
   return struct.field(pytree_node=True, metadata=dict(
-      units=units, lo=lo, hi=hi, shape=shape, lo_open=lo_open, doc=doc))
+      units=units, lo=lo, hi=hi, shape=shape, lo_open=lo_open, doc=doc, limit_lo=lim[0], limit_hi=lim[1]))
+
+
+def bounds(meta: dict) -> tuple[float | None, float | None]:
+  """The accepted range of a field: its own bounds, narrowed by its plausibility limit."""
+  lo, hi = meta.get("lo"), meta.get("hi")
+  if meta.get("limit_lo") is not None:
+    lo = meta["limit_lo"] if lo is None else max(lo, meta["limit_lo"])
+  if meta.get("limit_hi") is not None:
+    hi = meta["limit_hi"] if hi is None else min(hi, meta["limit_hi"])
+  return lo, hi
 
 
 def static_param(default: float, units: str, lo: float, hi: float, lo_open: bool = True):
@@ -61,11 +79,11 @@ def check_field(name: str, value: Any, meta: dict) -> np.ndarray:
     raise InputError(f"parameter '{name}': expected shape {list(shape)}, got {list(arr.shape)} ({schema.show(value)})")
   if not np.all(np.isfinite(arr)):
     raise InputError(f"parameter '{name}': must be finite, got {schema.show(arr)}")
-  lo, hi = meta.get("lo"), meta.get("hi")
+  lo, hi = bounds(meta)
   if lo is not None:
-    bad = arr <= lo if meta.get("lo_open") else arr < lo
+    bad = arr <= lo if meta.get("lo_open") and lo == meta.get("lo") else arr < lo
     if np.any(bad):
-      rel = ">" if meta.get("lo_open") else ">="
+      rel = ">" if meta.get("lo_open") and lo == meta.get("lo") else ">="
       raise InputError(f"parameter '{name}': must be {rel} {lo} {meta['units']}, got {schema.show(arr)}")
   if hi is not None and np.any(arr > hi):
     raise InputError(f"parameter '{name}': must be <= {hi} {meta['units']}, got {schema.show(arr)}")

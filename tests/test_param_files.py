@@ -40,8 +40,9 @@ def test_every_field_has_both_bounds(mech):
   fields = pytree_io.array_fields(cls) + pytree_io.static_fields(cls)
   assert {f.name for f in fields} == {f.name for f in dataclasses.fields(cls)}
   for f in fields:
-    assert f.metadata["lo"] is not None and f.metadata["hi"] is not None, f.name
-    assert f.metadata["hi"] < 1e12, f"{f.name}: an upper bound that bounds nothing"
+    lo, hi = pytree_io.bounds(f.metadata)
+    assert lo is not None and hi is not None, f.name
+    assert hi < 1e12, f"{f.name}: an upper bound that bounds nothing"
 
 
 def test_units_block_converts_through_the_table(tmp_path):

@@ -1,0 +1,77 @@
+"""Output paths checked before any work: no silent overwrite, nothing outside what a command owns.
+
+A command lists every file it will write, companions included (a log's
+`.json` sidecar, a fit's `.fit.json` and residual plots), and calls
+`check_files` before it computes anything; a directory it fills is checked by
+`check_dir`. `--force` replaces those files only; `clear_owned` removes a
+directory's entries that the command wrote earlier and leaves every other file
+alone.
+"""
+
+import fnmatch
+import os
+import shutil
+
+from tendonsim.errors import InputError
+
+SYSTEM = ("/proc", "/sys", "/dev")  # pseudo file systems: never an output
+
+
+def _where(path: str) -> str:
+  """Checks the place of an output: not in a pseudo file system, its nearest existing ancestor a writable directory."""
+  full = os.path.abspath(path)
+  real = os.path.realpath(full)
+  for s in SYSTEM:
+    if any(x == s or x.startswith(s + os.sep) for x in (full, real)):
+      raise InputError(f"output '{path}': under {s}, a system directory, not a place for outputs")
+  parent = os.path.dirname(full)
+  while not os.path.exists(parent):
+    if os.path.islink(parent):
+      raise InputError(f"output '{path}': '{parent}' is a broken symbolic link")
+    parent = os.path.dirname(parent)
+  if not os.path.isdir(parent):
+    raise InputError(f"output '{path}': '{parent}' is a file, not a directory")
+  if not os.access(parent, os.W_OK | os.X_OK):
+    raise InputError(f"output '{path}': directory '{parent}' is not writable")
+  return full
+
+
+def check_files(paths, force: bool, replaceable=()) -> None:
+  """Every output file may be written: each is absent, or present as a file and `force` (or in `replaceable`,
+  e.g. the file a fit resumes from) replaces it; a directory in its place is an error even with force."""
+  for path in paths:
+    full = _where(path)
+    if os.path.isdir(full):
+      raise InputError(f"output '{path}' is a directory; name a file")
+    if os.path.lexists(full) and not force and path not in replaceable:
+      raise InputError(f"output '{path}' exists; pass --force to overwrite it")
+
+
+def check_dir(path: str, force: bool, resume: bool = False) -> None:
+  """An output directory may be filled: absent, or a real directory that `force` or `resume` lets us use."""
+  full = _where(os.path.join(path, "x"))
+  full = os.path.dirname(full)
+  if os.path.islink(path) and (force or resume):
+    raise InputError(f"output directory '{path}' is a symbolic link; --force/--resume act on a real directory only")
+  if os.path.exists(full) and not os.path.isdir(full):
+    raise InputError(f"output directory '{path}' is a file, not a directory")
+  if resume and not os.path.isdir(full):
+    return
+  if os.path.isdir(full) and not (force or resume):
+    raise InputError(f"output directory '{path}' exists; pass --force to replace what this command wrote there")
+
+
+def clear_owned(directory: str, patterns) -> list[str]:
+  """Removes the entries of `directory` whose names match `patterns` (fnmatch); others stay. Returns the names."""
+  if not os.path.isdir(directory) or os.path.islink(directory):
+    return []
+  gone = []
+  for name in sorted(os.listdir(directory)):
+    if any(fnmatch.fnmatchcase(name, pat) for pat in patterns):
+      path = os.path.join(directory, name)
+      if os.path.isdir(path) and not os.path.islink(path):
+        shutil.rmtree(path)
+      else:
+        os.unlink(path)
+      gone.append(name)
+  return gone
