@@ -84,7 +84,8 @@ def _parser() -> argparse.ArgumentParser:
                       description="Gradient tuning of the controller gains over training scenarios, a random-search "
                                   "baseline with the same number of closed-loop evaluations, held-out metrics of both.")
   tune_cmd.add_arguments(tu)
-  return ap
+  from tendonsim import cliargs
+  return cliargs.harden(ap)  # finite floats, bounded seeds, positive counts; one-line argparse errors
 
 
 def _params_module(mechanism: str):

@@ -144,11 +144,26 @@ def read_json(path: str, what: str) -> Any:
   """Reads a JSON file; a missing or malformed file gives a one-line InputError."""
   text = read_text(path, what)
   try:
-    return json.loads(text)  # NaN/Infinity parse, so that field validation can name the field
+    return json.loads(text, object_pairs_hook=_no_duplicates)  # NaN/Infinity parse: field validation names the field
   except json.JSONDecodeError as e:
     raise InputError(f"{what} '{path}': not valid JSON (line {e.lineno}, column {e.colno}: {e.msg})") from None
   except RecursionError:
     raise InputError(f"{what} '{path}': JSON nested too deeply") from None
+  except _Duplicate as e:
+    raise InputError(f"{what} '{path}': key '{schema.show(e.args[0], 40)[1:-1]}' appears twice") from None
+
+
+class _Duplicate(Exception):
+  pass
+
+
+def _no_duplicates(pairs):
+  out = {}
+  for k, v in pairs:
+    if k in out:
+      raise _Duplicate(k)
+    out[k] = v
+  return out
 
 
 MAX_INPUT_BYTES = 256 * 2**20
