@@ -69,6 +69,9 @@ RANGES = {  # uniform draws (lo, hi); offset and pulse_start are drawn as fracti
     "force": (2.0, 10.0),  # N, distal contact-force setpoint (G5 pinches at 2 N, G4 at 10 N)
     "f_st_end": (0.0, 25.0),  # N, co-contraction at the end of the ramp (G4 ramps to 25 N)
 }
+RANGE_UNITS = {"diameter": "m", "stiffness": "1 (factor on object_a, object_b)", "mass": "kg",
+               "offset": "1 (fraction of the reachable offset)", "pulse_start": "1 (fraction of the hold phase)",
+               "pulse_duration": "s", "pulse_force": "N", "pulse_angle": "rad", "force": "N", "f_st_end": "N"}
 UNITS = {"diameter": "m", "stiffness": "1", "mass": "kg", "offset": "m", "pulse_start": "s", "pulse_duration": "s",
          "pulse_force": "N", "pulse_angle": "rad", "force": "N", "f_st_end": "N",
          "max_contact_force": "N", "grasp_force": "N", "final_force_error": "N", "grasp_lost": "1",

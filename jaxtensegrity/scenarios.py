@@ -28,6 +28,8 @@ RANGES = {  # uniform draws, SI units
     "probe_mass_scale": (0.8, 1.2),  # probe + holder mass, relative
     "target": (260.0, 360.0),  # N/m, around the paper's 0.28-0.34 N/mm
 }
+RANGE_UNITS = {"amplitude": "m", "frequency": "Hz", "phase": "rad", "drift": "m/s", "bump_height": "m",
+               "bump_width": "s", "probe_mass_scale": "1 (factor on probe_mass)", "target": "N/m"}
 SLACK = 0.2  # N, an actuation tension below this counts as slack
 DIVERGED = 0.05  # m, a deflection beyond this (or non-finite) counts as diverged
 

@@ -33,7 +33,8 @@ def add_arguments(parser) -> None:
                       help="simulated seconds per scenario (gripper default: 3.5 = 1.5 s grasp + 2 s hold)")
   parser.add_argument("--seed", type=int, default=0, help="seed of the scenario draws (default: 0)")
   parser.add_argument("--out", default="sweep-out", help="output directory (default: sweep-out)")
-  parser.add_argument("--params", default="design", help="design | calibrated | PATH (default: design)")
+  parser.add_argument("--params", default=None, help="design | calibrated | PATH (default: design for the gripper, "
+                                                     "calibrated for the tensegrity, whose closed loop is tuned on it)")
   parser.add_argument("--supported", action="store_true",
                       help="gripper: the set-up keeps holding the object after the grasp (Exp. 4) instead of "
                            "letting go (Exp. 5)")
@@ -93,6 +94,9 @@ def run_chunks(args, fn, scen, out, config, in_axes, desc):
     print(f"interrupted: finished chunks are kept in {out}/chunks; rerun the same command to resume", file=sys.stderr)
     raise
   bar.close()
+  if info.get("recomputed_chunks"):
+    print(f"recomputed chunks {info['recomputed_chunks']} in {out}/chunks: unreadable, altered or not this sweep's "
+          "(content hash mismatch)", file=sys.stderr)
   return rows, info, time.perf_counter() - t0
 
 
@@ -115,7 +119,7 @@ def run_gripper(args) -> int:
     from scripts import cli, sweep_plots
     from tendonsim import __version__, pytree_io, sweep
   horizon = gsweep.HORIZON_S if args.horizon is None else args.horizon
-  p, name = cli.load_params(args.params, "gripper")
+  p, name = cli.load_params(args.params or "design", "gripper")
   base = gsweep.base_params(p)
   release = not args.supported
   dtype = "float32" if args.float32 else "float64"
@@ -138,7 +142,8 @@ def run_gripper(args) -> int:
           "first_chunk_s": info["first_chunk_s"], "steady_scenarios_per_s": info["steady_rows_per_s"],
           "devices": info["devices"], "device_kind": str(jax.devices()[0].device_kind), "jax": jax.__version__,
           "thresholds": {"contact_min_N": gsweep.CONTACT_MIN, "displacement_max_m": gsweep.DISPLACEMENT_MAX,
-                         "state_bound": gsweep.STATE_BOUND}, "ranges": gsweep.RANGES}
+                         "state_bound": gsweep.STATE_BOUND},
+          "ranges": sweep.labelled_ranges(gsweep.RANGES, gsweep.RANGE_UNITS)}
   doc = {"meta": meta, "units": gsweep.UNITS, "summary": summ,
          "worst_case": None if worst is None else {k: v[worst].item() for k, v in table.items()}}
   pytree_io.write_atomic(os.path.join(out, "summary.json"), pytree_io.dumps(doc), overwrite=True)
@@ -239,7 +244,7 @@ def run_tensegrity(args) -> int:
     from learn import tensegrity as lt
     from scripts import cli, sweep_plots
     from tendonsim import __version__, pytree_io, sweep
-  p, name = cli.load_params(args.params if args.params != "design" else "calibrated", "tensegrity")
+  p, name = cli.load_params(args.params or "calibrated", "tensegrity")  # the set asked for, named in summary.json
   progress = cli._progress(args.no_progress)
   pose, comp, origin = tensegrity_estimators(args, p, progress)
   nets, pose_fn, comp_fn = lt.estimator_fns(pose, comp)
@@ -264,6 +269,7 @@ def run_tensegrity(args) -> int:
   for j, n in enumerate(PERTURBED):
     params[f"{n}_factor"] = pert[:, j]
   rows = {k: (np.asarray(v).astype(bool) if k in ("diverged", "slack_or_collapse") else v) for k, v in rows.items()}
+  rows["no_cycle"] = sweep.undefined(rows, "stiffness_rel_rmse")  # no stiffness cycle measured: RMSE undefined
   table = {"scenario": np.arange(args.n), **params, **rows}
   sweep.write_table(os.path.join(out, "scenarios.csv"), table, overwrite=True)
   summ = sweep.summary(rows)
@@ -276,7 +282,7 @@ def run_tensegrity(args) -> int:
           "steady_scenarios_per_s": info["steady_rows_per_s"],
           "world_steps_per_s_steady": (info["steady_rows_per_s"] or 0.0) * int(round(horizon / p.timestep)),
           "world_steps": steps, "devices": info["devices"], "device_kind": str(jax.devices()[0].device_kind),
-          "jax": jax.__version__, "ranges": {k: list(map(float, v)) for k, v in scenarios.RANGES.items()}}
+          "jax": jax.__version__, "ranges": sweep.labelled_ranges(scenarios.RANGES, scenarios.RANGE_UNITS)}
   ok = ~np.asarray(rows["diverged"], bool)
   rel = np.where(ok, np.asarray(rows["stiffness_rel_rmse"], float), np.nan)
   worst = int(np.nanargmax(rel)) if np.isfinite(rel).any() else None
@@ -305,5 +311,6 @@ def run_tensegrity(args) -> int:
   rate = info["steady_rows_per_s"]
   print(f"wrote {out}/scenarios.csv, summary.json and plots: {args.n} scenarios in {wall:.1f} s"
         + (f", {rate:.1f} scenarios/s ({rate * horizon / p.timestep:.3g} world-steps/s) after compilation" if rate else "")
-        + f"; {summ['flags'].get('slack_or_collapse', 0)} slack/collapse, {summ['diverged']} diverged", file=sys.stderr)
+        + f"; {summ['flags'].get('slack_or_collapse', 0)} slack/collapse, {summ['diverged']} diverged, "
+          f"{summ['flags'].get('no_cycle', 0)} without a measurable stiffness cycle (no_cycle)", file=sys.stderr)
   return 0

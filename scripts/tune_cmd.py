@@ -51,7 +51,8 @@ def add_arguments(parser) -> None:
                            "initial gains on one minibatch before the descent, one minibatch evaluation each, out of "
                            "--steps (default: gripper 4; 0 starts at the initial gains)")
   parser.add_argument("--seed", type=int, default=0, help="seed of scenarios, minibatches and candidates (default: 0)")
-  parser.add_argument("--params", default="design", help="design | calibrated | PATH (default: design)")
+  parser.add_argument("--params", default=None, help="design | calibrated | PATH (default: design for the gripper, "
+                                                     "calibrated for the tensegrity, whose closed loop is tuned on it)")
   parser.add_argument("--out", default="tune-out", help="output directory (default: tune-out)")
   parser.add_argument("--force", action="store_true", help="overwrite tune.json and tune.png in --out")
   parser.add_argument("--models", default=None,
@@ -163,7 +164,7 @@ def run_gripper(args) -> int:
     from jaxgripper import sweep as gsweep
     from scripts import cli
     from tendonsim import __version__, pytree_io
-  p, name = cli.load_params(args.params, "gripper")
+  p, name = cli.load_params(args.params or "design", "gripper")
   base = gsweep.base_params(p)
   gsweep.cycles(base, args.horizon)  # a bad horizon is an error before any work
   key = jax.random.PRNGKey(args.seed)

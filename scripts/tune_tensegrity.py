@@ -68,7 +68,7 @@ def run(args) -> int:
     from tendonsim import pytree_io
   g_default = control.default_gains()
   g0 = start_gains(args.start, g_default, args.seed)
-  p, name = cli.load_params("calibrated" if args.params == "design" else args.params, "tensegrity")
+  p, name = cli.load_params(args.params or "calibrated", "tensegrity")  # the set asked for
   progress = cli._progress(args.no_progress)
   pose, comp, origin = sweep_cmd.tensegrity_estimators(args, p, progress, float32=False)
   nets, pose_fn, comp_fn = lt.estimator_fns(pose, comp)

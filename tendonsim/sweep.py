@@ -129,25 +129,41 @@ def _open_store(out_dir: str, manifest: dict, overwrite: bool) -> None:
   pytree_io.write_atomic(path, pytree_io.dumps(manifest), overwrite=True)
 
 
-def _load_chunk(path: str, rows: int) -> dict[str, np.ndarray] | None:
-  """A finished chunk, or None if absent or unreadable (then it is recomputed)."""
+CONTENT = "__content_hash__"  # the npz entry binding a chunk's numbers to its sweep and its index
+
+
+def _content_hash(res: dict[str, np.ndarray], binding: str) -> str:
+  """sha256 over the binding (the sweep's config and scenario hashes, the chunk index) and every metric array."""
+  h = hashlib.sha256(binding.encode())
+  for k in sorted(res):
+    a = np.ascontiguousarray(res[k])
+    h.update(f"{k}|{a.dtype.str}|{a.shape}|".encode())
+    h.update(a.tobytes())
+  return h.hexdigest()
+
+
+def _load_chunk(path: str, rows: int, binding: str) -> tuple[dict[str, np.ndarray] | None, bool]:
+  """(a finished chunk, or None if absent, unreadable or not this sweep's; whether a file was there but refused)."""
   if not os.path.exists(path):
-    return None
+    return None, False
   try:
     with np.load(path, allow_pickle=False) as z:
       out = {k: z[k] for k in z.files}
   except (OSError, ValueError, KeyError, zipfile.BadZipFile):
-    return None
+    return None, True
+  stamp = out.pop(CONTENT, None)
   if not out or any(v.shape != (rows,) for v in out.values()):
-    return None
-  return out
+    return None, True
+  if stamp is None or str(stamp) != _content_hash(out, binding):
+    return None, True
+  return out, False
 
 
-def _save_chunk(path: str, res: dict[str, np.ndarray]) -> None:
-  """np.savez through a temporary file and os.replace: a chunk file is whole or absent."""
+def _save_chunk(path: str, res: dict[str, np.ndarray], binding: str) -> None:
+  """np.savez, with its content hash, through a temporary file and os.replace: a chunk file is whole or absent."""
   def write(tmp):
     with open(tmp, "wb") as fh:
-      np.savez(fh, **res)
+      np.savez(fh, **res, **{CONTENT: np.array(_content_hash(res, binding))})
   pytree_io.replace_via(path, write)
 
 
@@ -196,15 +212,19 @@ def run(fn: Callable[[Any], dict], scenarios: Any, *, chunk: int, out_dir: str |
   out_dir/chunks/chunk_00003.npz beside a manifest.json holding a hash of
   `config` (what determines the results besides the scenarios: parameter set,
   horizon, dtype, code version), N, the chunk size and a hash of the scenario
-  arrays. A rerun with the same manifest loads the finished chunks instead of
-  computing them; a different manifest is an InputError. `overwrite` discards
+  arrays. Each chunk file carries a sha256 of its numbers bound to that
+  manifest and its index; a rerun with the same manifest loads the finished
+  chunks whose hash matches instead of computing them, and recomputes any
+  other (unreadable, truncated, altered or another sweep's), listing them in
+  info["recomputed_chunks"]; a different manifest is an InputError. `overwrite` discards
   whatever out_dir holds and starts afresh. out_dir None keeps nothing.
 
   progress(done, total, elapsed_s) is called once after finished chunks are
   loaded (if any) and after each computed chunk; an exception it raises
   (KeyboardInterrupt) stops the sweep with every finished chunk kept.
   info, if a dict, receives: devices, chunk (as run), loaded and computed
-  row counts, first_chunk_s (includes compilation), steady_rows_per_s.
+  row counts, first_chunk_s (includes compilation), steady_rows_per_s,
+  recomputed_chunks.
 
   Several hosts: start every process with `jax.distributed.initialize()`
   before this call; `jax.devices()` then spans all hosts, each process hands
@@ -236,6 +256,8 @@ def run(fn: Callable[[Any], dict], scenarios: Any, *, chunk: int, out_dir: str |
   rows_sharding, shared = NamedSharding(mesh, PartitionSpec(AXIS)), NamedSharding(mesh, PartitionSpec())
   n_chunks = -(-n // chunk)
   writer = out_dir is not None and jax.process_index() == 0
+  binding = f"{_hash(config)}|{_scenarios_hash(host)}|{n}|{chunk}"
+  bind = lambda k: f"{binding}|{k}"
   if writer:
     manifest = {"format": FORMAT, "config_hash": _hash(config), "n": n, "chunk": chunk,
                 "scenarios_hash": _scenarios_hash(host), "config": config}
@@ -243,16 +265,19 @@ def run(fn: Callable[[Any], dict], scenarios: Any, *, chunk: int, out_dir: str |
 
   t0 = time.perf_counter()
   results: list[dict | None] = [None] * n_chunks
+  refused = []
   if writer:
     for k in range(n_chunks):
-      results[k] = _load_chunk(_chunk_path(out_dir, k), min(n, (k + 1) * chunk) - k * chunk)
+      results[k], bad = _load_chunk(_chunk_path(out_dir, k), min(n, (k + 1) * chunk) - k * chunk, bind(k))
+      if bad:
+        refused.append(k)
   done_mask = _agree(np.array([r is not None for r in results]))
   if out_dir is not None and not writer:
     for k in np.flatnonzero(done_mask):
-      results[k] = _load_chunk(_chunk_path(out_dir, k), min(n, (k + 1) * chunk) - k * chunk)
+      results[k], _ = _load_chunk(_chunk_path(out_dir, k), min(n, (k + 1) * chunk) - k * chunk, bind(int(k)))
   loaded = int(sum(len(next(iter(r.values()))) for r in results if r is not None))
   stats = {"devices": [str(d) for d in devices], "chunk": chunk, "loaded": loaded, "computed": 0,
-           "first_chunk_s": None, "steady_rows_per_s": None}
+           "first_chunk_s": None, "steady_rows_per_s": None, "recomputed_chunks": refused}
   if progress is not None and loaded:
     progress(loaded, n, time.perf_counter() - t0)
 
@@ -271,7 +296,7 @@ def run(fn: Callable[[Any], dict], scenarios: Any, *, chunk: int, out_dir: str |
     else:
       steady_rows, steady_s = steady_rows + hi - lo, steady_s + dt
     if writer:
-      _save_chunk(_chunk_path(out_dir, k), res)
+      _save_chunk(_chunk_path(out_dir, k), res, bind(k))
     results[k] = res
     done += hi - lo
     stats["computed"] += hi - lo
@@ -336,3 +361,15 @@ def summary(rows: dict[str, np.ndarray], flag: str = "diverged") -> dict:
                   max=float(good.max()))
     out["metrics"][k] = stat
   return out
+
+
+def undefined(rows: dict[str, np.ndarray], metric: str, flag: str = "diverged") -> np.ndarray:
+  """Rows not flagged `flag` whose `metric` is not finite: the metric is undefined there (e.g. no cycle measured)."""
+  v = np.asarray(rows[metric], dtype=np.float64)
+  bad = np.asarray(rows[flag], bool) if flag in rows else np.zeros(v.shape, bool)
+  return ~np.isfinite(v) & ~bad
+
+
+def labelled_ranges(ranges: dict, units: dict) -> dict:
+  """{name: {"lo", "hi", "unit"}}: each scenario range with the unit it is drawn in."""
+  return {k: {"lo": float(lo), "hi": float(hi), "unit": units[k]} for k, (lo, hi) in ranges.items()}

@@ -164,3 +164,29 @@ def test_interrupted_sweep_resumes_to_the_same_table(gripper, clean, tmp_path):
   sweep.run(fn, scen, chunk=CHUNK, out_dir=out, config=dict(CONFIG, horizon_s=1.0), in_axes=gsweep.IN_AXES,
             overwrite=True, info=info)
   assert (info["loaded"], info["computed"]) == (0, N), "overwrite starts afresh"
+
+
+def test_altered_chunk_is_recomputed_and_said(gripper, clean, tmp_path):
+  fn, scen = gripper
+  out = str(tmp_path / "sweep")
+  sweep.run(fn, scen, chunk=CHUNK, out_dir=out, config=CONFIG, in_axes=gsweep.IN_AXES)
+  path = os.path.join(out, "chunks", "chunk_00000.npz")
+  with np.load(path) as z:
+    doc = {k: z[k] for k in z.files}
+  name = next(k for k in doc if k != sweep.CONTENT and doc[k].dtype.kind == "f")
+  doc[name] = doc[name] + 1.0  # well-formed, plausible, not this sweep's numbers; the old hash kept
+  with open(path, "wb") as fh:
+    np.savez(fh, **doc)
+  info = {}
+  rows = sweep.run(fn, scen, chunk=CHUNK, out_dir=out, config=CONFIG, in_axes=gsweep.IN_AXES, info=info)
+  assert info["recomputed_chunks"] == [0] and (info["loaded"], info["computed"]) == (N - CHUNK, CHUNK)
+  np.testing.assert_array_equal(rows[name], clean[name])
+
+
+def test_undefined_metric_rows_and_labelled_ranges():
+  rows = {"rmse": np.array([0.1, np.nan, np.nan, 0.2]), "diverged": np.array([False, False, True, False])}
+  assert sweep.undefined(rows, "rmse").tolist() == [False, True, False, False], "a diverged row is not no_cycle"
+  lab = sweep.labelled_ranges(gsweep.RANGES, gsweep.RANGE_UNITS)
+  assert lab["offset"]["unit"].startswith("1 (fraction") and lab["diameter"] == {"lo": 0.025, "hi": 0.065, "unit": "m"}
+  from jaxtensegrity import scenarios
+  assert set(sweep.labelled_ranges(scenarios.RANGES, scenarios.RANGE_UNITS)) == set(scenarios.RANGES)
