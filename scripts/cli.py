@@ -128,7 +128,7 @@ def cmd_reproduce(args) -> int:
   from scripts import runtime
   out = os.path.abspath(args.out)
   from tendonsim import outputs
-  outputs.check_dir(args.out, args.force)
+  outputs.check_dir(args.out, args.force, owned=("figures.json", "report.md", "*.png", "models"))
   mechanisms = MECHANISMS if args.mechanism == "all" else (args.mechanism,)
   if args.params not in ("design", "calibrated") and len(mechanisms) > 1:
     raise InputError("--params PATH holds one mechanism's parameters: pass --mechanism tensegrity or gripper with it")
@@ -306,7 +306,7 @@ def cmd_sysid(args) -> int:
     return cmd_sysid_logs(args)
   out = os.path.abspath(args.out)
   from tendonsim import outputs
-  outputs.check_dir(args.out, args.force)
+  outputs.check_dir(args.out, args.force, owned=("*.json", "report.md", "*.png"))
   runtime.setup(x64=True)
   with runtime.quiet_stdout():
     from scripts import sysid_paper

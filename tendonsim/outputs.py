@@ -47,8 +47,13 @@ def check_files(paths, force: bool, replaceable=()) -> None:
       raise InputError(f"output '{path}' exists; pass --force to overwrite it")
 
 
-def check_dir(path: str, force: bool, resume: bool = False) -> None:
-  """An output directory may be filled: absent, or a real directory that `force` or `resume` lets us use."""
+def check_dir(path: str, force: bool, resume: bool = False, owned=None) -> None:
+  """An output directory may be filled: absent, or a real directory that `force` or `resume` lets us use.
+
+  owned (fnmatch patterns): for a command that replaces the whole directory,
+  the names it writes there; with force, a directory holding anything else is
+  refused rather than deleted.
+  """
   full = _where(os.path.join(path, "x"))
   full = os.path.dirname(full)
   if os.path.islink(path) and (force or resume):
@@ -59,6 +64,12 @@ def check_dir(path: str, force: bool, resume: bool = False) -> None:
     return
   if os.path.isdir(full) and not (force or resume):
     raise InputError(f"output directory '{path}' exists; pass --force to replace what this command wrote there")
+  if os.path.isdir(full) and force and owned is not None:
+    other = [n for n in sorted(os.listdir(full)) if not any(fnmatch.fnmatchcase(n, pat) for pat in owned)]
+    if other:
+      raise InputError(f"output directory '{path}' holds files this command did not write ('{other[0]}'"
+                       f"{f' and {len(other) - 1} more' if len(other) > 1 else ''}); --force replaces the whole "
+                       "directory, so move them or choose another --out")
 
 
 def clear_owned(directory: str, patterns) -> list[str]:

@@ -221,6 +221,8 @@ def _path_cases():
       ("train-exists", ["train", "pose-map", "--out", "{root}/runs/real"]),
       ("reproduce-file", ["reproduce", "--out", "{root}/afile", "--force"]), ("reproduce-proc", ["reproduce", "--out", "/proc/rep"]),
       ("reproduce-exists", ["reproduce", "--out", "{root}/adir"]),
+      ("reproduce-force-foreign", ["reproduce", "--out", "{root}/runs/real", "--force"]),
+      ("sysid-paper-force-foreign", ["sysid", "--target", "paper", "--out", "{root}/runs/real", "--force"]),
   ]
 
 
