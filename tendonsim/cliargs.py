@@ -21,7 +21,7 @@ NONNEGATIVE_INTS = {"validation"}
 SEED_RANGE = (-2**63, 2**63)  # what jax.random.PRNGKey accepts
 
 
-def _float(flag: str, positive: bool):
+def _float(positive: bool):
   def parse(text):
     try:
       v = float(text)
@@ -36,7 +36,7 @@ def _float(flag: str, positive: bool):
   return parse
 
 
-def _int(flag: str, lo: int | None, hi: int | None = None):
+def _int(lo: int | None, hi: int | None = None):
   def parse(text):
     try:
       v = int(text, 10)
@@ -67,16 +67,15 @@ def harden(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
       for sub in action.choices.values():
         harden(sub)
       continue
-    flag = action.option_strings[-1] if action.option_strings else action.dest
     if action.type is float:
-      action.type = _float(flag, action.dest in POSITIVE_FLOATS)
+      action.type = _float(action.dest in POSITIVE_FLOATS)
     elif action.type is int:
       if action.dest == "seed":
-        action.type = _int(flag, SEED_RANGE[0], SEED_RANGE[1])
+        action.type = _int(SEED_RANGE[0], SEED_RANGE[1])
       elif action.dest in POSITIVE_INTS:
-        action.type = _int(flag, 1)
+        action.type = _int(1)
       elif action.dest in NONNEGATIVE_INTS:
-        action.type = _int(flag, 0)
+        action.type = _int(0)
       else:
-        action.type = _int(flag, None)
+        action.type = _int(None)
   return parser
