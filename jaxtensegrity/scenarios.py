@@ -29,6 +29,8 @@ RANGES = {  # uniform draws, SI units
     "probe_mass_scale": (0.8, 1.2),  # probe + holder mass, relative
     "target": (260.0, 360.0),  # N/m, around the paper's 0.28-0.34 N/mm
 }
+RANGE_UNITS = {"amplitude": "m", "frequency": "Hz", "phase": "rad", "drift": "m/s", "bump_height": "m",
+               "bump_width": "s", "probe_mass_scale": "1 (factor on probe_mass)", "target": "N/m"}
 SLACK = 0.2  # N, an actuation tension below this counts as slack
 DIVERGED = 0.05  # m, a deflection beyond this (or non-finite) counts as diverged
 
@@ -120,6 +122,7 @@ def run(setup: control.ControlSetup, s: Scenario, horizon: float, *, perturb_nam
       "min_tension": min_t,  # N
       "slack_or_collapse": collapsed,
       "diverged": diverged,
+      "no_cycle": (n_valid == 0) & ~diverged,  # no stiffness cycle measured (horizon too short): RMSEs undefined
       "max_pose_error": jnp.max(rec.z_err),  # m, pose-map error
       "estimate_rel_error": est_err,  # RMS of (K_hat - K_true) / K* over the trusted periods
   }
@@ -163,7 +166,7 @@ UNITS = {"stiffness_rmse": "N/m", "stiffness_rel_rmse": "1", "max_force": "N", "
          "min_tension": "N", "max_pose_error": "m", "amplitude": "m", "frequency": "Hz", "phase": "rad",
          "drift": "m/s", "bump_time": "s", "bump_height": "m", "bump_width": "s",
          "probe_mass_scale": "1", "target_1": "N/m", "target_2": "N/m"}
-FLAGS = ("diverged", "slack_or_collapse")
+FLAGS = ("diverged", "slack_or_collapse", "no_cycle")
 
 
 def columns(s: Scenario, perturb_names=()) -> dict:
@@ -222,5 +225,5 @@ def sweep_study(setup: control.ControlSetup, n: int, seed: int, horizon: float, 
       title=f"tensegrity sweep: {n} scenarios, {horizon:g} s, mode {mode}",
       meta={"horizon_s": horizon, "feedback_mode": mode, "perturbed": dict(zip(perturb_names, perturb_sigma)),
             "steps_per_scenario": steps, "world_steps": n * steps,
-            "ranges": {k: list(map(float, v)) for k, v in RANGES.items()}},
+            "ranges": tsweep.labelled_ranges(RANGES, RANGE_UNITS)},
       worst=worst_row, trace=trace)

@@ -36,7 +36,8 @@ def _parser() -> argparse.ArgumentParser:
                                   "baseline with the same number of closed-loop evaluations, held-out metrics of both.")
   tune_cmd.add_arguments(tu)
   replay_cmd.add_arguments(sub, frontend.MECHANISMS)
-  return ap
+  from tendonsim import cliargs
+  return cliargs.harden(ap)  # finite floats, bounded seeds, positive counts; one-line argparse errors
 
 
 def main(argv=None) -> int:

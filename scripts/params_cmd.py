@@ -1,6 +1,5 @@
 """`tendonsim params`, `export-mjcf` and `simulate`: a parameter file, the generated MJCF, a simulated bench log."""
 
-import json
 import os
 import sys
 
@@ -42,8 +41,8 @@ def run_export_mjcf(args) -> int:
   from scripts import runtime
   from tendonsim import pytree_io
   args.out = args.out or f"{args.mechanism}.xml"
-  if os.path.exists(args.out) and not args.force:
-    raise InputError(f"output '{args.out}' exists; pass --force to overwrite it")
+  from tendonsim import outputs
+  outputs.check_files([args.out], args.force)
   with runtime.quiet_stdout():
     model = frontend.model_module(args.mechanism)
   p, _ = frontend.load_params(args.params, args.mechanism)
@@ -58,6 +57,8 @@ def run_export_mjcf(args) -> int:
 
 def run_simulate(args) -> int:
   from scripts import runtime
+  from tendonsim import outputs
+  outputs.check_files([args.out, args.out + ".json"], args.force)  # the log and its sidecar, before any work
   runtime.setup(x64=True)
   with runtime.quiet_stdout():
     import jax
@@ -66,8 +67,6 @@ def run_simulate(args) -> int:
   if args.protocol not in experiments.SIMULATED[args.mechanism]:
     raise InputError(f"--protocol: '{args.protocol}' is not simulated for the {args.mechanism} "
                      f"(choose from {', '.join(experiments.SIMULATED[args.mechanism])})")
-  if os.path.exists(args.out) and not args.force:
-    raise InputError(f"output '{args.out}' exists; pass --force to overwrite it")
   p, name = frontend.load_params(args.params, args.mechanism)
   cols, noise = experiments.simulate(p, args.mechanism, args.protocol, jax.random.PRNGKey(args.seed))
   logs.write(args.out, args.mechanism, args.protocol, cols, noise,
@@ -78,19 +77,13 @@ def run_simulate(args) -> int:
 
 def run_params(args) -> int:
   from scripts import runtime
-  from tendonsim import pytree_io
+  from tendonsim import outputs, pytree_io
+  if args.out:
+    outputs.check_files([args.out], args.force)
   with runtime.quiet_stdout():
     p, _ = frontend.load_params(args.params, args.mechanism)
   mod = frontend.params_module(args.mechanism)
-  data = pytree_io.to_dict(p)
-  for item in args.set:
-    name, sep, value = item.partition("=")
-    if not sep or name not in data:
-      raise InputError(f"--set: expected NAME=VALUE with a known parameter name, got '{item}'")
-    try:
-      data[name] = json.loads(value)
-    except json.JSONDecodeError:
-      raise InputError(f"--set {name}: value '{value}' is not a number or JSON list") from None
+  data = pytree_io.set_values(type(p), pytree_io.to_dict(p), args.set)  # a scalar fills a vector field
   q = mod.validate(pytree_io.from_dict(type(p), data, "--set"))
   text = mod.to_json(q)
   if args.out:

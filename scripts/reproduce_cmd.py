@@ -62,8 +62,8 @@ WRITERS = {("tensegrity", "protocols"): _tensegrity_protocols, ("tensegrity", "c
 def run(args) -> int:
   from scripts import runtime
   out = os.path.abspath(args.out)
-  if os.path.exists(out) and not args.force:
-    raise InputError(f"output directory '{args.out}' exists; pass --force to replace it")
+  from tendonsim import outputs
+  outputs.check_dir(args.out, args.force, owned=("figures.json", "report.md", "*.png", "models"))
   mechanisms = frontend.MECHANISMS if args.mechanism == "all" else (args.mechanism,)
   if args.params not in ("design", "calibrated") and len(mechanisms) > 1:
     raise InputError("--params PATH holds one mechanism's parameters: pass --mechanism tensegrity or gripper with it")

@@ -83,6 +83,9 @@ def _run_chunks(args, study, out):
     raise
   finally:
     bar.close()
+  if info.get("recomputed_chunks"):
+    print(f"recomputed chunks {info['recomputed_chunks']} in {out}/chunks: unreadable, altered or not this sweep's "
+          "(content hash mismatch)", file=sys.stderr)
   return sweep.as_read(study, rows), info, time.perf_counter() - t0
 
 
@@ -120,7 +123,8 @@ def run(args) -> int:
          "worst_case": None if worst is None else {k: np.asarray(v)[worst].item() for k, v in table.items()}}
   pytree_io.write_atomic(os.path.join(out, "summary.json"), pytree_io.dumps(doc), overwrite=True)
   flag, words = study.flag
-  headline = f"{summ['flags'].get(flag, 0)} {words}, {summ['diverged']} diverged"
+  headline = f"{summ['flags'].get(flag, 0)} {words}, {summ['diverged']} diverged" + "".join(
+      f", {summ['flags'][k]} {k}" for k in study.bool_rows if k not in (flag, "diverged") and k in summ["flags"])
   sweep_plots.histograms(os.path.join(out, "histograms.png"), rows, study.histograms, study.units,
                          f"{study.title}; {headline}")
   sc = study.scatter

@@ -34,16 +34,19 @@ def run_logs(args) -> int:
   from scripts import runtime
   if not args.mechanism or not args.fit:
     raise InputError("sysid with logs needs --mechanism and --fit NAME[,NAME...]")
-  if os.path.exists(args.out) and not args.force and args.init != args.out:
-    raise InputError(f"output '{args.out}' exists; pass --force to overwrite it (or --init it to resume)")
+  from sysid import plots as sysid_plots
+  from tendonsim import outputs
+  owned = [args.out, args.out + ".fit.json"] + sysid_plots.residual_paths(args.out, args.logs)
+  outputs.check_files(owned, args.force, replaceable=owned if args.init == args.out else ())  # resuming: its own
   runtime.setup(x64=True)
   with runtime.quiet_stdout():
     import numpy as np
 
     from sysid import experiments, fit, logs
-    from sysid import plots as sysid_plots
     from tendonsim import pytree_io
   loaded = [logs.load(pth) for pth in args.logs]  # every log validated before any work
+  for note in filter(None, (lg.masked_note() for lg in loaded)):
+    print(note, file=sys.stderr)
   for lg in loaded:
     if lg.mechanism != args.mechanism:
       raise InputError(f"log '{lg.path}': mechanism '{lg.mechanism}', expected '{args.mechanism}'")
@@ -71,8 +74,12 @@ def run_logs(args) -> int:
   summary["logs"] = args.logs
   pytree_io.write_atomic(args.out + ".fit.json", pytree_io.dumps(summary), overwrite=True)
   pngs = sysid_plots.residual_plots(args.out, loaded, np.asarray(st["r"]))  # the fit's residuals: nothing recompiled
-  for n, v, c in zip(summary["fit"], summary["fitted"], summary["ci95"]):
-    print(f"{n} = {v:.6g} +- {c:.3g} (95 %)", file=sys.stderr)
+  for line in fit.interval_lines(summary["fit"], np.asarray(summary["fitted"]), st):
+    print(line, file=sys.stderr)
+  test = summary["test"]
+  print(f"chi^2/dof {test['reduced_chi2']:.3g} on {test['dof']} dof, p = {test['p_value']:.3g}", file=sys.stderr)
+  for line in test["warnings"]:
+    print(f"warning: {line}", file=sys.stderr)
   print(f"wrote {args.out}, {args.out}.fit.json and {len(pngs)} residual plots ({args.out}.residuals-*.png)",
         file=sys.stderr)
   return 0
@@ -85,8 +92,8 @@ def run(args) -> int:
       raise InputError("sysid needs bench logs or --target paper")
     return run_logs(args)
   out = os.path.abspath(args.out)
-  if os.path.exists(out) and not args.force:
-    raise InputError(f"output directory '{args.out}' exists; pass --force to replace it")
+  from tendonsim import outputs
+  outputs.check_dir(args.out, args.force, owned=("*.json", "report.md", "*.png"))
   runtime.setup(x64=True)
   with runtime.quiet_stdout():
     from scripts import sysid_report

@@ -66,17 +66,7 @@ def predict(p, protocol, inputs):
       return -gkin.actuation_torque(p, theta, jnp.stack([0.0 * q2, q2]))[1]
     return {"torque": jax.vmap(one)(jnp.asarray(inputs["f_st"]), jnp.asarray(inputs["q2"]))}
   if protocol == "static_loads":
-    eq0 = tstat.pretension(p, STATIC_PRETENSION)
-    x0 = jnp.concatenate([eq0.B_o, eq0.rotvec])
-    loads = jnp.stack([jnp.asarray(inputs[c]) for c in ("fx", "fy", "fz")], axis=1)
-
-    def one(f):
-      eq = tstat.equilibrium(p, eq0.motor_pos, f_ext=f, x0=x0)
-      clean = p.replace(tension_noise=jnp.zeros_like(jnp.asarray(p.tension_noise)))  # the log's noise is added by `simulate`
-      t = tsens.tensions(clean, eq.tension, jnp.zeros(4), jax.random.PRNGKey(0), quantize=False)
-      e = tgeom.matrix_to_euler_zyx(eq.B_R_D) + p.imu_bias
-      return t, e
-    t, e = jax.vmap(one)(loads)
+    t, e, _, _ = _static_loads(p, inputs)
     return {"t1": t[:, 0], "t2": t[:, 1], "t3": t[:, 2], "t4": t[:, 3], "roll": e[:, 0], "pitch": e[:, 1], "yaw": e[:, 2]}
   if protocol == "load_deflection":
     t_in, d_in = np.asarray(inputs["tension_set"]), np.asarray(inputs["deflection"])
@@ -88,21 +78,57 @@ def predict(p, protocol, inputs):
   raise KeyError(protocol)
 
 
+def _static_loads(p, inputs):
+  """Tension readings, Euler angles, collapse flags and solve residuals (N) of the static-load equilibria."""
+  eq0 = tstat.pretension(p, STATIC_PRETENSION)
+  x0 = jnp.concatenate([eq0.B_o, eq0.rotvec])
+  loads = jnp.stack([jnp.asarray(inputs[c]) for c in ("fx", "fy", "fz")], axis=1)
+
+  def one(f):
+    eq = tstat.equilibrium(p, eq0.motor_pos, f_ext=f, x0=x0)
+    clean = p.replace(tension_noise=jnp.zeros_like(jnp.asarray(p.tension_noise)))  # the log's noise is added by `simulate`
+    t = tsens.tensions(clean, eq.tension, jnp.zeros(4), jax.random.PRNGKey(0), quantize=False)
+    e = tgeom.matrix_to_euler_zyx(eq.B_R_D) + p.imu_bias
+    return t, e, eq.collapsed | eq0.collapsed, eq.residual_norm
+  return jax.vmap(one)(loads)
+
+
+def validity(p, protocol, inputs):
+  """Per row: (valid, solve residual in N) for protocols that solve an equilibrium, else None.
+
+  A static-load row is invalid when its equilibrium collapsed (a tendon below
+  `statics.SLACK_TENSION`, a bend past `max_bend`) or its solve did not
+  converge (merit above `statics.RESIDUAL_TOL`): the model predicts no
+  measurable pose there, so a fit must not use it.
+  """
+  if protocol != "static_loads":
+    return None
+  _, _, collapsed, res = _static_loads(p, inputs)
+  return ~np.asarray(collapsed), np.asarray(res)
+
+
 def simulate(p, mechanism, protocol, key, inputs=None, noise=None):
-  """Inputs and noisy measurements of one protocol run: the columns of a log, and the noise used."""
+  """Inputs and noisy measurements of one protocol run: the columns of a log, and the noise used.
+
+  Protocols that solve equilibria add the columns `valid` (1/0, see
+  `validity`) and `solve_residual` (N).
+  """
   inputs = default_inputs(mechanism, protocol) if inputs is None else inputs
   noise = DEFAULT_NOISE[protocol] if noise is None else noise
   clean = predict(p, protocol, inputs)
   cols = {k: np.asarray(v) for k, v in inputs.items()}
   for i, (name, v) in enumerate(clean.items()):
     cols[name] = np.asarray(v) + noise[name] * np.asarray(jax.random.normal(jax.random.fold_in(key, i), np.shape(v)))
+  valid = validity(p, protocol, inputs)
+  if valid is not None:
+    cols["valid"], cols["solve_residual"] = valid[0].astype(np.float64), valid[1]
   return cols, noise
 
 
 def measured_columns(log) -> list[str]:
   """The log's measured columns, in the order `log_residual` stacks them."""
   from sysid import logs as logmod
-  return [c for c in log.columns if c not in logmod.INPUTS[log.protocol]]
+  return [c for c in log.columns if c not in logmod.INPUTS[log.protocol] and c not in logmod.VALIDITY]
 
 
 def split_residual(logs, r) -> list[dict]:
@@ -143,8 +169,9 @@ def log_residual(p, logs, items, apply):
 def fit_logs(p, logs, names, *, iterations: int = 60, on_step=None):
   """Levenberg-Marquardt fit of the parameters `names` (e.g. "spring_a", "constant_loss[0:2]") of p to bench logs,
   from p moved inside the bounds. on_step(step, parameters, cost) after each accepted step (e.g. to keep the last
-  good parameters). Returns (fitted parameters, summary: fit, initial, fitted, ci95, corr, cost history;
-  statistics of `fit.statistics`, its "r" the noise-weighted residuals at the fit)."""
+  good parameters). Returns (fitted parameters, summary: fit, initial, fitted, ci95, corr, cost history, the
+  chi^2 test of `fit.assess`, the rows masked as invalid; statistics of `fit.statistics`, its "r" the
+  noise-weighted residuals at the fit)."""
   import numpy as np
 
   from sysid import fit
@@ -155,8 +182,10 @@ def fit_logs(p, logs, names, *, iterations: int = 60, on_step=None):
   z, hist = fit.levenberg_marquardt(lambda z: res(fit.decode(items, z)), fit.encode(items, jnp.asarray(theta0)),
                                     iterations=iterations, callback=cb)
   theta = fit.decode(items, z)
-  st = fit.statistics(res, theta)
+  st = fit.statistics(res, theta)  # a non-finite residual is an InputError here, not a "fit"
+  test = fit.assess(p, items, st, lambda its: log_residual(p, logs, its, fit.apply))  # chi^2 test, misfit warnings
   summary = {"fit": [it.name for it in items], "initial": fit.values(p, items).tolist(),
              "fitted": [float(v) for v in theta], "ci95": np.asarray(st["ci95"]).tolist(),
-             "corr": np.asarray(st["corr"]).tolist(), "cost": hist}
+             "corr": np.asarray(st["corr"]).tolist(), "cost": hist, "test": test,
+             "masked_rows": {lg.path: lg.masked for lg in logs if lg.masked}}
   return fit.apply(p, items, theta), summary, st

@@ -178,6 +178,8 @@ def test_scenarios_flag_rows_on_their_own(calibrated, pose_map, compensator):
   clean = run(s)
   bad = run(s.replace(amplitude=s.amplitude.at[1].set(jnp.nan)))
   assert bool(bad["diverged"][1]) and not bool(clean["diverged"][1])
+  assert bool(jnp.all(clean["no_cycle"])) and not bool(bad["no_cycle"][1]), \
+      "a 1 s run measures no stiffness cycle (no_cycle); a diverged row is flagged diverged instead"
   for k in clean:
     np.testing.assert_array_equal(np.asarray(bad[k])[[0, 2]], np.asarray(clean[k])[[0, 2]], err_msg=k)
 
