@@ -84,6 +84,10 @@ def _parser() -> argparse.ArgumentParser:
                       description="Gradient tuning of the controller gains over training scenarios, a random-search "
                                   "baseline with the same number of closed-loop evaluations, held-out metrics of both.")
   tune_cmd.add_arguments(tu)
+  from scripts import design_cmd
+  de = sub.add_parser("design", help="optimise a mechanism's design (springs, cam, radii; joint geometry) by gradient",
+                      description="SLSQP on JAX gradients of the design targets through the statics and the cam ODE.")
+  design_cmd.add_arguments(de)
   return ap
 
 
@@ -355,11 +359,16 @@ def cmd_train(args) -> int:
   return train_cmd.cmd_train(args, load_params, _progress(args.no_progress))
 
 
+def _design(args) -> int:
+  from scripts import design_cmd
+  return design_cmd.run(args, load_params)
+
+
 def main(argv=None) -> int:
   args = _parser().parse_args(argv)
   handlers = {"reproduce": cmd_reproduce, "export-mjcf": cmd_export_mjcf, "sysid": cmd_sysid, "params": cmd_params,
               "simulate": cmd_simulate, "train": cmd_train,
-              "sweep": cmd_sweep, "tune": cmd_tune}
+              "sweep": cmd_sweep, "tune": cmd_tune, "design": lambda a: _design(a)}
   try:
     return handlers[args.command](args)
   except InputError as e:

@@ -1,0 +1,85 @@
+"""`tendonsim design`: optimise a mechanism's design by gradient (SLSQP on JAX gradients).
+
+  tendonsim design --mechanism gripper|tensegrity [--target thesis|paper|FILE] [--budget 200] [--robust N]
+                   [--params design|calibrated|PATH] [--out DIR] [--seed S] [--force]
+
+Gripper: spring law a, b, c, cam k, x0, F_p, R and pulley radii r_a, r1, r2
+(jaxgripper/design.py documents the targets, the constraints and the target
+JSON schema). Tensegrity: see jaxtensegrity/design.py. DIR gets params.json
+(the optimised parameter file), design.json (variables, metrics before and
+after, constraints, active set with multipliers, evaluations), report.md,
+design.png, and for the gripper cam_contour.csv (x, y in mm, for CAD) and cam.json.
+"""
+
+import json
+import os
+import shutil
+import time
+
+import numpy as np
+
+from tendonsim.errors import InputError
+
+
+def add_arguments(parser) -> None:
+  parser.add_argument("--mechanism", choices=("gripper", "tensegrity"), required=True)
+  parser.add_argument("--target", default=None,
+                      help="thesis (gripper) | paper (tensegrity) | FILE, a JSON target (default: the document's)")
+  parser.add_argument("--budget", type=int, default=200, help="most model evaluations of the optimiser (default: 200)")
+  parser.add_argument("--robust", type=int, default=0,
+                      help="average the objective over N draws from the sysid 95 %% intervals (default: 0, nominal)")
+  parser.add_argument("--params", default="design", help="design | calibrated | PATH: the starting set (default: design)")
+  parser.add_argument("--out", default="design-out", help="output directory (default: design-out)")
+  parser.add_argument("--seed", type=int, default=0, help="seed of the robust draws (default: 0)")
+  parser.add_argument("--force", action="store_true", help="replace an existing output directory")
+
+
+def _sysid_fit(mechanism):
+  path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "sysid", "data", "paper_fit.json")
+  with open(path) as fh:
+    return json.load(fh)[mechanism]
+
+
+def run(args, load_params) -> int:
+  from scripts import design_report, runtime
+  runtime.setup(x64=True)
+  if args.budget < 2:
+    raise InputError(f"option '--budget': {args.budget} must be at least 2")
+  if args.robust < 0:
+    raise InputError(f"option '--robust': {args.robust} must be >= 0")
+  out = os.path.abspath(args.out)
+  if os.path.exists(out) and not args.force:
+    raise InputError(f"option '--out': {out} exists (use --force to replace it)")
+  base, name = load_params(args.params, args.mechanism)
+  if args.mechanism == "gripper":
+    from jaxgripper import design, params
+    target = design.THESIS if args.target in (None, "thesis") else design.load_target(args.target)
+    draws = design.law_draws_from_sysid(_sysid_fit("gripper"), args.robust, args.seed) if args.robust else None
+  else:
+    from jaxtensegrity import design, params
+    target = design.PAPER if args.target in (None, "paper") else design.load_target(args.target)
+    draws = design.draws_from_sysid(_sysid_fit("tensegrity"), args.robust, args.seed) if args.robust else None
+  t0 = time.perf_counter()
+  res = design.study(base, target, args.budget, draws)
+  seconds = time.perf_counter() - t0
+  if os.path.exists(out):
+    shutil.rmtree(out)
+  os.makedirs(out)
+  params.save(res["params"], os.path.join(out, "params.json"))
+  summary = design_report.summary(args, name, target, res, seconds)
+  if "cams" in res:
+    after = res["cams"]["after"]
+    np.savetxt(os.path.join(out, "cam_contour.csv"), np.stack([after["x_mm"], after["y_mm"]], axis=1), delimiter=",",
+               header="x_mm,y_mm", comments="", fmt="%.6f")
+    with open(os.path.join(out, "cam.json"), "w") as fh:
+      json.dump({"linear_spring": after["cam"], "law": after["law"], "units": {"k": "N/m", "x0": "m", "F_p": "N", "R": "m",
+                 "a": "N/m^2", "b": "N/m", "c": "N"}, "spring_3": "same contour with linear springs of 2k and preload 2 F_p",
+                 "round_trip_max_rel_err": after["round_trip_max_rel_err"]}, fh, indent=1)
+  with open(os.path.join(out, "design.json"), "w") as fh:
+    json.dump(summary, fh, indent=1)
+  design_report.plot(os.path.join(out, "design.png"), args.mechanism, target, res)
+  with open(os.path.join(out, "report.md"), "w") as fh:
+    fh.write(design_report.markdown(summary))
+  print(f"design: {'target reached' if res['reached'] else 'target NOT reached'} after {res['run'].evaluations} "
+        f"evaluations ({seconds:.1f} s); wrote {out}")
+  return 0 if res["reached"] else 1
