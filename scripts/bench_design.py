@@ -30,10 +30,10 @@ def main(argv=None) -> int:
   runtime.setup(x64=True)
   from tendonsim import design as tdesign
   if args.mechanism == "gripper":
-    from jaxgripper import design, params
+    from jaxgripper import design_problem as design, params
     pr = design.problem(params.design(), design.THESIS)
   else:
-    from jaxtensegrity import design, params
+    from jaxtensegrity import design_problem as design, params
     pr = design.problem(params.design(), design.PAPER)
   starts = np.concatenate([pr.start[None], tdesign.random_starts(pr, args.starts, args.seed)])
   pr.value_and_grad(starts[0]), pr.value(starts[0])  # compile outside the timings

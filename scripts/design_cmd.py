@@ -4,8 +4,8 @@
                    [--params design|calibrated|PATH] [--out DIR] [--seed S] [--force]
 
 Gripper: spring law a, b, c, cam k, x0, F_p, R and pulley radii r_a, r1, r2
-(jaxgripper/design.py documents the targets, the constraints and the target
-JSON schema). Tensegrity: see jaxtensegrity/design.py. DIR gets params.json
+(jaxgripper/design_problem.py documents the targets, the constraints and the target
+JSON schema). Tensegrity: see jaxtensegrity/design_problem.py. DIR gets params.json
 (the optimised parameter file), design.json (variables, metrics before and
 after, constraints, active set with multipliers, evaluations), report.md,
 design.png, and for the gripper cam_contour.csv (x, y in mm, for CAD) and cam.json.
@@ -52,11 +52,11 @@ def run(args, load_params) -> int:
     raise InputError(f"option '--out': {out} exists (use --force to replace it)")
   base, name = load_params(args.params, args.mechanism)
   if args.mechanism == "gripper":
-    from jaxgripper import design, params
+    from jaxgripper import design_problem as design, params
     target = design.THESIS if args.target in (None, "thesis") else design.load_target(args.target)
     draws = design.law_draws_from_sysid(_sysid_fit("gripper"), args.robust, args.seed) if args.robust else None
   else:
-    from jaxtensegrity import design, params
+    from jaxtensegrity import design_problem as design, params
     target = design.PAPER if args.target in (None, "paper") else design.load_target(args.target)
     draws = design.draws_from_sysid(_sysid_fit("tensegrity"), args.robust, args.seed) if args.robust else None
   t0 = time.perf_counter()

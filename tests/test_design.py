@@ -11,7 +11,7 @@ FD_TOL = 1e-4  # relative agreement of autodiff and central differences
 
 @pytest.fixture(scope="module")
 def gripper_study():
-  from jaxgripper import design, params
+  from jaxgripper import design_problem as design, params
   return design.study(params.design(), design.THESIS, budget=60)
 
 
@@ -40,7 +40,7 @@ def test_gripper_design_gradients_match_central_differences(gripper_study):
 
 
 def test_gripper_design_meets_target_and_constraints(gripper_study):
-  from jaxgripper import design
+  from jaxgripper import design_problem as design
   run, after = gripper_study["run"], gripper_study["after"]
   assert gripper_study["reached"], "the design target is not reached"
   assert np.max(run.g) <= 1e-6, f"a constraint is violated: {gripper_study['constraints_after']}"
@@ -52,7 +52,7 @@ def test_gripper_design_meets_target_and_constraints(gripper_study):
 
 
 def test_gripper_cam_contour_round_trips(gripper_study, tmp_path):
-  from jaxgripper import design, params
+  from jaxgripper import design_problem as design, params
   after = gripper_study["cams"]["after"]
   path = tmp_path / "cam_contour.csv"
   np.savetxt(path, np.stack([after["x_mm"], after["y_mm"]], axis=1), delimiter=",", header="x_mm,y_mm",
@@ -66,7 +66,7 @@ def test_gripper_cam_contour_round_trips(gripper_study, tmp_path):
 
 
 def test_gripper_target_file_errors(tmp_path):
-  from jaxgripper import design
+  from jaxgripper import design_problem as design
   from tendonsim.errors import InputError
   bad = tmp_path / "t.json"
   bad.write_text('{"k2_range": [0.7, 0.2]}')
@@ -75,3 +75,25 @@ def test_gripper_target_file_errors(tmp_path):
   bad.write_text('{"k2range": [0.2, 0.7]}')
   with pytest.raises(InputError, match="k2range"):
     design.load_target(str(bad))
+
+
+def test_tensegrity_stiffness_gradient_through_implicit_statics_matches_central_differences():
+  import jax
+  import jax.numpy as jnp
+  from jaxtensegrity import design_problem as design, params, statics
+  base = params.design()
+  z0 = design.start_vector(base)
+
+  def k(z):
+    p = design.unpack(base, z)
+    return design.tangent_stiffness(p, statics.pretension(p, 3.0))[0]
+  f = jax.jit(k)
+  grad = np.asarray(jax.jit(jax.jacfwd(k))(jnp.asarray(z0)))
+  for j in (0, 1, 2, 4):  # spring_travel does not act below the solid point
+    h = FD_STEP * (design.HI[j] - design.LO[j]) * 10
+    zp, zm = z0.copy(), z0.copy()
+    zp[j] += h
+    zm[j] -= h
+    fd = (float(f(jnp.asarray(zp))) - float(f(jnp.asarray(zm)))) / (2 * h)
+    assert abs(grad[j] - fd) <= 1e-4 * max(abs(fd), abs(grad[j])), (
+        f"dK/d{design.NAMES[j]}: implicit-statics gradient {grad[j]:.6g}, central differences {fd:.6g}")
