@@ -55,7 +55,7 @@ LOAD_DIRECTIONS = jnp.array([[0.0, 0.0, -1.0]] + [[np.sin(LOAD_CONE) * np.cos(a)
 class Target:
   """What the design must achieve (the JSON schema of `--target FILE`, keys as here)."""
 
-  stiffness_range: tuple = (200.0, 500.0)  # N/m, holder stiffness at the lowest and highest tension
+  stiffness_range: tuple = (287.3, 355.4)  # N/m, holder stiffness at the lowest and highest tension (paper T1)
   tensions: tuple = (3.0, 12.0)  # N, those tensions (T1's range)
   bandwidth: float = 10.0  # Hz, least lowest natural frequency at T2's 2 N pretension (paper T2: -3 dB at ~11 Hz)
   bandwidth_tension: float = 2.0  # N
@@ -65,6 +65,7 @@ class Target:
 
 
 PAPER = Target()
+WIDE = Target(stiffness_range=(200.0, 500.0))  # the issue's example; with the 10 Hz floor its soft end is out of reach
 
 
 def load_target(path: str) -> Target:

@@ -24,7 +24,8 @@ from tendonsim.errors import InputError
 def add_arguments(parser) -> None:
   parser.add_argument("--mechanism", choices=("gripper", "tensegrity"), required=True)
   parser.add_argument("--target", default=None,
-                      help="thesis (gripper) | paper (tensegrity) | FILE, a JSON target (default: the document's)")
+                      help="thesis (gripper) | paper, wide (tensegrity: T1's 0.287-0.355 N/mm, or 0.2-0.5 N/mm) | FILE, "
+                           "a JSON target (default: the document's)")
   parser.add_argument("--budget", type=int, default=200, help="most model evaluations of the optimiser (default: 200)")
   parser.add_argument("--robust", type=int, default=0,
                       help="average the objective over N draws from the sysid 95 %% intervals (default: 0, nominal)")
@@ -57,7 +58,8 @@ def run(args, load_params) -> int:
     draws = design.law_draws_from_sysid(_sysid_fit("gripper"), args.robust, args.seed) if args.robust else None
   else:
     from jaxtensegrity import design_problem as design, params
-    target = design.PAPER if args.target in (None, "paper") else design.load_target(args.target)
+    named = {None: design.PAPER, "paper": design.PAPER, "wide": design.WIDE}
+    target = named[args.target] if args.target in named else design.load_target(args.target)
     draws = design.draws_from_sysid(_sysid_fit("tensegrity"), args.robust, args.seed) if args.robust else None
   t0 = time.perf_counter()
   res = design.study(base, target, args.budget, draws)

@@ -150,7 +150,7 @@ def active_set(problem: Problem, run: Run):
 def random_starts(problem: Problem, n: int, seed: int, margin: float = 0.1) -> np.ndarray:
   """(n, dims) designs drawn uniformly inside the bounds, `margin` (fraction of each range) away from them."""
   u = np.random.default_rng(seed).uniform(margin, 1 - margin, (n, len(problem.names)))
-  return np.array([problem.from_unit(x) for x in u])
+  return np.array([problem.from_unit(x) for x in u]).reshape(n, len(problem.names))
 
 
 def benchmark(problem: Problem, starts, budget: int, rhobegs=(0.05, 0.1, 0.2, 0.3)) -> list:

@@ -87,8 +87,9 @@ def test_tensegrity_stiffness_gradient_through_implicit_statics_matches_central_
   def k(z):
     p = design.unpack(base, z)
     return design.tangent_stiffness(p, statics.pretension(p, 3.0))[0]
-  f = jax.jit(k)
-  grad = np.asarray(jax.jit(jax.jacfwd(k))(jnp.asarray(z0)))
+  both = jax.jit(lambda z: (k(z), jax.jacfwd(k)(z)))  # one compilation serves the gradient and the differences
+  f = lambda z: both(z)[0]
+  grad = np.asarray(both(jnp.asarray(z0))[1])
   for j in (0, 1, 2, 4):  # spring_travel does not act below the solid point
     h = FD_STEP * (design.HI[j] - design.LO[j]) * 10
     zp, zm = z0.copy(), z0.copy()
