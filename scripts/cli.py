@@ -368,7 +368,7 @@ def main(argv=None) -> int:
   args = _parser().parse_args(argv)
   handlers = {"reproduce": cmd_reproduce, "export-mjcf": cmd_export_mjcf, "sysid": cmd_sysid, "params": cmd_params,
               "simulate": cmd_simulate, "train": cmd_train,
-              "sweep": cmd_sweep, "tune": cmd_tune, "design": lambda a: _design(a)}
+              "sweep": cmd_sweep, "tune": cmd_tune, "design": _design}
   try:
     return handlers[args.command](args)
   except InputError as e:
