@@ -11,13 +11,14 @@ Bad input ends with a one-line `error: ...` and exit status 2.
 import argparse
 import sys
 
-from scripts import frontend, params_cmd, replay_cmd, reproduce_cmd, sweep_cmd, sysid_cmd, train_cmd, tune_cmd
+from scripts import design_cmd, frontend, params_cmd, replay_cmd, reproduce_cmd, sweep_cmd, sysid_cmd, train_cmd, tune_cmd
 from tendonsim.errors import InputError, OutputExists
 
 HANDLERS = {"reproduce": reproduce_cmd.run, "export-mjcf": params_cmd.run_export_mjcf, "sysid": sysid_cmd.run,
             "params": params_cmd.run_params, "simulate": params_cmd.run_simulate, "train": train_cmd.run,
             "sweep": sweep_cmd.run, "tune": tune_cmd.run,
-            "replay": lambda args: replay_cmd.run(args, frontend.load_params)}
+            "replay": lambda args: replay_cmd.run(args, frontend.load_params),
+            "design": lambda args: design_cmd.run(args, frontend.load_params)}
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -36,6 +37,9 @@ def _parser() -> argparse.ArgumentParser:
                                   "baseline with the same number of closed-loop evaluations, held-out metrics of both.")
   tune_cmd.add_arguments(tu)
   replay_cmd.add_arguments(sub, frontend.MECHANISMS)
+  de = sub.add_parser("design", help="optimise a mechanism's design (springs, cam, radii; joint geometry) by gradient",
+                      description="SLSQP on JAX gradients of the design targets through the statics and the cam ODE.")
+  design_cmd.add_arguments(de)
   from tendonsim import cliargs
   return cliargs.harden(ap)  # finite floats, bounded seeds, positive counts; one-line argparse errors
 
