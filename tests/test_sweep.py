@@ -169,7 +169,7 @@ def test_interrupted_sweep_resumes_to_the_same_table(gripper, clean, tmp_path):
 def test_altered_chunk_is_recomputed_and_said(gripper, clean, tmp_path):
   fn, scen = gripper
   out = str(tmp_path / "sweep")
-  sweep.run(fn, scen, chunk=CHUNK, out_dir=out, config=CONFIG, in_axes=gsweep.IN_AXES)
+  sweep.run(fn, scen, chunk=CHUNK, out_dir=out, config=CONFIG, in_axes=gscen.IN_AXES)
   path = os.path.join(out, "chunks", "chunk_00000.npz")
   with np.load(path) as z:
     doc = {k: z[k] for k in z.files}
@@ -178,13 +178,13 @@ def test_altered_chunk_is_recomputed_and_said(gripper, clean, tmp_path):
   with open(path, "wb") as fh:
     np.savez(fh, **doc)
   info = {}
-  rows = sweep.run(fn, scen, chunk=CHUNK, out_dir=out, config=CONFIG, in_axes=gsweep.IN_AXES, info=info)
+  rows = sweep.run(fn, scen, chunk=CHUNK, out_dir=out, config=CONFIG, in_axes=gscen.IN_AXES, info=info)
   assert info["recomputed_chunks"] == [0] and (info["loaded"], info["computed"]) == (N - CHUNK, CHUNK)
   np.testing.assert_array_equal(rows[name], clean[name])
 
 
 def test_labelled_ranges():
-  lab = sweep.labelled_ranges(gsweep.RANGES, gsweep.RANGE_UNITS)
+  lab = sweep.labelled_ranges(gscen.RANGES, gscen.RANGE_UNITS)
   assert lab["offset"]["unit"].startswith("1 (fraction") and lab["diameter"] == {"lo": 0.025, "hi": 0.065, "unit": "m"}
   from jaxtensegrity import scenarios
   assert set(sweep.labelled_ranges(scenarios.RANGES, scenarios.RANGE_UNITS)) == set(scenarios.RANGES)
