@@ -234,7 +234,10 @@ def study(setup: control.ControlSetup, opts: tuning.TuneOptions, *, perturb_name
 
 
 def check(opts: tuning.TuneOptions) -> None:
-  """ValueError "field: why" for options `study` cannot run: a start `start_gains` cannot read."""
+  """ValueError "field: why" for options `study` cannot run: a start `start_gains` cannot read, a budget of one
+  minibatch (the random search needs the incumbent and a candidate)."""
+  if opts.steps < 2:
+    raise ValueError(f"steps: the random search needs >= 2 minibatch evaluations, got {opts.steps}")
   try:
     start_gains(opts.start, control.default_gains(), opts.seed)
   except ValueError as e:
