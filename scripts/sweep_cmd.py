@@ -18,6 +18,7 @@ import numpy as np
 
 from tendonsim.errors import InputError
 
+
 def add_arguments(parser) -> None:
   """The sweep subcommand's options (the command line's `sweep` parser)."""
   parser.add_argument("--mechanism", choices=("tensegrity", "gripper"), required=True)
