@@ -109,6 +109,7 @@ def test_contact_torques_match_virtual_work(gp):
                                  err_msg=f"contact torques (N m), side {side}, q {np.asarray(q)}")
 
 
+@pytest.mark.slow
 def test_no_constraint_rows_and_c_engine_tendons(gp):
   from mujoco import mjx
   m = model.mj_model(gp)
@@ -168,6 +169,7 @@ def short_g4(gp):
   return dict(zip(names, zip(grad, fd))), float(f(jnp.zeros(5)))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["spring_a", "spring_b", "spring_c", "pin_mu", "kp1"])
 def test_g4_gradient_matches_central_differences(short_g4, name):
   """Reverse-mode gradient of G4's contact force through the scanned closed loop vs central FD (float64)."""
@@ -202,6 +204,7 @@ def test_bad_gripper_setups(tmp_path, capsys, case, doc, needle, at_run):
   assert not (tmp_path / "out").exists() and not (tmp_path / "g.xml").exists(), "nothing written"
 
 
+@pytest.mark.slow
 def test_reproduce_gripper_figures(tmp_path):
   out = tmp_path / "out"
   assert cli.main(["reproduce", "--mechanism", "gripper", "--out", str(out), "--no-progress"]) == 0

@@ -33,6 +33,7 @@ def _mean_loss(z, base, m, scen):
   return float(np.mean(np.asarray(tune.batch_rows(jnp.asarray(z), base, m, scen, HORIZON)["loss"])))
 
 
+@pytest.mark.slow
 def test_gradient_matches_central_differences(setup):
   base, m, scen = setup
   z = np.asarray(tune.to_log(tune.design_gains(base))) + np.array([0.1, -0.2, 0.5])  # off the design point

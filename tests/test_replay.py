@@ -30,6 +30,7 @@ def test_pose_sets_positions_without_stepping():
   assert d.xpos[1, 0] == pytest.approx(0.25) and d.time == 0.0, "the body drawn where qpos puts it, no step taken"
 
 
+@pytest.mark.slow
 def test_replay_command_writes_a_gif_of_the_run(tmp_path):
   """`tendonsim replay` on the gripper's grasp: a GIF whose frames change as the fingers close."""
   out = tmp_path / "grip.gif"

@@ -111,6 +111,7 @@ def test_diverging_rows_are_flagged_and_leave_the_others_bit_identical(gripper, 
   assert all(np.isfinite(v).all() for st in s["metrics"].values() for v in st.values()), "no NaN in the summary"
 
 
+@pytest.mark.slow
 def test_sharded_over_four_host_devices_equals_one_device(clean, tmp_path):
   rows, info = _subprocess(tmp_path, "float64", 4)
   assert len(info["devices"]) == 4 and info["chunk"] == 8, f"4 CPU devices, chunk 3 rounded up to 2 per device: {info}"
@@ -120,6 +121,7 @@ def test_sharded_over_four_host_devices_equals_one_device(clean, tmp_path):
                                                              "1 device (two chunks of 3)")
 
 
+@pytest.mark.slow
 def test_float32_agrees_with_float64(clean, tmp_path):
   rows, info = _subprocess(tmp_path, "float32", 1)
   assert not info["x64"] and rows["max_contact_force"].dtype == np.float32

@@ -88,6 +88,7 @@ T_BOUNDS = {"spring_k": (100.0, 5000.0), "mu_sheath": (0.0, 0.3), "central_bend"
 T_FACTORS = (0.7, 1.3, 1.4, 1.5, 0.8, 1.3)
 
 
+@pytest.mark.slow
 def test_recover_tensegrity_parameters_from_logs():
   """A modulator spring, a friction coefficient, the central tendon's bending stiffness, a tension-sensor gain,
   the fixation depth and an IMU bias, from a load-deflection and a static-load log with their sensor noise."""

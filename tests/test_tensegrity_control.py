@@ -62,6 +62,7 @@ def test_pose_map_held_out_error_under_half_a_millimetre(pose_map):
   assert rep["held_out_rmse_3d_m"] < 5e-4, f"pose map held-out error {rep['held_out_rmse_3d_m'] * 1e3:.3f} mm RMS"
 
 
+@pytest.mark.slow
 def test_loaded_pose_map_holds_under_load(calibrated, pose_map):
   """z = g(R, F_t), trained on the static loads as well, against the paper's z = g(R) on fresh loaded
   equilibria (other noise draws): under a 0.5-5 N push at the holder the frame translates as the rope
@@ -129,6 +130,7 @@ def short_loop(calibrated, pose_map, compensator):
   return jax.jit(loss), nets
 
 
+@pytest.mark.slow
 def test_closed_loop_runs_finite_and_excites_the_estimator(short_loop):
   loss, nets = short_loop
   val, rec = loss(jnp.zeros(()))
@@ -138,6 +140,7 @@ def test_closed_loop_runs_finite_and_excites_the_estimator(short_loop):
   assert float(np.ptp(rec.tension_cmd)) > 0.0, "the controller must move the tension command"
 
 
+@pytest.mark.slow
 def test_period_averaged_tensions_track_the_arm_force_better(calibrated, pose_map, compensator):
   """The loop senses the tensions averaged over each control period (`LoopConfig.average_tensions`): the
   capstan friction chatters within a period while the motion is slow, and the last step alone aliases that
@@ -161,6 +164,7 @@ def test_period_averaged_tensions_track_the_arm_force_better(calibrated, pose_ma
                                       f"period vs {last_step:.3f} N from its last step")
 
 
+@pytest.mark.slow
 def test_closed_loop_gradient_matches_central_differences(short_loop):
   loss, _ = short_loop
   e0 = jnp.zeros(())
@@ -172,6 +176,7 @@ def test_closed_loop_gradient_matches_central_differences(short_loop):
   assert abs(g - fd) <= 1e-3 * abs(fd) + 1e-8, f"d loss / d eps {g:.6e} vs central FD {fd:.6e}"
 
 
+@pytest.mark.slow
 def test_scenarios_flag_rows_on_their_own(calibrated, pose_map, compensator):
   """A scenario with an absurd (diverging) amplitude is flagged; its neighbours' metrics are bit-identical."""
   p = calibrated
@@ -198,6 +203,7 @@ def test_tension_quantisation_passes_gradients_straight_through(calibrated):
   assert float(jnp.max(jnp.abs(jnp.diag(J)))) > 0.1, "rounding must not cut the reading's derivative"
 
 
+@pytest.mark.slow
 def test_gain_gradient_through_the_smoothed_plant_matches_central_differences(calibrated, pose_map, compensator):
   """`tune.smoothed`: the exact gradient of a 1 s closed-loop stiffness loss w.r.t. the log-gains, through the
   whole loop (no truncation), against central differences on the same smoothed plant."""

@@ -55,6 +55,7 @@ def test_tendon_lengths_and_jacobians_match_c_engine(design, mjx_model):
                                err_msg="force-law tendon lengths vs the MJCF's spatial tendons (m)")
 
 
+@pytest.mark.slow
 def test_motor_filter_matches_c_engine(design, mjx_model):
   """The motors' first-order servo (filterexact activation) integrates as in the C engine."""
   m = mujoco.MjModel.from_xml_string(model.mjcf(design))
@@ -73,6 +74,7 @@ def test_motor_filter_matches_c_engine(design, mjx_model):
   np.testing.assert_allclose(d.act, expected, rtol=1e-9, err_msg="first-order servo response (m)")
 
 
+@pytest.mark.slow
 def test_rollout_settles_to_equilibrium(design, mjx_model):
   """Released from a perturbed pose, the frictionless joint comes to rest at the solver's equilibrium."""
   p = params.ideal(design)
@@ -92,6 +94,7 @@ def test_rollout_settles_to_equilibrium(design, mjx_model):
   assert start_err > 1e-3, "the test must start away from equilibrium"
 
 
+@pytest.mark.slow
 def test_wrench_has_no_lag(design, mjx_model):
   """The applied wrench is computed from the state being stepped, not from the previous step."""
   mx = model.apply_params(mjx_model, design)

@@ -20,6 +20,7 @@ def test_bandwidth_of_first_order_lowpass():
   assert np.isnan(float(protocols.bandwidth_3db(f, 0 * db))), "a flat response has no -3 dB crossing"
 
 
+@pytest.mark.slow
 def test_t2_same_seed_same_numbers(design):
   p = protocols.t2_params(design)
   m = model.put_model(p)
@@ -38,6 +39,7 @@ def reproduced(tmp_path_factory):
   return out
 
 
+@pytest.mark.slow
 def test_reproduce_writes_figures(reproduced):
   doc = json.loads((reproduced / "figures.json").read_text())
   meta = doc["meta"]
