@@ -57,7 +57,6 @@ class Mechanism:
   tune: Callable  # (p, tendonsim.tuning.TuneOptions, TuneInputs, progress) -> tune.json document
   gain_names: tuple  # the tuned gains, in their log-vector's order
   check_tune: Callable  # (TuneOptions) -> None; ValueError "field: why" for options it cannot run
-  study_params: str  # the parameter set sweeps and tuning use when given "design" (the identified joint: calibrated)
   default_config: Callable  # () -> SweepOptions with the mechanism's defaults filled in
   prepare: Callable  # (p, SweepOptions, progress) -> the closed loop one scenario runs on
   scenarios: Callable  # (key, SweepOptions) -> (scenario batch, in_axes)
@@ -207,11 +206,11 @@ def _gripper_loss(loop, s, z, config: SweepOptions):
 
 REGISTRY = {
     "tensegrity": Mechanism("tensegrity", "jaxtensegrity", _tensegrity_reproduce, _tensegrity_sweep, _tensegrity_tune,
-                            ("ki", "kp", "bandwidth", "excitation"), _check_tune("jaxtensegrity"), "calibrated",
+                            ("ki", "kp", "bandwidth", "excitation"), _check_tune("jaxtensegrity"),
                             lambda: SweepOptions(horizon=TENSEGRITY_SWEEP_HORIZON), _tensegrity_prepare,
                             _tensegrity_scenarios, _tensegrity_run_one, _tensegrity_loss),
     "gripper": Mechanism("gripper", "jaxgripper", _gripper_reproduce, _gripper_sweep, _gripper_tune,
-                         ("kp1", "kp2", "ramp_rate"), _check_tune("jaxgripper"), "design",
+                         ("kp1", "kp2", "ramp_rate"), _check_tune("jaxgripper"),
                          lambda: SweepOptions(horizon=GRIPPER_SWEEP_HORIZON), _gripper_prepare, _gripper_scenarios,
                          _gripper_run_one, _gripper_loss),
 }

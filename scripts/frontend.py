@@ -7,6 +7,11 @@ import sys
 from tendonsim.errors import InputError
 
 MECHANISMS = ("tensegrity", "gripper")  # learn.mechanisms.REGISTRY's names
+# Every command's parameter set unless --params says otherwise: the sets identified against the documents'
+# figures (`tendonsim sysid --target paper`). `tendonsim design` and `sysid --init` start from
+# the design set (the documents' nominal values), since they optimise or fit from it.
+DEFAULT_PARAMS = "calibrated"
+PARAMS_HELP = "design | calibrated | PATH to a parameter file (default: calibrated)"
 
 
 def params_module(mechanism: str):

@@ -14,7 +14,7 @@ def add_arguments(sub) -> None:
                                  "alone in `python -m mujoco.viewer` and simulated, the model flies apart. To watch "
                                  "a simulated run, use `tendonsim replay`.")
   e.add_argument("--mechanism", choices=frontend.MECHANISMS, default="tensegrity")
-  e.add_argument("--params", default="design", help="design | calibrated | PATH (default: design)")
+  e.add_argument("--params", default=frontend.DEFAULT_PARAMS, help=frontend.PARAMS_HELP)
   e.add_argument("--out", default=None, help="output file (default: MECHANISM.xml)")
   e.add_argument("--seed", type=int, default=0, help="unused; accepted for uniformity")
   e.add_argument("--force", action="store_true", help="overwrite an existing file")
@@ -23,14 +23,14 @@ def add_arguments(sub) -> None:
   sm.add_argument("--mechanism", choices=frontend.MECHANISMS, required=True)
   sm.add_argument("--protocol", required=True, help="tensegrity: load_deflection; gripper: spring_force_deflection, "
                                                       "tension_route, torque_deflection")
-  sm.add_argument("--params", default="design", help="design | calibrated | PATH (default: design)")
+  sm.add_argument("--params", default=frontend.DEFAULT_PARAMS, help=frontend.PARAMS_HELP)
   sm.add_argument("--seed", type=int, default=0, help="noise seed (default: 0)")
   sm.add_argument("--out", required=True, help="LOG.csv to write (LOG.csv.json beside it)")
   sm.add_argument("--force", action="store_true", help="overwrite an existing log")
   pp = sub.add_parser("params", help="print or write a full parameter file",
                       description="Print or write a full parameter file (design defaults, optionally changed).")
   pp.add_argument("--mechanism", choices=frontend.MECHANISMS, required=True)
-  pp.add_argument("--params", default="design", help="design | calibrated | PATH (default: design)")
+  pp.add_argument("--params", default=frontend.DEFAULT_PARAMS, help=frontend.PARAMS_HELP)
   pp.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="change a parameter (JSON value)")
   pp.add_argument("--out", default=None, help="write here instead of printing")
   pp.add_argument("--seed", type=int, default=0, help="unused; accepted for uniformity")

@@ -3,6 +3,7 @@
 import os
 import sys
 
+from scripts import frontend
 from tendonsim.errors import InputError
 
 
@@ -13,7 +14,7 @@ def add_arguments(sub, mechanisms):
                                  "joint positions on the MuJoCo model. Offscreen rendering uses MUJOCO_GL (default "
                                  "here: egl).")
   r.add_argument("--mechanism", choices=mechanisms, default="tensegrity")
-  r.add_argument("--params", default="design", help="design | calibrated | PATH (default: design)")
+  r.add_argument("--params", default=frontend.DEFAULT_PARAMS, help=frontend.PARAMS_HELP)
   r.add_argument("--seconds", type=float, default=2.0, help="simulated time (default: 2; gripper: split equally "
                                                               "between grasp and hold)")
   r.add_argument("--fps", type=float, default=25.0, help="frames per second of the replay (default: 25)")

@@ -14,7 +14,7 @@ def add_arguments(sub) -> None:
                      description="Run the documents' experiments in simulation and compare with their figures.")
   r.add_argument("--mechanism", choices=frontend.MECHANISMS + ("all",), default="all",
                  help="which mechanism (default: all built)")
-  r.add_argument("--params", default="design", help="design | calibrated | PATH to a parameter file (default: design)")
+  r.add_argument("--params", default=frontend.DEFAULT_PARAMS, help=frontend.PARAMS_HELP)
   r.add_argument("--out", default="reproduce-out", help="output directory (default: reproduce-out)")
   r.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default: 0)")
   r.add_argument("--force", action="store_true", help="replace an existing output directory")

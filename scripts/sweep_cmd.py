@@ -16,6 +16,7 @@ import time
 
 import numpy as np
 
+from scripts import frontend
 from tendonsim.errors import InputError
 
 
@@ -30,7 +31,7 @@ def add_arguments(parser) -> None:
                       help="simulated seconds per scenario (gripper default: 3.5 = 1.5 s grasp + 2 s hold)")
   parser.add_argument("--seed", type=int, default=0, help="seed of the scenario draws (default: 0)")
   parser.add_argument("--out", default="sweep-out", help="output directory (default: sweep-out)")
-  parser.add_argument("--params", default="design", help="design | calibrated | PATH (default: design)")
+  parser.add_argument("--params", default=frontend.DEFAULT_PARAMS, help=frontend.PARAMS_HELP)
   parser.add_argument("--supported", action="store_true",
                       help="gripper: the set-up keeps holding the object after the grasp (Exp. 4) instead of "
                            "letting go (Exp. 5)")
@@ -102,7 +103,7 @@ def run(args) -> int:
     from scripts import frontend, sweep_plots
     from tendonsim import __version__, pytree_io, sweep
   mech = mechanisms.get(args.mechanism)
-  p, name = frontend.load_params(mech.study_params if args.params == "design" else args.params, args.mechanism)
+  p, name = frontend.load_params(args.params, args.mechanism)
   opts = mechanisms.SweepOptions(n=args.n, seed=args.seed, horizon=args.horizon, release=not args.supported,
                                  mode="compensated" if args.mode == 2 else "model", models=args.models,
                                  pose_inputs=args.pose_inputs, float32=args.float32)

@@ -12,6 +12,7 @@ import dataclasses
 import os
 import sys
 
+from scripts import frontend
 from tendonsim.errors import InputError
 
 
@@ -21,7 +22,7 @@ def add_arguments(sub) -> None:
                                  "closed loop), with atomic, resumable orbax checkpoints.")
   t.add_argument("network", choices=("pose-map", "compensator"))
   t.add_argument("--out", required=True, help="checkpoint directory")
-  t.add_argument("--params", default="calibrated", help="design | calibrated | PATH (default: calibrated)")
+  t.add_argument("--params", default=frontend.DEFAULT_PARAMS, help=frontend.PARAMS_HELP)
   t.add_argument("--pose-map", default=None, help="compensator: directory of the trained pose map")
   t.add_argument("--inputs", choices=("imu", "imu+tension"), default="imu",
                  help="pose map: z = g(R) from the IMU (the paper's, default) or g(R, F_t) from the IMU and the "

@@ -14,6 +14,7 @@ import dataclasses
 import os
 import sys
 
+from scripts import frontend
 from tendonsim.errors import InputError
 
 HORIZON_S = 2.5  # s: the gripper's default, jaxgripper.tune.HORIZON_S (importing it pulls JAX into --help)
@@ -52,7 +53,7 @@ def add_arguments(parser) -> None:
                            "initial gains on one minibatch before the descent, one minibatch evaluation each, out of "
                            "--steps (default: gripper 4; 0 starts at the initial gains)")
   parser.add_argument("--seed", type=int, default=0, help="seed of scenarios, minibatches and candidates (default: 0)")
-  parser.add_argument("--params", default="design", help="design | calibrated | PATH (default: design)")
+  parser.add_argument("--params", default=frontend.DEFAULT_PARAMS, help=frontend.PARAMS_HELP)
   parser.add_argument("--out", default="tune-out", help="output directory (default: tune-out)")
   parser.add_argument("--force", action="store_true", help="overwrite tune.json and tune.png in --out")
   parser.add_argument("--models", default=None,
@@ -120,7 +121,7 @@ def run(args) -> int:
     mech.check_tune(opts)
   except ValueError as e:
     raise frontend.flag_error(e) from None
-  p, name = frontend.load_params(mech.study_params if args.params == "design" else args.params, args.mechanism)
+  p, name = frontend.load_params(args.params, args.mechanism)
   inputs = mechanisms.TuneInputs(models=args.models, pose_inputs=args.pose_inputs)
   doc = mech.tune(p, opts, inputs, frontend.progress(args.no_progress))
   doc["meta"] = {"mechanism": args.mechanism, "version": __version__, "git_commit": frontend.git_commit(),
