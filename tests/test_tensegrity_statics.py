@@ -72,6 +72,7 @@ def test_collapse_at_low_tension(design, solve):
 GRAD_FIELDS = ("spring_k", "central_bend", "d_fix", "distal_mass", "mu_hole")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("field", GRAD_FIELDS)
 def test_implicit_gradient_matches_central_differences(design, field):
   """d(holder x under load)/d(scale of field) by custom_root vs central finite differences."""
@@ -92,6 +93,7 @@ def test_implicit_gradient_matches_central_differences(design, field):
   assert abs(g - fd) <= 1e-5 * max(abs(fd), 1e-3), f"d/d{field}: implicit {g:.10g} vs central FD {fd:.10g}"
 
 
+@pytest.mark.slow
 def test_linear_stiffness_matches_push_slope(design):
   """T1's slope at small deflection equals the compliance from the autodiff stiffness matrix."""
   p = params.ideal(design)
