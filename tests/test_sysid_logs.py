@@ -112,7 +112,7 @@ def test_interrupted_fit_keeps_last_good_file_and_resumes(tmp_path, monkeypatch,
   paths = []
   for k, protocol in enumerate(("spring_force_deflection", "tension_route")):
     path = str(tmp_path / f"{protocol}.csv")
-    assert cli.main(["simulate", "--mechanism", "gripper", "--protocol", protocol, "--seed", str(k), "--out", path]) == 0
+    assert cli.main(["simulate", "--mechanism", "gripper", "--protocol", protocol, "--params", "design", "--seed", str(k), "--out", path]) == 0
     paths.append(path)
   out = str(tmp_path / "fitted.json")
   real = fit.levenberg_marquardt
