@@ -1,21 +1,28 @@
 """Contact between the fingers and a soft round object (thesis §III-F, Eq. 16-19).
 
 Each finger has three contact features on its inner surface: the proximal
-phalanx, the middle phalanx and the distal quarter circle. On each, the contact
-point is the surface point nearest the object's centre (so the object cannot
-slip between fixed points), joined to the centre by a fictitious spring,
+phalanx, the middle phalanx and the distal quarter circle. On each, the point
+nearest the object's centre is joined to the centre by a fictitious spring,
 F = a d^2 + b d with squeeze d = R - |p - c| (thesis §6: stiffening with
 squeeze), onset smoothed with `contact_width`. The force pushes the point away
-from the centre. Beyond the thesis's model, a regularised Coulomb friction
-(`contact_mu`, zero reproduces the thesis) acts along the surface; the object's
-rotation is not modelled. Joint torques are moment arm times the perpendicular force
-component (Eq. 16-18), summed per joint (Eq. 19); the object takes the
+from the centre. The middle face and the quarter circle are one smooth convex
+surface (the arc starts tangent to the face), so the dynamics counts them as
+one contact, the tip, at the nearer of their two points: counted apart, an
+object at their junction would be pressed twice at one point.
+
+Beyond the thesis's model, friction (`contact_mu`, zero reproduces the
+thesis) acts along the surface through a bristle state per contact
+(`friction.bristle`: holds up to mu N without creep, slides at mu N), with
+tangential stiffness `contact_kt` and LuGre damping `contact_ct`. The object's
+rotation is not modelled. Joint torques are moment arm times the perpendicular
+force component (Eq. 16-18), summed per joint (Eq. 19); the object takes the
 opposite forces.
 """
 
 import jax
 import jax.numpy as jnp
 
+from jaxgripper import friction
 from jaxgripper.params import GripperParams
 from tendonsim import smooth
 
@@ -74,21 +81,48 @@ def contact_points(p: GripperParams, q, side: int, s):
   return jnp.stack([surface_point(p, q, side, i, s[i])[0] for i in range(N_FEATURES)])
 
 
-def spring_forces(p: GripperParams, pts, centre, rel_vel=None):
+def spring_forces(p: GripperParams, pts, centre):
   """Fictitious-spring force vectors on the finger points (n, 2) N, and squeezes (n,) m."""
   rel = pts - centre
   dist = jnp.sqrt(jnp.sum(rel**2, axis=1) + 1e-18)
   u = rel / dist[:, None]
   sq = smooth.ramp(p.object_radius - dist, p.contact_width)
   mag = p.object_a * sq**2 + p.object_b * sq  # thesis §6: F = a (x - x0)^2 + b (x - x0)
-  if rel_vel is None:
-    return mag[:, None] * u, sq
+  return mag[:, None] * u, sq
+
+
+def _geometry(p: GripperParams, pts, centre):
+  rel = pts - centre
+  dist = jnp.sqrt(jnp.sum(rel**2, axis=1) + 1e-18)
+  u = rel / dist[:, None]
+  sq = smooth.ramp(p.object_radius - dist, p.contact_width)
+  mag = p.object_a * sq**2 + p.object_b * sq  # thesis §6: F = a (x - x0)^2 + b (x - x0)
+  return u, jnp.stack([-u[:, 1], u[:, 0]], axis=1), dist, sq, mag
+
+
+def contact_forces(p: GripperParams, pts, centre, rel_vel, z, dt):
+  """Force vectors on the finger points (n, 2) N with damping and bristle friction; squeezes (n,) m.
+
+  z: (n,) bristle deflections (m) along the tangent (u rotated +90 deg), from
+  the last step; the friction force is -(kt z + ct dz/dt), capped at mu N.
+  """
+  u, tangent, dist, sq, mag = _geometry(p, pts, centre)
   closing = -jnp.sum(rel_vel * u, axis=1)
   normal = mag + p.object_damping * closing * smooth.gate(p.object_radius - dist, p.contact_width)
-  tangent = jnp.stack([-u[:, 1], u[:, 0]], axis=1)
+  cap = p.contact_mu * mag
+  z = friction.bristle(z, 0.0, cap, p.contact_kt, p.stick_width)  # a normal force that dropped lowers the cap at once
   slip = jnp.sum(rel_vel * tangent, axis=1)
-  friction = -p.contact_mu * mag * smooth.sign(slip, p.contact_slip)  # regularised Coulomb, opposing the finger's slip
-  return normal[:, None] * u + friction[:, None] * tangent, sq
+  rate = friction.bristle_rate(z, slip, cap, p.contact_kt, p.stick_width, dt)
+  ft = -(p.contact_kt * z + p.contact_ct * rate)
+  return normal[:, None] * u + ft[:, None] * tangent, sq
+
+
+def bristles_next(p: GripperParams, pts, centre, rel_vel, z, dt):
+  """Bristle deflections (n,) after one step at the relative velocities of its end (semi-implicit, as MuJoCo's Euler)."""
+  u, tangent, _, _, mag = _geometry(p, pts, centre)
+  cap = p.contact_mu * mag
+  z = friction.bristle(z, 0.0, cap, p.contact_kt, p.stick_width)
+  return friction.bristle(z, dt * jnp.sum(rel_vel * tangent, axis=1), cap, p.contact_kt, p.stick_width)
 
 
 def _cross(a, b):
@@ -108,15 +142,45 @@ def joint_torques(p: GripperParams, q, side: int, pts, forces):
   return inward * jnp.stack([t1, t2])  # Eq. (19)
 
 
-def finger_object(p: GripperParams, q, side: int, centre, qdot=None, centre_vel=None):
-  """Contact of one finger: (joint torques (2,), force on the object (2,), squeezes (3,))."""
+ON_JOINT2_MERGED = jnp.array([0.0, 1.0])  # the proximal contact loads joint 1 only, the tip both
+
+
+def finger_points(p: GripperParams, q, side: int, centre):
+  """The two contacts of a finger: a function q -> points (2, 2) (proximal, tip) at this q's nearest points.
+
+  The tip is the nearer of the middle-face and quarter-circle points; the
+  material points are frozen at this q, so the function's derivative in q
+  is their velocity.
+  """
   s = nearest_params(p, q, side, centre)
   pts = contact_points(p, q, side, s)
-  rel_vel = None
-  if qdot is not None:
-    rel_vel = jax.jvp(lambda qq: contact_points(p, qq, side, s), (q,), (qdot,))[1] - centre_vel
-  f, sq = spring_forces(p, pts, centre, rel_vel)
-  return joint_torques(p, q, side, pts, f), -jnp.sum(f, axis=0), sq
+  d2 = jnp.sum((pts - centre) ** 2, axis=1)
+  middle = d2[1] <= d2[2]
+
+  def points(qq):
+    pp = contact_points(p, qq, side, s)
+    return jnp.stack([pp[0], jnp.where(middle, pp[1], pp[2])])
+  return points
+
+
+def relative_velocity(p: GripperParams, q, side: int, centre, qdot, centre_vel):
+  """Contact points (2, 2) of a finger and their velocities relative to the object's centre (2, 2)."""
+  pts, vel = jax.jvp(finger_points(p, q, side, centre), (q,), (qdot,))
+  return pts, vel - centre_vel
+
+
+def finger_object(p: GripperParams, q, side: int, centre, qdot, centre_vel, z, dt):
+  """Contact of one finger: (joint torques (2,), force on the object (2,), squeezes (2,)).
+
+  z: (2,) bristle deflections of its proximal and tip contacts.
+  """
+  pts, rel_vel = relative_velocity(p, q, side, centre, qdot, centre_vel)
+  f, sq = contact_forces(p, pts, centre, rel_vel, z, dt)
+  joints, _, _ = frames(p, q, side)
+  _, inward = finger_frame(p, side)
+  t1 = jnp.sum(_cross(pts - joints[0], f))  # Eq. (16), (18)
+  t2 = jnp.sum(ON_JOINT2_MERGED * _cross(pts - joints[1], f))  # Eq. (17)
+  return inward * jnp.stack([t1, t2]), -jnp.sum(f, axis=0), sq  # Eq. (19)
 
 
 def contact_jacobian(p: GripperParams, q, side: int):

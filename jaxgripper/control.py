@@ -21,6 +21,17 @@ from jaxgripper import contact, kinematics, springs
 from jaxgripper.params import GripperParams
 
 COCONTRACTION = jnp.array([1.0, 1.0, 2.0])
+GRASP_SAFETY = 1.5  # operator's margin on the friction needed to carry the object's weight
+
+
+def pinch_force(p: GripperParams, mass, safety: float = GRASP_SAFETY):
+  """Distal contact-force setpoint (N) for a two-finger pinch of `mass`: safety x m g / (2 mu).
+
+  Two contacts each give mu N of friction against the weight m g; the thesis
+  leaves the setpoint to the operator, who must set at least m g / (2 mu).
+  """
+  g = jnp.linalg.norm(jnp.asarray(p.gravity))
+  return safety * mass * g / (2.0 * p.contact_mu)
 
 
 @struct.dataclass

@@ -5,7 +5,17 @@ with eta from Eq. (14) for a line slipping over a fixed pin and Eq. (15) for a
 bushing- or bearing-supported pulley, less a constant (Coulomb-like) loss per
 element: Exp. 2's losses are nearly constant in newtons, which a purely
 proportional eta cannot give. Paying out (the joint pulling the line back) the
-relation runs the other way; a smooth sign blends the two.
+relation runs the other way. Which way is set by a bristle state of the line
+(`bristle`): the line must move `route_slip` before its routing friction
+reverses, so the friction is a hysteresis in position, not a steep function of
+velocity (a velocity-regularised sign with a narrow width is an explicit
+damping far beyond what the 10-12 g phalanges can integrate at the 0.6 ms step).
+
+`bristle` is the one friction law of the gripper's stick-slip contacts: an
+elasto-plastic (Dahl-type) bristle of stiffness k whose deflection z is
+carried from step to step and smoothly clipped at the capacity F_c / k, so the
+force k z holds any load below F_c without creep and saturates at F_c when
+sliding.
 """
 
 import jax
@@ -84,16 +94,43 @@ def along_route(p: GripperParams, tension, q1, direction=1.0):
   return out
 
 
-def joint2_efficiency(p: GripperParams, q1, velocity=0.0):
+def joint2_efficiency(p: GripperParams, q1, direction=1.0):
   """Efficiency eta_1 of Eq. (5): tension reaching joint 2 over spring tension, proportional part only.
 
   The constant losses are applied by `along_route`; Eq. (5)-(6) take the
-  proportional part, with the smooth sign of the line's velocity choosing
-  hauling (eta) or paying out (1/eta).
+  proportional part. direction in [-1, 1] (the line's bristle state over
+  `route_slip`): +1 hauling in (eta), -1 paying out (1/eta), blended between.
   """
   eta = jnp.prod(route_etas(p, q1))
-  s = smooth.sign(velocity, p.friction_velocity)
-  return jnp.exp(s * jnp.log(eta))
+  return jnp.exp(direction * jnp.log(eta))
+
+
+def smooth_clip(u, width):
+  """Smooth clip of u to [-1, 1]: u - ramp(u - 1) + ramp(-u - 1), corners rounded over `width`.
+
+  Below |u| = 1 - 20 width it departs from u by less than width * exp(-20)
+  (so a bristle loaded to half its capacity, at width 0.02, loses 1e-13 of
+  its deflection a step: no creep); far beyond 1 it tends to 1.
+  """
+  return u - smooth.ramp(u - 1.0, width) + smooth.ramp(-u - 1.0, width)
+
+
+def bristle(z, dx, capacity, stiffness, width):
+  """Elasto-plastic (Dahl-type) bristle update: the new deflection z (m or rad) after a slip dx.
+
+  The force is stiffness * z; its magnitude is capped at capacity (>= 0) by
+  clipping z to capacity / stiffness, smoothly over `width` (a fraction of
+  the capacity). A load below the capacity is held by an elastic deflection
+  that does not creep; above it the contact slides at force ~capacity.
+  """
+  zmax = (capacity + 1e-9) / stiffness
+  return zmax * smooth_clip((z + dx) / zmax, width)
+
+
+def bristle_rate(z, v, capacity, stiffness, width, dt):
+  """Rate of the bristle deflection (LuGre's dz/dt) at slip speed v over one step dt: v while
+  sticking, ~0 while sliding at the capacity. Its product with a damping is the LuGre sigma_1 term."""
+  return (bristle(z, v * dt, capacity, stiffness, width) - z) / dt
 
 
 def relax(state, tension, p: GripperParams, dt):

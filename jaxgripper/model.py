@@ -8,6 +8,14 @@ so their activation is the motor angle theta and their control the velocity
 setpoint. All forces (springs, routing friction, joint stops, contact) are
 smooth custom laws applied as `qfrc_applied` from the state of the same step;
 there are no MuJoCo contacts, limits or equality constraints (nefc == 0).
+
+The stick-slip frictions (contacts, routing, bushings) carry bristle states
+(`friction.bristle`). They ride in `act` after the three motor angles, on
+integrator actuators of zero gain and zero control, and `step` writes their
+update after MuJoCo's step, from the new velocities (semi-implicit, like
+MuJoCo's Euler): so the state stays one mjx.Data and every friction is a
+position-like (stiffness) force, not a steep velocity function integrated
+explicitly.
 """
 
 import jax.numpy as jnp
@@ -22,6 +30,11 @@ from tendonsim.mjx_data import match_step_dtypes
 
 QA, QB, QOBJ = slice(0, 2), slice(2, 4), slice(4, 6)
 OBJECT_BODY = 5
+N_MOTORS = 3
+Z_CONTACT = slice(3, 7)  # contact bristles (m): A proximal, A tip, B proximal, B tip
+Z_LINE = slice(7, 10)  # routing bristles of lines 1-3 (m): +route_slip hauling in, -route_slip paying out
+Z_JOINT = slice(10, 14)  # bushing bristles (rad): A q1, A q2, B q1, B q2
+N_ACT = 14
 
 
 def _v(x):
@@ -62,6 +75,8 @@ def mjcf(p: GripperParams, object_y: float | None = None) -> str:
   vmax = float(p.motor_speed_max)
   motors = "\n".join(f'    <general name="motor{i + 1}" tendon="carrier{i + 1}" dyntype="integrator" gainprm="0" '
                      f'biasprm="0 0 0" ctrlrange="{-vmax:.12g} {vmax:.12g}"/>' for i in range(3))
+  motors += "".join(f'\n    <general name="bristle{i}" joint="object_x" dyntype="integrator" gainprm="0" biasprm="0 0 0"/>'
+                    for i in range(N_ACT - N_MOTORS))
   return f"""<mujoco model="tendon_gripper">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="{p.timestep:.12g}" gravity="{_v(np.append(np.asarray(p.gravity), 0.0))}" integrator="Euler">
@@ -113,14 +128,33 @@ def spring_state(p: GripperParams, theta, qA, qB, qdA, qdB):
   return x, J @ (0.5 * (qdA + qdB))
 
 
-def finger_torques(p: GripperParams, F, q, qd, line_speed):
-  """Actuation (Eq. 6 with the routing efficiencies), joint stops, bushing drag, for one finger."""
-  e1 = friction.joint2_efficiency(p, q[0], -line_speed[0])  # hauling in (line moving to the spring) loses tension
-  e2 = friction.joint2_efficiency(p, q[0], -line_speed[1])
+def line_direction(p: GripperParams, z_line):
+  """Routing-friction direction of each line (3,) in [-1, 1] from its bristle: +1 hauling in, -1 paying out."""
+  return z_line / p.route_slip
+
+
+def bushing_capacity(p: GripperParams, F):
+  """Stick torque (2,) N m of the bushings of joints 1, 2: a load-free part plus mu r_j times the
+  tensions wrapping the joint's pulley (all three lines at joint 1, lines 1-2 at joint 2; §VIII-B)."""
+  load = jnp.stack([F[0] + F[1] + F[2], F[0] + F[1]])
+  return p.joint_friction + p.joint_mu * p.bushing_rj * load
+
+
+def _line_bristle(p, z, dx):
+  return friction.bristle(z, dx, 1.0, 1.0 / p.route_slip, p.stick_width)
+
+
+def finger_torques(p: GripperParams, F, q, qd, direction, z_joint, dt):
+  """Actuation (Eq. 6 with the routing efficiencies), joint stops, bushing drag and friction, for one finger."""
+  e1 = friction.joint2_efficiency(p, q[0], direction[0])  # hauling in (line moving to the spring) loses tension
+  e2 = friction.joint2_efficiency(p, q[0], direction[1])
   tau = kinematics.torques(p, F, (e1, e2))
   stop = p.limit_k * (smooth.ramp(p.q_min - q, p.limit_width) - smooth.ramp(q - p.q_max, p.limit_width))
-  drag = -p.joint_damping * qd - p.joint_friction * smooth.sign(qd, 1e-2)
-  return tau + stop + drag
+  cap = bushing_capacity(p, F)
+  z = friction.bristle(z_joint, 0.0, cap, p.joint_stick_k, p.stick_width)
+  rate = friction.bristle_rate(z, qd, cap, p.joint_stick_k, p.stick_width, dt)
+  stick = -p.joint_stick_k * z - p.joint_damping * rate  # bushing friction; the drag acts only while it sticks
+  return tau + stop + stick
 
 
 ANCHOR_K, ANCHOR_C = 1e4, 20.0  # N/m, N s/m: the fixture that holds a supported object (Exp. 4)
@@ -134,12 +168,16 @@ def generalized_forces(p: GripperParams, d: mjx.Data, anchor=None, f_object=None
   """
   qA, qB, c = d.qpos[QA], d.qpos[QB], d.qpos[QOBJ]
   vA, vB, vc = d.qvel[QA], d.qvel[QB], d.qvel[QOBJ]
-  x, xdot = spring_state(p, d.act, qA, qB, vA, vB)
+  dt = p.timestep
+  x, _ = spring_state(p, d.act[:N_MOTORS], qA, qB, vA, vB)
   F = springs.force(p, x)
-  tA = finger_torques(p, F, qA, vA, xdot)
-  tB = finger_torques(p, F, qB, vB, xdot)
-  cA, fA, sqA = contact.finger_object(p, qA, -1, c, vA, vc)
-  cB, fB, sqB = contact.finger_object(p, qB, 1, c, vB, vc)
+  direction = line_direction(p, d.act[Z_LINE])
+  zj = d.act[Z_JOINT]
+  tA = finger_torques(p, F, qA, vA, direction, zj[:2], dt)
+  tB = finger_torques(p, F, qB, vB, direction, zj[2:], dt)
+  zc = d.act[Z_CONTACT]
+  cA, fA, sqA = contact.finger_object(p, qA, -1, c, vA, vc, zc[:2], dt)
+  cB, fB, sqB = contact.finger_object(p, qB, 1, c, vB, vc, zc[2:], dt)
   f_obj = fA + fB + contact.palm_force(p, c)
   if anchor is not None:  # a stiff fixture carries the object's weight and holds it in place
     f_obj = f_obj - p.object_mass * jnp.asarray(p.gravity) - ANCHOR_K * (c - anchor) - ANCHOR_C * vc
@@ -151,10 +189,33 @@ def generalized_forces(p: GripperParams, d: mjx.Data, anchor=None, f_object=None
   return qfrc, info
 
 
+def bristles_next(p: GripperParams, d: mjx.Data, qvel_new):
+  """Bristle states (N_ACT - N_MOTORS,) after a step: positions and capacities of its start, velocities of its end."""
+  dt = p.timestep
+  qA, qB, c = d.qpos[QA], d.qpos[QB], d.qpos[QOBJ]
+  vA, vB, vc = qvel_new[QA], qvel_new[QB], qvel_new[QOBJ]
+  x, xdot = spring_state(p, d.act[:N_MOTORS], qA, qB, vA, vB)
+  F = springs.force(p, x)
+  zc = d.act[Z_CONTACT]
+  zs = []
+  for q, v, side, z in ((qA, vA, -1, zc[:2]), (qB, vB, 1, zc[2:])):
+    pts, rel = contact.relative_velocity(p, q, side, c, v, vc)
+    zs.append(contact.bristles_next(p, pts, c, rel, z, dt))
+  z_line = _line_bristle(p, d.act[Z_LINE], -dt * xdot)  # hauling in: the line moves towards its spring
+  cap = bushing_capacity(p, F)
+  zj = d.act[Z_JOINT]
+  z_joint = [friction.bristle(friction.bristle(zj[i:i + 2], 0.0, cap, p.joint_stick_k, p.stick_width), dt * v,
+                              cap, p.joint_stick_k, p.stick_width) for i, v in ((0, vA), (2, vB))]
+  return jnp.concatenate(zs + [z_line] + z_joint)
+
+
 def step(p: GripperParams, m: mjx.Model, d: mjx.Data, ctrl, anchor=None, f_object=None):
+  """One physics step: forces from the state, MuJoCo's Euler step, then the bristle update. ctrl: (3,) motor speeds."""
   qfrc, info = generalized_forces(p, d, anchor, f_object)
-  d = d.replace(ctrl=ctrl, qfrc_applied=qfrc.astype(d.qpos.dtype))
-  return mjx.step(m, d), info
+  ctrl = jnp.concatenate([jnp.asarray(ctrl, d.ctrl.dtype), jnp.zeros(N_ACT - N_MOTORS, d.ctrl.dtype)])
+  d1 = mjx.step(m, d.replace(ctrl=ctrl, qfrc_applied=qfrc.astype(d.qpos.dtype)))
+  z = bristles_next(p, d, d1.qvel).astype(d1.act.dtype)
+  return d1.replace(act=d1.act.at[N_MOTORS:].set(z)), info
 
 
 def make_data(p: GripperParams, m: mjx.Model, qA=None, qB=None, obj=None, theta=None) -> mjx.Data:
@@ -164,5 +225,6 @@ def make_data(p: GripperParams, m: mjx.Model, qA=None, qB=None, obj=None, theta=
   qB = qA if qB is None else qB
   obj = jnp.zeros(2) if obj is None else obj
   theta = jnp.zeros(3) if theta is None else theta
-  d = d.replace(qpos=jnp.concatenate([qA, qB, obj]).astype(dt), act=jnp.asarray(theta, dt))
+  act = jnp.concatenate([jnp.asarray(theta, dt), jnp.zeros(N_ACT - N_MOTORS, dt)])  # bristles start relaxed
+  d = d.replace(qpos=jnp.concatenate([qA, qB, obj]).astype(dt), act=act)
   return match_step_dtypes(m, d)

@@ -40,7 +40,9 @@ class GripperParams:
   limit_width: np.ndarray = param("rad", 0.0, lo_open=True)  # smoothing width of the joint stops
   phalanx_mass: np.ndarray = param("kg", 0.0, lo_open=True, shape=(2,))  # PLA 10x10x47.5 mm at 100 % infill ~6 g, plus rods and pulleys
   joint_damping: np.ndarray = param("N m s/rad", 0.0, shape=(2,))  # bushing viscous drag of joints 1, 2
-  joint_friction: np.ndarray = param("N m", 0.0, shape=(2,))  # bushing Coulomb torque of joints 1, 2 (G1 ignores it)
+  joint_friction: np.ndarray = param("N m", 0.0, shape=(2,))  # load-free Coulomb torque of the bushings of joints 1, 2 (G1 ignores it)
+  joint_mu: np.ndarray = param("1", 0.0)  # bushing friction growing with load (§VIII-B): torque mu r_j (tensions over the joint pulley)
+  joint_stick_k: np.ndarray = param("N m/rad", 0.0, lo_open=True)  # bristle stiffness of the bushing friction (stick before slip)
   gravity: np.ndarray = param("m/s^2", shape=(2,))  # in the gripper plane; fingers point down
 
   # --- non-linear springs (thesis Eq. 7, §V) ---
@@ -61,7 +63,7 @@ class GripperParams:
   pin_mu: np.ndarray = param("1", 0.0)  # line slipping over a printed routing pin (Eq. 14), ~0.15
   pin_wrap: np.ndarray = param("rad", 0.0)  # wrap at each routing pin in the phalanges: 30 deg (alternating pins)
   constant_loss: np.ndarray = param("N", 0.0, shape=(8,))  # Coulomb-like loss per route element (friction.route_etas order); the thesis's model has none (Exp. 2 shows one)
-  friction_velocity: np.ndarray = param("m/s", 0.0, lo_open=True)  # smooth-sign width of the sliding velocity
+  route_slip: np.ndarray = param("m", 0.0, lo_open=True)  # line travel over which the routing friction reverses (bristle width)
   relax_fraction: np.ndarray = param("1", 0.0, 1.0)  # viscoelastic relaxation of line tension at a pause (Exp. 2), fraction
   relax_time: np.ndarray = param("s", 0.0, lo_open=True)  # its time constant
 
@@ -83,7 +85,9 @@ class GripperParams:
   object_damping: np.ndarray = param("N s/m", 0.0)  # contact damping of the soft object
   contact_width: np.ndarray = param("m", 0.0, lo_open=True)  # smoothing width of contact onset
   contact_mu: np.ndarray = param("1", 0.0)  # tangential friction at the contacts; not in the thesis's model (0 = its model); silicone on PLA ~0.8
-  contact_slip: np.ndarray = param("m/s", 0.0, lo_open=True)  # regularising slip speed of that friction (creep below it)
+  contact_kt: np.ndarray = param("N/m", 0.0, lo_open=True)  # tangential (bristle) stiffness of a contact: the soft skin's shear before slip
+  contact_ct: np.ndarray = param("N s/m", 0.0)  # bristle damping (LuGre sigma_1), only while sticking
+  stick_width: np.ndarray = param("1", 0.0, 0.5, lo_open=True)  # smoothing of every bristle's stick-to-slip corner, fraction of capacity
 
   control_period: float = struct.field(pytree_node=False, default=0.0324)  # s, the thesis's controller cycle
   timestep: float = struct.field(pytree_node=False, default=6e-4)  # s; 54 steps per controller cycle
@@ -95,17 +99,19 @@ def design() -> GripperParams:
       r_a=f(0.0075), r1=f(0.0075), r2=f(0.0075), r4=f(0.0075), L0=f(0.040), L1=f(0.0475), L2=f(0.0475),
       width=f(0.010), q_min=f([-0.2, 0.0]), q_max=f([np.pi / 2, np.pi / 2]), limit_k=f(2.0), limit_width=f(0.01),
       phalanx_mass=f([0.010, 0.012]), joint_damping=f([2e-3, 2e-3]), joint_friction=f([0.0, 0.0]),
+      joint_mu=f(0.15), joint_stick_k=f(5.0),
       gravity=f([0.0, -9.81]),
       spring_a=f(2e4), spring_b=f(0.0), spring_c=f(1.0), spring_x0=f(0.0), spring_travel=f(0.08),
       tendon_k=f(2e4),
       wrist_wrap=f([0.25 * np.pi, 0.25 * np.pi, 0.25 * np.pi + 2 * np.pi, 0.25 * np.pi + 2 * np.pi]),
       bearing_fd=f(0.0015), bearing_d=f(0.0065), pulley_r=f(0.0075), bushing_mu=f(0.15), bushing_rj=f(0.001),
-      pin_mu=f(0.15), pin_wrap=f(np.deg2rad(30.0)), constant_loss=np.zeros(8), friction_velocity=f(1e-3),
+      pin_mu=f(0.15), pin_wrap=f(np.deg2rad(30.0)), constant_loss=np.zeros(8), route_slip=f(1e-4),
       relax_fraction=f(0.05), relax_time=f(1.0),
       outlet_angle=f(np.deg2rad(7.0)), encoder_resolution=f(2 * np.pi / 2**14),
       motor_speed_max=f(63 * 2 * np.pi / 60), motor_tau=f(0.01), kp1=f(1.0 / (0.2 * 0.0075)), kp2=f(2.0),
       object_radius=f(0.025), object_mass=f(0.2), object_a=f(0.0), object_b=f(120.0), object_damping=f(0.5),
-      contact_width=f(2e-4), contact_mu=f(0.8), contact_slip=f(1e-3),
+      contact_width=f(2e-4), contact_mu=f(0.8), contact_kt=f(3000.0), contact_ct=f(1.0),
+      stick_width=f(0.02),
   )
   return validate(p)
 

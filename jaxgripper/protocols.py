@@ -76,7 +76,7 @@ def closed_loop(p: GripperParams, m, d0, setpoints, anchor=None, f_object=None):
 
   def measure(d):
     qA, qB = d.qpos[model.QA], d.qpos[model.QB]
-    x, _ = model.spring_state(p, d.act, qA, qB, jnp.zeros(2), jnp.zeros(2))
+    x, _ = model.spring_state(p, d.act[:model.N_MOTORS], qA, qB, jnp.zeros(2), jnp.zeros(2))
     return x, 0.5 * (qA + qB)
 
   def cycle(carry, inp):
@@ -89,7 +89,7 @@ def closed_loop(p: GripperParams, m, d0, setpoints, anchor=None, f_object=None):
       d, info = model.step(p, m, d, ctrl, anchor, fo)
       return d, info
     d, info = jax.lax.scan(phys, d, None, length=sub)
-    theta = d.act
+    theta = d.act[:model.N_MOTORS]
     k = kinematics.stiffness_closed_form(p, theta, 0.5 * (d.qpos[model.QA] + d.qpos[model.QB]))
     rec = (d.qpos[model.QA], d.qpos[model.QB], d.qpos[model.QOBJ], info["F"][-1],
            jnp.stack([info["contact_A"][-1], info["contact_B"][-1]]), k)
@@ -143,8 +143,11 @@ def g4_metrics(tr: Trace):
           "force_final": f[-1]}
 
 
-G5_OBJECT = {"object_radius": 0.025, "object_a": 0.0, "object_b": 120.0}  # thesis Exp. 5: 50 mm ECOFLEX 20, 120 N/m
+# Thesis Exp. 5: 50 mm ECOFLEX 20 cylinder of about 120 N/m. Squeezed between two fingers, its two contact
+# springs act in series, so each is 2 x 120 = 240 N/m for the cylinder to give 120 N/m.
+G5_OBJECT = {"object_radius": 0.025, "object_a": 0.0, "object_b": 240.0}
 G5_MASSES = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8)  # kg
+G5_HOLD_S = 5.0  # s held after release (the issue's test: at least 5 s, under 10 mm)
 
 
 def g5_setpoints(p: GripperParams, n: int, force: float = 2.0, q2: float = jnp.nan):
@@ -153,16 +156,22 @@ def g5_setpoints(p: GripperParams, n: int, force: float = 2.0, q2: float = jnp.n
                           q2=jnp.full(n, q2))
 
 
-def g5_hold(p: GripperParams, m, mass, grasp_time: float = 3.0, hold_time: float = 3.0, force: float = 2.0,
-            object_y: float | None = None, q2: float = jnp.nan):
+def g5_hold(p: GripperParams, m, mass, grasp_time: float = 3.0, hold_time: float = G5_HOLD_S, force=None,
+            object_y: float | None = None, q2: float = jnp.nan, safety: float = control.GRASP_SAFETY,
+            diameter=None):
   """Fingertip grasp of the object (held by the set-up for grasp_time), then let go: does it stay?
 
   Contact friction (`contact_mu`) carries the weight; with the thesis's
-  frictionless model only geometry could. Held: it drops less than 10 mm in
-  hold_time and stays in contact.
+  frictionless model only geometry could. force: the distal contact-force
+  setpoint; None sets it as the operator would for this mass
+  (`control.pinch_force`). Held: it drops less than 10 mm in hold_time and
+  stays in contact. diameter: the object's (traced; default G5's 50 mm).
   Returns (held, drop in m, final contact force in N, time to loss in s (inf if kept), traces).
   """
   p = p.replace(**{k: jnp.asarray(v) for k, v in G5_OBJECT.items()}, object_mass=mass)
+  if diameter is not None:
+    p = p.replace(object_radius=0.5 * diameter)
+  force = control.pinch_force(p, mass, safety) if force is None else force
   y0 = g4_object_y(p) if object_y is None else object_y
   d0 = model.make_data(p, m, jnp.array([-0.15, 0.0]), None, jnp.array([0.0, y0]),
                        kinematics.theta_for_cocontraction(p, 2.0))
@@ -179,6 +188,58 @@ def g5_hold(p: GripperParams, m, mass, grasp_time: float = 3.0, hold_time: float
   lost = (tr1.obj[-1, 1] - tr2.obj[:, 1] > 0.01) | (jnp.mean(tr2.contact, axis=1) < 0.05)
   lost_after = jnp.where(jnp.any(lost), tr2.t[jnp.argmax(lost)], jnp.inf)  # s after release
   return held, sag, contact_f, lost_after, (tr1, tr2)
+
+
+def normals(p: GripperParams, squeeze):
+  """Elastic normal forces (..., 4) N of the contacts from their squeezes (thesis §6)."""
+  return p.object_a * squeeze**2 + p.object_b * squeeze
+
+
+def hold_phase(p: GripperParams, m, d0, f_object, steps: int):
+  """Physics steps with the motors stopped and an external force f_object(t) (2,) on the free object.
+
+  Returns the object's trace (steps, 2) and the contacts' normal forces (steps, 4)."""
+  m = model.apply_params(m, p)
+
+  def body(d, i):
+    d, info = model.step(p, m, d, jnp.zeros(3), None, f_object(i * p.timestep))
+    return d, (d.qpos[model.QOBJ], normals(p, info["squeeze"]))
+  _, (obj, nrm) = jax.lax.scan(body, d0, jnp.arange(steps))
+  return obj, nrm
+
+
+STATIC_RAMP_S = 0.2  # s over which the static-hold load is applied
+
+
+def static_hold(p: GripperParams, m, load_factor, grasp_force: float = 2.0, hold_time: float = 5.0,
+                grasp_time: float = 1.5):
+  """Both sides of the friction law on a free object (no fixture).
+
+  The fingers pinch the object on their straight middle faces (parallel, so
+  the normals are horizontal and only friction carries vertical load), the
+  set-up lets go and the motors stop. A vertical load (weight plus an external
+  force) ramped to load_factor x the slip load mu (sum of normal forces at
+  release) over STATIC_RAMP_S is then held for hold_time.
+  Returns (drift of the object after the ramp (m), its largest displacement (m), slip load (N), trace).
+  """
+  y0 = -(p.L1 + 0.5 * p.L2)
+  d0 = model.make_data(p, m, jnp.array([-0.15, 0.0]), None, jnp.array([0.0, y0]),
+                       kinematics.theta_for_cocontraction(p, 2.0))
+  n1 = int(round(grasp_time / p.control_period))
+  d1, tr = closed_loop(p, m, d0, g5_setpoints(p, n1, grasp_force), anchor=jnp.array([0.0, y0]))
+  _, info = model.generalized_forces(p, d1)
+  slip_load = p.contact_mu * jnp.sum(normals(p, info["squeeze"]))
+  weight = -p.object_mass * p.gravity[1]
+  extra = load_factor * slip_load - weight  # downward external force on top of the weight
+
+  def f_object(t):
+    return jnp.stack([0.0 * t, -jnp.clip(t / STATIC_RAMP_S, 0.0, 1.0) * extra])
+  steps = int(round((STATIC_RAMP_S + hold_time) / p.timestep))
+  obj, nrm = hold_phase(p, m, d1, f_object, steps)
+  i0 = int(round(STATIC_RAMP_S / p.timestep))
+  disp = jnp.linalg.norm(obj - d1.qpos[model.QOBJ], axis=1)
+  drift = jnp.linalg.norm(obj[-1] - obj[i0])
+  return drift, jnp.max(disp), slip_load, (obj, nrm)
 
 
 def g6(p: GripperParams, period: float, tension: float = 40.0, duration: float = 10.0):

@@ -6,7 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxgripper import contact, friction, model, protocols, springs
+from jaxgripper import contact, control, friction, model, protocols, springs
 from jaxgripper.params import GripperParams
 
 PAPER = {
@@ -16,6 +16,9 @@ PAPER = {
     "G5.mass": 0.4,  # kg, thesis Exp. 5 / Table 7.1 (prototype)
     "G6.slow": 5.0, "G6.fast": 10.0, "G6.mean": 3.0,  # deg, thesis Exp. 1 (prototype)
 }
+
+
+G5_DIAMETERS = [0.03, 0.04, 0.05, 0.06]  # m, G5's map over object size (thesis §III-F: 25-65 mm)
 
 
 def _rel(sim, paper):
@@ -120,22 +123,39 @@ def run(p: GripperParams, seed: int, progress):
 
   t0 = time.perf_counter()
   m5 = model.put_model(p)
-  hold = jax.jit(jax.vmap(lambda mass: protocols.g5_hold(p, m5, mass)[:4]))
-  held, drop, cf, lost = (np.asarray(v) for v in hold(jnp.asarray(protocols.G5_MASSES)))
-  _, _, grasp_f, _, (tr1, tr2) = jax.jit(lambda: protocols.g5_hold(p, m5, jnp.asarray(0.1)))()
+  diameters = G5_DIAMETERS
+  grid_m, grid_d = np.meshgrid(np.asarray(protocols.G5_MASSES), np.asarray(diameters), indexing="ij")
+
+  def one(mass, diameter):
+    return protocols.g5_hold(p, m5, mass, diameter=diameter)[:4]
+  held, drop, cf, lost = (np.asarray(v).reshape(grid_m.shape) for v in jax.jit(jax.vmap(one))(
+      jnp.asarray(grid_m.ravel()), jnp.asarray(grid_d.ravel())))
+  j50 = diameters.index(2 * protocols.G5_OBJECT["object_radius"])
+  _, _, grasp_f, _, (tr1, tr2) = jax.jit(lambda: protocols.g5_hold(p, m5, jnp.asarray(0.4)))()
   outlines = []
   for q, side in ((tr1.qA[-1], -1), (tr1.qB[-1], 1)):  # the grasp, just before release
     joints, (d1, _), (d2, _) = contact.frames(p, q, side)
     outlines.append(np.asarray(jnp.stack([joints[0], joints[1], joints[1] + (p.L2 + p.width) * d2])).tolist())
-  heaviest = max([mm for mm, h in zip(protocols.G5_MASSES, held) if h], default=None)
-  raw["G5"] = {"masses": list(protocols.G5_MASSES), "held": held.tolist(), "drop": drop.tolist(), "contact": cf.tolist(),
-               "lost_after_s": lost.tolist(), "grasp_force": float(jnp.mean(tr1.contact[-1])),
-               "contact_mu": float(p.contact_mu),
+  held50, drop50 = held[:, j50], drop[:, j50]
+  heaviest = max([mm for mm, h in zip(protocols.G5_MASSES, held50) if h], default=None)
+  i400 = protocols.G5_MASSES.index(0.4)
+  setpoints = [float(control.pinch_force(p, mm)) for mm in protocols.G5_MASSES]
+  raw["G5"] = {"masses": list(protocols.G5_MASSES), "held": held50.tolist(), "drop": drop50.tolist(),
+               "contact": cf[:, j50].tolist(), "lost_after_s": lost[:, j50].tolist(), "setpoint_N": setpoints,
+               "map": {"masses": list(protocols.G5_MASSES), "diameters": list(diameters), "held": held.tolist(),
+                       "drop": drop.tolist()},
+               "grasp_force": float(jnp.mean(tr1.contact[-1])), "contact_mu": float(p.contact_mu),
+               "hold_s": protocols.G5_HOLD_S, "safety": control.GRASP_SAFETY,
                "qA": np.asarray(tr2.qA[-1]).tolist(), "qB": np.asarray(tr2.qB[-1]).tolist(),
                "obj": np.asarray(tr1.obj[-1]).tolist(), "heaviest": heaviest, "outlines": outlines,
                "radius": float(protocols.G5_OBJECT["object_radius"])}
-  figs.append(_fig("G5.mass", "heaviest object held after release (50 mm, 120 N/m cylinder)", "kg", PAPER["G5.mass"],
-                   heaviest, "thesis value is the prototype's; None: no mass tried was held", x={"name": "mass tried", "units": "kg", "values": list(protocols.G5_MASSES)}))
+  figs.append(_fig("G5.mass", "heaviest object held 5 s after release (50 mm, 120 N/m cylinder)", "kg", PAPER["G5.mass"],
+                   heaviest, f"pinch setpoint {control.GRASP_SAFETY:g} x m g / (2 mu) per mass (the operator's choice); "
+                   "thesis value is the prototype's heaviest object tried; None: no mass tried was held",
+                   x={"name": "mass tried", "units": "kg", "values": list(protocols.G5_MASSES)}))
+  figs.append(_fig("G5.drop_400g", "drop of the 400 g, 50 mm cylinder 5 s after release", "m", 0.01,
+                   float(drop50[i400]), f"held if under 10 mm; setpoint {setpoints[i400]:.2f} N; the thesis held it "
+                   "(the 10 mm bound is the paper column)"))
   timings["G5"] = time.perf_counter() - t0
   bar.update(1)
 

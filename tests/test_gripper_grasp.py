@@ -1,0 +1,86 @@
+"""The gripper's grasp: the bristle friction holds a free object below its slip load and lets it go above,
+the stability of the stiff custom forces, and gradients through the friction and contact laws."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxgripper import friction, model, params, protocols
+
+
+@pytest.fixture(scope="module")
+def cal():
+  import os
+  return params.load(os.path.join(os.path.dirname(params.__file__), "data", "calibrated.json"))
+
+
+def test_bristle_holds_below_capacity_and_slides_at_it():
+  cap, k, w = 2.0, 3000.0, 0.02
+  z = 0.5 * cap / k  # half the capacity
+  z1 = z
+  for _ in range(10000):  # 6 s of 0.6 ms steps with no slip: no creep
+    z1 = friction.bristle(z1, 0.0, cap, k, w)
+  assert abs(float(z1) - z) < 1e-6 * z, "a bristle at half its capacity must not creep (1e-6 of its deflection in 6 s)"
+  zs = friction.bristle(0.0, 1.0, cap, k, w)  # a large slip saturates at the capacity
+  np.testing.assert_allclose(float(k * zs), cap, rtol=w, err_msg="sliding force = capacity")
+  assert float(friction.bristle_rate(zs, 1e-3, cap, k, w, 6e-4)) < 1e-6, "no bristle rate while sliding"
+
+
+def test_static_hold_both_sides_of_the_friction_law(cal):
+  """Free 50 g object on the middle faces: at 0.5 x its slip load it drifts < 1 mm in 5 s; at 1.2 x it slips."""
+  p = cal.replace(**{k: jnp.asarray(v) for k, v in protocols.G5_OBJECT.items()}, object_mass=jnp.asarray(0.05))
+  m = model.put_model(p)
+  run = jax.jit(jax.vmap(lambda lf: protocols.static_hold(p, m, lf, 2.0)[:3]))
+  drift, dmax, slip_load = (np.asarray(x) for x in run(jnp.array([0.5, 1.2])))
+  assert slip_load[0] > 2.0, f"the pinch must press: slip load {slip_load[0]:.3f} N"
+  assert drift[0] < 1e-3, f"held at half the slip load: drift {1e3 * drift[0]:.4f} mm in 5 s"
+  assert dmax[1] > 0.05, f"at 1.2 x the slip load the object must slip: moved {1e3 * dmax[1]:.2f} mm"
+
+
+def test_stiff_forces_are_stable_at_rest(cal):
+  """Semi-implicit Euler step map linearised at a grasp at rest: no eigenvalue beyond the unit circle
+  (the regularised Coulomb law gave -66 here: an every-step flip)."""
+  p = cal.replace(**{k: jnp.asarray(v) for k, v in protocols.G5_OBJECT.items()}, object_mass=jnp.asarray(0.05))
+  m = model.apply_params(model.put_model(p), p)
+  y0 = -(p.L1 + 0.5 * p.L2)
+  d0 = model.make_data(p, m, jnp.array([0.03, -0.03]), None, jnp.array([0.0, float(y0)]))
+
+  def step_map(x):
+    d = d0.replace(qpos=x[:6], qvel=x[6:12], act=d0.act.at[3:].set(x[12:]))
+    d1, _ = model.step(p, m, d, jnp.zeros(3), jnp.array([0.0, float(y0)]))
+    return jnp.concatenate([d1.qpos, d1.qvel, d1.act[3:]])
+  x0 = jnp.concatenate([d0.qpos, d0.qvel, d0.act[3:]])
+  A = np.asarray(jax.jacfwd(step_map)(x0))
+  ev = np.abs(np.linalg.eigvals(A))
+  assert ev.max() < 1.0 + 1e-6, f"largest |eigenvalue| of the step map {ev.max():.4f}"
+
+
+def test_friction_and_contact_gradients_match_central_differences(cal):
+  """d(object position, bristles after 40 steps)/d(friction and contact parameters), reverse mode vs central FD."""
+  p = cal.replace(**{k: jnp.asarray(v) for k, v in protocols.G5_OBJECT.items()}, object_mass=jnp.asarray(0.05))
+  m = model.apply_params(model.put_model(p), p)
+  y0 = float(-(p.L1 + 0.5 * p.L2))
+  d0 = model.make_data(p, m, jnp.array([0.05, -0.05]), None, jnp.array([0.0, y0 + 1e-3]))
+  d0 = d0.replace(qvel=jnp.array([0.2, -0.1, 0.1, 0.3, 0.01, -0.02]),
+                  act=d0.act.at[3:].set(jnp.array([1e-4, -2e-4, 1e-4, 3e-4, 2e-5, -3e-5, 1e-5, 1e-3, -2e-3, 5e-4, 1e-4])))
+  names = ("contact_mu", "contact_kt", "contact_ct", "object_b", "joint_mu", "joint_stick_k", "route_slip", "stick_width")
+  scale = np.array([float(getattr(p, n)) for n in names])
+
+  def loss(t):
+    q = p.replace(**{n: jnp.asarray(getattr(p, n)) * (1.0 + t[i]) for i, n in enumerate(names)})
+    mm = model.apply_params(m, q)
+
+    def body(d, _):
+      return model.step(q, mm, d, jnp.array([0.5, -0.3, 0.2]))[0], None
+    d, _ = jax.lax.scan(body, d0, None, length=40)
+    return jnp.sum(d.qpos[4:] * jnp.array([3.0, 1.0])) * 1e3 + jnp.sum(d.act[3:] * 1e3)
+
+  grad = np.asarray(jax.jit(jax.grad(loss))(jnp.zeros(len(names))))
+  f = jax.jit(loss)
+  h = 1e-6
+  eye = np.eye(len(names))
+  fd = np.array([(float(f(h * eye[i])) - float(f(-h * eye[i]))) / (2 * h) for i in range(len(names))])
+  assert np.all(scale > 0)
+  np.testing.assert_allclose(grad, fd, rtol=2e-5, atol=1e-7 * np.max(np.abs(fd)),
+                             err_msg=f"reverse mode vs FD for {names}")
