@@ -209,9 +209,12 @@ def bristles_next(p: GripperParams, d: mjx.Data, qvel_new):
   return jnp.concatenate(zs + [z_line] + z_joint)
 
 
-def step(p: GripperParams, m: mjx.Model, d: mjx.Data, ctrl, anchor=None, f_object=None):
-  """One physics step: forces from the state, MuJoCo's Euler step, then the bristle update. ctrl: (3,) motor speeds."""
+def step(p: GripperParams, m: mjx.Model, d: mjx.Data, ctrl, anchor=None, f_object=None, qfrc_extra=None):
+  """One physics step: forces from the state, MuJoCo's Euler step, then the bristle update. ctrl: (3,) motor speeds;
+  qfrc_extra: optional (6,) generalized force added (a test rig's torques)."""
   qfrc, info = generalized_forces(p, d, anchor, f_object)
+  if qfrc_extra is not None:
+    qfrc = qfrc + qfrc_extra
   ctrl = jnp.concatenate([jnp.asarray(ctrl, d.ctrl.dtype), jnp.zeros(N_ACT - N_MOTORS, d.ctrl.dtype)])
   d1 = mjx.step(m, d.replace(ctrl=ctrl, qfrc_applied=qfrc.astype(d.qpos.dtype)))
   z = bristles_next(p, d, d1.qvel).astype(d1.act.dtype)

@@ -70,6 +70,9 @@ class GripperParams:
   # --- differential and remote sensing (thesis §III-D, §VIII-C) ---
   outlet_angle: np.ndarray = param("rad", -0.5, 0.5)  # non-parallel differential outlet: about 7 deg in the prototype
   encoder_resolution: np.ndarray = param("rad", 0.0)  # AMS AS5048A, 14 bit
+  plate_k: np.ndarray = param("N/m", 0.0, lo_open=True)  # Delrin plates carrying the differential: ~5 mm over ~80 mm, bent by the line tension
+  knot_slip: np.ndarray = param("m", 0.0)  # the improved clinch knot tightening after the calibration at rest (§VIII-A)
+  diff_mu: np.ndarray = param("1", 0.0)  # plastic bushing of the differential's floating pulley (journal bushing_rj)
 
   # --- motors and control (thesis §IV, §VIII-C) ---
   motor_speed_max: np.ndarray = param("rad/s", 0.0, lo_open=True)  # Dynamixel MX-64 no-load speed, 63 rpm
@@ -108,6 +111,7 @@ def design() -> GripperParams:
       pin_mu=f(0.15), pin_wrap=f(np.deg2rad(30.0)), constant_loss=np.zeros(8), route_slip=f(1e-4),
       relax_fraction=f(0.05), relax_time=f(1.0),
       outlet_angle=f(np.deg2rad(7.0)), encoder_resolution=f(2 * np.pi / 2**14),
+      plate_k=f(1e5), knot_slip=f(3e-4), diff_mu=f(0.15),
       motor_speed_max=f(63 * 2 * np.pi / 60), motor_tau=f(0.01), kp1=f(1.0 / (0.2 * 0.0075)), kp2=f(2.0),
       object_radius=f(0.025), object_mass=f(0.2), object_a=f(0.0), object_b=f(120.0), object_damping=f(0.5),
       contact_width=f(2e-4), contact_mu=f(0.8), contact_kt=f(3000.0), contact_ct=f(1.0),

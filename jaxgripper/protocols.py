@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxgripper import control, friction, kinematics, model
+from jaxgripper import control, friction, kinematics, model, springs
 from jaxgripper.params import GripperParams
 
 G1_FORCES = (10.0, 35.0, 60.0, 85.0, 110.0)  # N
@@ -130,6 +130,46 @@ def g4_start(p: GripperParams, m, object_y):
   return d0
 
 
+G4_FACTOR = 3.0  # thesis Exp. 4: the prototype's joint-2 stiffness tripled
+
+
+def spring_rate_at(p: GripperParams, F):
+  """dF/dx (3,) N/m of Eq. (7) at forces F (3,): sqrt(b^2 + 4 a (F - c)) per spring (spring 3 with 2a, 2b, 2c)."""
+  a, b, c = (springs.SPRING_SCALE * v for v in (p.spring_a, p.spring_b, p.spring_c))
+  return jnp.sqrt(b**2 + 4 * a * jnp.maximum(F - c, 0.0))
+
+
+def g4_cocontraction(p: GripperParams, F_start, factor: float = G4_FACTOR):
+  """Co-contraction f_st (N) that multiplies Eq. (11)'s k2 = r2^2 (k_s1 + k_s2) by `factor`, from the spring forces
+  F_start (3,) at the grasp equilibrium: the operator ramps Eq. (20)'s F_st to the stiffness wanted (the thesis
+  watches Eq. 11 during Exp. 4). Bisection on the monotone k2(f_st)."""
+  target = factor * jnp.sum(spring_rate_at(p, F_start)[:2])
+
+  def body(_, lohi):
+    lo, hi = lohi
+    mid = 0.5 * (lo + hi)
+    up = jnp.sum(spring_rate_at(p, F_start + mid * control.COCONTRACTION)[:2]) < target
+    return jnp.where(up, mid, lo), jnp.where(up, hi, mid)
+  lo, hi = jax.lax.fori_loop(0, 60, body, (jnp.zeros(()), jnp.asarray(1e3)))
+  return 0.5 * (lo + hi)
+
+
+def g4_run(p: GripperParams, m, d0, object_y, force: float = 10.0, factor: float = G4_FACTOR):
+  """Exp. 4 in two parts: the pinch settles at `force` until G4_START; f_st is then set by `g4_cocontraction`
+  from the forces reached and ramped 0 -> f_st over G4_START..G4_STOP. Returns (the Trace over 0..G4_END, f_st)."""
+  n1 = int(round(G4_START / p.control_period))
+  sp = g4_setpoints(p, force, 0.0)
+  head = jax.tree_util.tree_map(lambda x: x[:n1], sp)
+  anchor = jnp.array([0.0, object_y])
+  d1, tr1 = closed_loop(p, m, d0, head, anchor=anchor)
+  f_st = g4_cocontraction(p, tr1.F[-1], factor)
+  tail = g4_setpoints(p, force, f_st)
+  tail = jax.tree_util.tree_map(lambda x: x[n1:], tail)
+  _, tr2 = closed_loop(p, m, d1, tail, anchor=anchor)
+  tr2 = tr2.replace(t=tr2.t + p.control_period * n1)
+  return jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b]), tr1, tr2), f_st
+
+
 def g4_metrics(tr: Trace):
   """Contact force at t = 15 s, its largest change while stiffening, q2 deviation, stiffness factor."""
   i0 = jnp.argmin(jnp.abs(tr.t - G4_START))
@@ -242,13 +282,75 @@ def static_hold(p: GripperParams, m, load_factor, grasp_force: float = 2.0, hold
   return drift, jnp.max(disp), slip_load, (obj, nrm)
 
 
+G2_FORCES = (10.0, 35.0, 60.0, 85.0, 110.0)  # N, thesis Exp. 3: F_st from 10 to 110 N in steps of 25 N
+G2_SPAN = 0.1  # rad, joint-2 deflection amplitude of the elastic part
+G2_PERIOD = 4.0  # s, one slow torque cycle (quasi-static: the phalanges' dynamics are ~100x faster)
+RIG_K, RIG_C = 20.0, 0.01  # N m/rad, N m s/rad: the bracket that fixes joint 1 (Exp. 3, Fig. 16d)
+
+
+def g2_loop(p: GripperParams, m, force, cycles: float = 1.25):
+  """Thesis Exp. 3: joint 1 fixed, the actuators holding a co-contraction `force`, a slow sinusoidal torque on
+  joint 2 of both fingers; the torque-deflection loop of joint 2 with bushing and routing friction.
+
+  The torque amplitude is Eq. (11)'s k2 x G2_SPAN plus the bushing's stick torque. The object is held far
+  from the fingers. Returns (t, q2 of finger A, applied torque), sampled every controller period.
+  """
+  theta = kinematics.theta_for_cocontraction(p, force)
+  F = jnp.stack([force, force, 2.0 * force])
+  k2 = p.r2**2 * jnp.sum(spring_rate_at(p, F)[:2])
+  amp = k2 * G2_SPAN + model.bushing_capacity(p, F)[1]
+  far = jnp.array([1.0, -(p.L1 + p.L2)])
+  m = model.apply_params(m, p)
+  d0 = model.make_data(p, m, jnp.zeros(2), None, far, theta)
+  sub = int(round(p.control_period / p.timestep))
+  n = int(round(cycles * G2_PERIOD / p.control_period))
+
+  def phys(d, t):
+    tau = amp * jnp.sin(2 * jnp.pi * t / G2_PERIOD)
+    q1, v1 = d.qpos[jnp.array([0, 2])], d.qvel[jnp.array([0, 2])]
+    rig = -RIG_K * q1 - RIG_C * v1
+    extra = jnp.stack([rig[0], tau, rig[1], tau, 0.0 * tau, 0.0 * tau])
+    d, _ = model.step(p, m, d, jnp.zeros(3), far, None, extra)
+    return d, None
+
+  def cycle(d, i):
+    t0 = i * p.control_period
+    d, _ = jax.lax.scan(phys, d, t0 + p.timestep * jnp.arange(sub))
+    return d, (d.qpos[1], amp * jnp.sin(2 * jnp.pi * (t0 + p.control_period) / G2_PERIOD))
+  _, (q2, tau) = jax.lax.scan(cycle, d0, jnp.arange(n))
+  return p.control_period * jnp.arange(1, n + 1), q2, tau
+
+
+def g2_metrics(t, q2, tau):
+  """Least-squares slope of the applied torque over q2 in the last full cycle (the joint-2 stiffness, N m/rad), and
+  the loop's hysteresis as an equivalent Coulomb torque: loop area / (2 x its q2 span) (N m)."""
+  last = t > t[-1] - G2_PERIOD
+  w = last.astype(t.dtype)
+  qm, tm = jnp.sum(w * q2) / jnp.sum(w), jnp.sum(w * tau) / jnp.sum(w)
+  k = jnp.sum(w * (q2 - qm) * (tau - tm)) / jnp.sum(w * (q2 - qm) ** 2)
+  area = jnp.abs(jnp.sum(w[1:] * 0.5 * (tau[1:] + tau[:-1]) * jnp.diff(q2)))
+  span = jnp.max(jnp.where(last, q2, -jnp.inf)) - jnp.min(jnp.where(last, q2, jnp.inf))
+  return {"k2": k, "hysteresis_torque": area / (2 * span), "area": area}
+
+
 def g6(p: GripperParams, period: float, tension: float = 40.0, duration: float = 10.0):
   """Remote sensing of q2 (thesis Eq. 13, Exp. 1): finger A moves joint 2 over its range, B is still.
 
   The estimator uses the carrier displacement l1 one controller cycle old
   (the thesis's one-cycle encoder delay), the encoders' quantisation, and the
   parallel-outlet assumption of Eq. (12), while the true carrier moves by the
-  branches' mean over cos(outlet_angle). Returns the error trace (rad).
+  branches' mean over cos(outlet_angle). The thesis's other sources (§VIII-A,
+  C), each a parameter:
+  - line stretch and plate bending: the line's tension at the differential
+    changes with the direction the line runs through the wrist's routing
+    (`friction.along_route` hauling or paying out, switched by the line's
+    bristle over `route_slip`); the change stretches the line (`tendon_k`) and
+    bends the plates (`plate_k`); the static part is calibrated out at rest;
+  - differential friction: the floating pulley's bushing (`diff_mu`, journal
+    `bushing_rj`, pulley `r4`) makes its two branches' tensions differ by
+    2 T mu r_j / r4 while it turns, stretching them unequally;
+  - knot slip: the clinch knot tightens by `knot_slip` after the calibration.
+  Returns the error trace (rad).
   """
   dt = p.control_period
   t = dt * jnp.arange(int(round(duration / dt)))
@@ -257,10 +359,26 @@ def g6(p: GripperParams, period: float, tension: float = 40.0, duration: float =
   qA = jnp.stack([q1, q2], axis=1)
   qB = jnp.tile(jnp.array([0.2, 0.75]), (t.shape[0], 1))
   l1_par, q4 = jax.vmap(lambda a, b: kinematics.differential(p, a, b))(qA, qB)
-  l1 = l1_par / jnp.cos(p.outlet_angle) + tension / p.tendon_k  # true carrier: non-parallel outlet, line stretch
+  branch = p.r1 * qA[:, 0] + p.r2 * qA[:, 1]  # finger A's branch: closing draws line away from the spring
+
+  def run(z, d):
+    z = friction.bristle(z, d, 1.0, 1.0 / p.route_slip, p.stick_width)
+    return z, z / p.route_slip
+  _, paying = jax.lax.scan(run, jnp.zeros(()), jnp.diff(branch, prepend=branch[:1]))  # +1: paying out
+  at_diff = len(p.wrist_wrap)  # the wrist pulleys, then the differential's carrier pulley
+  t_haul = friction.along_route(p, tension, 0.2, 1.0)[at_diff]
+  t_pay = friction.along_route(p, tension, 0.2, -1.0)[at_diff]
+  t_line = 0.5 * (t_haul + t_pay) + 0.5 * paying * (t_pay - t_haul)
+  compliance = 1.0 / p.tendon_k + 1.0 / p.plate_k
+  stretch = (t_line - 0.5 * (t_haul + t_pay)) * compliance  # the part at rest is calibrated out
+  dq4 = jnp.diff(q4, prepend=q4[:1])
+  turning = jnp.tanh(dq4 / (p.route_slip / p.r4))
+  diff_split = 2.0 * t_line * p.diff_mu * p.bushing_rj / p.r4 * turning  # N, branch tension difference
+  branch_err = 0.5 * diff_split * 2.0 / p.tendon_k  # each branch is half the line: twice as stiff; half the split each
+  l1 = l1_par / jnp.cos(p.outlet_angle) + stretch + branch_err + p.knot_slip  # true carrier
   quant = lambda v, s: jnp.round(v / s) * s
   res = p.encoder_resolution
-  l1_meas = jnp.concatenate([l1[:1], l1[:-1]]) - tension / p.tendon_k  # one cycle old; the static stretch is calibrated out
+  l1_meas = jnp.concatenate([l1[:1], l1[:-1]])  # one cycle old
   l1_meas = quant(l1_meas / p.r_a, res) * p.r_a
   est = kinematics.remote_q2(p, quant(q1, res), l1_meas - (l1_par[0] / jnp.cos(p.outlet_angle) - l1_par[0]), quant(q4, res))
   return t, est - q2

@@ -54,8 +54,16 @@ START_COCONTRACTION = 2.0  # N, the actuators' start as in g4_start
 OFFSET_MAX = 0.005  # m, largest off-centre placement
 CLEARANCE_MARGIN = 5e-4  # m, the object starts at least this far from either finger (where it fits at all)
 CONTACT_MIN = 0.05  # N, below this a finger has let go of the object (as in g5_hold)
-DISPLACEMENT_MAX = 0.01  # m, object moved this far from its position at release: lost (as in g5_hold)
+DISPLACEMENT_MAX = 0.01  # m, object slid this far down from its position at release: lost (as in g5_hold)
 STATE_BOUND = 1e4  # rad, m, N: any |trace value| beyond it is a blown-up integration
+
+CAUSES = {0: "held", 1: "slip", 2: "ejection", 3: "let go", 4: "divergence"}
+"""`cause` column: why a grasp was lost, read at the first lost cycle. slip: the object slid more than
+DISPLACEMENT_MAX down the fingers from its position at release (friction gave way); ejection: a finger's contact
+fell below CONTACT_MIN with the object more than DISPLACEMENT_MAX away (pushed out); let go: a finger's contact
+fell below CONTACT_MIN with the object still near; divergence: a non-finite or blown-up trace. A sideways or
+upward sway with both fingers in contact is the differential's adaptation (thesis §VIII-D), not a loss; its
+size is `max_displacement`."""
 
 RANGES = {  # uniform draws (lo, hi); offset and pulse_start are drawn as fractions, see `scenarios`
     "diameter": (0.025, 0.065),  # m, thesis §III-F: 25-65 mm objects
@@ -66,13 +74,13 @@ RANGES = {  # uniform draws (lo, hi); offset and pulse_start are drawn as fracti
     "pulse_duration": (0.02, 0.2),  # s
     "pulse_force": (0.0, 5.0),  # N, up to ~1.3x the weight of the heaviest object
     "pulse_angle": (-np.pi, np.pi),  # rad, 0: +x (towards finger B), pi/2: +y (towards the palm)
-    "force": (2.0, 10.0),  # N, distal contact-force setpoint (G5 pinches at 2 N, G4 at 10 N)
+    "force": (2.0, 10.0),  # N, distal contact-force setpoint drawn; raised to the rule for the mass (`pinch_setpoint`)
     "f_st_end": (0.0, 25.0),  # N, co-contraction at the end of the ramp (G4 ramps to 25 N)
 }
 UNITS = {"diameter": "m", "stiffness": "1", "mass": "kg", "offset": "m", "pulse_start": "s", "pulse_duration": "s",
          "pulse_force": "N", "pulse_angle": "rad", "force": "N", "f_st_end": "N",
-         "max_contact_force": "N", "grasp_force": "N", "final_force_error": "N", "grasp_lost": "1",
-         "time_to_loss": "s", "max_displacement": "m", "q2_deviation": "rad", "diverged": "1"}
+         "max_contact_force": "N", "grasp_force": "N", "final_force_error": "N", "grasp_lost": "1", "setpoint": "N",
+         "time_to_loss": "s", "max_displacement": "m", "q2_deviation": "rad", "diverged": "1", "cause": "code"}
 
 
 @struct.dataclass
@@ -164,13 +172,20 @@ def scenario_params(p_base: GripperParams, s: Scenario) -> GripperParams:
                         object_a=s.stiffness * p_base.object_a, object_b=s.stiffness * p_base.object_b)
 
 
+def pinch_setpoint(p: GripperParams, s: Scenario):
+  """The distal contact-force setpoint (N): the drawn s.force, raised to the operator's rule for the object's mass
+  (`control.pinch_force`: 1.5 x the friction that carries the weight) where it lies below it."""
+  return jnp.maximum(s.force, control.pinch_force(p, s.mass))
+
+
 def setpoints(p: GripperParams, s: Scenario, horizon_s: float) -> control.Setpoint:
-  """Fingertip pinch at s.force (parallel distal phalanges); co-contraction 0 until release, then a linear ramp."""
+  """Fingertip pinch at `pinch_setpoint` (parallel distal phalanges); co-contraction 0 until release, then a ramp."""
   n, n1 = cycles(p, horizon_s)
   t = p.control_period * jnp.arange(n)  # start of each cycle
   t1 = p.control_period * n1
   ramp = jnp.clip((t - t1) / (p.control_period * n - t1), 0.0, 1.0) * s.f_st_end
-  force = jnp.stack([0.0 * s.force, s.force])
+  f = pinch_setpoint(p, s)
+  force = jnp.stack([0.0 * f, f])
   return control.Setpoint(contact_force=jnp.tile(force, (n, 1)), f_st=ramp, q2=jnp.full(n, jnp.nan))
 
 
@@ -200,7 +215,7 @@ def simulate(p_base: GripperParams, m, s: Scenario, horizon_s: float = HORIZON_S
   return jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b]), tr1, tr2), n1
 
 
-def metrics(s: Scenario, tr: protocols.Trace, n1: int) -> dict:
+def metrics(s: Scenario, tr: protocols.Trace, n1: int, setpoint=None) -> dict:
   """Scalar metrics of one run (n1: cycles of the grasp phase; 'at release' is the end of cycle n1).
 
   Contact force per finger is the norm of that finger's total force on the
@@ -212,16 +227,22 @@ def metrics(s: Scenario, tr: protocols.Trace, n1: int) -> dict:
   hold = jnp.arange(c.shape[0]) >= n1
   ref = tr.obj[n1 - 1]
   disp = jnp.linalg.norm(tr.obj - ref, axis=1)
-  lost = hold & ((jnp.min(c, axis=1) < CONTACT_MIN) | (disp > DISPLACEMENT_MAX))
+  slipped = hold & (ref[1] - tr.obj[:, 1] > DISPLACEMENT_MAX)  # down the fingers, towards the tips
+  dropped = hold & (jnp.min(c, axis=1) < CONTACT_MIN)
+  lost = slipped | dropped
+  first = jnp.argmax(lost)
+  cause = jnp.where(jnp.any(lost), jnp.where(slipped[first], 1, jnp.where(disp[first] > DISPLACEMENT_MAX, 2, 3)), 0)
   q2 = jnp.stack([tr.qA[:, 1], tr.qB[:, 1]], axis=1)
   return {
       "max_contact_force": jnp.max(c),  # N, either finger, whole run
       "grasp_force": jnp.mean(c[n1 - 1]),  # N, mean of the fingers at release
-      "final_force_error": jnp.mean(c[-1]) - s.force,  # N, at the end vs the setpoint
-      "grasp_lost": jnp.any(lost),  # a finger below CONTACT_MIN or the object beyond DISPLACEMENT_MAX after release
+      "setpoint": s.force if setpoint is None else setpoint,  # N, the distal setpoint used (`pinch_setpoint`)
+      "final_force_error": jnp.mean(c[-1]) - (s.force if setpoint is None else setpoint),  # N, at the end vs it
+      "grasp_lost": jnp.any(lost),  # after release, a finger below CONTACT_MIN or the object slid DISPLACEMENT_MAX down
       "time_to_loss": jnp.where(jnp.any(lost), tr.t[jnp.argmax(lost)] - tr.t[n1 - 1], jnp.inf),  # s after release
       "max_displacement": jnp.max(jnp.where(hold, disp, 0.0)),  # m from the position at release
       "q2_deviation": jnp.max(jnp.where(hold[:, None], jnp.abs(q2 - q2[n1 - 1]), 0.0)),  # rad, either finger
+      "cause": cause,  # CAUSES
   }
 
 
@@ -232,5 +253,7 @@ def run_one(p_base: GripperParams, m, s: Scenario, horizon_s: float = HORIZON_S,
   """
   tr, n1 = simulate(p_base, m, s, horizon_s, release)
   out = {k: getattr(s, k) for k in RANGES}
-  out.update(metrics(s, tr, n1))
-  return flag_bad(out, (tr.qA, tr.qB, tr.obj, tr.F, tr.contact), bound=STATE_BOUND)
+  out.update(metrics(s, tr, n1, pinch_setpoint(scenario_params(p_base, s), s)))
+  out = flag_bad(out, (tr.qA, tr.qB, tr.obj, tr.F, tr.contact), bound=STATE_BOUND)
+  out["cause"] = jnp.where(out["diverged"], 4, out["cause"])
+  return out

@@ -172,7 +172,9 @@ def cmd_reproduce(args) -> int:
       plots.g3_route(os.path.join(work, "g3_tension_route.png"), raw["G3"], gf.PAPER["G3"])
       plots.g4_traces(os.path.join(work, "g4_stiffening.png"), raw["G4"])
       plots.grasp(os.path.join(work, "g5_grasp.png"), raw["G5"]["outlines"], raw["G5"]["obj"], raw["G5"]["radius"],
-                  "G5: pinch of the 50 mm, 120 N/m cylinder before release")
+                  "G5: pinch of the 400 g, 50 mm, 120 N/m cylinder before release")
+      plots.g5_map(os.path.join(work, "g5_map.png"), raw["G5"])
+      plots.g2_loops(os.path.join(work, "g2_hysteresis.png"), raw["G2"], gf.PAPER["G2.k2"], gf.PAPER["G2.k2_err"])
       sections.append(report.gripper_section(figs, raw, name))
       figures += figs
       timings.update(t)

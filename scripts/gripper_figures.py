@@ -13,6 +13,7 @@ PAPER = {
     "G1.k1": (0.46, 1.39), "G1.k2": (0.25, 0.72), "G1.ratio": (1.84, 1.93),  # N m/rad, thesis §VI
     "G3": {20.0: (0.72, 0.61, 0.54), 90.0: (0.95, 0.92, 0.90)},  # thesis Exp. 2
     "G4.force": 10.0, "G4.change_rel": 0.092, "G4.k_factor": 3.0, "G4.q2_dev": 0.025,  # thesis Exp. 4 (sim holds 10 N; prototype +-9.2 %)
+    "G2.k2": (0.02, 0.48), "G2.k2_err": 0.617,  # N m/rad, 1: thesis Exp. 3 (prototype range; mean sim-vs-prototype error)
     "G5.mass": 0.4,  # kg, thesis Exp. 5 / Table 7.1 (prototype)
     "G6.slow": 5.0, "G6.fast": 10.0, "G6.mean": 3.0,  # deg, thesis Exp. 1 (prototype)
 }
@@ -41,7 +42,7 @@ def run(p: GripperParams, seed: int, progress):
   timings, raw, figs = {}, {}, []
   fmax = max(protocols.G1_FORCES)
   springs.require_travel(p, jnp.array([fmax, fmax, 2 * fmax]), f"G1's {fmax:g} N co-contraction")
-  bar = progress(total=6, desc="gripper protocols", unit="protocol")
+  bar = progress(total=7, desc="gripper protocols", unit="protocol")
 
   t0 = time.perf_counter()
   cams = {}
@@ -102,20 +103,21 @@ def run(p: GripperParams, seed: int, progress):
   y4 = float(protocols.g4_object_y(p4))
   m4 = model.put_model(p4, y4)
   d0 = protocols.g4_start(p4, m4, y4)
-  _, tr = jax.jit(lambda q, d0, sp: protocols.closed_loop(q, m4, d0, sp, anchor=jnp.array([0.0, y4])))(
-      p4, d0, protocols.g4_setpoints(p4))
+  tr, f_st4 = jax.jit(lambda q, d0: protocols.g4_run(q, m4, d0, y4))(p4, d0)
   g4 = {k: float(v) for k, v in protocols.g4_metrics(tr).items()}
+  g4["f_st_end"] = float(f_st4)
   x_end = np.asarray(springs.deflection_for(p4, tr.F[-1]))
   raw["G4"] = dict(g4, x_end=x_end.tolist(), travel=float(p4.spring_travel), t=np.asarray(tr.t).tolist(), contact=np.asarray(jnp.mean(tr.contact, axis=1)).tolist(),
                    q2=np.asarray(0.5 * (tr.qA[:, 1] + tr.qB[:, 1])).tolist(), k2=np.asarray(tr.k[:, 1]).tolist(),
                    F=np.asarray(tr.F).tolist(), qA=np.asarray(tr.qA[-1]).tolist(), obj=np.asarray(tr.obj[-1]).tolist())
   figs.append(_fig("G4.force", "pinch contact force at t = 15 s, 10 N setpoint", "N", PAPER["G4.force"],
                    g4["force_at_15s"], "thesis: the simulation holds 10 N (prototype 7.08 N)",
-                   {"object": protocols.G4_OBJECT, "f_st_end_N": 25.0}))
+                   {"object": protocols.G4_OBJECT, "f_st_end_N": g4["f_st_end"]}))
   figs.append(_fig("G4.change", "largest contact-force change while stiffening, relative", "1", PAPER["G4.change_rel"],
                    g4["force_change_rel"], "thesis prototype +-0.65 N (9.2 %); thesis claims < 10 %"))
   figs.append(_fig("G4.k2_factor", "joint-2 stiffness factor over the ramp (Eq. 11)", "1", PAPER["G4.k_factor"],
-                   g4["k2_factor"], "co-contraction ramp 0 -> 25 N on springs 1, 2 (50 N on spring 3), limited by spring 3's travel"))
+                   g4["k2_factor"], f"co-contraction ramp 0 -> {g4['f_st_end']:.1f} N on springs 1, 2 (twice on spring 3), "
+                   "set from the forces at 15 s so that Eq. (11) triples k2 (the operator's target)"))
   figs.append(_fig("G4.q2_dev", "largest joint-2 deviation while stiffening", "rad", PAPER["G4.q2_dev"],
                    g4["q2_deviation"], "thesis: < 0.025 rad"))
   timings["G4"] = time.perf_counter() - t0
@@ -160,6 +162,29 @@ def run(p: GripperParams, seed: int, progress):
   bar.update(1)
 
   t0 = time.perf_counter()
+  m2 = model.put_model(p)
+  t2, q2, tau2 = jax.jit(jax.vmap(lambda f: protocols.g2_loop(p, m2, f)))(jnp.asarray(protocols.G2_FORCES))
+  g2m = [protocols.g2_metrics(t2[i], q2[i], tau2[i]) for i in range(len(protocols.G2_FORCES))]
+  k2_eq11 = [float(p.r2**2 * jnp.sum(protocols.spring_rate_at(p, jnp.array([f, f, 2 * f]))[:2]))
+             for f in protocols.G2_FORCES]
+  raw["G2"] = {"forces": list(protocols.G2_FORCES), "q2": np.asarray(q2).tolist(), "tau": np.asarray(tau2).tolist(),
+               "k2": [float(g["k2"]) for g in g2m], "hysteresis": [float(g["hysteresis_torque"]) for g in g2m],
+               "k2_eq11": k2_eq11, "joint_mu": float(p.joint_mu)}
+  k2s = raw["G2"]["k2"]
+  figs.append(_fig("G2.k2", "joint-2 stiffness range, slope of the torque-deflection loop (Exp. 3)", "N m/rad",
+                   list(PAPER["G2.k2"]), [min(k2s), max(k2s)],
+                   "thesis range is the prototype's; its simulation gave 0.25-0.72 (mean error 61.7 %)"))
+  err = float(np.mean([abs(k - e) / e for k, e in zip(k2s, k2_eq11)]))
+  figs.append(_fig("G2.k2_err", "mean relative k2 difference, loop slope vs Eq. (11) without friction", "1",
+                   PAPER["G2.k2_err"], err, "thesis: prototype vs its simulation, 61.7 % (33.3-92.0 %)"))
+  hy = raw["G2"]["hysteresis"]
+  figs.append(_fig("G2.hysteresis", "hysteresis of joint 2 (equivalent Coulomb torque), lowest and highest F_st", "N m",
+                   [None, None], [hy[0], hy[-1]], f"bushing friction grows with load (joint_mu {float(p.joint_mu):g}); "
+                   "the thesis reports hysteresis growing with stiffness, without a number"))
+  timings["G2"] = time.perf_counter() - t0
+  bar.update(1)
+
+  t0 = time.perf_counter()
   g6 = {}
   for name, period in (("slow", 10.0), ("fast", 2.0)):
     t, err = protocols.g6(p, period)
@@ -168,7 +193,10 @@ def run(p: GripperParams, seed: int, progress):
   tens = {t: float(np.degrees(jnp.mean(jnp.abs(protocols.g6(p, 10.0, tension=t)[1])))) for t in (10.0, 40.0, 70.0)}
   raw["G6"] = dict(g6, by_tension=tens)
   figs.append(_fig("G6.slow", "largest q2 remote-sensing error, slow motion (10 s period)", "deg", PAPER["G6.slow"],
-                   g6["slow"]["max_deg"], "error sources modelled: 7 deg outlet, one-cycle delay, 14-bit encoders"))
+                   g6["slow"]["max_deg"], "error sources modelled: 7 deg outlet, one-cycle delay, 14-bit encoders, line stretch "
+                   f"(tendon_k {float(p.tendon_k):g} N/m) and plate bending (plate_k {float(p.plate_k):g} N/m) under the "
+                   f"routing's direction-dependent tension, differential friction (diff_mu {float(p.diff_mu):g}), "
+                   f"knot slip ({1e3 * float(p.knot_slip):g} mm)"))
   figs.append(_fig("G6.fast", "largest q2 remote-sensing error, fast motion (2 s period)", "deg", PAPER["G6.fast"],
                    g6["fast"]["max_deg"], ""))
   figs.append(_fig("G6.mean", "mean absolute q2 error, slow motion", "deg", PAPER["G6.mean"], g6["slow"]["mean_deg"],

@@ -209,3 +209,37 @@ def end_to_end_curves(path, report, before, after):
   for ax_ in axes:
     ax_.grid(alpha=0.3)
   _save(fig, path)
+
+
+def g2_loops(path, g2, paper_range, paper_err):
+  """G2: joint-2 torque-deflection loops per co-contraction force, beside the thesis's k2 numbers."""
+  fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 4.2))
+  for f, q, tau in zip(g2["forces"], g2["q2"], g2["tau"]):
+    ax.plot(np.asarray(q), np.asarray(tau), lw=1, label=f"F_st {f:g} N")
+  ax.set_xlabel("q2 (rad)"); ax.set_ylabel("applied torque (N m)"); ax.grid(alpha=0.3); ax.legend(fontsize=7)
+  ax.set_title("G2: joint-2 torque-deflection, joint 1 fixed (sim)", fontsize=9)
+  f = np.asarray(g2["forces"])
+  bx.plot(f, g2["k2"], "o-", label="sim: slope of the loop")
+  bx.plot(f, g2["k2_eq11"], "s--", label="Eq. (11), no friction")
+  bx.plot(f, np.asarray(g2["k2_eq11"]) * (1 - paper_err), "k:", label=f"Eq. (11) less the thesis's mean error ({100 * paper_err:.1f} %)")
+  bx.axhspan(*paper_range, color="gray", alpha=0.15, label="prototype range 0.02-0.48 N m/rad")
+  bx2 = bx.twinx(); bx2.plot(f, 1e3 * np.asarray(g2["hysteresis"]), "^-", color="C3", label="hysteresis (sim)")
+  bx2.set_ylabel("hysteresis, equivalent Coulomb torque (mN m)", color="C3")
+  bx.set_xlabel("co-contraction force (N)"); bx.set_ylabel("k2 (N m/rad)"); bx.grid(alpha=0.3); bx.legend(fontsize=7, loc="upper left")
+  _save(fig, path)
+
+
+def g5_map(path, g5):
+  """G5: held (o) or lost (x) over object mass and diameter, with the drop 5 s after release."""
+  fig, ax = plt.subplots(figsize=(6, 4.2))
+  mp = g5["map"]
+  held = np.asarray(mp["held"], bool)
+  drop = np.asarray(mp["drop"])
+  for i, m in enumerate(mp["masses"]):
+    for j, d in enumerate(mp["diameters"]):
+      ax.plot(1e3 * d, 1e3 * m, "o" if held[i, j] else "x", color="C2" if held[i, j] else "C3", ms=9)
+      txt = f"{1e3 * drop[i, j]:.1f}" if np.isfinite(drop[i, j]) and abs(drop[i, j]) < 1 else ">1 m"
+      ax.annotate(txt, (1e3 * d, 1e3 * m), textcoords="offset points", xytext=(6, 4), fontsize=6)
+  ax.set_xlabel("object diameter (mm)"); ax.set_ylabel("object mass (g)"); ax.grid(alpha=0.3)
+  ax.set_title(f"G5: held {g5['hold_s']:g} s after release (o) or lost (x); drop in mm", fontsize=9)
+  _save(fig, path)

@@ -139,6 +139,9 @@ def run_gripper(args) -> int:
           "devices": info["devices"], "device_kind": str(jax.devices()[0].device_kind), "jax": jax.__version__,
           "thresholds": {"contact_min_N": gsweep.CONTACT_MIN, "displacement_max_m": gsweep.DISPLACEMENT_MAX,
                          "state_bound": gsweep.STATE_BOUND}, "ranges": gsweep.RANGES}
+  codes = np.asarray(rows["cause"]).astype(int)
+  summ["causes"] = {name: int(np.sum(codes == k)) for k, name in gsweep.CAUSES.items()}
+  meta["cause_codes"] = {str(k): v for k, v in gsweep.CAUSES.items()}
   doc = {"meta": meta, "units": gsweep.UNITS, "summary": summ,
          "worst_case": None if worst is None else {k: v[worst].item() for k, v in table.items()}}
   pytree_io.write_atomic(os.path.join(out, "summary.json"), pytree_io.dumps(doc), overwrite=True)
