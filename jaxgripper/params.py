@@ -88,7 +88,7 @@ class GripperParams:
   object_damping: np.ndarray = param("N s/m", 0.0)  # contact damping of the soft object
   contact_width: np.ndarray = param("m", 0.0, lo_open=True)  # smoothing width of contact onset
   contact_mu: np.ndarray = param("1", 0.0)  # tangential friction at the contacts; not in the thesis's model (0 = its model); silicone on PLA ~0.8
-  contact_kt: np.ndarray = param("N/m", 0.0, lo_open=True)  # tangential (bristle) stiffness of a contact: the soft skin's shear before slip
+  contact_kt: np.ndarray = param("N/m", 0.0, lo_open=True)  # tangential (bristle) stiffness: 0.2 mm of pre-sliding shear at 2 N; stable at the 0.6 ms step up to ~3e4
   contact_ct: np.ndarray = param("N s/m", 0.0)  # bristle damping (LuGre sigma_1), only while sticking
   stick_width: np.ndarray = param("1", 0.0, 0.5, lo_open=True)  # smoothing of every bristle's stick-to-slip corner, fraction of capacity
 
@@ -114,7 +114,7 @@ def design() -> GripperParams:
       plate_k=f(1e5), knot_slip=f(3e-4), diff_mu=f(0.15),
       motor_speed_max=f(63 * 2 * np.pi / 60), motor_tau=f(0.01), kp1=f(1.0 / (0.2 * 0.0075)), kp2=f(2.0),
       object_radius=f(0.025), object_mass=f(0.2), object_a=f(0.0), object_b=f(120.0), object_damping=f(0.5),
-      contact_width=f(2e-4), contact_mu=f(0.8), contact_kt=f(3000.0), contact_ct=f(1.0),
+      contact_width=f(2e-4), contact_mu=f(0.8), contact_kt=f(1e4), contact_ct=f(1.0),
       stick_width=f(0.02),
   )
   return validate(p)

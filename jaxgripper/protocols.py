@@ -285,6 +285,7 @@ def static_hold(p: GripperParams, m, load_factor, grasp_force: float = 2.0, hold
 G2_FORCES = (10.0, 35.0, 60.0, 85.0, 110.0)  # N, thesis Exp. 3: F_st from 10 to 110 N in steps of 25 N
 G2_SPAN = 0.1  # rad, joint-2 deflection amplitude of the elastic part
 G2_PERIOD = 4.0  # s, one slow torque cycle (quasi-static: the phalanges' dynamics are ~100x faster)
+G2_Q2 = 0.5  # rad, the loop's centre: mid-range of joint 2, clear of its stops
 RIG_K, RIG_C = 20.0, 0.01  # N m/rad, N m s/rad: the bracket that fixes joint 1 (Exp. 3, Fig. 16d)
 
 
@@ -292,16 +293,17 @@ def g2_loop(p: GripperParams, m, force, cycles: float = 1.25):
   """Thesis Exp. 3: joint 1 fixed, the actuators holding a co-contraction `force`, a slow sinusoidal torque on
   joint 2 of both fingers; the torque-deflection loop of joint 2 with bushing and routing friction.
 
-  The torque amplitude is Eq. (11)'s k2 x G2_SPAN plus the bushing's stick torque. The object is held far
-  from the fingers. Returns (t, q2 of finger A, applied torque), sampled every controller period.
+  The actuators are set for the co-contraction at q2 = G2_Q2; the torque amplitude is Eq. (11)'s k2 x G2_SPAN
+  plus the bushing's stick torque. The object is held far from the fingers. Returns (t, q2 of finger A, applied torque), sampled every controller period.
   """
-  theta = kinematics.theta_for_cocontraction(p, force)
+  q0 = jnp.stack([0.0 * force, G2_Q2 + 0.0 * force])
+  theta = kinematics.theta_for_cocontraction(p, force, q0)
   F = jnp.stack([force, force, 2.0 * force])
   k2 = p.r2**2 * jnp.sum(spring_rate_at(p, F)[:2])
   amp = k2 * G2_SPAN + model.bushing_capacity(p, F)[1]
   far = jnp.array([1.0, -(p.L1 + p.L2)])
   m = model.apply_params(m, p)
-  d0 = model.make_data(p, m, jnp.zeros(2), None, far, theta)
+  d0 = model.make_data(p, m, q0, None, far, theta)
   sub = int(round(p.control_period / p.timestep))
   n = int(round(cycles * G2_PERIOD / p.control_period))
 

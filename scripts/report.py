@@ -127,38 +127,49 @@ def gripper_section(figures, raw, set_name) -> str:
           "The model has a constant loss per element for that (`constant_loss`), zero in the design set because the "
           "thesis's model has none; system identification fits it.", ""]
   off = abs(g4["force_at_15s"] - 10.0) / 10.0
-  need = 3.0 * (g4["x_end"][0] + g4["x_end"][1]) / g4["k2_factor"]  # x1 + x2 for k2 = 3 k2(15 s), m
+  F_end = np.asarray(g4["F"][-1])
   out += ["### G4 stiffening while pinching", "",
           f"Contact force at 15 s: {g4['force_at_15s']:.2f} N at the 10 N setpoint"
           + (" (the controller maps the setpoint through the Jacobian of one dominant contact point; the real "
              "contact sits elsewhere on the distal arc)" if off > 0.05 else " (the thesis's simulation also holds 10 N)")
-          + f". While co-contracting from 15 to 25 s the force changes by at most {g4['force_change']:.2f} N "
-          f"({100 * g4['force_change_rel']:.1f} %), q2 by {g4['q2_deviation']:.4f} rad, and k2 (Eq. 11) grows "
-          f"{g4['k2_factor']:.2f}x ({g4['k2_start']:.3f} -> {g4['k2_end']:.3f} N m/rad). At the end of the ramp the "
-          f"spring deflections are {', '.join('%.1f' % (1e3 * v) for v in g4['x_end'])} mm of the "
-          f"{1e3 * g4['travel']:.0f} mm travel. k2 grows about with x1 + x2 (Eq. 11), so tripling it would need "
-          f"x1 + x2 of about {1e3 * need:.0f} mm, "
-          + ("more than two springs' travel allows." if need > 2 * g4["travel"] else
-             "within the travel: a longer co-contraction ramp would reach it."), ""]
+          + f". The co-contraction is set, from the spring forces at 15 s, to what triples Eq. (11)'s k2 "
+          f"(f_st = {g4['f_st_end']:.1f} N, ramped over 15-25 s). While co-contracting the force changes by at most "
+          f"{g4['force_change']:.2f} N ({100 * g4['force_change_rel']:.1f} %), q2 by {g4['q2_deviation']:.4f} rad, and "
+          f"k2 grows {g4['k2_factor']:.2f}x ({g4['k2_start']:.3f} -> {g4['k2_end']:.3f} N m/rad). The price of a "
+          f"quadratic spring: k ~ sqrt(F), so x3 in stiffness costs ~x9 in tension; the springs end at "
+          f"{', '.join('%.0f' % v for v in F_end)} N and {', '.join('%.1f' % (1e3 * v) for v in g4['x_end'])} mm of "
+          f"the {1e3 * g4['travel']:.0f} mm travel.", ""]
   lost = [v for v in g5["lost_after_s"] if np.isfinite(v)]
+  mp = g5["map"]
   out += ["### G5 grasp", "",
-          "Fingertip pinch of the 50 mm, 120 N/m cylinder at a 2 N setpoint, held by the set-up for 3 s, then released. "
-          f"Contact force before release {g5['grasp_force']:.2f} N; contact friction mu = {g5['contact_mu']:g} "
-          "(an addition: the thesis's contact model is frictionless). Held after release: "
-          + ", ".join(f"{m:g} kg {'yes' if h else 'no'}" for m, h in zip(g5["masses"], g5["held"]))
+          f"Fingertip pinch of the 50 mm, 120 N/m cylinder (two 240 N/m contact springs in series), held by the set-up "
+          f"for 3 s, then released and watched for {g5['hold_s']:g} s. The setpoint is the operator's rule "
+          f"{g5['safety']:g} x m g / (2 mu) (mu = {g5['contact_mu']:g}, an addition: the thesis's contact model is "
+          "frictionless), the friction held by bristle states (no creep below mu N). Held: "
+          + ", ".join(f"{m:g} kg {'yes' if h else 'no'} ({1e3 * d:.1f} mm)" if abs(d) < 1 else f"{m:g} kg no"
+                      for m, h, d in zip(g5["masses"], g5["held"], g5["drop"]))
           + f". Heaviest held: {g5['heaviest'] if g5['heaviest'] is not None else 'none of these'} "
-          "(thesis prototype: 400 g). "
-          + (f"The grasp is lost {min(lost):.2f}-{max(lost):.2f} s after release: the controller regulates spring "
-             "deflections, not contact forces, at a 32.4 ms cycle with a 0.2 s inner-loop time constant; when the "
-             "object slips along the distal arcs the contact geometry changes faster than the loop reacts, and both "
-             "joints close to their stops. The thesis's value is the prototype's, where the silicone object also "
-             "deforms around the fingertips; the simulation, like the thesis's, does not deform the object."
-             if lost else ""), ""]
+          "(thesis prototype: 400 g, requirement >= 200 g). Over mass x diameter ("
+          + ", ".join(f"{1e3 * d:.0f} mm: {sum(bool(r[j]) for r in mp['held'])}/{len(mp['masses'])} held"
+                      for j, d in enumerate(mp["diameters"]))
+          + "): the heavy masses need setpoints whose squeeze of the soft object reaches its radius.", ""]
+  if "G2" in raw:
+    g2 = raw["G2"]
+    out += ["### G2 joint-2 torque-deflection (Exp. 3)", "",
+            f"Joint 1 on a rig spring, the actuators holding F_st = 10-110 N, a slow torque cycle on joint 2 around "
+            f"0.5 rad: loop slopes {', '.join('%.3f' % v for v in g2['k2'])} N m/rad against Eq. (11)'s "
+            f"{', '.join('%.3f' % v for v in g2['k2_eq11'])}; hysteresis (equivalent Coulomb torque) "
+            f"{', '.join('%.1f' % (1e3 * v) for v in g2['hysteresis'])} mN m, growing with load from the bushing law "
+            f"joint_friction + joint_mu r_j (tensions over the pulley), joint_mu = {g2['joint_mu']:g}. The thesis's "
+            "prototype was 61.7 % below its simulation (0.02-0.48 N m/rad); the stuck bushing stiffens the loop "
+            "here instead: the prototype's lower slope needs the routing losses and line stretch in the joint's "
+            "path, which the dynamics carries only as the proportional efficiency.", ""]
   out += ["### G6 remote sensing of q2", "",
           f"Largest error {g6['slow']['max_deg']:.2f} deg slow, {g6['fast']['max_deg']:.2f} deg fast; mean "
-          f"{g6['slow']['mean_deg']:.2f} deg (thesis prototype +-5, +-10, about 3). The modelled sources (7 deg outlet, "
-          "one-cycle delay, encoder quantisation) account for the growth with speed; the thesis attributes the rest "
-          "to plate bending and line stretch that vary during motion, which this model does not have.", ""]
+          f"{g6['slow']['mean_deg']:.2f} deg (thesis prototype +-5, +-10, about 3). Sources: 7 deg outlet, "
+          "one-cycle delay, encoder quantisation, line stretch and plate bending under the routing's "
+          "direction-dependent tension, the differential pulley's bushing friction, and knot slip (each a "
+          "parameter; see `protocols.g6`).", ""]
   return "\n".join(out)
 
 

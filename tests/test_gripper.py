@@ -162,7 +162,7 @@ def short_g4(gp):
 
   f = jax.jit(final_force)
   grad = np.asarray(jax.jit(jax.grad(final_force))(jnp.zeros(5)))
-  h = 1e-4
+  h = 1e-5  # the bristle frictions' stick-slip corners make 1e-4 truncate at 4e-5 (spring_c); 1e-5 agrees to 1e-8
   eye = np.eye(5)
   fd = np.array([(float(f(h * eye[i])) - float(f(-h * eye[i]))) / (2 * h) for i in range(5)])
   return dict(zip(names, zip(grad, fd))), float(f(jnp.zeros(5)))

@@ -101,6 +101,8 @@ def test_diverging_rows_are_flagged_and_leave_the_others_bit_identical(gripper, 
                      mass=scen.mass.at[BAD[1]].set(1e-9))  # absurd: the fixture's 1e4 N/m makes explicit Euler explode
   got = sweep.run(fn, bad, chunk=CHUNK, out_dir=None, config={}, in_axes=gsweep.IN_AXES)
   assert got["diverged"].tolist() == [i in BAD for i in range(N)], f"flagged rows: {got['diverged']}"
+  assert got["cause"][BAD].tolist() == [4] * len(BAD), f"diverged rows' cause: {got['cause']}"
+  assert np.array_equal(clean["cause"] == 0, ~clean["grasp_lost"].astype(bool)), "a cause on every lost row only"
   keep = np.setdiff1d(np.arange(N), BAD)
   for k in clean:
     np.testing.assert_array_equal(got[k][keep], clean[k][keep], err_msg=f"'{k}' of a healthy row changed")
