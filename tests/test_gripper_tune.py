@@ -14,7 +14,7 @@ from tendonsim.errors import InputError
 
 HORIZON = 0.4  # s: 0.2 s grasp, 0.2 s hold (6 controller cycles), the ramp unsaturated at these rates
 BATCH = 2  # every call below has this batch shape: one compilation per jitted entry point
-FD_STEP = 1e-4  # in log-gain space
+FD_STEP = 1e-5  # in log-gain space; at 1e-4 FD truncates at 2e-5 over the bristle frictions' stick-slip corners
 # Central differences of a float64 loss: truncation ~ FD_STEP^2 |f'''| and rounding ~ 1e-16 / FD_STEP; measured
 # agreement on these scenarios is ~1e-8 relative. 1e-5 leaves room for other CPUs and still catches a wrong sign,
 # a dropped term or a gradient of a different loss (each wrong by O(1)).
