@@ -6,12 +6,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxgripper import contact, friction, model, protocols, springs
+from jaxgripper import contact, control, friction, model, protocols, springs
 from jaxgripper.params import GripperParams
 from tendonsim import progress as progress_
 from tendonsim import targets
 
 PAPER = targets.GRIPPER
+
+
+G5_DIAMETERS = [0.03, 0.04, 0.05, 0.06]  # m, G5's map over object size (thesis §III-F: 25-65 mm)
 
 
 def _fig(fid, quantity, units, paper, sim, note="", params=None, x=None):
@@ -28,7 +31,7 @@ def run(p: GripperParams, seed: int, progress=None):
   timings, raw, figs = {}, {}, []
   fmax = max(protocols.G1_FORCES)
   springs.require_travel(p, jnp.array([fmax, fmax, 2 * fmax]), f"G1's {fmax:g} N co-contraction")
-  bar = progress_.bar(progress, total=6, desc="gripper protocols", unit="protocol")
+  bar = progress_.bar(progress, total=7, desc="gripper protocols", unit="protocol")
 
   t0 = time.perf_counter()
   cams = {}
@@ -89,20 +92,21 @@ def run(p: GripperParams, seed: int, progress=None):
   y4 = float(protocols.g4_object_y(p4))
   m4 = model.put_model(p4, y4)
   d0 = protocols.g4_start(p4, m4, y4)
-  _, tr = jax.jit(lambda q, d0, sp: protocols.closed_loop(q, m4, d0, sp, anchor=jnp.array([0.0, y4])))(
-      p4, d0, protocols.g4_setpoints(p4))
+  tr, f_st4 = jax.jit(lambda q, d0: protocols.g4_run(q, m4, d0, y4))(p4, d0)
   g4 = {k: float(v) for k, v in protocols.g4_metrics(tr).items()}
+  g4["f_st_end"] = float(f_st4)
   x_end = np.asarray(springs.deflection_for(p4, tr.F[-1]))
   raw["G4"] = dict(g4, x_end=x_end.tolist(), travel=float(p4.spring_travel), t=np.asarray(tr.t).tolist(), contact=np.asarray(jnp.mean(tr.contact, axis=1)).tolist(),
                    q2=np.asarray(0.5 * (tr.qA[:, 1] + tr.qB[:, 1])).tolist(), k2=np.asarray(tr.k[:, 1]).tolist(),
                    F=np.asarray(tr.F).tolist(), qA=np.asarray(tr.qA[-1]).tolist(), obj=np.asarray(tr.obj[-1]).tolist())
   figs.append(_fig("G4.force", "pinch contact force at t = 15 s, 10 N setpoint", "N", PAPER["G4.force"],
                    g4["force_at_15s"], "thesis: the simulation holds 10 N (prototype 7.08 N)",
-                   {"object": protocols.G4_OBJECT, "f_st_end_N": 25.0}))
+                   {"object": protocols.G4_OBJECT, "f_st_end_N": g4["f_st_end"]}))
   figs.append(_fig("G4.change", "largest contact-force change while stiffening, relative", "1", PAPER["G4.change_rel"],
                    g4["force_change_rel"], "thesis prototype +-0.65 N (9.2 %); thesis claims < 10 %"))
   figs.append(_fig("G4.k2_factor", "joint-2 stiffness factor over the ramp (Eq. 11)", "1", PAPER["G4.k_factor"],
-                   g4["k2_factor"], "co-contraction ramp 0 -> 25 N on springs 1, 2 (50 N on spring 3), limited by spring 3's travel"))
+                   g4["k2_factor"], f"co-contraction ramp 0 -> {g4['f_st_end']:.1f} N on springs 1, 2 (twice on spring 3), "
+                   "set from the forces at 15 s so that Eq. (11) triples k2 (the operator's target)"))
   figs.append(_fig("G4.q2_dev", "largest joint-2 deviation while stiffening", "rad", PAPER["G4.q2_dev"],
                    g4["q2_deviation"], "thesis: < 0.025 rad"))
   timings["G4"] = time.perf_counter() - t0
@@ -110,23 +114,63 @@ def run(p: GripperParams, seed: int, progress=None):
 
   t0 = time.perf_counter()
   m5 = model.put_model(p)
-  hold = jax.jit(jax.vmap(lambda mass: protocols.g5_hold(p, m5, mass)[:4]))
-  held, drop, cf, lost = (np.asarray(v) for v in hold(jnp.asarray(protocols.G5_MASSES)))
-  _, _, grasp_f, _, (tr1, tr2) = jax.jit(lambda: protocols.g5_hold(p, m5, jnp.asarray(0.1)))()
+  diameters = G5_DIAMETERS
+  grid_m, grid_d = np.meshgrid(np.asarray(protocols.G5_MASSES), np.asarray(diameters), indexing="ij")
+
+  def one(mass, diameter):
+    return protocols.g5_hold(p, m5, mass, diameter=diameter)[:4]
+  held, drop, cf, lost = (np.asarray(v).reshape(grid_m.shape) for v in jax.jit(jax.vmap(one))(
+      jnp.asarray(grid_m.ravel()), jnp.asarray(grid_d.ravel())))
+  j50 = diameters.index(2 * protocols.G5_OBJECT["object_radius"])
+  _, _, grasp_f, _, (tr1, tr2) = jax.jit(lambda: protocols.g5_hold(p, m5, jnp.asarray(0.4)))()
   outlines = []
   for q, side in ((tr1.qA[-1], -1), (tr1.qB[-1], 1)):  # the grasp, just before release
     joints, (d1, _), (d2, _) = contact.frames(p, q, side)
     outlines.append(np.asarray(jnp.stack([joints[0], joints[1], joints[1] + (p.L2 + p.width) * d2])).tolist())
-  heaviest = max([mm for mm, h in zip(protocols.G5_MASSES, held) if h], default=None)
-  raw["G5"] = {"masses": list(protocols.G5_MASSES), "held": held.tolist(), "drop": drop.tolist(), "contact": cf.tolist(),
-               "lost_after_s": lost.tolist(), "grasp_force": float(jnp.mean(tr1.contact[-1])),
-               "contact_mu": float(p.contact_mu),
+  held50, drop50 = held[:, j50], drop[:, j50]
+  heaviest = max([mm for mm, h in zip(protocols.G5_MASSES, held50) if h], default=None)
+  i400 = protocols.G5_MASSES.index(0.4)
+  setpoints = [float(control.pinch_force(p, mm)) for mm in protocols.G5_MASSES]
+  raw["G5"] = {"masses": list(protocols.G5_MASSES), "held": held50.tolist(), "drop": drop50.tolist(),
+               "contact": cf[:, j50].tolist(), "lost_after_s": lost[:, j50].tolist(), "setpoint_N": setpoints,
+               "map": {"masses": list(protocols.G5_MASSES), "diameters": list(diameters), "held": held.tolist(),
+                       "drop": drop.tolist()},
+               "grasp_force": float(jnp.mean(tr1.contact[-1])), "contact_mu": float(p.contact_mu),
+               "hold_s": protocols.G5_HOLD_S, "safety": control.GRASP_SAFETY,
                "qA": np.asarray(tr2.qA[-1]).tolist(), "qB": np.asarray(tr2.qB[-1]).tolist(),
                "obj": np.asarray(tr1.obj[-1]).tolist(), "heaviest": heaviest, "outlines": outlines,
                "radius": float(protocols.G5_OBJECT["object_radius"])}
-  figs.append(_fig("G5.mass", "heaviest object held after release (50 mm, 120 N/m cylinder)", "kg", PAPER["G5.mass"],
-                   heaviest, "thesis value is the prototype's; None: no mass tried was held", x={"name": "mass tried", "units": "kg", "values": list(protocols.G5_MASSES)}))
+  figs.append(_fig("G5.mass", "heaviest object held 5 s after release (50 mm, 120 N/m cylinder)", "kg", PAPER["G5.mass"],
+                   heaviest, f"pinch setpoint {control.GRASP_SAFETY:g} x m g / (2 mu) per mass (the operator's choice); "
+                   "thesis value is the prototype's heaviest object tried; None: no mass tried was held",
+                   x={"name": "mass tried", "units": "kg", "values": list(protocols.G5_MASSES)}))
+  figs.append(_fig("G5.drop_400g", "drop of the 400 g, 50 mm cylinder 5 s after release", "m", 0.01,
+                   float(drop50[i400]), f"held if under 10 mm; setpoint {setpoints[i400]:.2f} N; the thesis held it "
+                   "(the 10 mm bound is the paper column)"))
   timings["G5"] = time.perf_counter() - t0
+  bar.update(1)
+
+  t0 = time.perf_counter()
+  m2 = model.put_model(p)
+  t2, q2, tau2 = jax.jit(jax.vmap(lambda f: protocols.g2_loop(p, m2, f)))(jnp.asarray(protocols.G2_FORCES))
+  g2m = [protocols.g2_metrics(t2[i], q2[i], tau2[i]) for i in range(len(protocols.G2_FORCES))]
+  k2_eq11 = [float(p.r2**2 * jnp.sum(protocols.spring_rate_at(p, jnp.array([f, f, 2 * f]))[:2]))
+             for f in protocols.G2_FORCES]
+  raw["G2"] = {"forces": list(protocols.G2_FORCES), "q2": np.asarray(q2).tolist(), "tau": np.asarray(tau2).tolist(),
+               "k2": [float(g["k2"]) for g in g2m], "hysteresis": [float(g["hysteresis_torque"]) for g in g2m],
+               "k2_eq11": k2_eq11, "joint_mu": float(p.joint_mu)}
+  k2s = raw["G2"]["k2"]
+  figs.append(_fig("G2.k2", "joint-2 stiffness range, slope of the torque-deflection loop (Exp. 3)", "N m/rad",
+                   list(PAPER["G2.k2"]), [min(k2s), max(k2s)],
+                   "thesis range is the prototype's; its simulation gave 0.25-0.72 (mean error 61.7 %)"))
+  err = float(np.mean([abs(k - e) / e for k, e in zip(k2s, k2_eq11)]))
+  figs.append(_fig("G2.k2_err", "mean relative k2 difference, loop slope vs Eq. (11) without friction", "1",
+                   PAPER["G2.k2_err"], err, "thesis: prototype vs its simulation, 61.7 % (33.3-92.0 %)"))
+  hy = raw["G2"]["hysteresis"]
+  figs.append(_fig("G2.hysteresis", "hysteresis of joint 2 (equivalent Coulomb torque), lowest and highest F_st", "N m",
+                   [None, None], [hy[0], hy[-1]], f"bushing friction grows with load (joint_mu {float(p.joint_mu):g}); "
+                   "the thesis reports hysteresis growing with stiffness, without a number"))
+  timings["G2"] = time.perf_counter() - t0
   bar.update(1)
 
   t0 = time.perf_counter()
@@ -138,7 +182,10 @@ def run(p: GripperParams, seed: int, progress=None):
   tens = {t: float(np.degrees(jnp.mean(jnp.abs(protocols.g6(p, 10.0, tension=t)[1])))) for t in (10.0, 40.0, 70.0)}
   raw["G6"] = dict(g6, by_tension=tens)
   figs.append(_fig("G6.slow", "largest q2 remote-sensing error, slow motion (10 s period)", "deg", PAPER["G6.slow"],
-                   g6["slow"]["max_deg"], "error sources modelled: 7 deg outlet, one-cycle delay, 14-bit encoders"))
+                   g6["slow"]["max_deg"], "error sources modelled: 7 deg outlet, one-cycle delay, 14-bit encoders, line stretch "
+                   f"(tendon_k {float(p.tendon_k):g} N/m) and plate bending (plate_k {float(p.plate_k):g} N/m) under the "
+                   f"routing's direction-dependent tension, differential friction (diff_mu {float(p.diff_mu):g}), "
+                   f"knot slip ({1e3 * float(p.knot_slip):g} mm)"))
   figs.append(_fig("G6.fast", "largest q2 remote-sensing error, fast motion (2 s period)", "deg", PAPER["G6.fast"],
                    g6["fast"]["max_deg"], ""))
   figs.append(_fig("G6.mean", "mean absolute q2 error, slow motion", "deg", PAPER["G6.mean"], g6["slow"]["mean_deg"],

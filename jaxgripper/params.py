@@ -43,7 +43,9 @@ class GripperParams:
   limit_width: np.ndarray = param("rad", 0.0, lo_open=True, limit=1.0)  # smoothing width of the joint stops; <= 1 rad, wider than the joints' range is no stop
   phalanx_mass: np.ndarray = param("kg", 0.0, lo_open=True, shape=(2,), limit=10.0)  # PLA 10x10x47.5 mm at 100 % infill ~6 g, plus rods and pulleys; <= 10 kg: a finger
   joint_damping: np.ndarray = param("N m s/rad", 0.0, shape=(2,), limit=100.0)  # bushing viscous drag of joints 1, 2; <= 100 N m s/rad: the motor could not move the finger
-  joint_friction: np.ndarray = param("N m", 0.0, shape=(2,), limit=100.0)  # bushing Coulomb torque of joints 1, 2 (G1 ignores it); <= 100 N m: 100x the largest actuation torque
+  joint_friction: np.ndarray = param("N m", 0.0, shape=(2,), limit=100.0)  # load-free Coulomb torque of the bushings of joints 1, 2 (G1 ignores it); <= 100 N m: 100x the largest actuation torque
+  joint_mu: np.ndarray = param("1", 0.0, limit=2.0)  # bushing friction growing with load (§VIII-B): torque mu r_j (tensions over the joint pulley); <= 2: rubber on rough surfaces is the highest dry friction
+  joint_stick_k: np.ndarray = param("N m/rad", 0.0, lo_open=True, limit=1e4)  # bristle stiffness of the bushing friction (stick before slip); <= 1e4 N m/rad: a steel stop; the explicit step cannot hold stiffer
   gravity: np.ndarray = param("m/s^2", shape=(2,), limit=(-100.0, 100.0))  # in the gripper plane; fingers point down; within 10 g per axis: any pose on Earth, with margin for a robot arm's < 2 g
 
   # --- non-linear springs (thesis Eq. 7, §V) ---
@@ -64,13 +66,16 @@ class GripperParams:
   pin_mu: np.ndarray = param("1", 0.0, limit=2.0)  # line slipping over a printed routing pin (Eq. 14), ~0.15; <= 2: rubber on rough surfaces is the highest dry friction
   pin_wrap: np.ndarray = param("rad", 0.0, limit=2 * math.pi)  # wrap at each routing pin in the phalanges: 30 deg (alternating pins); <= one turn at one pin
   constant_loss: np.ndarray = param("N", 0.0, shape=(8,), limit=1e3)  # Coulomb-like loss per route element (friction.route_etas order); the thesis's model has none (Exp. 2 shows one); <= 1 kN: the fishing line breaks an order earlier
-  friction_velocity: np.ndarray = param("m/s", 0.0, lo_open=True, limit=1.0)  # smooth-sign width of the sliding velocity; <= 1 m/s, 10x the fastest tendon slide
+  route_slip: np.ndarray = param("m", 0.0, lo_open=True, limit=0.01)  # line travel over which the routing friction reverses (bristle width); <= 10 mm, beyond the travel of a sliding line within one reversal
   relax_fraction: np.ndarray = param("1", 0.0, 1.0)  # viscoelastic relaxation of line tension at a pause (Exp. 2), fraction
   relax_time: np.ndarray = param("s", 0.0, lo_open=True, limit=1e4)  # its time constant; <= 1e4 s: slower relaxation is no relaxation within a grasp
 
   # --- differential and remote sensing (thesis §III-D, §VIII-C) ---
   outlet_angle: np.ndarray = param("rad", -0.5, 0.5)  # non-parallel differential outlet: about 7 deg in the prototype
   encoder_resolution: np.ndarray = param("rad", 0.0, limit=1.0)  # AMS AS5048A, 14 bit; <= 1 rad: 2 bits per turn
+  plate_k: np.ndarray = param("N/m", 0.0, lo_open=True, limit=1e9)  # Delrin plates carrying the differential: ~5 mm over ~80 mm, bent by the line tension; <= 1e9 N/m: a steel plate; a Delrin plate is softer
+  knot_slip: np.ndarray = param("m", 0.0, limit=0.01)  # the improved clinch knot tightening after the calibration at rest (§VIII-A); <= 10 mm: a knot that slips more has come undone
+  diff_mu: np.ndarray = param("1", 0.0, limit=2.0)  # plastic bushing of the differential's floating pulley (journal bushing_rj); <= 2: rubber on rough surfaces is the highest dry friction
 
   # --- motors and control (thesis §IV, §VIII-C) ---
   motor_speed_max: np.ndarray = param("rad/s", 0.0, lo_open=True, limit=1e3)  # Dynamixel MX-64 no-load speed, 63 rpm; <= 1e3 rad/s: 10 krpm at the output of a geared servo
@@ -86,7 +91,9 @@ class GripperParams:
   object_damping: np.ndarray = param("N s/m", 0.0, limit=1e5)  # contact damping of the soft object; <= 1e5 N s/m, far beyond critical for the object
   contact_width: np.ndarray = param("m", 0.0, lo_open=True, limit=0.01)  # smoothing width of contact onset; <= 10 mm, the object's smallest radius
   contact_mu: np.ndarray = param("1", 0.0, limit=10.0)  # tangential friction at the contacts; not in the thesis's model (0 = its model); silicone on PLA ~0.8; <= 10: adhesive tape; silicone on PLA is 0.8
-  contact_slip: np.ndarray = param("m/s", 0.0, lo_open=True, limit=1.0)  # regularising slip speed of that friction (creep below it); <= 1 m/s, beyond the fingertips' speed
+  contact_kt: np.ndarray = param("N/m", 0.0, lo_open=True, limit=1e6)  # tangential (bristle) stiffness: 0.2 mm of pre-sliding shear at 2 N; stable at the 0.6 ms step up to ~3e4; <= 1e6 N/m: 30x the stable limit of the explicit step
+  contact_ct: np.ndarray = param("N s/m", 0.0, limit=1e3)  # bristle damping (LuGre sigma_1), only while sticking; <= 1e3 N s/m, far beyond critical for a 10 g phalanx
+  stick_width: np.ndarray = param("1", 0.0, 0.5, lo_open=True)  # smoothing of every bristle's stick-to-slip corner, fraction of capacity
 
   control_period: float = pytree_io.static_param(0.0324, "s", 1e-3, 1.0)  # the thesis's controller cycle; <= 1 s: the motor closes the fingers in ~0.3 s, a slower loop drops the object; >= 1 ms, the servo bus's fastest cycle
   timestep: float = pytree_io.static_param(6e-4, "s", 1e-5, 2e-3)  # 54 steps per controller cycle; <= 2 ms: the explicit step on the 2e4 N/m tendon and 10 g phalanx (2/omega ~ 1.4 ms); >= 10 us: seconds of grasp are then 1e5+ steps, beyond a reverse-mode tape's memory
@@ -98,17 +105,20 @@ def design() -> GripperParams:
       r_a=f(0.0075), r1=f(0.0075), r2=f(0.0075), r4=f(0.0075), L0=f(0.040), L1=f(0.0475), L2=f(0.0475),
       width=f(0.010), q_min=f([-0.2, 0.0]), q_max=f([np.pi / 2, np.pi / 2]), limit_k=f(2.0), limit_width=f(0.01),
       phalanx_mass=f([0.010, 0.012]), joint_damping=f([2e-3, 2e-3]), joint_friction=f([0.0, 0.0]),
+      joint_mu=f(0.15), joint_stick_k=f(5.0),
       gravity=f([0.0, -9.81]),
       spring_a=f(2e4), spring_b=f(0.0), spring_c=f(1.0), spring_x0=f(0.0), spring_travel=f(0.08),
       tendon_k=f(2e4),
       wrist_wrap=f([0.25 * np.pi, 0.25 * np.pi, 0.25 * np.pi + 2 * np.pi, 0.25 * np.pi + 2 * np.pi]),
       bearing_fd=f(0.0015), bearing_d=f(0.0065), pulley_r=f(0.0075), bushing_mu=f(0.15), bushing_rj=f(0.001),
-      pin_mu=f(0.15), pin_wrap=f(np.deg2rad(30.0)), constant_loss=np.zeros(8), friction_velocity=f(1e-3),
+      pin_mu=f(0.15), pin_wrap=f(np.deg2rad(30.0)), constant_loss=np.zeros(8), route_slip=f(1e-4),
       relax_fraction=f(0.05), relax_time=f(1.0),
       outlet_angle=f(np.deg2rad(7.0)), encoder_resolution=f(2 * np.pi / 2**14),
+      plate_k=f(1e5), knot_slip=f(3e-4), diff_mu=f(0.15),
       motor_speed_max=f(63 * 2 * np.pi / 60), motor_tau=f(0.01), kp1=f(1.0 / (0.2 * 0.0075)), kp2=f(2.0),
       object_radius=f(0.025), object_mass=f(0.2), object_a=f(0.0), object_b=f(120.0), object_damping=f(0.5),
-      contact_width=f(2e-4), contact_mu=f(0.8), contact_slip=f(1e-3),
+      contact_width=f(2e-4), contact_mu=f(0.8), contact_kt=f(1e4), contact_ct=f(1.0),
+      stick_width=f(0.02),
   )
   return validate(p)
 

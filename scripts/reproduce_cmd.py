@@ -51,6 +51,8 @@ def _gripper_protocols(work, part, name, plots, report):
   plots.g4_traces(os.path.join(work, "g4_stiffening.png"), raw["G4"], change=limit("G4.change"),
                   q2_dev=limit("G4.q2_dev"), factor=limit("G4.k2_factor"))
   plots.g5_grasp(os.path.join(work, "g5_grasp.png"), raw["G5"], targets.GRIPPER["G5.mass"])
+  plots.g5_map(os.path.join(work, "g5_map.png"), raw["G5"])
+  plots.g2_loops(os.path.join(work, "g2_hysteresis.png"), raw["G2"], targets.GRIPPER["G2.k2"], targets.GRIPPER["G2.k2_err"])
   return report.gripper_section(part.figures, raw, name)
 
 

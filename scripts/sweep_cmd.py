@@ -112,6 +112,9 @@ def run(args) -> int:
   table = sweep.table(study, rows)
   sweep.write_table(os.path.join(out, "scenarios.csv"), table, overwrite=True)
   summ = sweep.summary(rows)
+  if study.causes:  # why each lost row was lost
+    codes = np.asarray(rows["cause"]).astype(int)
+    summ["causes"] = {name: int(np.sum(codes == k)) for k, name in study.causes.items()}
   worst = study.worst(rows)
   rate = info["steady_rows_per_s"]
   meta = {"mechanism": args.mechanism, "version": __version__, "git_commit": frontend.git_commit(), "params": name,
@@ -121,6 +124,8 @@ def run(args) -> int:
           "device_kind": str(jax.devices()[0].device_kind), "jax": jax.__version__, **study.meta}
   if "steps_per_scenario" in study.meta:
     meta["world_steps_per_s_steady"] = (rate or 0.0) * study.meta["steps_per_scenario"]
+  if study.causes:
+    meta["cause_codes"] = {str(k): v for k, v in study.causes.items()}
   doc = {"meta": meta, "units": study.units, "summary": summ,
          "worst_case": None if worst is None else {k: np.asarray(v)[worst].item() for k, v in table.items()}}
   pytree_io.write_atomic(os.path.join(out, "summary.json"), pytree_io.dumps(doc), overwrite=True)

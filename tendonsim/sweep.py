@@ -386,6 +386,7 @@ class SweepStudy:
   worst: Callable[[dict], int | None]  # rows -> the healthy row that failed worst (None: all diverged)
   trace: Callable[[int], tuple]  # row index -> (plot kind, its arguments) of the worst case's record
   bool_rows: tuple = ()  # row columns read back as booleans
+  causes: dict = dataclasses.field(default_factory=dict)  # code -> name of the rows' `cause` column, if any
 
 
 def table(study: SweepStudy, rows: dict) -> dict:

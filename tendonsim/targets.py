@@ -24,6 +24,8 @@ GRIPPER = {
     "G4.change_rel": 0.092,  # prototype's contact-force change while stiffening (+-9.2 %), Exp. 4
     "G4.k_factor": 3.0,  # joint-2 stiffness factor over the co-contraction ramp, Exp. 4
     "G4.q2_dev": 0.025,  # rad, joint-2 deviation bound while stiffening, Exp. 4
+    "G2.k2": (0.02, 0.48),  # N m/rad, the prototype's joint-2 stiffness range, Exp. 3
+    "G2.k2_err": 0.617,  # mean simulation-vs-prototype error of k2 (0.284 N m/rad, 61.7 %), Exp. 3
     "G5.mass": 0.4,  # kg, heaviest object the prototype held, Exp. 5 / Table 7.1
     "G6.slow": 5.0, "G6.fast": 10.0, "G6.mean": 3.0,  # deg, q2 remote-sensing error, Exp. 1 (prototype)
 }
