@@ -36,8 +36,10 @@ class Gains:
 
 
 def default_gains() -> Gains:
-  # ki: a 0.03 N/mm stiffness error moves the tension ~1 N/s, a quarter of the T1 slope per second
-  return Gains(ki=jnp.asarray(0.03), kp=jnp.asarray(0.0), bandwidth=jnp.asarray(2.0),
+  # ki: a 0.03 N/mm stiffness error moves the tension 0.6 N/s. On T3's plant (~16 N/m of stiffness per N of
+  # tension) the loop's time constant is then ~3 s: settled within a 12 s target, and slow against the
+  # 2 s lag of the one-breath K_hat window, so it does not chase the breath
+  return Gains(ki=jnp.asarray(0.02), kp=jnp.asarray(0.0), bandwidth=jnp.asarray(2.0),
                excitation=jnp.asarray(1e-3))
 
 
@@ -69,13 +71,25 @@ class Disturbance:
   direction: jax.Array  # (3,) base frame; T1's push direction, transverse to the joint
   coupling_k: jax.Array  # N/m, stiffness of the arm + coupling (a position-controlled UR5e)
   coupling_c: jax.Array  # N s/m
+  contact: jax.Array  # 0: the arm's bilateral coupling; 1: a one-sided contact (tissue under the probe): it cannot pull
+  preload: jax.Array  # m, the coupling's compression at t = 0 (a contact's static indentation)
+  contact_width: jax.Array  # N, smoothing width of the contact's onset (`smooth.ramp` of the force)
 
 
 def t3_disturbance(amplitude: float = 0.008, frequency: float = 0.25) -> Disturbance:
   f = lambda x: jnp.asarray(x, dtype=float)
   return Disturbance(amplitude=f(amplitude), frequency=f(frequency), phase=f(0.0), drift=f(0.0),
                      bump_time=f(0.0), bump_height=f(0.0), bump_width=f(0.1), ramp=f(0.0),
-                     direction=f([1.0, 0.0, 0.0]), coupling_k=f(2e4), coupling_c=f(40.0))
+                     direction=f([1.0, 0.0, 0.0]), coupling_k=f(2e4), coupling_c=f(40.0), contact=f(0.0),
+                     preload=f(0.0), contact_width=f(0.01))
+
+
+def coupling_force(dist: Disturbance, gap, gap_rate):
+  """Force (N, along the direction) of the coupling compressed by `gap` m at `gap_rate` m/s: a spring-damper,
+  bilateral for the arm, one-sided for a contact (the Kelvin-Voigt force clipped smoothly at zero, so that it
+  never pulls, also while the surfaces part)."""
+  f = dist.coupling_k * (dist.preload + gap) + dist.coupling_c * gap_rate
+  return (1.0 - dist.contact) * f + dist.contact * smooth.ramp(f, dist.contact_width)
 
 
 def displacement(dist: Disturbance, t):
@@ -93,7 +107,9 @@ class LoopConfig:
   """Static shape of the loop (changing it recompiles)."""
 
   control_period: float = struct.field(pytree_node=False, default=0.05)  # s, 20 Hz sensing (the servo rate)
-  window: int = struct.field(pytree_node=False, default=40)  # samples of the K_hat window (2 s: half a breath)
+  # samples of the K_hat window: 80 = 4 s, one 0.25 Hz breath. A half-breath window alternates between the
+  # loading and the unloading half, whose slopes differ by the friction hysteresis, and the command chases it
+  window: int = struct.field(pytree_node=False, default=80)
   quantize: bool = struct.field(pytree_node=False, default=True)  # ADC steps on the tension readings
   # tension readings averaged over the control period (the load cells' ADC runs at the physics rate; a boxcar
   # anti-alias filter): False samples the last step, which aliases the capstan friction's stick-slip chatter
@@ -108,6 +124,7 @@ class Record:
   push: jax.Array  # m, commanded displacement
   deflection: jax.Array  # m, true holder displacement along the direction
   force: jax.Array  # N, coupling force along the direction (the arm's force sensor)
+  force_peak: jax.Array  # N, largest coupling force over the period's physics steps
   k_hat: jax.Array  # N/m
   k_true: jax.Array  # N/m, Eq. (1) over the same window from the arm's force and the true holder position
   trust: jax.Array  # weight of K_hat in the update (excitation gate)
@@ -178,14 +195,15 @@ def closed_loop(p: JointParams, p_ctrl: JointParams, m, d0, sm: StiffnessModel, 
   def push_force(d, t):
     h, hv, _ = _holder(p, d)
     gap = displacement(dist, t) - jnp.dot(dirn, h - h0)
-    return (dist.coupling_k * gap - dist.coupling_c * jnp.dot(dirn, hv)) * dirn
+    rate = (displacement(dist, t + 0.5 * dt) - displacement(dist, t - 0.5 * dt)) / dt - jnp.dot(dirn, hv)
+    return coupling_force(dist, gap, rate) * dirn
 
   def physics(carry, j):
     d, _, i = carry
     t = (i * sub + j) * dt
     f = push_force(d, t)
     d, ts = model.step(p, m, d, d.ctrl, f, D_h)
-    return (d, ts, i), ((ts.tension, ts.rate) if cfg.average_tensions else None)
+    return (d, ts, i), (ts.tension, ts.rate, jnp.dot(dirn, f))
 
   def period(carry, i):
     d, ts, F_buf, z_buf, Fa_buf, za_buf, integ, s_f, key = carry
@@ -217,7 +235,7 @@ def closed_loop(p: JointParams, p_ctrl: JointParams, m, d0, sm: StiffnessModel, 
     f = push_force(d, (i + 1) * Tc)
     z_true = h
     rec = Record(t=(i + 1) * Tc, push=displacement(dist, (i + 1) * Tc), deflection=jnp.dot(dirn, h - h0),
-                 force=jnp.dot(dirn, f), k_hat=k_hat, k_true=k_true, trust=trust, k_target=k_star, tension_cmd=t_cmd,
+                 force=jnp.dot(dirn, f), force_peak=jnp.max(per_step[2]), k_hat=k_hat, k_true=k_true, trust=trust, k_target=k_star, tension_cmd=t_cmd,
                  tension=t_end, F_e=est.F_e, z_err=jnp.linalg.norm(est.z - z_true),
                  bend=jnp.arccos(jnp.clip(R[2, 2], -1.0, 1.0)))
     return (d, ts, F_buf, z_buf, Fa_buf, za_buf, integ, s_f, key), rec

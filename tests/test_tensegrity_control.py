@@ -47,7 +47,7 @@ def test_cycle_stiffness_matches_the_least_squares_slope():
   t = 0.05 * jnp.arange(1, 161)  # 8 s at 20 Hz, 0.25 Hz: two cycles
   x = 0.004 * (1 - jnp.cos(2 * jnp.pi * 0.25 * t))
   k_true = jnp.where(t < 4.0, 280.0, 340.0)
-  rec = control.Record(t=t, push=x, deflection=x, force=k_true * x + 0.3, k_hat=0 * t, k_true=0 * t, trust=0 * t,
+  rec = control.Record(t=t, push=x, deflection=x, force=k_true * x + 0.3, force_peak=k_true * x + 0.3, k_hat=0 * t, k_true=0 * t, trust=0 * t,
                        k_target=k_true, tension_cmd=0 * t, tension=jnp.zeros((160, 4)), F_e=jnp.zeros((160, 3)),
                        z_err=0 * t, bend=0 * t)
   k, kt, valid = control.cycle_stiffness(rec, 0.25, 3)
