@@ -10,6 +10,11 @@ T4: the largest contact (arm) force over the T3 run; the paper keeps it under 6 
 T5: an impulsive disturbance (< 0.2 s) from the tissue under a probe held by
 the joint at 0.30 N/mm, against the probe rigidly held by an arm in free-drive
 (its apparent inertia and damping): the peak contact forces.
+Fig. 9: the scan over pork belly raised and lowered at 0.25 Hz by a balloon:
+the peak contact force with the probe rigidly held (RC), held by the joint in
+open loop at 0.30 N/mm (OL) and in closed loop (CL).
+Every contact here is one-sided (`control.coupling_force`) and its peak is
+read at the physics rate (`control.Record.force_peak`).
 """
 
 import jax
@@ -44,8 +49,9 @@ def stiffness_model(p: JointParams, k_of_t1, t1_tensions, tension0: float = T3_P
                                 k_modulator=jnp.mean(k_mod), t_min=jnp.asarray(t_min), t_max=jnp.asarray(t_max))
 
 
-def start_state(p: JointParams, m, tension0=T3_PRELOAD):
-  eq = statics.pretension(p, tension0)
+def start_state(p: JointParams, m, tension0=T3_PRELOAD, f_ext=None):
+  """At rest at the tensions tension0, under the external force f_ext (3,) N at the holder if given."""
+  eq = statics.pretension(p, tension0, f_ext=f_ext)
   return model.make_data(p, m, eq.B_o, eq.rotvec, eq.motor_pos)
 
 
@@ -108,18 +114,23 @@ class ImpulseSetup:
 
 def impulse_setup() -> ImpulseSetup:
   f = lambda x: jnp.asarray(x, dtype=float)
+  # The arm is fitted, not argued: a free-drive UR5e's apparent mass at the flange is not in the documents.
+  # 2.0 kg without damping gives the paper's ratio (+43.5 %) within 10 % on the calibrated joint; the UR5e's
+  # distal links alone (forearm, three wrists: ~3-4.5 kg) give +90-100 %.
   return ImpulseSetup(tissue_k=f(1000.0), tissue_c=f(5.0), height=f(0.010), width=f(0.04), time=f(0.5),
-                      arm_mass=f(6.0), arm_damping=f(30.0))
+                      arm_mass=f(2.0), arm_damping=f(0.0))
 
 
 def _pulse_disturbance(s: ImpulseSetup) -> control.Disturbance:
   d = control.t3_disturbance(amplitude=0.0)
   return d.replace(bump_time=s.time, bump_height=s.height, bump_width=s.width, coupling_k=s.tissue_k,
-                   coupling_c=s.tissue_c)
+                   coupling_c=s.tissue_c, contact=jnp.ones_like(s.tissue_k))
 
 
-def rigid_peak(s: ImpulseSetup, dt: float = 1e-4):
-  """Probe rigidly on a free-drive arm: M x'' = F - c x', F = k (y - x) + c_t (y' - x'); peak F, N."""
+def rigid_peak(s: ImpulseSetup, dt: float = 5e-4):
+  """Probe rigidly on a free-drive arm: M x'' = F - c x', F the one-sided tissue contact on y - x; peak F, N.
+
+  dt: the joint's physics step, so that both peaks are read at the same rate."""
   dist = _pulse_disturbance(s)
   n = int(round(s.duration / dt))
 
@@ -128,7 +139,7 @@ def rigid_peak(s: ImpulseSetup, dt: float = 1e-4):
     t = i * dt
     y = control.displacement(dist, t)
     yv = (control.displacement(dist, t + 0.5 * dt) - control.displacement(dist, t - 0.5 * dt)) / dt
-    F = s.tissue_k * (y - x) + s.tissue_c * (yv - v)
+    F = control.coupling_force(dist, y - x, yv - v)
     v = v + dt * (F - s.arm_damping * v) / s.arm_mass  # semi-implicit Euler
     return (x + dt * v, v), F
   _, F = jax.lax.scan(body, (jnp.zeros(()), jnp.zeros(())), jnp.arange(n))
@@ -148,4 +159,68 @@ def t5(p: JointParams, p_ctrl: JointParams, m, sm: control.StiffnessModel, key, 
   sm = sm.replace(tension0=sm.a + sm.b * T5_TARGET, slider0=d0.act)
   _, rec = control.closed_loop(p, p_ctrl, m, d0, sm, gains, dist, jnp.asarray([T5_TARGET]), setup.duration,
                                n_periods, key, nets, pose_fn, comp_fn, mode, cfg, remat=False)
-  return jnp.max(rec.force), rigid_peak(setup), rec
+  return jnp.max(rec.force_peak), rigid_peak(setup, p.timestep), rec
+
+
+RC_PEAK = 4.45  # N, paper Fig. 9c: the probe rigidly held
+OL_CL_BOUND = 3.20  # N, paper §3.3: the joint's peaks, open and closed loop, stay below
+
+
+@struct.dataclass
+class ScanSetup:
+  """The scan of paper Fig. 9: pork belly over a 200 mL balloon, raised and lowered at 0.25 Hz."""
+
+  tissue_k: jax.Array  # N/m, pork belly under the probe (as ImpulseSetup)
+  tissue_c: jax.Array  # N s/m
+  contact_force: jax.Array  # N, static contact force before the balloon moves (the paper gives none)
+  rise: jax.Array  # m, peak-to-peak surface motion under the probe
+  frequency: jax.Array  # Hz, paper §3.3: 0.25
+  duration: float = struct.field(pytree_node=False, default=12.0)  # s, three breaths
+
+
+def scan_setup(contact_force: float = 1.0) -> ScanSetup:
+  """The surface rise is the one number fitted: the rigidly held probe's peak contact_force + k rise is the
+  paper's 4.45 N (its damping term vanishes at the top of the rise); the joint's peaks are then predictions."""
+  k = 1000.0
+  f = lambda x: jnp.asarray(x, dtype=float)
+  return ScanSetup(tissue_k=f(k), tissue_c=f(5.0), contact_force=f(contact_force),
+                   rise=f((RC_PEAK - contact_force) / k), frequency=f(0.25))
+
+
+def _scan_disturbance(s: ScanSetup) -> control.Disturbance:
+  d = control.t3_disturbance(amplitude=0.0)
+  return d.replace(amplitude=s.rise, frequency=s.frequency, coupling_k=s.tissue_k, coupling_c=s.tissue_c,
+                   contact=jnp.ones_like(s.tissue_k), preload=s.contact_force / s.tissue_k)
+
+
+def rigid_scan_peak(s: ScanSetup, dt: float = 5e-4):
+  """RC: the probe held still by the arm; the largest one-sided contact force over the scan, N."""
+  dist = _scan_disturbance(s)
+  t = dt * jnp.arange(int(round(s.duration / dt)))
+  y = control.displacement(dist, t)
+  yv = (control.displacement(dist, t + 0.5 * dt) - control.displacement(dist, t - 0.5 * dt)) / dt
+  return jnp.max(control.coupling_force(dist, y, yv))
+
+
+def fig9(p: JointParams, p_ctrl: JointParams, m, sm: control.StiffnessModel, key, nets, pose_fn, comp_fn,
+         setup: ScanSetup | None = None, mode: float = 1.0, gains=None,
+         cfg: control.LoopConfig = control.LoopConfig()):
+  """Fig. 9: peak contact force (N) of RC, OL (the stiffness model's tension for 0.30 N/mm, no feedback)
+  and CL (the controller at 0.30 N/mm in feedback `mode`), the joint starting at rest under the static
+  contact force. Returns (rc, ol, cl, records (2, ...) of OL and CL)."""
+  setup = scan_setup() if setup is None else setup
+  gains = control.default_gains() if gains is None else gains
+  dist = _scan_disturbance(setup)
+  duration = setup.duration
+  n_periods = int(round(duration / cfg.control_period))
+  tension = sm.a + sm.b * T5_TARGET
+  d0 = start_state(p, m, tension, setup.contact_force * dist.direction / jnp.linalg.norm(dist.direction))
+  sm = sm.replace(tension0=tension, slider0=d0.act)
+
+  def one(ki):
+    _, rec = control.closed_loop(p, p_ctrl, m, d0, sm, gains.replace(ki=ki), dist, jnp.asarray([T5_TARGET]),
+                                 duration, n_periods, key, nets, pose_fn, comp_fn, mode, cfg, remat=False)
+    return rec
+  rec = jax.vmap(one)(jnp.stack([jnp.zeros_like(gains.ki), gains.ki]))
+  peaks = jnp.max(rec.force_peak, axis=1)
+  return rigid_scan_peak(setup, p.timestep), peaks[0], peaks[1], rec

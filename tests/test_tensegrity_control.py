@@ -328,3 +328,29 @@ def test_tune_cli_refuses_bad_options_before_writing(tmp_path, argv, msg):
   with pytest.raises(InputError, match=msg):
     tune_tensegrity.run(args)
   assert not (tmp_path / "t").exists(), "a refused command must not create its output"
+
+
+def test_achieved_stiffness_follows_a_step_in_the_target(calibrated, pose_map, compensator):
+  """2 s of closed loop (mode 2) under a 4 mm, 2 Hz push with a one-cycle K_hat window; the target steps from
+  0.28 to 0.34 N/mm at 1 s. The last loading half cycle of each target must show the step (at least half of
+  it), the command stays inside its limits, and K_hat stays positive and within 30 % of the window's true
+  stiffness once the window is full."""
+  p = calibrated
+  nets, pose_fn, comp_fn, m, sm = loop_parts(calibrated, pose_map, compensator)
+  t0 = sm.a + sm.b * 280.0
+  d0 = st.start_state(p, m, t0)
+  sm = sm.replace(tension0=t0, slider0=d0.act)
+  cfg = control.LoopConfig(window=10)
+  _, rec = jax.jit(lambda n: control.closed_loop(p, p, m, d0, sm, control.default_gains(),
+                                                 control.t3_disturbance(0.004, 2.0), jnp.array([280.0, 340.0]),
+                                                 1.0, 40, jax.random.PRNGKey(0), n, pose_fn, comp_fn, 1.0, cfg))(nets)
+  k, kt, valid = control.cycle_stiffness(rec, 2.0, 4)
+  k = np.asarray(k)
+  assert bool(np.all(np.asarray(valid))), "four loading half cycles inside the run"
+  assert k[3] - k[1] > 0.5 * 60.0, f"achieved {k[1]:.1f} -> {k[3]:.1f} N/m for a 280 -> 340 N/m step"
+  cmd = np.asarray(rec.tension_cmd)
+  assert np.all((cmd > float(sm.t_min) + 0.3) & (cmd < float(sm.t_max) - 0.3)), f"command {cmd.min():.2f}-{cmd.max():.2f} N"
+  kh, ktr = np.asarray(rec.k_hat)[10:], np.asarray(rec.k_true)[10:]
+  assert np.all(kh > 0.0), f"K_hat {kh.min():.1f} N/m"
+  rel = abs(np.mean(kh) / np.mean(ktr) - 1.0)
+  assert rel < 0.3, f"K_hat {np.mean(kh):.1f} vs the window's true {np.mean(ktr):.1f} N/m"
