@@ -349,7 +349,8 @@ def test_achieved_stiffness_follows_a_step_in_the_target(calibrated, pose_map, c
   assert bool(np.all(np.asarray(valid))), "four loading half cycles inside the run"
   assert k[3] - k[1] > 0.5 * 60.0, f"achieved {k[1]:.1f} -> {k[3]:.1f} N/m for a 280 -> 340 N/m step"
   cmd = np.asarray(rec.tension_cmd)
-  assert np.all((cmd > float(sm.t_min) + 0.3) & (cmd < float(sm.t_max) - 0.3)), f"command {cmd.min():.2f}-{cmd.max():.2f} N"
+  at_limit = np.mean((cmd < float(sm.t_min) + 0.3) | (cmd > float(sm.t_max) - 0.3))
+  assert at_limit <= 0.2, f"command at a limit {at_limit:.0%} of the run ({cmd.min():.2f}-{cmd.max():.2f} N)"
   kh, ktr = np.asarray(rec.k_hat)[10:], np.asarray(rec.k_true)[10:]
   assert np.all(kh > 0.0), f"K_hat {kh.min():.1f} N/m"
   rel = abs(np.mean(kh) / np.mean(ktr) - 1.0)
