@@ -1,4 +1,7 @@
-"""figures.json and report.md from the reproduced figures."""
+"""figures.json and report.md from the reproduced figures: each figure beside the document's, its tolerance and
+verdict."""
+
+import dataclasses
 
 import numpy as np
 
@@ -21,12 +24,114 @@ def _pct(v):
   return f"{100 * v:+.1f} %"
 
 
+@dataclasses.dataclass(frozen=True)
+class Criterion:
+  """What a figure is held to.
+
+  kind: "rel" (|sim - doc| <= value |doc| for every element the document gives), "abs" (|sim - doc| <= value),
+  "max" (sim < value: a bound the document states) or "min" (sim >= value).
+  """
+  kind: str
+  value: float
+  why: str
+
+
+# The documents' own words where they state a bound; elsewhere a tolerance on the document's value, wider
+# where the document's number is read off a plot or is a prototype's.
+CRITERIA = {
+    "T1": Criterion("rel", 0.10, "measured stiffness at 3 and 12 N"),
+    "T1.gain": Criterion("rel", 0.25, "slope from the paper's two end points"),
+    "T2": Criterion("rel", 0.20, "'about 11 Hz', read off paper Fig. 5"),
+    "T3.mode1": Criterion("rel", 0.25, "RMSE of 12 measured cycles"),
+    "T3.mode2": Criterion("rel", 0.25, "RMSE of 12 measured cycles"),
+    "T3.reduction": Criterion("min", 0.5, "the compensator halves mode 1's RMSE (paper 53.7 %)"),
+    "T4": Criterion("max", 6.0, "paper: contact force stays below 6 N"),
+    "T5": Criterion("rel", 0.30, "one measured pulse; the free-drive arm fitted, the tissue assumed"),
+    "Fig9.rc": Criterion("rel", 0.02, "the surface rise is fitted to this peak"),
+    "Fig9.ol": Criterion("max", 3.20, "paper: OL and CL peaks below 3.20 N"),
+    "Fig9.cl": Criterion("max", 3.20, "paper: OL and CL peaks below 3.20 N"),
+    "CAM": Criterion("max", 0.01, "Eq. (23) is built to give a x^2 + c; 1 % for integration and roller geometry"),
+    "G1.k1": Criterion("rel", 0.10, "thesis simulation, both ends of the range"),
+    "G1.k2": Criterion("rel", 0.10, "thesis simulation, both ends of the range"),
+    "G1.ratio": Criterion("rel", 0.05, "thesis simulation, both ends of the range"),
+    "G3.20N": Criterion("abs", 0.05, "measured efficiencies (thesis Exp. 2)"),
+    "G3.90N": Criterion("abs", 0.05, "measured efficiencies (thesis Exp. 2)"),
+    "G4.force": Criterion("rel", 0.05, "the thesis's simulation holds 10 N"),
+    "G4.change": Criterion("max", 0.10, "thesis: < 10 % force change while stiffening"),
+    "G4.k2_factor": Criterion("min", 3.0, "thesis: stiffness x3"),
+    "G4.q2_dev": Criterion("max", 0.025, "thesis: < 0.025 rad joint deviation"),
+    "G5.mass": Criterion("min", 0.4, "thesis: every object tried was held, the heaviest 400 g"),
+    "G6.slow": Criterion("max", 5.0, "thesis prototype: error within +-5 deg"),
+    "G6.fast": Criterion("max", 10.0, "thesis prototype: error within +-10 deg"),
+    "G6.mean": Criterion("abs", 1.0, "thesis prototype: mean about 3 deg"),
+}
+
+
+def _pairs(f):
+  sim, doc = f["sim"], f["paper"]
+  if isinstance(doc, (list, tuple)):
+    sims = sim if isinstance(sim, (list, tuple)) else [sim] * len(doc)
+    return [(s, d) for s, d in zip(sims, doc) if d is not None]
+  return [(sim, doc)]
+
+
+def _finite(v):
+  return v is not None and np.isfinite(v)
+
+
+def verdict(f, c: Criterion):
+  """"met" or "missed" for figure f under criterion c (a missing or non-finite simulated value misses)."""
+  if c.kind in ("max", "min"):
+    sims = f["sim"] if isinstance(f["sim"], (list, tuple)) else [f["sim"]]
+    ok = all(_finite(s) and (s < c.value if c.kind == "max" else s >= c.value) for s in sims)
+  else:
+    pairs = _pairs(f)
+    scale = (lambda d: abs(d)) if c.kind == "rel" else (lambda d: 1.0)
+    ok = bool(pairs) and all(_finite(s) and abs(s - d) <= c.value * scale(d) for s, d in pairs)
+  return "met" if ok else "missed"
+
+
+def judged(f) -> dict:
+  """The figure with `document` (its value as the document states it), `tolerance` and `verdict` added.
+
+  A bound ("< 6 N") is shown as the bound and gets no relative difference; a figure without a criterion gets
+  verdict None.
+  """
+  c = CRITERIA.get(f["id"])
+  g = dict(f)
+  if c is None:
+    g.update(document=_fmt(f["paper"]), tolerance=None, verdict=None)
+  elif c.kind in ("max", "min"):
+    g.update(document=f"{'<' if c.kind == 'max' else '>='} {c.value:g}", rel_diff=None,
+             tolerance={"kind": c.kind, "value": c.value, "text": "bound", "why": c.why}, verdict=verdict(f, c))
+  else:
+    text = f"+-{100 * c.value:g} %" if c.kind == "rel" else f"+-{c.value:g}"
+    g.update(document=_fmt(f["paper"]), tolerance={"kind": c.kind, "value": c.value, "text": text, "why": c.why},
+             verdict=verdict(f, c))
+  return g
+
+
+def _diff(g):
+  c = CRITERIA.get(g["id"])
+  if c is not None and c.kind == "abs":
+    return ", ".join(f"{s - d:+.3g}" if _finite(s) else "-" for s, d in _pairs(g))
+  return _pct(g["rel_diff"])
+
+
 def figure_table(figures) -> str:
-  lines = ["| id | quantity | units | paper | sim | rel. diff |", "|---|---|---|---|---|---|"]
+  lines = ["| id | quantity | units | document | sim | difference | tolerance | verdict | basis of the tolerance |",
+           "|---|---|---|---|---|---|---|---|---|"]
+  counts = {"met": 0, "missed": 0}
   for f in figures:
     if f["id"].endswith(".bode"):
       continue
-    lines.append(f"| {f['id']} | {f['quantity']} | {f['units']} | {_fmt(f['paper'])} | {_fmt(f['sim'])} | {_pct(f['rel_diff'])} |")
+    g = f if "verdict" in f else judged(f)
+    tol = g["tolerance"]["text"] if g["tolerance"] else "-"
+    if g["verdict"]:
+      counts[g["verdict"]] += 1
+    lines.append(f"| {g['id']} | {g['quantity']} | {g['units']} | {g['document']} | {_fmt(g['sim'])} | {_diff(g)} "
+                 f"| {tol} | {g['verdict'] or 'not judged'} | {g['tolerance']['why'] if g['tolerance'] else '-'} |")
+  lines += ["", f"{counts['met']} met, {counts['missed']} missed."]
   return "\n".join(lines)
 
 
@@ -184,6 +289,19 @@ def _t3_limits(t3) -> str:
   return text
 
 
+def _fig9_text(f9) -> list[str]:
+  if not f9:
+    return []
+  st = f9["setup"]
+  return [f"Fig. 9 scan: pork belly over the balloon as a one-sided contact ({st['tissue_k'] / 1e3:.1f} N/mm, "
+          f"{st['tissue_c']:g} N s/m) from a {st['contact_force']:g} N static contact, raised "
+          f"{1e3 * st['rise']:.2f} mm peak to peak at {st['frequency']:g} Hz (the rise fitted so the rigidly held "
+          f"probe peaks at the paper's 4.45 N). Peaks: RC {f9['rc_peak_N']:.2f} N, OL {f9['ol_peak_N']:.2f} N, "
+          f"CL {f9['cl_peak_N']:.2f} N (paper: RC 4.45 N, OL and CL below 3.20 N). The joint in series with the "
+          "tissue halves the force swing whether or not the loop runs; the paper's difference between OL and CL "
+          "(image contact) is not a force figure.", ""]
+
+
 def control_section(figures, raw) -> str:
   t3, pm, cp, t5 = raw["T3"], raw["pose_map"], raw["compensator"], raw["T5"]
   r1, r2 = t3["rmse"]
@@ -229,10 +347,29 @@ def control_section(figures, raw) -> str:
          _t3_limits(t3),
          "",
          f"T5: the pulse (a {1e3 * t5['setup']['height']:.0f} mm tissue rise, Gaussian width "
-         f"{1e3 * t5['setup']['width']:.0f} ms, tissue {t5['setup']['tissue_k'] / 1e3:.1f} N/mm) gives a peak of "
-         f"{t5['joint_peak_N']:.2f} N through the joint and {t5['rigid_peak_N']:.2f} N against the rigid probe on a "
-         f"free-drive arm ({t5['setup']['arm_mass']:g} kg apparent, {t5['setup']['arm_damping']:g} N s/m): "
-         f"{100 * (t5['rigid_peak_N'] / t5['joint_peak_N'] - 1):+.1f} % (paper +43.5 %). The arm's inertia and "
-         "the tissue's stiffness are assumptions (the paper gives neither).",
+         f"{1e3 * t5['setup']['width']:.0f} ms, tissue {t5['setup']['tissue_k'] / 1e3:.1f} N/mm, a one-sided contact) "
+         f"gives a peak of {t5['joint_peak_N']:.2f} N through the joint and {t5['rigid_peak_N']:.2f} N against the "
+         f"rigid probe on a free-drive arm ({t5['setup']['arm_mass']:g} kg apparent, {t5['setup']['arm_damping']:g} "
+         f"N s/m), both read at the 0.5 ms physics step: {100 * (t5['rigid_peak_N'] / t5['joint_peak_N'] - 1):+.1f} % "
+         "(paper +43.5 %). The arm's apparent mass is fitted to the paper's ratio (the documents give no number for "
+         "a UR5e in free-drive; its distal links alone, ~3-4.5 kg, would give about +90 %); the tissue is assumed.",
+         "",
+         *_fig9_text(raw.get("Fig9")),
+         "Diagnosis (calibrated set, measured with scratch scripts; see the commit messages): the simulated central "
+         "tendon does not swing about P as the paper's does. Under T3's 8 mm transverse push its chord turns 13-17 deg "
+         "against the distal axis (the frame bends 7.6-8.8 deg), so the holder lies 1.9-2.4 mm off the swing-about-P "
+         "pose that an orientation-only g(R) can represent; Eq. (3) then turns that pose error into a force error of "
+         "about T4 / l4 (4.6 N per mm at 12 N) and mode 1's estimate changes sign. A rope stiff enough in bending to "
+         "follow the frame (3EI/l of a 1.2 mm steel rope, 0.05-5 N m/rad against the present 0.02) would, in this "
+         "geometry, raise T1 to 0.45-1.03 N/mm and make Eq. (3)'s missing shear larger than the load, so the "
+         "documents' T1 and mode-1 error cannot both hold with it: the rope's geometry (length, pivot) is what the "
+         "documents leave open and is not refitted here. The axial direction is ~100 N/mm stiff (the rope), so T3's "
+         "'vertical' motion is the joint's transverse direction, as T1's. With the loaded pose map and its own "
+         "compensator the estimate is right in open loop (mode 2 K^/K 0.311/0.323, 0.377/0.363, 0.327/0.329 N/mm at "
+         "4.8/7.1/10.7 N); the loop failed on the controller: a half-breath window alternates between the loading "
+         "and unloading slopes (friction hysteresis) and the 0.03 integral chased it, winding mode 2 into the "
+         "spring-solid range where the plant's T3 stiffness is non-monotonic (0.37 N/mm at 8 N, 0.325 at 10 N). "
+         "A one-breath window and a slower integral (time constant ~3 s) fix mode 2; mode 1 remains limited by the "
+         "rope's conditioning above.",
          ""]
   return "\n".join(out)

@@ -4,7 +4,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxtensegrity import control
-from jaxtensegrity import stiffness_tests as st
+from jaxtensegrity import experiments as st
 
 
 def test_contact_cannot_pull_and_is_kelvin_voigt_in_contact():

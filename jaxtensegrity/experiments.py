@@ -4,8 +4,8 @@ T3: the arm moves the holder 0-8 mm at 0.25 Hz; the target stiffness steps
 through 0.28, 0.30, 0.32, 0.34 N/mm, three cycles (12 s) each, from a 2 N
 preload; the achieved stiffness of each cycle is the least-squares slope of
 the arm's force over displacement in the cycle's first half, and the RMSE over
-the cycles is the figure, for feedback mode 1 (Eq. 3 only) and mode 2 (with the
-compensator, Eq. 4).
+the cycles is the figure, for the feedback modes "model" (the paper's mode 1, Eq. 3 only) and
+"compensated" (mode 2, with the compensator, Eq. 4).
 T4: the largest contact (arm) force over the T3 run; the paper keeps it under 6 N.
 T5: an impulsive disturbance (< 0.2 s) from the tissue under a probe held by
 the joint at 0.30 N/mm, against the probe rigidly held by an arm in free-drive
@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxtensegrity import control, model, statics
+from jaxtensegrity import control, model, protocols, statics
 from jaxtensegrity.params import JointParams
 
 T3_TARGETS = (280.0, 300.0, 320.0, 340.0)  # N/m, paper §3.2
@@ -50,9 +50,24 @@ def stiffness_model(p: JointParams, k_of_t1, t1_tensions, tension0: float = T3_P
 
 
 def start_state(p: JointParams, m, tension0=T3_PRELOAD, f_ext=None):
-  """At rest at the tensions tension0, under the external force f_ext (3,) N at the holder if given."""
+  """The joint at rest under `tension0` N per actuation tendon, sliders at their pretension positions, under
+  the external force f_ext (3,) N at the holder if given."""
   eq = statics.pretension(p, tension0, f_ext=f_ext)
   return model.make_data(p, m, eq.B_o, eq.rotvec, eq.motor_pos)
+
+
+def control_setup(p: JointParams, nets, pose_fn, comp_fn, *, mode: str = "compensated",
+                  gains: control.Gains | None = None, cfg: control.LoopConfig = control.LoopConfig(),
+                  t1_points: int = 21) -> control.ControlSetup:
+  """The closed loop's setup on plant p: the controller's stiffness model from T1 on the same joint (paper
+  §3.1), the start state at the T3 preload, the default gains unless given, and the estimator's networks. The
+  controller's geometry model is p too (`.replace(ctrl=...)` for another)."""
+  m = model.put_model(p)
+  t1 = protocols.t1(p, n_points=t1_points)
+  return control.ControlSetup(plant=p, ctrl=p, m=m, d0=start_state(p, m), sm=stiffness_model(p, t1.stiffness,
+                                                                                           t1.tensions),
+                              gains=control.default_gains() if gains is None else gains, nets=nets,
+                              compensation=control.compensation(mode), pose_fn=pose_fn, comp_fn=comp_fn, cfg=cfg)
 
 
 @struct.dataclass
@@ -76,24 +91,22 @@ def t3_metrics(rec: control.Record, frequency: float, n_targets: int, cycles_per
   return k, kt, per_target, rmse, jnp.max(jnp.abs(rec.force)), bad
 
 
-def t3(p: JointParams, p_ctrl: JointParams, m, sm: control.StiffnessModel, key, nets, pose_fn, comp_fn,
-       modes=(0.0, 1.0), gains=None, targets=T3_TARGETS, segment: float = T3_SEGMENT,
-       amplitude: float = 0.008, frequency: float = 0.25,
-       cfg: control.LoopConfig = control.LoopConfig()) -> T3Result:
-  """T3 and T4 for each feedback mode (0: model-based, 1: with compensator), in one vmap."""
-  gains = control.default_gains() if gains is None else gains
+def t3(setup: control.ControlSetup, key, modes=("model", "compensated"), targets=T3_TARGETS,
+       segment: float = T3_SEGMENT, amplitude: float = 0.008, frequency: float = 0.25) -> T3Result:
+  """T3 and T4 for each feedback mode (`control.MODES`), in one vmap, from rest at the T3 preload (the start
+  state recomputed from setup.plant, so that a traced plant carries into it)."""
+  setup = setup.replace(d0=start_state(setup.plant, setup.m))
   dist = control.t3_disturbance(amplitude, frequency)
   targets = jnp.asarray(targets)
-  n_periods = int(round(segment * targets.shape[0] / cfg.control_period))
-  d0 = start_state(p, m)
+  n_periods = int(round(segment * targets.shape[0] / setup.cfg.control_period))
   per = int(round(segment * frequency))
 
-  def one(mode):
-    _, rec = control.closed_loop(p, p_ctrl, m, d0, sm, gains, dist, targets, segment, n_periods, key,
-                                 nets, pose_fn, comp_fn, mode, cfg, remat=False)
+  def one(w):
+    _, rec = control.closed_loop(setup.replace(compensation=w), dist, targets, key, segment=segment,
+                                 n_periods=n_periods, remat=False)
     return rec, t3_metrics(rec, frequency, targets.shape[0], per)
 
-  rec, (k, kt, per_t, rmse, fmax, bad) = jax.vmap(one)(jnp.asarray(modes))
+  rec, (k, kt, per_t, rmse, fmax, bad) = jax.vmap(one)(jnp.asarray([control.compensation(m) for m in modes]))
   return T3Result(cycle_stiffness=k, cycle_target=kt[0], target_stiffness=per_t, rmse=rmse, max_force=fmax,
                   diverged=bad, record=rec)
 
@@ -146,20 +159,62 @@ def rigid_peak(s: ImpulseSetup, dt: float = 5e-4):
   return jnp.max(F)
 
 
-def t5(p: JointParams, p_ctrl: JointParams, m, sm: control.StiffnessModel, key, nets, pose_fn, comp_fn,
-       setup: ImpulseSetup | None = None, mode: float = 1.0, gains=None,
-       cfg: control.LoopConfig = control.LoopConfig()):
+def t5(setup: control.ControlSetup, key, impulse: ImpulseSetup | None = None):
   """T5: peak contact force with the joint (closed loop at 0.30 N/mm, arm holding still) and with
   the rigid free-drive arm. Returns (joint peak N, rigid peak N, record)."""
-  setup = impulse_setup() if setup is None else setup
-  gains = control.default_gains() if gains is None else gains
-  dist = _pulse_disturbance(setup)
-  n_periods = int(round(setup.duration / cfg.control_period))
-  d0 = start_state(p, m, sm.a + sm.b * T5_TARGET)  # settled at the model's tension for 0.30 N/mm
+  impulse = impulse_setup() if impulse is None else impulse
+  dist = _pulse_disturbance(impulse)
+  n_periods = int(round(impulse.duration / setup.cfg.control_period))
+  sm = setup.sm
+  d0 = start_state(setup.plant, setup.m, sm.a + sm.b * T5_TARGET)  # settled at the model's tension for 0.30 N/mm
   sm = sm.replace(tension0=sm.a + sm.b * T5_TARGET, slider0=d0.act)
-  _, rec = control.closed_loop(p, p_ctrl, m, d0, sm, gains, dist, jnp.asarray([T5_TARGET]), setup.duration,
-                               n_periods, key, nets, pose_fn, comp_fn, mode, cfg, remat=False)
-  return jnp.max(rec.force_peak), rigid_peak(setup, p.timestep), rec
+  _, rec = control.closed_loop(setup.replace(sm=sm, d0=d0), dist, jnp.asarray([T5_TARGET]), key,
+                               segment=impulse.duration, n_periods=n_periods, remat=False)
+  return jnp.max(rec.force_peak), rigid_peak(impulse, setup.plant.timestep), rec
+
+
+def t3_summary(r: T3Result, sm: control.StiffnessModel, targets=T3_TARGETS) -> dict:
+  """T3's result as plain lists, in N/mm where the paper uses them (the report's and the plot's input)."""
+  import numpy as np
+  rmse = np.asarray(r.rmse) / 1e3
+  rec = jax.tree.map(np.asarray, r.record)
+  half = len(rec.t[0]) // 2
+  return {"targets": [t / 1e3 for t in targets], "rmse": rmse.tolist(),
+          "per_target": (np.asarray(r.target_stiffness) / 1e3).tolist(),
+          "cycles": (np.asarray(r.cycle_stiffness) / 1e3).tolist(),
+          "cycle_target": (np.asarray(r.cycle_target) / 1e3).tolist(),
+          "reduction": float(1.0 - rmse[1] / rmse[0]), "diverged": np.asarray(r.diverged).tolist(),
+          "max_force": np.asarray(r.max_force).tolist(),
+          "stiffness_model": {"a_N": float(sm.a), "b_N_per_N_per_mm": float(sm.b) * 1e3},
+          "tension_limits_N": [float(sm.t_min), float(sm.t_max)],
+          "t": rec.t[0].tolist(), "push_mm": (rec.push[0] * 1e3).tolist(),
+          "force": rec.force.tolist(), "k_hat": (rec.k_hat / 1e3).tolist(), "trust": rec.trust.tolist(),
+          "tension_cmd": rec.tension_cmd.tolist(), "tension": rec.tension[:, :, :3].mean(axis=2).tolist(),
+          "pose_error_max_mm": (rec.z_err.max(axis=1) * 1e3).tolist(),
+          "k_hat_mean_last_half": [float(np.mean(rec.k_hat[i, half:]) / 1e3) for i in range(rec.k_hat.shape[0])]}
+
+
+def t5_summary(joint, rigid, rec: control.Record, impulse: ImpulseSetup) -> dict:
+  """T5's result as plain numbers and lists (N, s)."""
+  import numpy as np
+  return {"joint_peak_N": float(joint), "rigid_peak_N": float(rigid), "t": np.asarray(rec.t).tolist(),
+          "force": np.asarray(rec.force).tolist(), "force_peak": np.asarray(rec.force_peak).tolist(),
+          "setup": {k: float(getattr(impulse, k)) for k in ("tissue_k", "tissue_c", "height", "width", "time",
+                                                           "arm_mass", "arm_damping")}}
+
+
+def run_t3(setup: control.ControlSetup, seed: int) -> dict:
+  """`t3_summary` of T3 in both feedback modes, jitted with the networks' weights traced, noise from seed."""
+  r = jax.jit(lambda key, n: t3(setup.replace(nets=n), key))(jax.random.PRNGKey(seed), setup.nets)
+  return t3_summary(r, setup.sm)
+
+
+def run_t5(setup: control.ControlSetup, seed: int, impulse: ImpulseSetup | None = None) -> dict:
+  """`t5_summary` of T5 in setup's feedback mode, jitted with the networks' weights traced, noise from seed."""
+  impulse = impulse_setup() if impulse is None else impulse
+  joint, rigid, rec = jax.jit(lambda key, n: t5(setup.replace(nets=n), key, impulse))(jax.random.PRNGKey(seed),
+                                                                                       setup.nets)
+  return t5_summary(joint, rigid, rec, impulse)
 
 
 RC_PEAK = 4.45  # N, paper Fig. 9c: the probe rigidly held
@@ -202,25 +257,43 @@ def rigid_scan_peak(s: ScanSetup, dt: float = 5e-4):
   return jnp.max(control.coupling_force(dist, y, yv))
 
 
-def fig9(p: JointParams, p_ctrl: JointParams, m, sm: control.StiffnessModel, key, nets, pose_fn, comp_fn,
-         setup: ScanSetup | None = None, mode: float = 1.0, gains=None,
-         cfg: control.LoopConfig = control.LoopConfig()):
+def fig9(setup: control.ControlSetup, key, scan: ScanSetup | None = None):
   """Fig. 9: peak contact force (N) of RC, OL (the stiffness model's tension for 0.30 N/mm, no feedback)
-  and CL (the controller at 0.30 N/mm in feedback `mode`), the joint starting at rest under the static
-  contact force. Returns (rc, ol, cl, records (2, ...) of OL and CL)."""
-  setup = scan_setup() if setup is None else setup
-  gains = control.default_gains() if gains is None else gains
-  dist = _scan_disturbance(setup)
-  duration = setup.duration
-  n_periods = int(round(duration / cfg.control_period))
+  and CL (the controller of `setup` at 0.30 N/mm), the joint starting at rest under the static contact
+  force. Returns (rc, ol, cl, records (2, ...) of OL and CL)."""
+  scan = scan_setup() if scan is None else scan
+  dist = _scan_disturbance(scan)
+  n_periods = int(round(scan.duration / setup.cfg.control_period))
+  sm = setup.sm
   tension = sm.a + sm.b * T5_TARGET
-  d0 = start_state(p, m, tension, setup.contact_force * dist.direction / jnp.linalg.norm(dist.direction))
+  d0 = start_state(setup.plant, setup.m, tension, scan.contact_force * dist.direction / jnp.linalg.norm(dist.direction))
   sm = sm.replace(tension0=tension, slider0=d0.act)
 
   def one(ki):
-    _, rec = control.closed_loop(p, p_ctrl, m, d0, sm, gains.replace(ki=ki), dist, jnp.asarray([T5_TARGET]),
-                                 duration, n_periods, key, nets, pose_fn, comp_fn, mode, cfg, remat=False)
+    s = setup.replace(sm=sm, d0=d0, gains=setup.gains.replace(ki=ki))
+    _, rec = control.closed_loop(s, dist, jnp.asarray([T5_TARGET]), key, segment=scan.duration,
+                                 n_periods=n_periods, remat=False)
     return rec
-  rec = jax.vmap(one)(jnp.stack([jnp.zeros_like(gains.ki), gains.ki]))
+  rec = jax.vmap(one)(jnp.stack([jnp.zeros_like(setup.gains.ki), setup.gains.ki]))
   peaks = jnp.max(rec.force_peak, axis=1)
-  return rigid_scan_peak(setup, p.timestep), peaks[0], peaks[1], rec
+  return rigid_scan_peak(scan, setup.plant.timestep), peaks[0], peaks[1], rec
+
+
+def fig9_summary(rc, ol, cl, rec: control.Record, scan: ScanSetup) -> dict:
+  """Fig. 9's result as plain numbers and lists (N, s, mm)."""
+  import numpy as np
+  rec = jax.tree.map(np.asarray, rec)
+  return {"rc_peak_N": float(rc), "ol_peak_N": float(ol), "cl_peak_N": float(cl), "t": rec.t[0].tolist(),
+          "force_peak": rec.force_peak.tolist(), "push_mm": (rec.push[0] * 1e3).tolist(),
+          "tension_cmd": rec.tension_cmd.tolist(), "k_hat": (rec.k_hat / 1e3).tolist(),
+          "setup": {"tissue_k": float(scan.tissue_k), "tissue_c": float(scan.tissue_c),
+                    "contact_force": float(scan.contact_force), "rise": float(scan.rise),
+                    "frequency": float(scan.frequency), "duration": scan.duration}}
+
+
+def run_fig9(setup: control.ControlSetup, seed: int, scan: ScanSetup | None = None) -> dict:
+  """`fig9_summary` of the scan, jitted with the networks' weights traced, noise from seed."""
+  scan = scan_setup() if scan is None else scan
+  rc, ol, cl, rec = jax.jit(lambda key, n: fig9(setup.replace(nets=n), key, scan))(jax.random.PRNGKey(seed),
+                                                                                    setup.nets)
+  return fig9_summary(rc, ol, cl, rec, scan)
