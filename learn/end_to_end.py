@@ -1,4 +1,4 @@
-"""End-to-end training of the compensator through the closed loop (`jax.grad` through MJX).
+"""End-to-end training of the pose map and the compensator through the closed loop (`jax.grad` through MJX).
 
 The loss is the closed-loop stiffness error itself: for a batch of disturbance
 scenarios (`jaxtensegrity.scenarios`), the squared relative error between each
@@ -7,8 +7,9 @@ T3) and its target, plus the squared relative error of the loop's estimate K_hat
 against the window's true stiffness. The gradient flows through the scanned loop
 (physics, sensors, pose map, compensator, controller), truncated at each control
 period, with `jax.checkpoint` on each period so memory grows with the number of
-periods, not of steps. Training starts from the supervised compensator; by
-default only its output layer moves, and a validation batch picks the step kept.
+periods, not of steps. Training starts from the supervised networks; both move
+jointly (Options.networks), by default only their output layers, and a validation
+batch picks the step kept.
 """
 
 import dataclasses
@@ -23,39 +24,50 @@ from jaxtensegrity import scenarios
 from tendonsim import stats, tuning
 
 
-def scenario_loss(comp_params, setup, s, horizon, *, truncate: bool = True, estimate_weight: float = 1.0,
+def with_params(nets, params):
+  """setup.nets with the trainable weights params = {"pose": ..., "comp": ...} in place of their own."""
+  return {k: (params[k], nets[k][1]) for k in ("pose", "comp")}
+
+
+def scenario_loss(params, setup, s, horizon, *, truncate: bool = True, estimate_weight: float = 1.0,
                   control_weight: float = 1.0):
-  """One scenario's loss with the compensator's weights comp_params (0 when unexcited or flagged), and its
+  """One scenario's loss with the networks' weights params {"pose", "comp"} (0 when unexcited or flagged), and its
   metrics: the squared relative stiffness RMSE of the control outcome plus estimate_weight times the squared
   relative error of the closed-loop estimate K_hat against the window's true stiffness (the part of the
   outcome's error that the compensator causes, with a gradient even while the tension sits at its limit).
   setup: a `jaxtensegrity.control.ControlSetup` in the "compensated" mode."""
-  nets = {"pose": setup.nets["pose"], "comp": (comp_params, setup.nets["comp"][1])}
-  met = scenarios.run(setup.replace(nets=nets), s, horizon, remat=True, truncate=truncate)
+  met = scenarios.run(setup.replace(nets=with_params(setup.nets, params)), s, horizon, remat=True, truncate=truncate)
   ok = jnp.isfinite(met["stiffness_rel_rmse"]) & ~met["diverged"] & ~met["slack_or_collapse"]
   loss = control_weight * met["stiffness_rel_rmse"] ** 2 + estimate_weight * met["estimate_rel_error"] ** 2
   return jnp.where(ok, loss, 0.0), (met, ok)
 
 
-def trainable_labels(params, layers: str):
-  """optax.multi_transform labels: "train" on the leaves that move, "freeze" on the others.
+NETWORKS = {"both": ("pose", "comp"), "compensator": ("comp",)}
 
-  layers: "all" (every weight) or "last" (the output layer only: 3 x (hidden + 1)
+
+def trainable_labels(params, layers: str, networks: str = "both"):
+  """optax.multi_transform labels on params {"pose", "comp"}: "train" on the leaves that move, "freeze" on the others.
+
+  layers: "all" (every weight) or "last" (each trained network's output layer only: 3 x (hidden + 1)
   weights, a far lower-variance problem for noisy closed-loop gradients, which
   keeps the supervised features and re-reads them for the dynamic loop).
+  networks: "both" (pose map and compensator, jointly) or "compensator".
   """
   if layers not in ("all", "last"):
     raise ValueError(f"layers: expected 'all' or 'last', got {layers!r}")
+  if networks not in NETWORKS:
+    raise ValueError(f"networks: expected one of {', '.join(NETWORKS)}, got {networks!r}")
 
   def label(path, _):
     names = [str(getattr(k, "key", getattr(k, "name", k))) for k in path]
-    return "train" if layers == "all" or "out" in names else "freeze"
+    moving = names[0] in NETWORKS[networks] and (layers == "all" or "out" in names)
+    return "train" if moving else "freeze"
   return jax.tree_util.tree_map_with_path(label, params)
 
 
 @dataclasses.dataclass(frozen=True)
 class Options:
-  """The end-to-end fine-tuning of the compensator and its held-out comparison."""
+  """The end-to-end fine-tuning of the networks and its held-out comparison."""
 
   steps: int = 24  # optimiser steps
   batch: int = 8  # scenarios per step
@@ -64,7 +76,8 @@ class Options:
   held_out: int = 320  # held-out scenarios (~85 % have a measurable cycle)
   validation: int = 64  # validation scenarios for early stopping (0: keep the last step)
   eval_every: int = 4  # steps between validations
-  layers: str = "last"  # "last" (the output layer) or "all" (`trainable_labels`)
+  layers: str = "last"  # "last" (the output layers) or "all" (`trainable_labels`)
+  networks: str = "both"  # "both" (pose map and compensator, jointly) or "compensator" (`trainable_labels`)
   estimate_weight: float = 1.0  # weight of the stiffness-estimate error in the loss
   control_weight: float = 1.0  # weight of the control outcome's error in the loss
   clip: float = 1e3  # per-scenario gradients of this norm or more are dropped (`tendonsim.tuning.robust_mean`)
@@ -73,7 +86,7 @@ class Options:
 
 
 def train(setup, key, opts: Options = Options(), validation=None, progress=None):
-  """Adam on the compensator's weights of setup (a "compensated" `ControlSetup`, its gains held) for opts.steps
+  """Adam on the networks' weights of setup (a "compensated" `ControlSetup`, its gains held) for opts.steps
   steps; a fresh scenario batch each step (drawn from key; no bumps or drift, which belong to the held-out sweep,
   not to the stiffness loss).
 
@@ -81,17 +94,17 @@ def train(setup, key, opts: Options = Options(), validation=None, progress=None)
   before the first step and every eval_every steps; the weights with the lowest
   mean relative stiffness RMSE on it are returned (early stopping), so the
   supervised start is kept when no step improves on it.
-  Returns (comp params, history). progress(step, loss, kept, seconds) after each step.
+  Returns (params {"pose", "comp"}, history). progress(step, loss, kept, seconds) after each step.
   """
   nets, horizon = setup.nets, opts.horizon
 
   def per(cp, s, ew, cw):
     return scenario_loss(cp, setup, s, horizon, truncate=opts.truncate, estimate_weight=ew, control_weight=cw)
   grad_fn = jax.jit(jax.vmap(jax.value_and_grad(per, has_aux=True), in_axes=(None, 0, None, None)))
-  params = nets["comp"][0]
+  params = {k: nets[k][0] for k in ("pose", "comp")}
   tx = optax.chain(tuning.robust_mean(max_norm=opts.clip),  # per-scenario gradients of norm >= clip dropped
                    optax.multi_transform({"train": optax.adam(opts.lr), "freeze": optax.set_to_zero()},
-                                         trainable_labels(params, opts.layers)))
+                                         trainable_labels(params, opts.layers, opts.networks)))
   opt_state = tx.init(params)
   hist = {"step": [], "loss": [], "kept": [], "seconds": [], "val_step": [], "val_rel_rmse": [], "best_step": 0}
   score = None
@@ -99,7 +112,7 @@ def train(setup, key, opts: Options = Options(), validation=None, progress=None)
     run_val = scenarios.evaluator(setup, horizon)
 
     def score(cp):  # mean over the runs with a measurable cycle; inf when there is none
-      v = run_val({"pose": nets["pose"], "comp": (cp, nets["comp"][1])}, validation)["stiffness_rel_rmse"]
+      v = run_val(with_params(nets, cp), validation)["stiffness_rel_rmse"]
       v = v[np.isfinite(v)]
       return float(v.mean()) if v.size else float("inf")
     best, best_score = params, score(params)
@@ -142,7 +155,7 @@ SPREAD = ("stiffness_rel_rmse", "stiffness_rmse", "estimate_rel_error")
 def study(setup, opts: Options, progress=None):
   """`train` from setup's (supervised) compensator, then setup's loop with the supervised and the fine-tuned
   weights on the same held-out scenarios (`held_out_batch`; validation from another key). Returns (fine-tuned
-  compensator parameters, report, held-out metrics before, after)."""
+  parameters {"pose", "comp"}, report, held-out metrics before, after)."""
   from tendonsim import progress as progress_
   held = held_out_batch(jax.random.PRNGKey(10_000 + opts.seed), opts.held_out, opts.horizon)
   val = (held_out_batch(jax.random.PRNGKey(20_000 + opts.seed), opts.validation, opts.horizon)
@@ -152,10 +165,10 @@ def study(setup, opts: Options, progress=None):
                        progress=lambda i, l, k, s: (bar.set_postfix(loss=f"{l:.4g}", kept=k), bar.update(1)))
   bar.close()
   evaluate = scenarios.evaluator(setup, opts.horizon)
-  tuned = {"pose": setup.nets["pose"], "comp": (params, setup.nets["comp"][1])}
+  tuned = with_params(setup.nets, params)
   before, after = evaluate(setup.nets, held), evaluate(tuned, held)
   report = {"held_out_scenarios": opts.held_out, "validation_scenarios": opts.validation, "horizon_s": opts.horizon,
-            "steps": opts.steps, "batch": opts.batch, "lr": opts.lr, "layers": opts.layers,
+            "steps": opts.steps, "batch": opts.batch, "lr": opts.lr, "layers": opts.layers, "networks": opts.networks,
             "estimate_weight": opts.estimate_weight, "best_step": hist["best_step"], "history": hist,
             "held_out_distribution": "amplitude 0-8 mm, 0.15-0.4 Hz, any phase, targets 0.26-0.36 N/mm, new noise "
                                      "seeds, no bumps or drift; runs without a measurable cycle (< 1 mm) drop out",

@@ -16,7 +16,7 @@ class ReproduceOptions:
   """What `reproduce` may vary beyond the parameters and the seed (the tensegrity's networks)."""
 
   paper_size: bool = False  # T3-T5 with the paper's 10 x 100 networks instead of 4 x 64
-  pose_inputs: str = "imu"  # the pose map's inputs: "imu" (the paper's z = g(R)) or "imu+tension"
+  pose_inputs: str = "imu+tension"  # the pose map's inputs: "imu+tension" (holds under load) or "imu" (the paper's z = g(R))
 
 
 @dataclasses.dataclass(frozen=True)

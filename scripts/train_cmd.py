@@ -42,7 +42,10 @@ def add_arguments(sub) -> None:
                  help="end-to-end: validation scenarios for early stopping (default 64; 0: keep the last step)")
   t.add_argument("--eval-every", type=int, default=4, help="end-to-end: steps between validations (default 4)")
   t.add_argument("--layers", choices=("last", "all"), default="last",
-                 help="end-to-end: fine-tune the output layer only (default) or every weight")
+                 help="end-to-end: fine-tune the output layers only (default) or every weight")
+  t.add_argument("--networks", choices=("both", "compensator"), default="both",
+                 help="end-to-end: train the pose map and the compensator jointly (default; the tuned pose map goes "
+                      "to OUT/end_to_end_pose_map) or the compensator alone")
   t.add_argument("--estimate-weight", type=float, default=1.0,
                  help="end-to-end: weight of the stiffness-estimate error in the loss (default 1)")
   t.add_argument("--seed", type=int, default=0)
@@ -147,11 +150,15 @@ def _end_to_end(args, p, progress) -> int:
   comp, cfg, extra = checkpoint.restore(args.out)
   opts = e2e.Options(steps=args.steps, batch=args.batch, horizon=args.horizon, lr=lr, held_out=args.held_out,
                      validation=args.validation, eval_every=args.eval_every, layers=args.layers,
-                     estimate_weight=args.estimate_weight, seed=args.seed)
+                     estimate_weight=args.estimate_weight, networks=args.networks, seed=args.seed)
   params, report, before, after = e2e.study(ls.control_setup(p, pose, comp), opts, progress)
   step = checkpoint.latest(args.out) + args.steps
-  checkpoint.save(args.out, step, nets.merge(comp, params, nets.split(comp)[2]), cfg,
+  checkpoint.save(args.out, step, nets.merge(comp, params["comp"], nets.split(comp)[2]), cfg,
                   {**extra, "end_to_end": report["history"]})
+  if args.networks == "both":  # the pose map trained with it, beside the compensator (the input map is kept)
+    pose_dir = os.path.join(args.out, "end_to_end_pose_map")
+    checkpoint.save(pose_dir, args.steps, nets.merge(pose, params["pose"], nets.split(pose)[2]), pose.config,
+                    {"end_to_end_from": os.path.abspath(args.pose_map)})
   pytree_io.write_atomic(os.path.join(args.out, "end_to_end.json"), pytree_io.dumps(report), overwrite=True)
   plots.end_to_end_curves(os.path.join(args.out, "end_to_end.png"), report, before, after)
   b, a = report["supervised"]["stiffness_rel_rmse"], report["end_to_end"]["stiffness_rel_rmse"]

@@ -214,23 +214,26 @@ def test_config_round_trip_and_validation():
     nets.make(CFG, np.zeros((10, 2)), np.zeros((10, 3)), seed=0)
 
 
-def test_last_layer_fine_tuning_moves_only_the_output_layer():
-  """End-to-end `--layers last`: one Adam step changes the output layer's weights and nothing else."""
+def test_last_layer_fine_tuning_moves_only_the_output_layers_of_the_trained_networks():
+  """End-to-end `--layers last`: one Adam step changes the output layers' weights and nothing else, of both
+  networks (the default, jointly) or of the compensator alone."""
   import optax
 
   from learn import end_to_end as e2e
   cfg = nets.NetConfig(in_dim=3, out_dim=2, hidden=8, layers=2, dtype="float32")
   x = np.random.default_rng(0).normal(size=(16, 3))
-  model = nets.make(cfg, x, x[:, :2], seed=0)
-  _, params, _ = nets.split(model)
-  labels = e2e.trainable_labels(params, "last")
+  params = {k: nets.split(nets.make(cfg, x, x[:, :2], seed=i))[1] for i, k in enumerate(("pose", "comp"))}
   grads = jax.tree.map(jnp.ones_like, params)
-  tx = optax.multi_transform({"train": optax.adam(1e-2), "freeze": optax.set_to_zero()}, labels)
-  new = optax.apply_updates(params, tx.update(grads, tx.init(params), params)[0])
-  moved = jax.tree_util.tree_map_with_path(lambda path, a, b: ("'out'" in str(path), bool(jnp.any(a != b))),
-                                           params, new)
-  flags = jax.tree.leaves(moved, is_leaf=lambda v: isinstance(v, tuple))
-  assert flags and all(is_out == changed for is_out, changed in flags), flags
-  assert sum(is_out for is_out, _ in flags) == 2  # the output kernel and bias
+  for networks, trained in (("both", ("pose", "comp")), ("compensator", ("comp",))):
+    labels = e2e.trainable_labels(params, "last", networks)
+    tx = optax.multi_transform({"train": optax.adam(1e-2), "freeze": optax.set_to_zero()}, labels)
+    new = optax.apply_updates(params, tx.update(grads, tx.init(params), params)[0])
+    moved = jax.tree_util.tree_map_with_path(
+        lambda path, a, b: ("'out'" in str(path) and str(path[0].key) in trained, bool(jnp.any(a != b))), params, new)
+    flags = jax.tree.leaves(moved, is_leaf=lambda v: isinstance(v, tuple))
+    assert flags and all(should == changed for should, changed in flags), (networks, flags)
+    assert sum(should for should, _ in flags) == 2 * len(trained)  # each output kernel and bias
   with pytest.raises(ValueError, match="layers"):
     e2e.trainable_labels(params, "first")
+  with pytest.raises(ValueError, match="networks"):
+    e2e.trainable_labels(params, "last", "pose")
