@@ -23,9 +23,10 @@ def add_arguments(sub) -> None:
   t.add_argument("--out", required=True, help="checkpoint directory")
   t.add_argument("--params", default="calibrated", help="design | calibrated | PATH (default: calibrated)")
   t.add_argument("--pose-map", default=None, help="compensator: directory of the trained pose map")
-  t.add_argument("--inputs", choices=("imu", "imu+tension"), default="imu",
-                 help="pose map: z = g(R) from the IMU (the paper's, default) or g(R, F_t) from the IMU and the "
-                      "tension readings, trained on the static-load equilibria as well (holds under load)")
+  t.add_argument("--inputs", choices=("imu", "imu+tension"), default=None,
+                 help="pose map: g(R, F_t) from the IMU and the tension readings, trained on the static-load "
+                      "equilibria as well (default: holds under load, as reproduce's) or z = g(R) from the IMU alone "
+                      "(the paper's inputs)")
   t.add_argument("--paper-size", action="store_true", help="10 hidden layers of 100 (default 4 x 64)")
   t.add_argument("--epochs", type=int, default=None, help="epochs (default 300; 400 with --paper-size)")
   t.add_argument("--save-every", type=int, default=50, help="epochs (or end-to-end steps) between checkpoints")
@@ -98,8 +99,9 @@ def cmd_train(args, load_params, progress) -> int:
     raise InputError("train compensator needs --pose-map DIR (a trained pose map)")
   if args.end_to_end and args.network != "compensator":
     raise InputError("--end-to-end applies to the compensator only")
-  if args.inputs != "imu" and args.network != "pose-map":
+  if args.inputs is not None and args.network != "pose-map":
     raise InputError(f"--inputs {args.inputs}: applies to the pose map only (the compensator's inputs are fixed)")
+  args.inputs = args.inputs or "imu+tension"
   runtime.setup(x64=True)
   with runtime.quiet_stdout():
     from learn import checkpoint, supervised

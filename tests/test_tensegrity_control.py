@@ -245,7 +245,7 @@ def test_train_cli_refuses_to_resume_a_checkpoint_of_other_inputs_or_size(tmp_pa
   y = np.zeros((4, lt.POSE_OUT))
   for name, (hidden, layers), argv, msg in (
       ("imu", (64, 4), ["--inputs", "imu+tension"], r"--inputs imu\+tension: .* trained with --inputs imu"),
-      ("size", (16, 2), [], r"--resume: .* 2 hidden layers of 16, these settings 4 of 64")):
+      ("size", (16, 2), ["--inputs", "imu"], r"--resume: .* 2 hidden layers of 16, these settings 4 of 64")):
     cfg = nets.NetConfig(x.shape[1], y.shape[1], hidden=hidden, layers=layers, name="pose-map")
     checkpoint.save(str(tmp_path / name), 50, nets.make(cfg, x, y, seed=0), cfg, {"epochs_done": 50, "inputs": "imu"})
     before = sorted(os.listdir(tmp_path / name))
