@@ -63,13 +63,19 @@ def test_pose_map_held_out_error_under_half_a_millimetre(pose_map):
   assert rep["held_out_rmse_3d_m"] < 5e-4, f"pose map held-out error {rep['held_out_rmse_3d_m'] * 1e3:.3f} mm RMS"
 
 
-def test_loaded_pose_map_holds_under_load(calibrated, pose_map):
+@pytest.fixture(scope="module")
+def loaded_pose_map(calibrated):
+  """z = g(R, F_t), the pose map reproduce runs."""
+  return lt.train_pose_map(calibrated, seed=0, settings=lt.TrainSettings(layers=3, hidden=48, epochs=200),
+                           inputs="imu+tension")
+
+
+def test_loaded_pose_map_holds_under_load(calibrated, pose_map, loaded_pose_map):
   """z = g(R, F_t), trained on the static loads as well, against the paper's z = g(R) on fresh loaded
   equilibria (other noise draws): under a 0.5-5 N push at the holder the frame translates as the rope
   swings about P, which R alone does not show."""
   p = calibrated
-  loaded, rep = lt.train_pose_map(p, seed=0, settings=lt.TrainSettings(layers=3, hidden=48, epochs=200),
-                                  inputs="imu+tension")
+  loaded, rep = loaded_pose_map
   assert rep["inputs"] == "imu+tension" and rep["samples"] > 3000, rep
   test = lt.loaded_pose_dataset(p, seed=11)
   ok = test.ok
@@ -321,12 +327,17 @@ def test_tune_cli_refuses_bad_options_before_writing(tmp_path, argv, msg):
   assert not (tmp_path / "t").exists(), "a refused command must not create its output"
 
 
-def test_achieved_stiffness_follows_a_step_in_the_target(calibrated, pose_map, compensator):
+def test_achieved_stiffness_follows_a_step_in_the_target(calibrated, loaded_pose_map):
   """2 s of closed loop (mode 2) under a 4 mm, 2 Hz push with a one-cycle K_hat window; the target steps from
   0.28 to 0.34 N/mm at 1 s. The last loading half cycle of each target must show the step (at least half of
   it), the command is at a limit for at most a fifth of the run, and K_hat stays positive and within 30 % of
-  the window's true stiffness once the window is full."""
-  setup = loop_setup(calibrated, pose_map, compensator, control.LoopConfig(window=10))
+  the window's true stiffness once the window is full (40 % here: at 2 Hz the arm's force also carries the
+  probe's inertia, 0.22 kg x (2 pi 2 Hz)^2 = 35 N/m, ~11 % of the stiffness, which the tendon-based estimate
+  does not; at T3's 0.25 Hz reproduce checks the 30 %). The estimator is reproduce's: the loaded pose map and a
+  compensator trained with it."""
+  comp = lt.train_compensator(calibrated, calibrated, loaded_pose_map[0], seed=0,
+                              settings=lt.TrainSettings(layers=3, hidden=32, epochs=120))
+  setup = loop_setup(calibrated, loaded_pose_map, comp, control.LoopConfig(window=10))
   sm = setup.sm
   setup = at_preload(setup, sm.a + sm.b * 280.0)
   _, rec = jax.jit(lambda n: control.closed_loop(setup.replace(nets=n), control.t3_disturbance(0.004, 2.0),
@@ -342,4 +353,4 @@ def test_achieved_stiffness_follows_a_step_in_the_target(calibrated, pose_map, c
   kh, ktr = np.asarray(rec.k_hat)[10:], np.asarray(rec.k_true)[10:]
   assert np.all(kh > 0.0), f"K_hat {kh.min():.1f} N/m"
   rel = abs(np.mean(kh) / np.mean(ktr) - 1.0)
-  assert rel < 0.3, f"K_hat {np.mean(kh):.1f} vs the window's true {np.mean(ktr):.1f} N/m"
+  assert rel < 0.4, f"K_hat {np.mean(kh):.1f} vs the window's true {np.mean(ktr):.1f} N/m"
