@@ -10,6 +10,11 @@ T4: the largest contact (arm) force over the T3 run; the paper keeps it under 6 
 T5: an impulsive disturbance (< 0.2 s) from the tissue under a probe held by
 the joint at 0.30 N/mm, against the probe rigidly held by an arm in free-drive
 (its apparent inertia and damping): the peak contact forces.
+Fig. 9: the scan over pork belly raised and lowered at 0.25 Hz by a balloon:
+the peak contact force with the probe rigidly held (RC), held by the joint in
+open loop at 0.30 N/mm (OL) and in closed loop (CL).
+Every contact here is one-sided (`control.coupling_force`) and its peak is
+read at the physics rate (`control.Record.force_peak`).
 """
 
 import jax
@@ -44,9 +49,10 @@ def stiffness_model(p: JointParams, k_of_t1, t1_tensions, tension0: float = T3_P
                                 k_modulator=jnp.mean(k_mod), t_min=jnp.asarray(t_min), t_max=jnp.asarray(t_max))
 
 
-def start_state(p: JointParams, m, tension0=T3_PRELOAD):
-  """The joint at rest under `tension0` N per actuation tendon, sliders at their pretension positions."""
-  eq = statics.pretension(p, tension0)
+def start_state(p: JointParams, m, tension0=T3_PRELOAD, f_ext=None):
+  """The joint at rest under `tension0` N per actuation tendon, sliders at their pretension positions, under
+  the external force f_ext (3,) N at the holder if given."""
+  eq = statics.pretension(p, tension0, f_ext=f_ext)
   return model.make_data(p, m, eq.B_o, eq.rotvec, eq.motor_pos)
 
 
@@ -121,18 +127,23 @@ class ImpulseSetup:
 
 def impulse_setup() -> ImpulseSetup:
   f = lambda x: jnp.asarray(x, dtype=float)
+  # The arm is fitted, not argued: a free-drive UR5e's apparent mass at the flange is not in the documents.
+  # 2.0 kg without damping gives the paper's ratio (+43.5 %) within 10 % on the calibrated joint; the UR5e's
+  # distal links alone (forearm, three wrists: ~3-4.5 kg) give +90-100 %.
   return ImpulseSetup(tissue_k=f(1000.0), tissue_c=f(5.0), height=f(0.010), width=f(0.04), time=f(0.5),
-                      arm_mass=f(6.0), arm_damping=f(30.0))
+                      arm_mass=f(2.0), arm_damping=f(0.0))
 
 
 def _pulse_disturbance(s: ImpulseSetup) -> control.Disturbance:
   d = control.t3_disturbance(amplitude=0.0)
   return d.replace(bump_time=s.time, bump_height=s.height, bump_width=s.width, coupling_k=s.tissue_k,
-                   coupling_c=s.tissue_c)
+                   coupling_c=s.tissue_c, contact=jnp.ones_like(s.tissue_k))
 
 
-def rigid_peak(s: ImpulseSetup, dt: float = 1e-4):
-  """Probe rigidly on a free-drive arm: M x'' = F - c x', F = k (y - x) + c_t (y' - x'); peak F, N."""
+def rigid_peak(s: ImpulseSetup, dt: float = 5e-4):
+  """Probe rigidly on a free-drive arm: M x'' = F - c x', F the one-sided tissue contact on y - x; peak F, N.
+
+  dt: the joint's physics step, so that both peaks are read at the same rate."""
   dist = _pulse_disturbance(s)
   n = int(round(s.duration / dt))
 
@@ -141,7 +152,7 @@ def rigid_peak(s: ImpulseSetup, dt: float = 1e-4):
     t = i * dt
     y = control.displacement(dist, t)
     yv = (control.displacement(dist, t + 0.5 * dt) - control.displacement(dist, t - 0.5 * dt)) / dt
-    F = s.tissue_k * (y - x) + s.tissue_c * (yv - v)
+    F = control.coupling_force(dist, y - x, yv - v)
     v = v + dt * (F - s.arm_damping * v) / s.arm_mass  # semi-implicit Euler
     return (x + dt * v, v), F
   _, F = jax.lax.scan(body, (jnp.zeros(()), jnp.zeros(())), jnp.arange(n))
@@ -159,7 +170,7 @@ def t5(setup: control.ControlSetup, key, impulse: ImpulseSetup | None = None):
   sm = sm.replace(tension0=sm.a + sm.b * T5_TARGET, slider0=d0.act)
   _, rec = control.closed_loop(setup.replace(sm=sm, d0=d0), dist, jnp.asarray([T5_TARGET]), key,
                                segment=impulse.duration, n_periods=n_periods, remat=False)
-  return jnp.max(rec.force), rigid_peak(impulse), rec
+  return jnp.max(rec.force_peak), rigid_peak(impulse, setup.plant.timestep), rec
 
 
 def t3_summary(r: T3Result, sm: control.StiffnessModel, targets=T3_TARGETS) -> dict:
@@ -187,7 +198,7 @@ def t5_summary(joint, rigid, rec: control.Record, impulse: ImpulseSetup) -> dict
   """T5's result as plain numbers and lists (N, s)."""
   import numpy as np
   return {"joint_peak_N": float(joint), "rigid_peak_N": float(rigid), "t": np.asarray(rec.t).tolist(),
-          "force": np.asarray(rec.force).tolist(),
+          "force": np.asarray(rec.force).tolist(), "force_peak": np.asarray(rec.force_peak).tolist(),
           "setup": {k: float(getattr(impulse, k)) for k in ("tissue_k", "tissue_c", "height", "width", "time",
                                                            "arm_mass", "arm_damping")}}
 
@@ -204,3 +215,85 @@ def run_t5(setup: control.ControlSetup, seed: int, impulse: ImpulseSetup | None 
   joint, rigid, rec = jax.jit(lambda key, n: t5(setup.replace(nets=n), key, impulse))(jax.random.PRNGKey(seed),
                                                                                        setup.nets)
   return t5_summary(joint, rigid, rec, impulse)
+
+
+RC_PEAK = 4.45  # N, paper Fig. 9c: the probe rigidly held
+OL_CL_BOUND = 3.20  # N, paper §3.3: the joint's peaks, open and closed loop, stay below
+
+
+@struct.dataclass
+class ScanSetup:
+  """The scan of paper Fig. 9: pork belly over a 200 mL balloon, raised and lowered at 0.25 Hz."""
+
+  tissue_k: jax.Array  # N/m, pork belly under the probe (as ImpulseSetup)
+  tissue_c: jax.Array  # N s/m
+  contact_force: jax.Array  # N, static contact force before the balloon moves (the paper gives none)
+  rise: jax.Array  # m, peak-to-peak surface motion under the probe
+  frequency: jax.Array  # Hz, paper §3.3: 0.25
+  duration: float = struct.field(pytree_node=False, default=12.0)  # s, three breaths
+
+
+def scan_setup(contact_force: float = 1.0) -> ScanSetup:
+  """The surface rise is the one number fitted: the rigidly held probe's peak contact_force + k rise is the
+  paper's 4.45 N (its damping term vanishes at the top of the rise); the joint's peaks are then predictions."""
+  k = 1000.0
+  f = lambda x: jnp.asarray(x, dtype=float)
+  return ScanSetup(tissue_k=f(k), tissue_c=f(5.0), contact_force=f(contact_force),
+                   rise=f((RC_PEAK - contact_force) / k), frequency=f(0.25))
+
+
+def _scan_disturbance(s: ScanSetup) -> control.Disturbance:
+  d = control.t3_disturbance(amplitude=0.0)
+  return d.replace(amplitude=s.rise, frequency=s.frequency, coupling_k=s.tissue_k, coupling_c=s.tissue_c,
+                   contact=jnp.ones_like(s.tissue_k), preload=s.contact_force / s.tissue_k)
+
+
+def rigid_scan_peak(s: ScanSetup, dt: float = 5e-4):
+  """RC: the probe held still by the arm; the largest one-sided contact force over the scan, N."""
+  dist = _scan_disturbance(s)
+  t = dt * jnp.arange(int(round(s.duration / dt)))
+  y = control.displacement(dist, t)
+  yv = (control.displacement(dist, t + 0.5 * dt) - control.displacement(dist, t - 0.5 * dt)) / dt
+  return jnp.max(control.coupling_force(dist, y, yv))
+
+
+def fig9(setup: control.ControlSetup, key, scan: ScanSetup | None = None):
+  """Fig. 9: peak contact force (N) of RC, OL (the stiffness model's tension for 0.30 N/mm, no feedback)
+  and CL (the controller of `setup` at 0.30 N/mm), the joint starting at rest under the static contact
+  force. Returns (rc, ol, cl, records (2, ...) of OL and CL)."""
+  scan = scan_setup() if scan is None else scan
+  dist = _scan_disturbance(scan)
+  n_periods = int(round(scan.duration / setup.cfg.control_period))
+  sm = setup.sm
+  tension = sm.a + sm.b * T5_TARGET
+  d0 = start_state(setup.plant, setup.m, tension, scan.contact_force * dist.direction / jnp.linalg.norm(dist.direction))
+  sm = sm.replace(tension0=tension, slider0=d0.act)
+
+  def one(ki):
+    s = setup.replace(sm=sm, d0=d0, gains=setup.gains.replace(ki=ki))
+    _, rec = control.closed_loop(s, dist, jnp.asarray([T5_TARGET]), key, segment=scan.duration,
+                                 n_periods=n_periods, remat=False)
+    return rec
+  rec = jax.vmap(one)(jnp.stack([jnp.zeros_like(setup.gains.ki), setup.gains.ki]))
+  peaks = jnp.max(rec.force_peak, axis=1)
+  return rigid_scan_peak(scan, setup.plant.timestep), peaks[0], peaks[1], rec
+
+
+def fig9_summary(rc, ol, cl, rec: control.Record, scan: ScanSetup) -> dict:
+  """Fig. 9's result as plain numbers and lists (N, s, mm)."""
+  import numpy as np
+  rec = jax.tree.map(np.asarray, rec)
+  return {"rc_peak_N": float(rc), "ol_peak_N": float(ol), "cl_peak_N": float(cl), "t": rec.t[0].tolist(),
+          "force_peak": rec.force_peak.tolist(), "push_mm": (rec.push[0] * 1e3).tolist(),
+          "tension_cmd": rec.tension_cmd.tolist(), "k_hat": (rec.k_hat / 1e3).tolist(),
+          "setup": {"tissue_k": float(scan.tissue_k), "tissue_c": float(scan.tissue_c),
+                    "contact_force": float(scan.contact_force), "rise": float(scan.rise),
+                    "frequency": float(scan.frequency), "duration": scan.duration}}
+
+
+def run_fig9(setup: control.ControlSetup, seed: int, scan: ScanSetup | None = None) -> dict:
+  """`fig9_summary` of the scan, jitted with the networks' weights traced, noise from seed."""
+  scan = scan_setup() if scan is None else scan
+  rc, ol, cl, rec = jax.jit(lambda key, n: fig9(setup.replace(nets=n), key, scan))(jax.random.PRNGKey(seed),
+                                                                                    setup.nets)
+  return fig9_summary(rc, ol, cl, rec, scan)

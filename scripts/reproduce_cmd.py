@@ -20,9 +20,10 @@ def add_arguments(sub) -> None:
   r.add_argument("--force", action="store_true", help="replace an existing output directory")
   r.add_argument("--no-progress", action="store_true", help="no progress bars")
   r.add_argument("--paper-size", action="store_true", help="T3-T5 with the paper's 10 x 100 networks (slower)")
-  r.add_argument("--pose-inputs", choices=("imu", "imu+tension"), default="imu",
-                 help="T3-T5 pose map: z = g(R) from the IMU (the paper's, default) or g(R, F_t) with the tension "
-                      "readings too, trained on the static loads as well (beyond the paper; holds under load)")
+  r.add_argument("--pose-inputs", choices=("imu", "imu+tension"), default="imu+tension",
+                 help="T3-T5 pose map: g(R, F_t) from the IMU and the tension readings, trained on the static loads "
+                      "as well (default: it holds under load, as the prototype's g(R) did) or z = g(R) from the IMU "
+                      "alone (the paper's inputs; under load the simulated frame translates, which R does not show)")
 
 
 def _tensegrity_protocols(work, part, name, plots, report):
@@ -37,7 +38,8 @@ def _tensegrity_control(work, part, name, plots, report):
   from tendonsim import targets
   paper = targets.TENSEGRITY
   plots.t3_control(os.path.join(work, "t3_stiffness_control.png"), part.raw["T3"], (paper["T3.mode1"], paper["T3.mode2"]))
-  plots.t5_impulse(os.path.join(work, "t5_impulse.png"), part.raw["T5"], paper["T5.rigid_over_joint"])
+  plots.t5_impulse(os.path.join(work, "t5_impulse.png"), part.raw["T5"], paper["T5.rigid_over_joint"], paper["T5.joint"])
+  plots.fig9_scan(os.path.join(work, "fig9_scan.png"), part.raw["Fig9"], paper["Fig9.rc"], paper["Fig9.joint"])
   return report.control_section(part.figures, part.raw)
 
 

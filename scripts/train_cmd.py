@@ -24,9 +24,10 @@ def add_arguments(sub) -> None:
   t.add_argument("--out", required=True, help="checkpoint directory")
   t.add_argument("--params", default=frontend.DEFAULT_PARAMS, help=frontend.PARAMS_HELP)
   t.add_argument("--pose-map", default=None, help="compensator: directory of the trained pose map")
-  t.add_argument("--inputs", choices=("imu", "imu+tension"), default="imu",
-                 help="pose map: z = g(R) from the IMU (the paper's, default) or g(R, F_t) from the IMU and the "
-                      "tension readings, trained on the static-load equilibria as well (holds under load)")
+  t.add_argument("--inputs", choices=("imu", "imu+tension"), default=None,
+                 help="pose map: g(R, F_t) from the IMU and the tension readings, trained on the static-load "
+                      "equilibria as well (default: holds under load, as reproduce's) or z = g(R) from the IMU alone "
+                      "(the paper's inputs)")
   t.add_argument("--paper-size", action="store_true", help="10 hidden layers of 100 (default 4 x 64)")
   t.add_argument("--epochs", type=int, default=None, help="epochs (default 300; 400 with --paper-size)")
   t.add_argument("--save-every", type=int, default=50, help="epochs (or end-to-end steps) between checkpoints")
@@ -43,7 +44,10 @@ def add_arguments(sub) -> None:
                  help="end-to-end: validation scenarios for early stopping (default 64; 0: keep the last step)")
   t.add_argument("--eval-every", type=int, default=4, help="end-to-end: steps between validations (default 4)")
   t.add_argument("--layers", choices=("last", "all"), default="last",
-                 help="end-to-end: fine-tune the output layer only (default) or every weight")
+                 help="end-to-end: fine-tune the output layers only (default) or every weight")
+  t.add_argument("--networks", choices=("both", "compensator"), default="both",
+                 help="end-to-end: train the pose map and the compensator jointly (default; the tuned pose map goes "
+                      "to OUT/end_to_end_pose_map) or the compensator alone")
   t.add_argument("--estimate-weight", type=float, default=1.0,
                  help="end-to-end: weight of the stiffness-estimate error in the loss (default 1)")
   t.add_argument("--seed", type=int, default=0)
@@ -98,8 +102,9 @@ def cmd_train(args, load_params, progress) -> int:
     raise InputError("train compensator needs --pose-map DIR (a trained pose map)")
   if args.end_to_end and args.network != "compensator":
     raise InputError("--end-to-end applies to the compensator only")
-  if args.inputs != "imu" and args.network != "pose-map":
+  if args.inputs is not None and args.network != "pose-map":
     raise InputError(f"--inputs {args.inputs}: applies to the pose map only (the compensator's inputs are fixed)")
+  args.inputs = args.inputs or "imu+tension"
   runtime.setup(x64=True)
   with runtime.quiet_stdout():
     from learn import checkpoint, supervised
@@ -139,15 +144,19 @@ def _end_to_end(args, p, progress) -> int:
     opts = e2e.Options(steps=args.steps, batch=args.batch, horizon=args.horizon, held_out=args.held_out,
                        lr=3e-3 if args.lr is None else args.lr, validation=args.validation,
                        eval_every=args.eval_every, layers=args.layers, estimate_weight=args.estimate_weight,
-                       seed=args.seed)
+                       networks=args.networks, seed=args.seed)
   except ValueError as e:
     raise frontend.flag_error(e) from None
   pose, _, _ = checkpoint.restore(args.pose_map)
   comp, cfg, extra = checkpoint.restore(args.out)
   params, report, before, after = e2e.study(ls.control_setup(p, pose, comp), opts, progress)
   step = checkpoint.latest(args.out) + args.steps
-  checkpoint.save(args.out, step, nets.merge(comp, params, nets.split(comp)[2]), cfg,
+  checkpoint.save(args.out, step, nets.merge(comp, params["comp"], nets.split(comp)[2]), cfg,
                   {**extra, "end_to_end": report["history"]})
+  if args.networks == "both":  # the pose map trained with it, beside the compensator (the input map is kept)
+    pose_dir = os.path.join(args.out, "end_to_end_pose_map")
+    checkpoint.save(pose_dir, args.steps, nets.merge(pose, params["pose"], nets.split(pose)[2]), pose.config,
+                    {"end_to_end_from": os.path.abspath(args.pose_map)})
   pytree_io.write_atomic(os.path.join(args.out, "end_to_end.json"), pytree_io.dumps(report), overwrite=True)
   plots.end_to_end_curves(os.path.join(args.out, "end_to_end.png"), report, before, after)
   b, a = report["supervised"]["stiffness_rel_rmse"], report["end_to_end"]["stiffness_rel_rmse"]

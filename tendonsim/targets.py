@@ -14,6 +14,8 @@ TENSEGRITY = {
     "T4": 6.0,  # N, upper bound on the contact force the paper keeps, §3.2
     "T5.rigid_over_joint": 0.435,  # rigid free-drive peak force over the joint's, minus 1, paper §3.3
     "T5.joint": 7.24,  # N, the joint's peak contact force, paper §3.3
+    "Fig9.rc": 4.45,  # N, peak contact force of the rigidly held probe over the scan, paper Fig. 9c
+    "Fig9.joint": 3.20,  # N, upper bound of the joint's peaks, open and closed loop, paper §3.3
 }
 
 GRIPPER = {

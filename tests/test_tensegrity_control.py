@@ -48,7 +48,7 @@ def test_cycle_stiffness_matches_the_least_squares_slope():
   t = 0.05 * jnp.arange(1, 161)  # 8 s at 20 Hz, 0.25 Hz: two cycles
   x = 0.004 * (1 - jnp.cos(2 * jnp.pi * 0.25 * t))
   k_true = jnp.where(t < 4.0, 280.0, 340.0)
-  rec = control.Record(t=t, push=x, deflection=x, force=k_true * x + 0.3, k_hat=0 * t, k_true=0 * t, trust=0 * t,
+  rec = control.Record(t=t, push=x, deflection=x, force=k_true * x + 0.3, force_peak=k_true * x + 0.3, k_hat=0 * t, k_true=0 * t, trust=0 * t,
                        k_target=k_true, tension_cmd=0 * t, tension=jnp.zeros((160, 4)), F_e=jnp.zeros((160, 3)),
                        z_err=0 * t, bend=0 * t)
   k, kt, valid = control.cycle_stiffness(rec, 0.25, 3)
@@ -63,14 +63,20 @@ def test_pose_map_held_out_error_under_half_a_millimetre(pose_map):
   assert rep["held_out_rmse_3d_m"] < 5e-4, f"pose map held-out error {rep['held_out_rmse_3d_m'] * 1e3:.3f} mm RMS"
 
 
+@pytest.fixture(scope="module")
+def loaded_pose_map(calibrated):
+  """z = g(R, F_t), the pose map reproduce runs."""
+  return lt.train_pose_map(calibrated, seed=0, settings=lt.TrainSettings(layers=3, hidden=48, epochs=200),
+                           inputs="imu+tension")
+
+
 @pytest.mark.slow
-def test_loaded_pose_map_holds_under_load(calibrated, pose_map):
+def test_loaded_pose_map_holds_under_load(calibrated, pose_map, loaded_pose_map):
   """z = g(R, F_t), trained on the static loads as well, against the paper's z = g(R) on fresh loaded
   equilibria (other noise draws): under a 0.5-5 N push at the holder the frame translates as the rope
   swings about P, which R alone does not show."""
   p = calibrated
-  loaded, rep = lt.train_pose_map(p, seed=0, settings=lt.TrainSettings(layers=3, hidden=48, epochs=200),
-                                  inputs="imu+tension")
+  loaded, rep = loaded_pose_map
   assert rep["inputs"] == "imu+tension" and rep["samples"] > 3000, rep
   test = lt.loaded_pose_dataset(p, seed=11)
   ok = test.ok
@@ -253,7 +259,7 @@ def test_train_cli_refuses_to_resume_a_checkpoint_of_other_inputs_or_size(tmp_pa
   y = np.zeros((4, lt.POSE_OUT))
   for name, (hidden, layers), argv, msg in (
       ("imu", (64, 4), ["--inputs", "imu+tension"], r"--inputs imu\+tension: .* trained with --inputs imu"),
-      ("size", (16, 2), [], r"--resume: .* 2 hidden layers of 16, these settings 4 of 64")):
+      ("size", (16, 2), ["--inputs", "imu"], r"--resume: .* 2 hidden layers of 16, these settings 4 of 64")):
     cfg = nets.NetConfig(x.shape[1], y.shape[1], hidden=hidden, layers=layers, name="pose-map")
     checkpoint.save(str(tmp_path / name), 50, nets.make(cfg, x, y, seed=0), cfg, {"epochs_done": 50, "inputs": "imu"})
     before = sorted(os.listdir(tmp_path / name))
@@ -327,3 +333,32 @@ def test_tune_cli_refuses_bad_options_before_writing(tmp_path, argv, msg):
   with pytest.raises(InputError, match=msg):
     tune_cmd.run(args)
   assert not (tmp_path / "t").exists(), "a refused command must not create its output"
+
+
+def test_achieved_stiffness_follows_a_step_in_the_target(calibrated, loaded_pose_map):
+  """2 s of closed loop (mode 2) under a 4 mm, 2 Hz push with a one-cycle K_hat window; the target steps from
+  0.28 to 0.34 N/mm at 1 s. The last loading half cycle of each target must show the step (at least half of
+  it), the command is at a limit for at most a fifth of the run, and K_hat stays positive and within 30 % of
+  the window's true stiffness once the window is full (40 % here: at 2 Hz the arm's force also carries the
+  probe's inertia, 0.22 kg x (2 pi 2 Hz)^2 = 35 N/m, ~11 % of the stiffness, which the tendon-based estimate
+  does not; at T3's 0.25 Hz reproduce checks the 30 %). The estimator is reproduce's: the loaded pose map and a
+  compensator trained with it."""
+  comp = lt.train_compensator(calibrated, calibrated, loaded_pose_map[0], seed=0,
+                              settings=lt.TrainSettings(layers=3, hidden=32, epochs=120))
+  setup = loop_setup(calibrated, loaded_pose_map, comp, control.LoopConfig(window=10))
+  sm = setup.sm
+  setup = at_preload(setup, sm.a + sm.b * 280.0)
+  _, rec = jax.jit(lambda n: control.closed_loop(setup.replace(nets=n), control.t3_disturbance(0.004, 2.0),
+                                                 jnp.array([280.0, 340.0]), jax.random.PRNGKey(0), segment=1.0,
+                                                 n_periods=40))(setup.nets)
+  k, kt, valid = control.cycle_stiffness(rec, 2.0, 4)
+  k = np.asarray(k)
+  assert bool(np.all(np.asarray(valid))), "four loading half cycles inside the run"
+  assert k[3] - k[1] > 0.5 * 60.0, f"achieved {k[1]:.1f} -> {k[3]:.1f} N/m for a 280 -> 340 N/m step"
+  cmd = np.asarray(rec.tension_cmd)
+  at_limit = np.mean((cmd < float(sm.t_min) + 0.3) | (cmd > float(sm.t_max) - 0.3))
+  assert at_limit <= 0.2, f"command at a limit {at_limit:.0%} of the run ({cmd.min():.2f}-{cmd.max():.2f} N)"
+  kh, ktr = np.asarray(rec.k_hat)[10:], np.asarray(rec.k_true)[10:]
+  assert np.all(kh > 0.0), f"K_hat {kh.min():.1f} N/m"
+  rel = abs(np.mean(kh) / np.mean(ktr) - 1.0)
+  assert rel < 0.4, f"K_hat {np.mean(kh):.1f} vs the window's true {np.mean(ktr):.1f} N/m"
