@@ -106,13 +106,18 @@ def joint2_efficiency(p: GripperParams, q1, direction=1.0):
 
 
 def smooth_clip(u, width):
-  """Smooth clip of u to [-1, 1]: u - ramp(u - 1) + ramp(-u - 1), corners rounded over `width`.
+  """Clip of u to [-1, 1] with its corners rounded by a quadratic over [1 - width, 1 + width] (C1).
 
-  Below |u| = 1 - 20 width it departs from u by less than width * exp(-20)
-  (so a bristle loaded to half its capacity, at width 0.02, loses 1e-13 of
-  its deflection a step: no creep); far beyond 1 it tends to 1.
+  Exactly u for |u| <= 1 - width and exactly +-1 beyond 1 + width: a bristle
+  loaded below (1 - width) of its capacity keeps its deflection bit for bit,
+  however many steps it is updated (no creep), and one pushed beyond slides at
+  the capacity. The derivative falls linearly from 1 to 0 across the corner.
   """
-  return u - smooth.ramp(u - 1.0, width) + smooth.ramp(-u - 1.0, width)
+  def corner(x):  # x - x^2 / (4 width) on [0, 2 width]; 0 below, width above
+    xc = jnp.clip(x, 0.0, 2.0 * width)
+    return xc - xc * xc / (4.0 * width)
+  inner = 1.0 - width
+  return jnp.clip(u, -inner, inner) + corner(u - inner) - corner(-u - inner)
 
 
 def bristle(z, dx, capacity, stiffness, width):
@@ -120,8 +125,9 @@ def bristle(z, dx, capacity, stiffness, width):
 
   The force is stiffness * z; its magnitude is capped at capacity (>= 0) by
   clipping z to capacity / stiffness, smoothly over `width` (a fraction of
-  the capacity). A load below the capacity is held by an elastic deflection
-  that does not creep; above it the contact slides at force ~capacity.
+  the capacity, `smooth_clip`). A load below (1 - width) x the capacity is
+  held by an elastic deflection that does not creep at all; beyond it the
+  contact slides at the capacity.
   """
   zmax = (capacity + 1e-9) / stiffness
   return zmax * smooth_clip((z + dx) / zmax, width)

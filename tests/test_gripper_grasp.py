@@ -17,25 +17,26 @@ def cal():
 
 def test_bristle_holds_below_capacity_and_slides_at_it():
   cap, k, w = 2.0, 3000.0, 0.02
-  z = 0.5 * cap / k  # half the capacity
-  z1 = z
-  for _ in range(10000):  # 6 s of 0.6 ms steps with no slip: no creep
-    z1 = friction.bristle(z1, 0.0, cap, k, w)
-  assert abs(float(z1) - z) < 1e-6 * z, "a bristle at half its capacity must not creep (1e-6 of its deflection in 6 s)"
+  hold = jax.jit(lambda z: jax.lax.fori_loop(0, 10000, lambda i, z: friction.bristle(z, 0.0, cap, k, w), z))
+  for load in (0.5, 0.9, 0.97):  # 6 s of 0.6 ms steps with no slip: no creep, up to (1 - w) of the capacity
+    z = load * cap / k
+    assert float(hold(z)) == z, f"a bristle at {load:g} of its capacity must keep its deflection (no creep)"
   zs = friction.bristle(0.0, 1.0, cap, k, w)  # a large slip saturates at the capacity
   np.testing.assert_allclose(float(k * zs), cap, rtol=w, err_msg="sliding force = capacity")
   assert float(friction.bristle_rate(zs, 1e-3, cap, k, w, 6e-4)) < 1e-6, "no bristle rate while sliding"
 
 
 def test_static_hold_both_sides_of_the_friction_law(cal):
-  """Free 50 g object on the middle faces: at 0.5 x its slip load it drifts < 1 mm in 5 s; at 1.2 x it slips."""
+  """Free 50 g object on the middle faces: at 0.5 x and 0.9 x its slip load it drifts < 1 mm in 5 s; at 1.2 x it
+  slips."""
   p = cal.replace(**{k: jnp.asarray(v) for k, v in protocols.G5_OBJECT.items()}, object_mass=jnp.asarray(0.05))
   m = model.put_model(p)
   run = jax.jit(jax.vmap(lambda lf: protocols.static_hold(p, m, lf, 2.0)[:3]))
-  drift, dmax, slip_load = (np.asarray(x) for x in run(jnp.array([0.5, 1.2])))
+  drift, dmax, slip_load = (np.asarray(x) for x in run(jnp.array([0.5, 0.9, 1.2])))
   assert slip_load[0] > 2.0, f"the pinch must press: slip load {slip_load[0]:.3f} N"
   assert drift[0] < 1e-3, f"held at half the slip load: drift {1e3 * drift[0]:.4f} mm in 5 s"
-  assert dmax[1] > 0.05, f"at 1.2 x the slip load the object must slip: moved {1e3 * dmax[1]:.2f} mm"
+  assert drift[1] < 1e-3, f"held at 0.9 x the slip load: drift {1e3 * drift[1]:.4f} mm in 5 s"
+  assert dmax[2] > 0.05, f"at 1.2 x the slip load the object must slip: moved {1e3 * dmax[2]:.2f} mm"
 
 
 def test_stiff_forces_are_stable_at_rest(cal):
