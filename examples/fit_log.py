@@ -2,7 +2,7 @@
 import jax
 import jax.numpy as jnp
 from jaxgripper import params
-from sysid import experiments, fit, logs
+from tendonsim.sysid import experiments, fit, logs
 
 jax.config.update("jax_enable_x64", True)  # statics and fits run in float64
 bench = params.design().replace(spring_a=jnp.asarray(2.6e4))  # the "real" spring (design: 2e4)

@@ -1,7 +1,7 @@
 # The joint paper's networks on simulator data: pose map z = g(R), then compensator h(L, F_t, F^); orbax checkpoints.
 import jax
 from jaxtensegrity import params
-from learn import checkpoint, tensegrity as lt
+from tendonsim.learn import checkpoint, tensegrity as lt
 
 jax.config.update("jax_enable_x64", True)
 p, small = params.design(), lt.TrainSettings(layers=2, hidden=32, epochs=40)  # the paper's: TrainSettings.paper()

@@ -9,6 +9,6 @@
   mechanisms              - the registry: both mechanisms under the same names (reproduce, sweep, tune)
 """
 
-from learn.mechanisms import REGISTRY, Mechanism, get
+from tendonsim.learn.mechanisms import REGISTRY, Mechanism, get
 
 __all__ = ["REGISTRY", "Mechanism", "get"]

@@ -19,7 +19,7 @@ import numpy as np
 import orbax.checkpoint as ocp
 from flax import nnx
 
-from learn import nets
+from tendonsim.learn import nets
 from tendonsim import pytree_io
 from tendonsim.errors import InputError
 

@@ -6,8 +6,8 @@ import time
 
 from jaxtensegrity import experiments as ex
 from jaxtensegrity.params import JointParams
-from learn import setup as ls
-from learn import tensegrity as lt
+from tendonsim.learn import setup as ls
+from tendonsim.learn import tensegrity as lt
 from tendonsim import targets
 
 PAPER = targets.TENSEGRITY

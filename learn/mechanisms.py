@@ -76,8 +76,8 @@ def _tensegrity_reproduce(p, seed: int, options: ReproduceOptions, models_dir, p
   """T1-T2 (`jaxtensegrity.figures`), then T3-T5 with the networks trained here (`learn.control_figures`, their
   checkpoints under models_dir)."""
   from jaxtensegrity import figures
-  from learn import control_figures
-  from learn import tensegrity as lt
+  from tendonsim.learn import control_figures
+  from tendonsim.learn import tensegrity as lt
   parts = [Part("protocols", *figures.run(p, seed, progress))]
   settings = lt.TrainSettings.paper() if options.paper_size else lt.TrainSettings()
   parts.append(Part("control", *control_figures.run(p, seed, models_dir, settings, options.pose_inputs, progress)))
@@ -101,8 +101,8 @@ def _tensegrity_sweep(p, options: SweepOptions, progress=None):
   import jax.numpy as jnp
 
   from jaxtensegrity import scenarios
-  from learn import setup as ls
-  from sysid import paper
+  from tendonsim.learn import setup as ls
+  from tendonsim.sysid import paper
   horizon = TENSEGRITY_SWEEP_HORIZON if options.horizon is None else options.horizon
   pose, comp, origin = ls.estimators(p, models=options.models, seed=options.seed, pose_inputs=options.pose_inputs,
                                      dtype="float32" if options.float32 else None, progress=progress)
@@ -133,8 +133,8 @@ class TuneInputs:
 def _tensegrity_tune(p, opts, inputs: TuneInputs = TuneInputs(), progress=None) -> dict:
   """`jaxtensegrity.tune.study` with the networks of `learn.setup`, perturbations from `sysid.paper`."""
   from jaxtensegrity import tune
-  from learn import setup as ls
-  from sysid import paper
+  from tendonsim.learn import setup as ls
+  from tendonsim.sysid import paper
   pose, comp, origin = ls.estimators(p, models=inputs.models, seed=opts.seed, pose_inputs=inputs.pose_inputs,
                                      progress=progress)
   setup = ls.control_setup(p, pose, comp, t1_points=11)
@@ -158,7 +158,7 @@ def _gripper_tune(p, opts, inputs: TuneInputs = TuneInputs(), progress=None) -> 
 
 def _tensegrity_prepare(p, config: SweepOptions, progress=None):
   """The `ControlSetup` on p with the networks of `learn.setup.estimators`."""
-  from learn import setup as ls
+  from tendonsim.learn import setup as ls
   pose, comp, _ = ls.estimators(p, models=config.models, seed=config.seed, pose_inputs=config.pose_inputs,
                                 dtype="float32" if config.float32 else None, progress=progress)
   return ls.control_setup(p, pose, comp, mode=config.mode, t1_points=11)
@@ -166,14 +166,14 @@ def _tensegrity_prepare(p, config: SweepOptions, progress=None):
 
 def _tensegrity_scenarios(key, config: SweepOptions):
   from jaxtensegrity import scenarios
-  from sysid import paper
+  from tendonsim.sysid import paper
   s = scenarios.draw(key, config.n, config.horizon, perturb_sigma=paper.perturbation_sigmas(paper.TENSEGRITY_FIT))
   return s, scenarios.in_axes(s)
 
 
 def _tensegrity_run_one(setup, s, config: SweepOptions):
   from jaxtensegrity import scenarios
-  from sysid import paper
+  from tendonsim.sysid import paper
   return scenarios.run(setup, s, config.horizon, perturb_names=paper.TENSEGRITY_FIT)
 
 

@@ -9,8 +9,8 @@ import os
 
 from jaxtensegrity import control, experiments
 from jaxtensegrity.params import JointParams
-from learn import checkpoint
-from learn import tensegrity as lt
+from tendonsim.learn import checkpoint
+from tendonsim.learn import tensegrity as lt
 from tendonsim import progress as progress_
 
 MAP_NAMES = ("pose_map", "compensator")  # the checkpoints' directory (and .npz entry) names

@@ -12,8 +12,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxtensegrity.params import JointParams
-from learn import checkpoint, nets, train
-from learn import tensegrity as lt
+from tendonsim.learn import checkpoint, nets, train
+from tendonsim.learn import tensegrity as lt
 from tendonsim import progress as progress_
 
 

@@ -19,7 +19,7 @@ import numpy as np
 
 from jaxtensegrity import datasets
 from jaxtensegrity.params import JointParams
-from learn import nets, train
+from tendonsim.learn import nets, train
 
 POSE_OUT = 3
 COMP_IN, COMP_OUT = 19, 3

@@ -16,7 +16,7 @@ import numpy as np
 import optax
 from flax import nnx
 
-from learn import nets
+from tendonsim.learn import nets
 from tendonsim.errors import InputError
 
 LR_FLOOR = 0.01  # the cosine schedule ends at LR_FLOOR * lr

@@ -1,6 +1,6 @@
 """Benchmark of `tendonsim design`: gradient SLSQP against derivative-free COBYLA on the same problem.
 
-  python -m scripts.bench_design [--mechanism gripper|tensegrity] [--starts 4] [--budget 200] [--seed 0] [--out FILE]
+  python -m tendonsim.scripts.bench_design [--mechanism gripper|tensegrity] [--starts 4] [--budget 200] [--seed 0] [--out FILE]
 
 From the design set and from --starts random designs inside the bounds, each
 method runs on the same objective and constraints with the same budget of
@@ -19,14 +19,14 @@ import numpy as np
 
 
 def main(argv=None) -> int:
-  ap = argparse.ArgumentParser(prog="python -m scripts.bench_design", description=__doc__.split("\n\n")[0])
+  ap = argparse.ArgumentParser(prog="python -m tendonsim.scripts.bench_design", description=__doc__.split("\n\n")[0])
   ap.add_argument("--mechanism", choices=("gripper", "tensegrity"), default="gripper")
   ap.add_argument("--starts", type=int, default=4, help="random starts besides the design set (default: 4)")
   ap.add_argument("--budget", type=int, default=200, help="model evaluations per run (default: 200)")
   ap.add_argument("--seed", type=int, default=0)
   ap.add_argument("--out", default="bench_design.json")
   args = ap.parse_args(argv)
-  from scripts import runtime
+  from tendonsim.scripts import runtime
   runtime.setup(x64=True)
   from tendonsim import design as tdesign
   if args.mechanism == "gripper":

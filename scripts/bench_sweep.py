@@ -11,7 +11,7 @@ Prints (and writes as JSON with --out) from one run on one machine:
   - with --compare F.json (an earlier run of the other precision on the same machine), the largest
     per-scenario metric differences between float32 and float64.
 
-  python -m scripts.bench_sweep --models DIR [--dtype float32] [--batches 64,256] [--horizon 12] [--out F.json]
+  python -m tendonsim.scripts.bench_sweep --models DIR [--dtype float32] [--batches 64,256] [--horizon 12] [--out F.json]
 """
 
 import argparse
@@ -24,7 +24,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 def export_models(models: str, path: str) -> None:
   """Writes the two networks of DIR/pose_map, DIR/compensator to one .npz (`learn.checkpoint.export_npz`)."""
-  from learn import checkpoint
+  from tendonsim.learn import checkpoint
   checkpoint.export_npz(path, {name: checkpoint.restore(os.path.join(models, name))[0]
                                for name in ("pose_map", "compensator")})
 
@@ -47,19 +47,19 @@ def main(argv=None) -> int:
   ap.add_argument("--compare", default=None, help=".npz of the other precision's --save-rows, same seed")
   args = ap.parse_args(argv)
   if args.export:
-    from scripts import runtime
+    from tendonsim.scripts import runtime
     runtime.setup(x64=True)
     export_models(args.models, args.export)
     return 0
 
-  from scripts import runtime
+  from tendonsim.scripts import runtime
   runtime.setup(x64=args.dtype == "float64")
   with runtime.quiet_stdout():
     import jax
     import numpy as np
 
     from jaxtensegrity import benchmark, params, scenarios
-    from learn import setup as ls
+    from tendonsim.learn import setup as ls
   p = params.load(os.path.join(os.path.dirname(params.__file__), "data", "calibrated.json"))
   pose, comp, _ = ls.restore_maps(args.models, "float32" if args.dtype == "float32" else None)
   setup = ls.control_setup(p, pose, comp, t1_points=11)

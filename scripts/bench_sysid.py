@@ -39,7 +39,7 @@ from other processes falls on all of them alike. Compilation (trace, lower,
 compile, with the persistent cache off) is reported apart and added in the
 "+compile" column. The load average of the machine is printed with the table.
 
-  python -m scripts.bench_sysid [--problems tensegrity,tensegrity-11,gripper] [--target 0.02] [--repeats 5]
+  python -m tendonsim.scripts.bench_sysid [--problems tensegrity,tensegrity-11,gripper] [--target 0.02] [--repeats 5]
 """
 
 import argparse
@@ -47,7 +47,7 @@ import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-from scripts import runtime  # noqa: E402
+from tendonsim.scripts import runtime  # noqa: E402
 
 def main(argv=None):
   ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -60,7 +60,7 @@ def main(argv=None):
   with runtime.quiet_stdout():
     import jax
     jax.config.update("jax_enable_compilation_cache", False)  # compile times as a fresh machine sees them
-    from sysid import benchmark
+    from tendonsim.sysid import benchmark
     probs = benchmark.problems()
   load0 = os.getloadavg()
   print(f"device: {jax.devices()[0].device_kind}, {os.cpu_count()} cores, float64; jax {jax.__version__}; "

@@ -11,7 +11,7 @@ Bad input ends with a one-line `error: ...` and exit status 2.
 import argparse
 import sys
 
-from scripts import design_cmd, frontend, params_cmd, replay_cmd, reproduce_cmd, sweep_cmd, sysid_cmd, train_cmd, tune_cmd
+from tendonsim.scripts import design_cmd, frontend, params_cmd, replay_cmd, reproduce_cmd, sweep_cmd, sysid_cmd, train_cmd, tune_cmd
 from tendonsim.errors import InputError, OutputExists
 
 HANDLERS = {"reproduce": reproduce_cmd.run, "export-mjcf": params_cmd.run_export_mjcf, "sysid": sysid_cmd.run,

@@ -1,6 +1,6 @@
 """Compares two `tendonsim reproduce` figures.json files: every figure's simulated value, to a relative tolerance.
 
-  python -m scripts.compare_figures OLD/figures.json NEW/figures.json [--rtol 1e-9]
+  python -m tendonsim.scripts.compare_figures OLD/figures.json NEW/figures.json [--rtol 1e-9]
 
 Prints one line per figure that differs (or is missing on one side) and exits with status 1 if any does.
 """

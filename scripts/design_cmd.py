@@ -42,7 +42,7 @@ def _sysid_fit(mechanism):
 
 
 def run(args, load_params) -> int:
-  from scripts import design_report, runtime
+  from tendonsim.scripts import design_report, runtime
   runtime.setup(x64=True)
   if args.budget < 2:
     raise InputError(f"option '--budget': {args.budget} must be at least 2")

@@ -15,7 +15,7 @@ PARAMS_HELP = "design | calibrated | PATH to a parameter file (default: calibrat
 
 
 def params_module(mechanism: str):
-  from learn import mechanisms
+  from tendonsim.learn import mechanisms
   return mechanisms.get(mechanism).params
 
 
@@ -50,7 +50,7 @@ def progress(disabled: bool):
 
 
 def model_module(mechanism: str):
-  from learn import mechanisms
+  from tendonsim.learn import mechanisms
   return mechanisms.get(mechanism).model
 
 

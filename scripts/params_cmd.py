@@ -3,7 +3,7 @@
 import os
 import sys
 
-from scripts import frontend
+from tendonsim.scripts import frontend
 from tendonsim.errors import InputError
 
 
@@ -38,7 +38,7 @@ def add_arguments(sub) -> None:
 
 
 def run_export_mjcf(args) -> int:
-  from scripts import runtime
+  from tendonsim.scripts import runtime
   from tendonsim import pytree_io
   args.out = args.out or f"{args.mechanism}.xml"
   from tendonsim import outputs
@@ -56,14 +56,14 @@ def run_export_mjcf(args) -> int:
 
 
 def run_simulate(args) -> int:
-  from scripts import runtime
+  from tendonsim.scripts import runtime
   from tendonsim import outputs
   outputs.check_files([args.out, args.out + ".json"], args.force)  # the log and its sidecar, before any work
   runtime.setup(x64=True)
   with runtime.quiet_stdout():
     import jax
 
-    from sysid import experiments, logs
+    from tendonsim.sysid import experiments, logs
   if args.protocol not in experiments.SIMULATED[args.mechanism]:
     raise InputError(f"--protocol: '{args.protocol}' is not simulated for the {args.mechanism} "
                      f"(choose from {', '.join(experiments.SIMULATED[args.mechanism])})")
@@ -76,7 +76,7 @@ def run_simulate(args) -> int:
 
 
 def run_params(args) -> int:
-  from scripts import runtime
+  from tendonsim.scripts import runtime
   from tendonsim import outputs, pytree_io
   if args.out:
     outputs.check_files([args.out], args.force)

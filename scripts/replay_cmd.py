@@ -3,7 +3,7 @@
 import os
 import sys
 
-from scripts import frontend
+from tendonsim.scripts import frontend
 from tendonsim.errors import InputError
 
 
@@ -33,7 +33,7 @@ def run(args, load_params) -> int:
     raise InputError(f"output '{out}' exists; pass --force to overwrite it")
   if not args.viewer:
     os.environ.setdefault("MUJOCO_GL", "egl")
-  from scripts import runtime
+  from tendonsim.scripts import runtime
   runtime.setup(x64=True)
   with runtime.quiet_stdout():
     import jax

@@ -5,7 +5,7 @@ import shutil
 import sys
 import tempfile
 
-from scripts import frontend
+from tendonsim.scripts import frontend
 from tendonsim.errors import InputError
 
 
@@ -64,7 +64,7 @@ WRITERS = {("tensegrity", "protocols"): _tensegrity_protocols, ("tensegrity", "c
 
 
 def run(args) -> int:
-  from scripts import runtime
+  from tendonsim.scripts import runtime
   out = os.path.abspath(args.out)
   from tendonsim import outputs
   outputs.check_dir(args.out, args.force, owned=("figures.json", "report.md", "*.png", "models"))
@@ -75,8 +75,8 @@ def run(args) -> int:
   with runtime.quiet_stdout():
     import jax
 
-    from learn import mechanisms as registry
-    from scripts import plots, report
+    from tendonsim.learn import mechanisms as registry
+    from tendonsim.scripts import plots, report
     from tendonsim import __version__, pytree_io
   sets = {m: frontend.load_params(args.params, m) for m in mechanisms}  # validate every input before any work
   os.makedirs(os.path.dirname(out), exist_ok=True)

@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from scripts import frontend
+from tendonsim.scripts import frontend
 from tendonsim.errors import InputError
 
 
@@ -41,7 +41,7 @@ def add_arguments(parser) -> None:
                            "after it, see jaxgripper/scenarios.py)")
   parser.add_argument("--models", default=None,
                       help="tensegrity: directory with pose_map/ and compensator/ checkpoints (e.g. a reproduce "
-                           "output's models/) or an .npz of them (python -m scripts.bench_sweep --export); default: "
+                           "output's models/) or an .npz of them (python -m tendonsim.scripts.bench_sweep --export); default: "
                            "train the small networks first")
   parser.add_argument("--pose-inputs", choices=("imu", "imu+tension"), default="imu+tension",
                       help="tensegrity, networks trained here (no --models): the pose map's inputs, the IMU alone "
@@ -92,15 +92,15 @@ def _run_chunks(args, study, out):
 
 
 def run(args) -> int:
-  from scripts import runtime
+  from tendonsim.scripts import runtime
   _check(args)
   out = os.path.abspath(args.out)
   runtime.setup(x64=not args.float32)
   with runtime.quiet_stdout():
     import jax
 
-    from learn import mechanisms
-    from scripts import frontend, sweep_plots
+    from tendonsim.learn import mechanisms
+    from tendonsim.scripts import frontend, sweep_plots
     from tendonsim import __version__, pytree_io, sweep
   mech = mechanisms.get(args.mechanism)
   p, name = frontend.load_params(args.params, args.mechanism)

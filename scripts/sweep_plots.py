@@ -6,7 +6,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from scripts.plots import _save  # noqa: E402
+from tendonsim.scripts.plots import _save  # noqa: E402
 
 
 def _healthy(rows, flag="diverged"):

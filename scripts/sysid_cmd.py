@@ -4,7 +4,7 @@
 import os
 import sys
 
-from scripts import frontend
+from tendonsim.scripts import frontend
 from tendonsim.errors import InputError
 
 
@@ -31,10 +31,10 @@ def _np_params(q):
 
 
 def run_logs(args) -> int:
-  from scripts import runtime
+  from tendonsim.scripts import runtime
   if not args.mechanism or not args.fit:
     raise InputError("sysid with logs needs --mechanism and --fit NAME[,NAME...]")
-  from sysid import plots as sysid_plots
+  from tendonsim.sysid import plots as sysid_plots
   from tendonsim import outputs
   owned = [args.out, args.out + ".fit.json"] + sysid_plots.residual_paths(args.out, args.logs)
   outputs.check_files(owned, args.force, replaceable=owned if args.init == args.out else ())  # resuming: its own
@@ -42,7 +42,7 @@ def run_logs(args) -> int:
   with runtime.quiet_stdout():
     import numpy as np
 
-    from sysid import experiments, fit, logs
+    from tendonsim.sysid import experiments, fit, logs
     from tendonsim import pytree_io
   loaded = [logs.load(pth) for pth in args.logs]  # every log validated before any work
   for note in filter(None, (lg.masked_note() for lg in loaded)):
@@ -86,7 +86,7 @@ def run_logs(args) -> int:
 
 
 def run(args) -> int:
-  from scripts import runtime
+  from tendonsim.scripts import runtime
   if args.target is None:
     if not args.logs:
       raise InputError("sysid needs bench logs or --target paper")
@@ -96,8 +96,8 @@ def run(args) -> int:
   outputs.check_dir(args.out, args.force, owned=("*.json", "report.md", "*.png"))
   runtime.setup(x64=True)
   with runtime.quiet_stdout():
-    from scripts import sysid_report
-    from sysid import paper
+    from tendonsim.scripts import sysid_report
+    from tendonsim.sysid import paper
     from tendonsim import pytree_io
   os.makedirs(out, exist_ok=True)
   bars = {}

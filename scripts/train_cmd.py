@@ -12,7 +12,7 @@ import dataclasses
 import os
 import sys
 
-from scripts import frontend
+from tendonsim.scripts import frontend
 from tendonsim.errors import InputError
 
 
@@ -92,12 +92,12 @@ def _check_resume(args, checkpoint, settings) -> None:
 
 
 def run(args) -> int:
-  from scripts import frontend
+  from tendonsim.scripts import frontend
   return cmd_train(args, frontend.load_params, frontend.progress(args.no_progress))
 
 
 def cmd_train(args, load_params, progress) -> int:
-  from scripts import runtime
+  from tendonsim.scripts import runtime
   if args.network == "compensator" and not args.pose_map:
     raise InputError("train compensator needs --pose-map DIR (a trained pose map)")
   if args.end_to_end and args.network != "compensator":
@@ -107,8 +107,8 @@ def cmd_train(args, load_params, progress) -> int:
   args.inputs = args.inputs or "imu+tension"
   runtime.setup(x64=True)
   with runtime.quiet_stdout():
-    from learn import checkpoint, supervised
-    from learn import tensegrity as lt
+    from tendonsim.learn import checkpoint, supervised
+    from tendonsim.learn import tensegrity as lt
     from tendonsim import pytree_io
   p, name = load_params(args.params, "tensegrity")
   settings = _settings(args, lt)
@@ -132,10 +132,10 @@ def cmd_train(args, load_params, progress) -> int:
 
 
 def _end_to_end(args, p, progress) -> int:
-  from learn import checkpoint, nets
-  from learn import end_to_end as e2e
-  from learn import setup as ls
-  from scripts import frontend, plots
+  from tendonsim.learn import checkpoint, nets
+  from tendonsim.learn import end_to_end as e2e
+  from tendonsim.learn import setup as ls
+  from tendonsim.scripts import frontend, plots
   from tendonsim import pytree_io
   if checkpoint.latest(args.out) is None:
     raise InputError(f"--end-to-end starts from a supervised compensator: none in '{args.out}' "

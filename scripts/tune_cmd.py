@@ -14,7 +14,7 @@ import dataclasses
 import os
 import sys
 
-from scripts import frontend
+from tendonsim.scripts import frontend
 from tendonsim.errors import InputError
 
 HORIZON_S = 2.5  # s: the gripper's default, jaxgripper.tune.HORIZON_S (importing it pulls JAX into --help)
@@ -58,7 +58,7 @@ def add_arguments(parser) -> None:
   parser.add_argument("--force", action="store_true", help="overwrite tune.json and tune.png in --out")
   parser.add_argument("--models", default=None,
                       help="tensegrity: directory with pose_map/ and compensator/ checkpoints, or an .npz of them "
-                           "(python -m scripts.bench_sweep --export) (default: train them)")
+                           "(python -m tendonsim.scripts.bench_sweep --export) (default: train them)")
   parser.add_argument("--pose-inputs", choices=("imu", "imu+tension"), default="imu+tension",
                       help="tensegrity, networks trained here (no --models): the pose map's inputs, the IMU alone "
                            "(the paper's z = g(R)) or with the tension readings (default; holds under load)")
@@ -105,15 +105,15 @@ def _check_out(args) -> None:
 
 
 def run(args) -> int:
-  from scripts import runtime
+  from tendonsim.scripts import runtime
   _check(args)
   _check_out(args)
   runtime.setup(x64=True)
   with runtime.quiet_stdout():
     import jax
 
-    from learn import mechanisms
-    from scripts import frontend, tune_plots
+    from tendonsim.learn import mechanisms
+    from tendonsim.scripts import frontend, tune_plots
     from tendonsim import __version__, pytree_io, tuning
   mech = mechanisms.get(args.mechanism)
   opts = tuning.TuneOptions(**{f.name: getattr(args, f.name) for f in dataclasses.fields(tuning.TuneOptions)})

@@ -6,7 +6,7 @@ with its paired difference from the default gains; then the gradient of the tune
 relative RMSE) w.r.t. the log-gains at the default, through the smoothed plant (`jaxtensegrity.tune.smoothed`),
 over N training scenarios, with its standard error. As run for docs/data/tune_tensegrity_landscape_cpu.json:
 
-  python -m scripts.tune_landscape --n 256 --models DIR --out F.json
+  python -m tendonsim.scripts.tune_landscape --n 256 --models DIR --out F.json
 
 With --run DIR [DIR ...] (`tendonsim tune --mechanism tensegrity` outputs, calibrated set): each run's gain sets,
 the point both tuners started from (kp raised to its floor) and every --every-th iterate of its gradient descent,
@@ -15,7 +15,7 @@ plant the gradient was taken through, paired against the initial gains (or the f
 plant's gradient at the start over --gradient-n scenarios from its training key. Where a descent lost, it tells
 whether the smoothed plant misled it or its minibatch gradient was noise:
 
-  python -m scripts.tune_landscape --run DIR [DIR ...] --n 256 --every 10 --models DIR --out F.json
+  python -m tendonsim.scripts.tune_landscape --run DIR [DIR ...] --n 256 --every 10 --models DIR --out F.json
 """
 
 import argparse
@@ -50,14 +50,14 @@ def main(argv=None) -> int:
     ap.error(f"--plants: expected plant, smoothed or plant,smoothed, got '{args.plants}'")
   if args.out and os.path.exists(args.out):  # before the work, not after it
     ap.error(f"--out: '{args.out}' exists; choose another path")
-  from scripts import runtime
+  from tendonsim.scripts import runtime
   runtime.setup(x64=True)
   with runtime.quiet_stdout():
     import jax
 
     from jaxtensegrity import landscape as ls_
-    from learn import setup as ls
-    from scripts import frontend
+    from tendonsim.learn import setup as ls
+    from tendonsim.scripts import frontend
   runs = []
   for d in args.run or ():
     try:

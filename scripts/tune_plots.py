@@ -3,7 +3,7 @@
 
 import numpy as np
 
-from scripts.plots import _save, tune_curves  # sets the headless backend
+from tendonsim.scripts.plots import _save, tune_curves  # sets the headless backend
 
 NAMES = ("initial", "gradient", "random")  # the gripper's gain sets, jaxgripper.tune.GAIN_SETS
 

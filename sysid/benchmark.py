@@ -66,7 +66,7 @@ def build(spec):
   import jax.numpy as jnp
   import numpy as np
 
-  from sysid import experiments, fit, logs
+  from tendonsim.sysid import experiments, fit, logs
   base, mech, protocols, names, factors, bounds, overrides, key0 = spec
   items = fit.parse(type(base), list(names), bounds)
   b0 = fit.values(base, items)
@@ -104,7 +104,7 @@ def run_one(spec, target, repeats):
   import numpy as np
   import scipy.optimize
 
-  from sysid import fit
+  from tendonsim.sysid import fit
   rz_py, z0, err, n = build(spec)
   z0j = jnp.asarray(z0)
   jax.jit(lambda x: x + 1.0).lower(z0j).compile()  # one-time start-up costs, off the compile timings

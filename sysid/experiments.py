@@ -127,7 +127,7 @@ def simulate(p, mechanism, protocol, key, inputs=None, noise=None):
 
 def measured_columns(log) -> list[str]:
   """The log's measured columns, in the order `log_residual` stacks them."""
-  from sysid import logs as logmod
+  from tendonsim.sysid import logs as logmod
   return [c for c in log.columns if c not in logmod.INPUTS[log.protocol] and c not in logmod.VALIDITY]
 
 
@@ -149,7 +149,7 @@ def split_residual(logs, r) -> list[dict]:
 
 def log_residual(p, logs, items, apply):
   """theta -> residuals of all logs, each measured column divided by its noise."""
-  from sysid import logs as logmod
+  from tendonsim.sysid import logs as logmod
   prepared = []
   for lg in logs:
     ins = {c: lg.columns[c] for c in logmod.INPUTS[lg.protocol]}
@@ -174,7 +174,7 @@ def fit_logs(p, logs, names, *, iterations: int = 60, on_step=None):
   noise-weighted residuals at the fit)."""
   import numpy as np
 
-  from sysid import fit
+  from tendonsim.sysid import fit
   items = fit.parse(type(p), list(names))
   theta0 = fit.start_inside(items, fit.values(p, items))
   res = log_residual(p, logs, items, fit.apply)

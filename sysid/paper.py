@@ -12,7 +12,7 @@ import jax.numpy as jnp
 
 from jaxgripper import protocols as gprot
 from jaxtensegrity import protocols as tprot
-from sysid import fit
+from tendonsim.sysid import fit
 from tendonsim import targets
 
 T1_PAPER = (targets.TENSEGRITY["T1"][3.0], targets.TENSEGRITY["T1"][12.0])  # N/mm at 3 and 12 N

@@ -9,8 +9,8 @@ import os
 import numpy as np
 from matplotlib.figure import Figure
 
-from sysid import experiments
-from sysid import logs as logmod
+from tendonsim.sysid import experiments
+from tendonsim.sysid import logs as logmod
 from tendonsim import pytree_io
 
 

@@ -14,8 +14,8 @@ import sys
 
 import pytest
 
-from scripts import cli
-from sysid import logs
+from tendonsim.scripts import cli
+from tendonsim.sysid import logs
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 GOOD_LOG = "deflection,force\n" + "".join(f"{0.005 * k:.3f},{2e4 * (0.005 * k) ** 2 + 1:.5f}\n" for k in range(1, 9))
@@ -260,7 +260,7 @@ def test_real_process_exit_path(corpus, name):
   argv = dict(CASES)[name]
   before = _hashes(corpus)
   env = dict(os.environ, PYTHONPATH=REPO + os.pathsep + os.environ.get("PYTHONPATH", ""))
-  out = subprocess.run([sys.executable, "-m", "scripts.cli", *[a.replace("{root}", corpus) for a in argv]],
+  out = subprocess.run([sys.executable, "-m", "tendonsim.scripts.cli", *[a.replace("{root}", corpus) for a in argv]],
                        capture_output=True, text=True, cwd=corpus, env=env, timeout=120)
   err = "\n".join(ln for ln in out.stderr.splitlines() if "warp" not in ln)  # mujoco's optional-backend notice
   _check(corpus, err, out.returncode, name)
@@ -274,6 +274,6 @@ def test_force_replaces_only_what_train_owns(tmp_path):
   (d / "step_00000050" / "COMPLETE").write_text("")
   (d / "report.json").write_text("{}")
   (d / "notes.txt").write_text("keep me")
-  from scripts import train_cmd
+  from tendonsim.scripts import train_cmd
   gone = outputs.clear_owned(str(d), train_cmd.OWNED)
   assert gone == ["report.json", "step_00000050"] and sorted(os.listdir(d)) == ["notes.txt"]

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from jaxgripper import contact, friction, kinematics, model, params, protocols, springs
-from scripts import cli
+from tendonsim.scripts import cli
 from tendonsim.errors import InputError
 
 

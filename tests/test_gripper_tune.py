@@ -132,7 +132,7 @@ def test_latin_hypercube_puts_one_start_in_every_slice_of_every_axis():
 
 
 def test_cli_refuses_to_overwrite_without_force(tmp_path):
-  from scripts import tune_cmd
+  from tendonsim.scripts import tune_cmd
   ap = argparse.ArgumentParser()
   tune_cmd.add_arguments(ap)
   (tmp_path / "tune.json").write_text("{}")

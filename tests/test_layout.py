@@ -39,6 +39,9 @@ def _imports(path: str, mods: dict) -> set:
     else:
       continue
     for n in names:
+      for sub in ("learn", "sysid", "scripts"):  # installed as tendonsim.learn, ...: the folder's package
+        if n == f"tendonsim.{sub}" or n.startswith(f"tendonsim.{sub}."):
+          n = n[len("tendonsim."):]
       while n and n not in mods:
         n = n.rpartition(".")[0]
       if n:
@@ -99,3 +102,14 @@ def test_figure_comparison_names_what_differs():
   assert compare.differences(a, b, rtol=1e-8) == []
   assert compare.differences(a, b, rtol=1e-9) == [f"T1.sim[1]: 0.35 vs {0.35 * (1 + 2e-9)!r}"]
   assert compare.differences(a, {"figures": a["figures"][:1]}) == ["G5.mass: only in the first"]
+
+
+def test_install_puts_nothing_generic_at_the_top_of_site_packages():
+  """pyproject.toml installs learn/, sysid/ and scripts/ as tendonsim.learn, tendonsim.sysid, tendonsim.scripts:
+  every installed top-level name is one of the project's own."""
+  import tomllib
+  with open(os.path.join(ROOT, "pyproject.toml"), "rb") as f:
+    tool = tomllib.load(f)["tool"]["setuptools"]
+  tops = {p.split(".")[0] for p in tool["packages"]}
+  assert tops == {"tendonsim", "jaxtensegrity", "jaxgripper"}, f"installed top-level packages {sorted(tops)}"
+  assert tool["package-dir"] == {f"tendonsim.{n}": n for n in ("learn", "sysid", "scripts")}

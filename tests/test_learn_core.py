@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from flax import nnx
 
-from learn import checkpoint, nets, train
+from tendonsim.learn import checkpoint, nets, train
 from tendonsim.errors import InputError
 
 CFG = nets.NetConfig(in_dim=3, out_dim=3, hidden=32, layers=3, activation="tanh", name="smooth")
@@ -219,7 +219,7 @@ def test_last_layer_fine_tuning_moves_only_the_output_layers_of_the_trained_netw
   networks (the default, jointly) or of the compensator alone."""
   import optax
 
-  from learn import end_to_end as e2e
+  from tendonsim.learn import end_to_end as e2e
   cfg = nets.NetConfig(in_dim=3, out_dim=2, hidden=8, layers=2, dtype="float32")
   x = np.random.default_rng(0).normal(size=(16, 3))
   params = {k: nets.split(nets.make(cfg, x, x[:, :2], seed=i))[1] for i, k in enumerate(("pose", "comp"))}

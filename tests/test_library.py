@@ -7,7 +7,7 @@ import pytest
 
 
 def test_registry_answers_for_both_mechanisms_under_the_same_names():
-  from learn import mechanisms
+  from tendonsim.learn import mechanisms
   for name in ("tensegrity", "gripper"):
     m = mechanisms.get(name)
     assert m.name == name and callable(m.reproduce) and callable(m.sweep) and callable(m.tune)
@@ -52,7 +52,7 @@ def test_paired_statistics_skip_unmeasured_scenarios():
 
 
 def test_the_documents_figures_are_written_once():
-  from sysid import paper
+  from tendonsim.sysid import paper
   from tendonsim import targets
   assert paper.T1_PAPER == (targets.TENSEGRITY["T1"][3.0], targets.TENSEGRITY["T1"][12.0]) == (0.2873, 0.3554)
   assert paper.G1_PAPER["k1"] == targets.GRIPPER["G1.k1"]
@@ -80,7 +80,7 @@ def test_both_mechanisms_draw_scenarios_through_the_same_interface():
   """default_config() and scenarios(key, config) -> (batch, in_axes) as one jax.vmap takes them (no simulation)."""
   import jax
 
-  from learn import mechanisms
+  from tendonsim.learn import mechanisms
   for name in mechanisms.REGISTRY:
     m = mechanisms.get(name)
     cfg = m.default_config()
@@ -96,8 +96,8 @@ def dataclasses_replace(obj, **kw):
 
 
 def test_end_to_end_options_refuse_bad_values_naming_the_field():
-  from learn import end_to_end as e2e
-  from scripts import frontend
+  from tendonsim.learn import end_to_end as e2e
+  from tendonsim.scripts import frontend
   for kw, msg in (({"steps": 0}, "steps: must be >= 1, got 0"), ({"validation": -1}, "validation: must be >= 0"),
                   ({"horizon": 0.0}, "horizon: must be > 0 s, got 0.0"),
                   ({"estimate_weight": -1.0}, "estimate_weight: must be >= 0, got -1.0")):
@@ -109,7 +109,7 @@ def test_end_to_end_options_refuse_bad_values_naming_the_field():
 def test_the_tune_modules_are_symmetric():
   import importlib
 
-  from learn import mechanisms
+  from tendonsim.learn import mechanisms
   for name, m in mechanisms.REGISTRY.items():
     tune = importlib.import_module(f"{m.package}.tune")
     for attr in ("Gains", "NAMES", "to_log", "from_log", "tune_gradient", "tune_random", "study", "check"):

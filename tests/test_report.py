@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from scripts import plots, report
+from tendonsim.scripts import plots, report
 
 
 def _fig(fid, paper, sim):

@@ -14,8 +14,8 @@ from jaxgripper import params as gparams
 from jaxgripper import protocols as gprot
 from jaxtensegrity import params as tparams
 from jaxtensegrity import protocols as tprot
-from scripts import cli
-from sysid import fit, paper
+from tendonsim.scripts import cli
+from tendonsim.sysid import fit, paper
 from tendonsim.errors import InputError
 
 

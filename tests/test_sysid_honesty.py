@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from jaxgripper import params as gparams
-from sysid import experiments, fit, logs
+from tendonsim.sysid import experiments, fit, logs
 from tendonsim.errors import InputError
 
 
@@ -130,7 +130,7 @@ def test_written_log_with_validity_round_trips(tmp_path):
 def test_sysid_command_prints_the_verdict(tmp_path, capsys):
   """End to end: a log simulated with spring_c moved 33 %; fitting spring_a alone warns on the terminal and in
   .fit.json, with kp1 said to be unidentifiable; fitting spring_a and spring_c passes without a warning."""
-  from scripts import cli
+  from tendonsim.scripts import cli
   truth = tmp_path / "truth.json"
   truth.write_text(json.dumps({"mechanism": "gripper", "base": "design", "params": {"spring_c": 1.33}}))
   log = str(tmp_path / "spring.csv")

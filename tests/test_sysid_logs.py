@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from jaxgripper import params as gparams
-from sysid import experiments, fit, logs
+from tendonsim.sysid import experiments, fit, logs
 from tendonsim.errors import InputError
 
 RECOVER = ("spring_a", "spring_b", "spring_c", "constant_loss[0:2]", "constant_loss[2:4]", "pin_mu")
@@ -108,7 +108,7 @@ def test_recover_tensegrity_parameters_from_logs():
 
 
 def test_interrupted_fit_keeps_last_good_file_and_resumes(tmp_path, monkeypatch, capsys):
-  from scripts import cli
+  from tendonsim.scripts import cli
   paths = []
   for k, protocol in enumerate(("spring_force_deflection", "tension_route")):
     path = str(tmp_path / f"{protocol}.csv")

@@ -7,7 +7,7 @@ import pytest
 from matplotlib import image
 
 from jaxgripper import params as gparams
-from sysid import experiments, fit, logs, plots
+from tendonsim.sysid import experiments, fit, logs, plots
 
 
 def _logs(tmp_path, p):

@@ -9,8 +9,8 @@ import pytest
 
 from jaxtensegrity import control, estimator, geometry, scenarios, statics
 from jaxtensegrity import experiments as st
-from learn import setup as ls
-from learn import tensegrity as lt
+from tendonsim.learn import setup as ls
+from tendonsim.learn import tensegrity as lt
 
 
 @pytest.fixture(scope="module")
@@ -236,7 +236,7 @@ def test_gain_gradient_through_the_smoothed_plant_matches_central_differences(ca
 def test_train_cli_refuses_pose_inputs_for_the_compensator(tmp_path):
   import argparse
 
-  from scripts import train_cmd
+  from tendonsim.scripts import train_cmd
   from tendonsim.errors import InputError
   ap = argparse.ArgumentParser()
   train_cmd.add_arguments(ap.add_subparsers(dest="command"))
@@ -250,8 +250,8 @@ def test_train_cli_refuses_pose_inputs_for_the_compensator(tmp_path):
 def test_train_cli_refuses_to_resume_a_checkpoint_of_other_inputs_or_size(tmp_path):
   import argparse
 
-  from learn import checkpoint, nets
-  from scripts import train_cmd
+  from tendonsim.learn import checkpoint, nets
+  from tendonsim.scripts import train_cmd
   from tendonsim.errors import InputError
   ap = argparse.ArgumentParser()
   train_cmd.add_arguments(ap.add_subparsers(dest="command"))
@@ -325,7 +325,7 @@ def test_tune_landscape_points_of_a_run():
 def test_tune_cli_refuses_bad_options_before_writing(tmp_path, argv, msg):
   import argparse
 
-  from scripts import tune_cmd
+  from tendonsim.scripts import tune_cmd
   from tendonsim.errors import InputError
   ap = argparse.ArgumentParser()
   tune_cmd.add_arguments(ap)

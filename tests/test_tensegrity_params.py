@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from jaxtensegrity import params
-from scripts import cli
+from tendonsim.scripts import cli
 from tendonsim import pytree_io
 from tendonsim.errors import InputError
 

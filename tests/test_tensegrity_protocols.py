@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from jaxtensegrity import model, protocols
-from scripts import cli
+from tendonsim.scripts import cli
 
 
 def test_bandwidth_of_first_order_lowpass():
