@@ -335,30 +335,38 @@ def test_tune_cli_refuses_bad_options_before_writing(tmp_path, argv, msg):
   assert not (tmp_path / "t").exists(), "a refused command must not create its output"
 
 
-def test_achieved_stiffness_follows_a_step_in_the_target(calibrated, loaded_pose_map):
-  """2 s of closed loop (mode 2) under a 4 mm, 2 Hz push with a one-cycle K_hat window; the target steps from
-  0.28 to 0.34 N/mm at 1 s. The last loading half cycle of each target must show the step (at least half of
-  it), the command is at a limit for at most a fifth of the run, and K_hat stays positive and within 30 % of
-  the window's true stiffness once the window is full (40 % here: at 2 Hz the arm's force also carries the
-  probe's inertia, 0.22 kg x (2 pi 2 Hz)^2 = 35 N/m, ~11 % of the stiffness, which the tendon-based estimate
-  does not; at T3's 0.25 Hz reproduce checks the 30 %). The estimator is reproduce's: the loaded pose map and a
-  compensator trained with it."""
+def test_integral_removes_a_stiffness_model_error_that_feed_forward_keeps(calibrated, loaded_pose_map):
+  """3 s of closed loop (mode 2) under a 4 mm, 2 Hz push with a one-cycle K_hat window, at a 0.31 N/mm target,
+  with the controller's stiffness model (tension = a + b K) offset by MODEL_ERROR N: the feed-forward alone
+  then commands the wrong tension and keeps the error, the integral must remove it. Both runs share one compiled
+  loop (the gains are traced): the default gains and the same with ki = 0. The error is the target minus K_hat
+  over the last cycle (what the integral nulls); the default's must be under a quarter of the feed-forward's.
+  In the feedback run the command stays off the limits for at least four fifths of the run, and K_hat stays
+  positive and within 40 % of the window's true stiffness once the window is full (at 2 Hz the arm's force also
+  carries the probe's inertia, 0.22 kg x (2 pi 2 Hz)^2 = 35 N/m, ~11 % of the stiffness, which the tendon-based
+  estimate does not; at T3's 0.25 Hz reproduce checks the 30 %). The estimator is reproduce's: the loaded pose
+  map and a compensator trained with it."""
+  MODEL_ERROR, TARGET = 1.5, 310.0
   comp = lt.train_compensator(calibrated, calibrated, loaded_pose_map[0], seed=0,
                               settings=lt.TrainSettings(layers=3, hidden=32, epochs=120))
   setup = loop_setup(calibrated, loaded_pose_map, comp, control.LoopConfig(window=10))
   sm = setup.sm
-  setup = at_preload(setup, sm.a + sm.b * 280.0)
-  _, rec = jax.jit(lambda n: control.closed_loop(setup.replace(nets=n), control.t3_disturbance(0.004, 2.0),
-                                                 jnp.array([280.0, 340.0]), jax.random.PRNGKey(0), segment=1.0,
-                                                 n_periods=40))(setup.nets)
-  k, kt, valid = control.cycle_stiffness(rec, 2.0, 4)
-  k = np.asarray(k)
-  assert bool(np.all(np.asarray(valid))), "four loading half cycles inside the run"
-  assert k[3] - k[1] > 0.5 * 60.0, f"achieved {k[1]:.1f} -> {k[3]:.1f} N/m for a 280 -> 340 N/m step"
-  cmd = np.asarray(rec.tension_cmd)
+  setup = at_preload(setup, sm.a + sm.b * TARGET)  # at rest at the right tension; the model then errs
+  wrong = setup.sm.replace(a=sm.a + MODEL_ERROR)
+  run = jax.jit(lambda g: control.closed_loop(setup.replace(sm=wrong, gains=g), control.t3_disturbance(0.004, 2.0),
+                                              jnp.array([TARGET]), jax.random.PRNGKey(0), segment=3.0,
+                                              n_periods=60)[1])
+  fb, ff = run(setup.gains), run(setup.gains.replace(ki=jnp.asarray(0.0)))
+  err = lambda rec: float(np.mean(TARGET - np.asarray(rec.k_hat)[-10:]))
+  e_fb, e_ff = err(fb), err(ff)
+  assert abs(e_ff) > 0.5 * MODEL_ERROR / float(sm.b), (
+      f"feed-forward alone: K_hat error {e_ff:.1f} N/m for a {MODEL_ERROR:g} N model error (at least "
+      f"{0.5 * MODEL_ERROR / float(sm.b):.1f} N/m expected from the static model's slope)")
+  assert abs(e_fb) < 0.25 * abs(e_ff), f"K_hat error {e_fb:.1f} N/m with the integral vs {e_ff:.1f} N/m without"
+  cmd = np.asarray(fb.tension_cmd)
   at_limit = np.mean((cmd < float(sm.t_min) + 0.3) | (cmd > float(sm.t_max) - 0.3))
   assert at_limit <= 0.2, f"command at a limit {at_limit:.0%} of the run ({cmd.min():.2f}-{cmd.max():.2f} N)"
-  kh, ktr = np.asarray(rec.k_hat)[10:], np.asarray(rec.k_true)[10:]
+  kh, ktr = np.asarray(fb.k_hat)[10:], np.asarray(fb.k_true)[10:]
   assert np.all(kh > 0.0), f"K_hat {kh.min():.1f} N/m"
   rel = abs(np.mean(kh) / np.mean(ktr) - 1.0)
   assert rel < 0.4, f"K_hat {np.mean(kh):.1f} vs the window's true {np.mean(ktr):.1f} N/m"
