@@ -311,17 +311,37 @@ def _t3_limits(t3) -> str:
   return text
 
 
+def _t3_mode1(t3) -> str:
+  """Mode 1's mean estimate against its achieved stiffness and its time at a tension limit over T3's second
+  half, from the run."""
+  lo, hi = t3["tension_limits_N"]
+  cmd = np.asarray(t3["tension_cmd"])[0]
+  half = cmd[cmd.shape[0] // 2:]
+  at_limit = float(np.mean((half < lo + 0.3) | (half > hi - 0.3)))
+  per = np.asarray(t3["per_target"][0])
+  k = float(np.mean(per[per.shape[0] // 2:]))
+  k_hat = float(t3["k_hat_mean_last_half"][0])
+  return (f"Mode 1 over T3's second half: mean estimate K^ {k_hat:.3f} N/mm against an achieved {k:.3f} N/mm "
+          f"({100 * (k_hat / k - 1):+.0f} %), its command at a tension limit {100 * at_limit:.0f} % of the time: "
+          + ("pinned, it no longer tracks, and the limit's stiffness sets its error." if at_limit >= 0.5 else
+             "its estimate's bias, not the controller, sets its error.")
+          + " A diagnosis of this loop on the calibrated set is in docs/results.md (2026-12-18).")
+
+
 def _fig9_text(f9) -> list[str]:
   if not f9:
     return []
   st = f9["setup"]
+  c0 = st["contact_force"]
   return [f"Fig. 9 scan: pork belly over the balloon as a one-sided contact ({st['tissue_k'] / 1e3:.1f} N/mm, "
           f"{st['tissue_c']:g} N s/m) from a {st['contact_force']:g} N static contact, raised "
           f"{1e3 * st['rise']:.2f} mm peak to peak at {st['frequency']:g} Hz (the rise fitted so the rigidly held "
-          f"probe peaks at the paper's 4.45 N). Peaks: RC {f9['rc_peak_N']:.2f} N, OL {f9['ol_peak_N']:.2f} N, "
-          f"CL {f9['cl_peak_N']:.2f} N (paper: RC 4.45 N, OL and CL below 3.20 N). The joint in series with the "
-          "tissue halves the force swing whether or not the loop runs; the paper's difference between OL and CL "
-          "(image contact) is not a force figure.", ""]
+          f"probe peaks at the paper's {T['Fig9.rc']:.2f} N). Peaks: RC {f9['rc_peak_N']:.2f} N, OL "
+          f"{f9['ol_peak_N']:.2f} N, CL {f9['cl_peak_N']:.2f} N (paper: RC {T['Fig9.rc']:.2f} N, OL and CL below "
+          f"{T['Fig9.joint']:.2f} N). Peak over the static contact: RC {f9['rc_peak_N'] - c0:.2f} N, OL "
+          f"{f9['ol_peak_N'] - c0:.2f} N ({100 * ((f9['ol_peak_N'] - c0) / (f9['rc_peak_N'] - c0) - 1):+.0f} %), CL "
+          f"{f9['cl_peak_N'] - c0:.2f} N ({100 * ((f9['cl_peak_N'] - c0) / (f9['rc_peak_N'] - c0) - 1):+.0f} %); the "
+          "paper's difference between OL and CL (image contact) is not a force figure.", ""]
 
 
 def control_section(figures, raw) -> str:
@@ -369,30 +389,16 @@ def control_section(figures, raw) -> str:
          "",
          _t3_limits(t3),
          "",
+         _t3_mode1(t3),
+         "",
          f"T5: the pulse (a {1e3 * t5['setup']['height']:.0f} mm tissue rise, Gaussian width "
          f"{1e3 * t5['setup']['width']:.0f} ms, tissue {t5['setup']['tissue_k'] / 1e3:.1f} N/mm, a one-sided contact) "
          f"gives a peak of {t5['joint_peak_N']:.2f} N through the joint and {t5['rigid_peak_N']:.2f} N against the "
          f"rigid probe on a free-drive arm ({t5['setup']['arm_mass']:g} kg apparent, {t5['setup']['arm_damping']:g} "
          f"N s/m), both read at the 0.5 ms physics step: {100 * (t5['rigid_peak_N'] / t5['joint_peak_N'] - 1):+.1f} % "
-         "(paper +43.5 %). The arm's apparent mass is fitted to the paper's ratio (the documents give no number for "
-         "a UR5e in free-drive; its distal links alone, ~3-4.5 kg, would give about +90 %); the tissue is assumed.",
+         f"(paper {100 * T['T5.rigid_over_joint']:+.1f} %). The arm's apparent mass is fitted to the paper's ratio "
+         "(the documents give no number for a UR5e in free-drive); the tissue is assumed (`experiments.TISSUE_K`, "
+         "`TISSUE_C`).",
          "",
-         *_fig9_text(raw.get("Fig9")),
-         "Diagnosis (calibrated set, measured with scratch scripts; see the commit messages): the simulated central "
-         "tendon does not swing about P as the paper's does. Under T3's 8 mm transverse push its chord turns 13-17 deg "
-         "against the distal axis (the frame bends 7.6-8.8 deg), so the holder lies 1.9-2.4 mm off the swing-about-P "
-         "pose that an orientation-only g(R) can represent; Eq. (3) then turns that pose error into a force error of "
-         "about T4 / l4 (4.6 N per mm at 12 N) and mode 1's estimate changes sign. A rope stiff enough in bending to "
-         "follow the frame (3EI/l of a 1.2 mm steel rope, 0.05-5 N m/rad against the present 0.02) would, in this "
-         "geometry, raise T1 to 0.45-1.03 N/mm and make Eq. (3)'s missing shear larger than the load, so the "
-         "documents' T1 and mode-1 error cannot both hold with it: the rope's geometry (length, pivot) is what the "
-         "documents leave open and is not refitted here. The axial direction is ~100 N/mm stiff (the rope), so T3's "
-         "'vertical' motion is the joint's transverse direction, as T1's. With the loaded pose map and its own "
-         "compensator the estimate is right in open loop (mode 2 K^/K 0.311/0.323, 0.377/0.363, 0.327/0.329 N/mm at "
-         "4.8/7.1/10.7 N); the loop failed on the controller: a half-breath window alternates between the loading "
-         "and unloading slopes (friction hysteresis) and the 0.03 integral chased it, winding mode 2 into the "
-         "spring-solid range where the plant's T3 stiffness is non-monotonic (0.37 N/mm at 8 N, 0.325 at 10 N). "
-         "A one-breath window and a slower integral (time constant ~3 s) fix mode 2; mode 1 remains limited by the "
-         "rope's conditioning above.",
-         ""]
+         *_fig9_text(raw.get("Fig9"))]
   return "\n".join(out)

@@ -56,3 +56,17 @@ def test_g5_plot_and_g3_plot(tmp_path):
   plots.g3_route(tmp_path / "g3.png", {"along": along}, {20.0: (0.72, 0.61, 0.54), 90.0: (0.95, 0.92, 0.90)})
   for name in ("g5.png", "g3.png"):
     assert (tmp_path / name).stat().st_size > 10_000, name
+
+
+def test_control_text_prints_what_the_run_measured():
+  """The T3 and Fig. 9 sentences carry the run's numbers: two runs that differ give different text."""
+  def t3(k_hat, cmd):
+    return {"tension_limits_N": [1.0, 12.0], "tension_cmd": [[cmd] * 8, [5.0] * 8],
+            "per_target": [[0.30, 0.30, 0.32, 0.32], [0.3] * 4], "k_hat_mean_last_half": [k_hat, 0.3]}
+  tracking, pinned = report._t3_mode1(t3(0.25, 5.0)), report._t3_mode1(t3(0.40, 12.0))
+  assert "K^ 0.250 N/mm against an achieved 0.320 N/mm (-22 %)" in tracking and "limit 0 %" in tracking, tracking
+  assert "K^ 0.400" in pinned and "limit 100 %" in pinned and "pinned" in pinned, pinned
+  f9 = {"setup": {"tissue_k": 1000.0, "tissue_c": 5.0, "contact_force": 1.0, "rise": 0.00345, "frequency": 0.25},
+        "rc_peak_N": 4.45, "ol_peak_N": 2.725, "cl_peak_N": 3.0}
+  text = report._fig9_text(f9)[0]
+  assert "RC 3.45 N, OL 1.73 N (-50 %), CL 2.00 N (-42 %)" in text, text
