@@ -29,6 +29,12 @@ T3_SEGMENT = 12.0  # s, three 0.25 Hz cycles per target
 T3_PRELOAD = 2.0  # N per actuation tendon at the start
 T4_LIMIT = 6.0  # N, paper §3.2
 T5_TARGET = 300.0  # N/m, paper §3.3
+# The tissue under the probe (T5, Fig. 9: pork belly over a balloon, paper §3.3) as a Kelvin-Voigt contact. The
+# documents give no tissue property; both values are assumptions: soft tissue indented by a probe face of a few
+# cm^2 is of order 1 N/mm, and its damping is taken small (a c/k = 5 ms relaxation time, fast against the
+# 0.04 s pulse and the 0.25 Hz breath), so that the contact's spring sets the peaks.
+TISSUE_K = 1000.0  # N/m, assumed
+TISSUE_C = 5.0  # N s/m, assumed
 
 
 def stiffness_model(p: JointParams, k_of_t1, t1_tensions, tension0: float = T3_PRELOAD,
@@ -115,7 +121,7 @@ def t3(setup: control.ControlSetup, key, modes=("model", "compensated"), targets
 class ImpulseSetup:
   """The balloon test of paper §3.3 (Fig. 9-10); the paper gives only the 200 mL and < 0.2 s."""
 
-  tissue_k: jax.Array  # N/m, pork belly over the balloon, ~1 N/mm
+  tissue_k: jax.Array  # N/m, pork belly over the balloon (TISSUE_K, assumed)
   tissue_c: jax.Array  # N s/m
   height: jax.Array  # m, surface rise of a 200 mL balloon under the belly
   width: jax.Array  # s, Gaussian width of the rise-and-fall (whole pulse ~4 widths < 0.2 s)
@@ -127,10 +133,9 @@ class ImpulseSetup:
 
 def impulse_setup() -> ImpulseSetup:
   f = lambda x: jnp.asarray(x, dtype=float)
-  # The arm is fitted, not argued: a free-drive UR5e's apparent mass at the flange is not in the documents.
-  # 2.0 kg without damping gives the paper's ratio (+43.5 %) within 10 % on the calibrated joint; the UR5e's
-  # distal links alone (forearm, three wrists: ~3-4.5 kg) give +90-100 %.
-  return ImpulseSetup(tissue_k=f(1000.0), tissue_c=f(5.0), height=f(0.010), width=f(0.04), time=f(0.5),
+  # The arm is fitted, not argued: a free-drive UR5e's apparent mass at the flange is not in the documents;
+  # 2.0 kg without damping is fitted to the paper's T5 ratio (+43.5 %; the measurements are in docs/results.md).
+  return ImpulseSetup(tissue_k=f(TISSUE_K), tissue_c=f(TISSUE_C), height=f(0.010), width=f(0.04), time=f(0.5),
                       arm_mass=f(2.0), arm_damping=f(0.0))
 
 
@@ -225,7 +230,7 @@ OL_CL_BOUND = 3.20  # N, paper §3.3: the joint's peaks, open and closed loop, s
 class ScanSetup:
   """The scan of paper Fig. 9: pork belly over a 200 mL balloon, raised and lowered at 0.25 Hz."""
 
-  tissue_k: jax.Array  # N/m, pork belly under the probe (as ImpulseSetup)
+  tissue_k: jax.Array  # N/m, pork belly under the probe (TISSUE_K, assumed)
   tissue_c: jax.Array  # N s/m
   contact_force: jax.Array  # N, static contact force before the balloon moves (the paper gives none)
   rise: jax.Array  # m, peak-to-peak surface motion under the probe
@@ -236,10 +241,9 @@ class ScanSetup:
 def scan_setup(contact_force: float = 1.0) -> ScanSetup:
   """The surface rise is the one number fitted: the rigidly held probe's peak contact_force + k rise is the
   paper's 4.45 N (its damping term vanishes at the top of the rise); the joint's peaks are then predictions."""
-  k = 1000.0
   f = lambda x: jnp.asarray(x, dtype=float)
-  return ScanSetup(tissue_k=f(k), tissue_c=f(5.0), contact_force=f(contact_force),
-                   rise=f((RC_PEAK - contact_force) / k), frequency=f(0.25))
+  return ScanSetup(tissue_k=f(TISSUE_K), tissue_c=f(TISSUE_C), contact_force=f(contact_force),
+                   rise=f((RC_PEAK - contact_force) / TISSUE_K), frequency=f(0.25))
 
 
 def _scan_disturbance(s: ScanSetup) -> control.Disturbance:
