@@ -39,9 +39,11 @@ class Gains:
 
 
 def default_gains() -> Gains:
-  # ki: a 0.03 N/mm stiffness error moves the tension 0.6 N/s. On T3's plant (~16 N/m of stiffness per N of
-  # tension) the loop's time constant is then ~3 s: settled within a 12 s target, and slow against the
-  # 2 s lag of the one-breath K_hat window, so it does not chase the breath
+  # ki: a 0.03 N/mm stiffness error moves the tension 0.6 N/s. The loop's time constant is b / ki, b the
+  # stiffness model's slope (tension = a + b K, from T1): on the calibrated set b = 0.136 N/(N/m) from reproduce's
+  # 21-point T1 (7.4 N/m per N; 0.116, 8.6 N/m per N, from 6 points), so ~6-7 s, ~80 % settled within a 12 s
+  # target; on the design set b = 0.049 (20 N/m per N), ~2.5 s. Either is slow against the 2 s lag of the
+  # one-breath K_hat window, so the integral does not chase the breath
   return Gains(ki=jnp.asarray(0.02), kp=jnp.asarray(0.0), bandwidth=jnp.asarray(2.0),
                excitation=jnp.asarray(1e-3))
 
