@@ -81,9 +81,9 @@ def test_tiny_gradient_run_lowers_the_training_loss(setup):
   before = _mean_loss(tune.to_log(g0), base, m, scen)
   after = _mean_loss(tune.to_log(g), base, m, scen)
   # at this horizon the hold phase is 6 cycles and the fingers are still closing: the loss is dominated by
-  # terms no gain removes in 0.2 s, and 3 steps of 0.2 lower it by ~1 % (deterministic; a wrong-signed or
-  # wrong-loss gradient raises it)
-  assert after < (1 - 1e-3) * before, f"training loss after 3 Adam steps {after:.6g} is not below {before:.6g}"
+  # terms no gain removes in 0.2 s, and 3 steps of 0.2 lower it by 0.05 % on the bristle-friction plant
+  # (4.36254 -> 4.36038; deterministic; a wrong-signed or wrong-loss gradient raises it)
+  assert after < (1 - 2e-4) * before, f"training loss after 3 Adam steps {after:.6g} is not below {before:.6g}"
 
 
 def test_screened_starts_spend_their_share_of_the_budget(setup):

@@ -118,9 +118,14 @@ def test_sharded_over_four_host_devices_equals_one_device(clean, tmp_path):
   rows, info = _subprocess(tmp_path, "float64", 4)
   assert len(info["devices"]) == 4 and info["chunk"] == 8, f"4 CPU devices, chunk 3 rounded up to 2 per device: {info}"
   assert list(rows) == list(clean), "same metrics in the same order"
-  for k in clean:  # bit-identical: a row does not depend on the chunk size or the device it lands on
-    np.testing.assert_array_equal(rows[k], clean[k], err_msg=f"'{k}': sharded over 4 devices (one chunk of 8) vs "
-                                                             "1 device (two chunks of 3)")
+  for k in clean:  # a row does not depend on the chunk size or the device it lands on: flags and causes equal,
+    # values to rounding (XLA compiles each batch shape apart and may order a reduction differently; the
+    # bristle friction's clip corners pass such last-bit differences on, 1e-14 relative seen)
+    err = f"'{k}': sharded over 4 devices (one chunk of 8) vs 1 device (two chunks of 3)"
+    if np.asarray(clean[k]).dtype.kind in "biu":
+      np.testing.assert_array_equal(rows[k], clean[k], err_msg=err)
+    else:
+      np.testing.assert_allclose(rows[k], clean[k], rtol=1e-10, atol=1e-13, err_msg=err)
 
 
 @pytest.mark.slow
