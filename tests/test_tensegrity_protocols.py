@@ -34,7 +34,8 @@ def test_t2_same_seed_same_numbers(design):
 @pytest.fixture(scope="module")
 def reproduced(tmp_path_factory):
   out = tmp_path_factory.mktemp("rep") / "out"
-  rc = cli.main(["reproduce", "--mechanism", "tensegrity", "--out", str(out), "--no-progress", "--seed", "1"])
+  rc = cli.main(["reproduce", "--mechanism", "tensegrity", "--params", "design", "--out", str(out), "--no-progress",
+                 "--seed", "1"])
   assert rc == 0
   return out
 
