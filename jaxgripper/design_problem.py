@@ -24,7 +24,6 @@ cam's variables do not change the realised law).
 """
 
 import dataclasses
-import json
 
 import jax
 import jax.numpy as jnp
@@ -72,24 +71,8 @@ THESIS = Target()
 
 def load_target(path: str) -> Target:
   """Reads a target JSON file (keys of `Target`; missing keys keep the thesis's values)."""
-  try:
-    with open(path) as fh:
-      raw = json.load(fh)
-  except (OSError, json.JSONDecodeError) as e:
-    raise InputError(f"target file '{path}': {e}") from None
-  fields = {f.name for f in dataclasses.fields(Target)}
-  for k in raw:
-    if k not in fields:
-      raise InputError(f"target field '{k}': unknown (known: {', '.join(sorted(fields))})")
-  t = dataclasses.replace(THESIS, **{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()})
-  for k in ("k2_range", "forces", "ratio"):
-    v = getattr(t, k)
-    if len(v) != 2 or not all(isinstance(x, (int, float)) and x > 0 for x in v) or v[0] >= v[1]:
-      raise InputError(f"target field '{k}': {list(v)} must be two positive increasing numbers")
-  for k in ("contact_force", "stiffening", "tolerance"):
-    if not isinstance(getattr(t, k), (int, float)) or getattr(t, k) <= 0:
-      raise InputError(f"target field '{k}': {getattr(t, k)!r} must be a positive number")
-  return t
+  return tdesign.read_target(path, THESIS, ranges=("k2_range", "forces", "ratio"),
+                             positive=("contact_force", "stiffening", "tolerance"))
 
 
 def start_vector(p: GripperParams, cam_design: springs.CamDesign) -> np.ndarray:

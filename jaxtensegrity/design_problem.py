@@ -23,7 +23,6 @@ a small pull towards the starting design.
 """
 
 import dataclasses
-import json
 
 import jax
 import jax.numpy as jnp
@@ -70,24 +69,8 @@ WIDE = Target(stiffness_range=(200.0, 500.0))  # the issue's example; with the 1
 
 def load_target(path: str) -> Target:
   """Reads a target JSON file (keys of `Target`; missing keys keep the defaults)."""
-  try:
-    with open(path) as fh:
-      raw = json.load(fh)
-  except (OSError, json.JSONDecodeError) as e:
-    raise InputError(f"target file '{path}': {e}") from None
-  fields = {f.name for f in dataclasses.fields(Target)}
-  for k in raw:
-    if k not in fields:
-      raise InputError(f"target field '{k}': unknown (known: {', '.join(sorted(fields))})")
-  t = dataclasses.replace(PAPER, **{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()})
-  for k in ("stiffness_range", "tensions"):
-    v = getattr(t, k)
-    if len(v) != 2 or not all(isinstance(x, (int, float)) and x > 0 for x in v) or v[0] >= v[1]:
-      raise InputError(f"target field '{k}': {list(v)} must be two positive increasing numbers")
-  for k in ("bandwidth", "bandwidth_tension", "load", "tension_margin", "tolerance"):
-    if not isinstance(getattr(t, k), (int, float)) or getattr(t, k) <= 0:
-      raise InputError(f"target field '{k}': {getattr(t, k)!r} must be a positive number")
-  return t
+  return tdesign.read_target(path, PAPER, ranges=("stiffness_range", "tensions"),
+                             positive=("bandwidth", "bandwidth_tension", "load", "tension_margin", "tolerance"))
 
 
 def start_vector(p: JointParams) -> np.ndarray:

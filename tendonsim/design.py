@@ -16,11 +16,14 @@ returns derivatives (`Run.seconds` states the wall-clock cost beside it).
 """
 
 import dataclasses
+import json
 import time
 from typing import Callable
 
 import numpy as np
 import scipy.optimize
+
+from tendonsim.errors import InputError
 
 ACTIVE_TOL = 1e-4  # a constraint within this (relative) of its limit counts as active
 FEASIBLE_TOL = 1e-6  # largest constraint value that still counts as met
@@ -166,3 +169,29 @@ def benchmark(problem: Problem, starts, budget: int, rhobegs=(0.05, 0.1, 0.2, 0.
       rows.append({"start": i, "method": label, "to_target": first_reached(problem, r), "evaluations": r.evaluations,
                    "seconds": r.seconds, "final_objective": r.f, "final_gmax": float(np.max(r.g))})
   return rows
+
+
+def read_target(path: str, base, ranges: tuple = (), positive: tuple = ()):
+  """A target dataclass read from a JSON file: `base` with the file's keys replaced (lists become tuples).
+
+  Unknown keys, an unreadable file, a field of `ranges` that is not two positive increasing numbers and a field
+  of `positive` that is not a positive number are one-line InputErrors naming the field.
+  """
+  try:
+    with open(path) as fh:
+      raw = json.load(fh)
+  except (OSError, json.JSONDecodeError) as e:
+    raise InputError(f"target file '{path}': {e}") from None
+  fields = {f.name for f in dataclasses.fields(base)}
+  for k in raw:
+    if k not in fields:
+      raise InputError(f"target field '{k}': unknown (known: {', '.join(sorted(fields))})")
+  t = dataclasses.replace(base, **{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()})
+  for k in ranges:
+    v = getattr(t, k)
+    if len(v) != 2 or not all(isinstance(x, (int, float)) and x > 0 for x in v) or v[0] >= v[1]:
+      raise InputError(f"target field '{k}': {list(v)} must be two positive increasing numbers")
+  for k in positive:
+    if not isinstance(getattr(t, k), (int, float)) or getattr(t, k) <= 0:
+      raise InputError(f"target field '{k}': {getattr(t, k)!r} must be a positive number")
+  return t
