@@ -62,27 +62,7 @@ def slope(cam: springs.CamDesign, b, x_c, y_c, guess):
 def contour(cam: springs.CamDesign, b, length, n: int = 400) -> CamGeometry:
   """Integrates the generalised Eq. (23) from the start of the gentle branch (thesis branch 1) over x_c in [x_c0, x_c0 + length]."""
   x_c0, y_c0, s_start = springs.cam_start(cam)  # x_r = 0: tan(phi) = c / (2 F_p), the branch-1 root
-  h = length / n
-
-  def rhs(x, y, s):
-    s = slope(cam, b, x, y, s)
-    return s, s
-
-  def step(carry, _):
-    x, y, s = carry
-    k1, s1 = rhs(x, y, s)
-    k2, s2 = rhs(x + h / 2, y + h / 2 * k1, s1)
-    k3, s3 = rhs(x + h / 2, y + h / 2 * k2, s2)
-    _, s4 = rhs(x + h, y + h * k3, s3)
-    y1 = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + s4)
-    s_new = slope(cam, b, x + h, y1, s4)
-    return (x + h, y1, s_new), (x + h, y1, s_new)
-
-  s0 = slope(cam, b, x_c0, y_c0, s_start)
-  _, (xs, ys, ss) = jax.lax.scan(step, (x_c0, y_c0, s0), None, length=n)
-  x_c = jnp.concatenate([x_c0[None], xs])
-  y_c = jnp.concatenate([y_c0[None], ys])
-  s = jnp.concatenate([s0[None], ss])
+  x_c, y_c, s = springs.follow_contour(lambda x, y, g: slope(cam, b, x, y, g), x_c0, y_c0, s_start, length, n)
   x_r, force = springs.cam_force(cam, x_c, y_c, s)  # Eq. (21)-(22)
   phi = jnp.arctan(s)
   y_r = y_c + cam.R * jnp.cos(phi)  # Eq. (21)

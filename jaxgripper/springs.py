@@ -89,10 +89,16 @@ def cam_contour(cam: CamDesign, slope0, length: float = 0.09, n: int = 1800):
   designed force (thesis §4.1). Returns x_c, y_c, y'_c, each (n + 1,).
   """
   x_c0, y_c0, _ = cam_start(cam)
+  return follow_contour(lambda x, y, s: _slope(cam, x, y, s), x_c0, y_c0, slope0, length, n)
+
+
+def follow_contour(slope, x0, y0, guess, length: float, n: int):
+  """RK4 in x over [x0, x0 + length] in n steps of dy/dx = slope(x, y, guess), a root of the contour's
+  equation followed from the last one found (guess). Returns x, y, dy/dx, each (n + 1,)."""
   h = length / n
 
   def f(x, y, s):
-    s = _slope(cam, x, y, s)
+    s = slope(x, y, s)
     return s, s
 
   def step(carry, _):
@@ -102,13 +108,12 @@ def cam_contour(cam: CamDesign, slope0, length: float = 0.09, n: int = 1800):
     k3, s3 = f(x + h / 2, y + h / 2 * k2, s2)
     k4, s4 = f(x + h, y + h * k3, s3)
     y1 = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    s1 = _slope(cam, x + h, y1, s4)
+    s1 = slope(x + h, y1, s4)
     return (x + h, y1, s1), (x + h, y1, s1)
 
-  s0 = _slope(cam, x_c0, y_c0, slope0)
-  _, (xs, ys, ss) = jax.lax.scan(step, (x_c0, y_c0, s0), None, length=n)
-  return (jnp.concatenate([x_c0[None], xs]), jnp.concatenate([y_c0[None], ys]),
-          jnp.concatenate([s0[None], ss]))
+  s0 = slope(x0, y0, guess)
+  _, (xs, ys, ss) = jax.lax.scan(step, (x0, y0, s0), None, length=n)
+  return (jnp.concatenate([x0[None], xs]), jnp.concatenate([y0[None], ys]), jnp.concatenate([s0[None], ss]))
 
 
 def cam_force(cam: CamDesign, x_c, y_c, slope):
