@@ -83,11 +83,7 @@ def contact_points(p: GripperParams, q, side: int, s):
 
 def spring_forces(p: GripperParams, pts, centre):
   """Fictitious-spring force vectors on the finger points (n, 2) N, and squeezes (n,) m."""
-  rel = pts - centre
-  dist = jnp.sqrt(jnp.sum(rel**2, axis=1) + 1e-18)
-  u = rel / dist[:, None]
-  sq = smooth.ramp(p.object_radius - dist, p.contact_width)
-  mag = p.object_a * sq**2 + p.object_b * sq  # thesis §6: F = a (x - x0)^2 + b (x - x0)
+  u, _, _, sq, mag = _geometry(p, pts, centre)
   return mag[:, None] * u, sq
 
 
