@@ -137,6 +137,7 @@ class Record:
   tension_cmd: jax.Array  # N
   tension: jax.Array  # (4,) N, true joint-side tensions
   F_e: jax.Array  # (3,) N, estimated applied force
+  z_hat: jax.Array  # (3,) m, the pose map's holder position (the K_hat window's samples are F_e and z_hat)
   z_err: jax.Array  # () m, pose-map error |z - z_true|
   bend: jax.Array  # rad
 
@@ -287,7 +288,7 @@ def closed_loop(setup: ControlSetup, dist: Disturbance, targets, key, *, segment
     z_true = h
     rec = Record(t=(i + 1) * Tc, push=displacement(dist, (i + 1) * Tc), deflection=jnp.dot(dirn, h - h0),
                  force=jnp.dot(dirn, f), force_peak=jnp.max(per_step[2]), k_hat=k_hat, k_true=k_true, trust=trust, k_target=k_star, tension_cmd=t_cmd,
-                 tension=t_end, F_e=est.F_e, z_err=jnp.linalg.norm(est.z - z_true),
+                 tension=t_end, F_e=est.F_e, z_hat=est.z, z_err=jnp.linalg.norm(est.z - z_true),
                  bend=jnp.arccos(jnp.clip(R[2, 2], -1.0, 1.0)))
     return LoopState(d=d, ts=ts, F_buf=F_buf, z_buf=z_buf, Fa_buf=Fa_buf, za_buf=za_buf, integ=integ, s_f=s_f,
                      key=key), rec

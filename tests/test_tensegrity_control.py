@@ -49,7 +49,7 @@ def test_cycle_stiffness_matches_the_least_squares_slope():
   x = 0.004 * (1 - jnp.cos(2 * jnp.pi * 0.25 * t))
   k_true = jnp.where(t < 4.0, 280.0, 340.0)
   rec = control.Record(t=t, push=x, deflection=x, force=k_true * x + 0.3, force_peak=k_true * x + 0.3, k_hat=0 * t, k_true=0 * t, trust=0 * t,
-                       k_target=k_true, tension_cmd=0 * t, tension=jnp.zeros((160, 4)), F_e=jnp.zeros((160, 3)),
+                       k_target=k_true, tension_cmd=0 * t, tension=jnp.zeros((160, 4)), F_e=jnp.zeros((160, 3)), z_hat=jnp.zeros((160, 3)),
                        z_err=0 * t, bend=0 * t)
   k, kt, valid = control.cycle_stiffness(rec, 0.25, 3)
   np.testing.assert_allclose(k[:2], [280.0, 340.0], rtol=1e-9, err_msg="per-cycle slope of an exact line")
