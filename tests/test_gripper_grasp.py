@@ -52,7 +52,7 @@ def test_stiff_forces_are_stable_at_rest(cal):
     d1, _ = model.step(p, m, d, jnp.zeros(3), jnp.array([0.0, float(y0)]))
     return jnp.concatenate([d1.qpos, d1.qvel, d1.act[3:]])
   x0 = jnp.concatenate([d0.qpos, d0.qvel, d0.act[3:]])
-  A = np.asarray(jax.jacfwd(step_map)(x0))
+  A = np.asarray(jax.jit(jax.jacfwd(step_map))(x0))
   ev = np.abs(np.linalg.eigvals(A))
   assert ev.max() < 1.0 + 1e-6, f"largest |eigenvalue| of the step map {ev.max():.4f}"
 

@@ -72,32 +72,41 @@ def test_collapse_at_low_tension(design, solve):
 GRAD_FIELDS = ("spring_k", "central_bend", "d_fix", "distal_mass", "mu_hole")
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("field", GRAD_FIELDS)
-def test_implicit_gradient_matches_central_differences(design, field):
-  """d(holder x under load)/d(scale of field) by custom_root vs central finite differences."""
+@pytest.fixture(scope="module")
+def implicit_gradients(design):
+  """d(holder x under load, mm + tendon 1's tension, N)/d(scale of each of GRAD_FIELDS): the implicit
+  (custom_root) gradient, one compile for all fields, and central differences from one compiled forward."""
   load = jnp.array([1.0, 0.3, 0.2])
   slide = jnp.array([0.8, -0.6, 0.3, 0.0])  # quasi-static sliding so that friction acts
-  motor = statics.pretension(design, 3.0).motor_pos
+  motor = jax.jit(lambda p: statics.pretension(p, 3.0).motor_pos)(design)
 
-  def out(scale):
-    v = jnp.asarray(getattr(design, field))
-    p = design.replace(**{field: v * scale})
+  def out(scales):
+    p = design.replace(**{k: jnp.asarray(getattr(design, k)) * scales[i] for i, k in enumerate(GRAD_FIELDS)})
     eq = statics.equilibrium(p, motor, f_ext=load, slide=slide)
     return statics.holder_position(p, eq)[0] * 1e3 + eq.tension[0]  # mm + N: pose and tension both checked
 
-  g = float(jax.jit(jax.grad(out))(1.0))
-  f = jax.jit(out)
+  one = jnp.ones(len(GRAD_FIELDS))
+  g = np.asarray(jax.jit(jax.grad(out))(one))
   h = 1e-4
-  fd = (float(f(1.0 + h)) - float(f(1.0 - h))) / (2 * h)
-  assert abs(g - fd) <= 1e-5 * max(abs(fd), 1e-3), f"d/d{field}: implicit {g:.10g} vs central FD {fd:.10g}"
+  steps = jnp.concatenate([one + h * jnp.eye(len(GRAD_FIELDS)), one - h * jnp.eye(len(GRAD_FIELDS))])
+  f = np.asarray(jax.jit(jax.vmap(out))(steps))
+  return g, (f[:len(GRAD_FIELDS)] - f[len(GRAD_FIELDS):]) / (2 * h)
+
+
+@pytest.mark.parametrize("field", GRAD_FIELDS)
+def test_implicit_gradient_matches_central_differences(implicit_gradients, field):
+  """d(holder x under load)/d(scale of field) by custom_root vs central finite differences."""
+  grad, fd = implicit_gradients
+  i = GRAD_FIELDS.index(field)
+  g, d = float(grad[i]), float(fd[i])
+  assert abs(g - d) <= 1e-5 * max(abs(d), 1e-3), f"d/d{field}: implicit {g:.10g} vs central FD {d:.10g}"
 
 
 @pytest.mark.slow
 def test_linear_stiffness_matches_push_slope(design):
   """T1's slope at small deflection equals the compliance from the autodiff stiffness matrix."""
   p = params.ideal(design)
-  eq0 = statics.pretension(p, 3.0)
+  eq0 = jax.jit(statics.pretension)(p, 3.0)
   x0 = jnp.concatenate([eq0.B_o, eq0.rotvec])
   d = jnp.array([1.0, 0.0, 0.0])
   D_h = geometry.D_holder(p)
@@ -112,7 +121,7 @@ def test_linear_stiffness_matches_push_slope(design):
     dx = jnp.linalg.solve(J, -g)
     return jax.jvp(lambda x: statics.pose(x)[0] + statics.pose(x)[1] @ D_h, (x0,), (dx,))[1]
 
-  k_lin = 1.0 / float(jnp.dot(d, point_disp(d)))
+  k_lin = 1.0 / float(jnp.dot(d, jax.jit(point_disp)(d)))
   start = statics.holder_position(p, eq0)
   _, force = jax.jit(lambda p: statics.pushed(p, eq0.motor_pos, d, 1e-5, start, x0=x0))(p)
   k_push = float(force) / 1e-5
