@@ -108,6 +108,12 @@ def loop_setup(calibrated, pose_map, compensator, cfg=control.LoopConfig()):
   return ls.control_setup(calibrated, pose_map[0], compensator[0], cfg=cfg, t1_points=6)
 
 
+@pytest.fixture(scope="module")
+def base_setup(calibrated, pose_map, compensator):
+  """`loop_setup` built once (its T1 and start state); tests change its cfg with `.replace(cfg=...)`."""
+  return loop_setup(calibrated, pose_map, compensator)
+
+
 def at_preload(setup, tension0=4.0):
   """setup started at rest under tension0 N, its stiffness model's operating point moved there."""
   d0 = st.start_state(setup.plant, setup.m, tension0)
@@ -115,11 +121,11 @@ def at_preload(setup, tension0=4.0):
 
 
 @pytest.fixture(scope="module")
-def short_loop(calibrated, pose_map, compensator):
+def short_loop(base_setup):
   """A 1 s closed loop under a 2 Hz, 4 mm disturbance, with a 10-sample window; the loss is the relative
   error of the two loading half cycles' stiffness against the target."""
   cfg = control.LoopConfig(window=10, quantize=False)  # ADC rounding has no derivative; FD would see its steps
-  setup = at_preload(loop_setup(calibrated, pose_map, compensator, cfg))
+  setup = at_preload(base_setup.replace(cfg=cfg))
   setup = setup.replace(gains=setup.gains.replace(ki=jnp.asarray(0.3)))
   nets = setup.nets
   dist = control.t3_disturbance(0.004, 2.0)
@@ -148,18 +154,19 @@ def test_closed_loop_runs_finite_and_excites_the_estimator(short_loop):
 
 
 @pytest.mark.slow
-def test_period_averaged_tensions_track_the_arm_force_better(calibrated, pose_map, compensator):
+def test_period_averaged_tensions_track_the_arm_force_better(base_setup):
   """The loop senses the tensions averaged over each control period (`LoopConfig.average_tensions`): the
   capstan friction chatters within a period while the motion is slow, and the last step alone aliases that
   into the force estimate. Over 2 s of a breath-like push (0.25 Hz) the estimated force must follow the arm's
   force more closely with the average."""
-  setup = at_preload(loop_setup(calibrated, pose_map, compensator))
+  setup = at_preload(base_setup)
   dist = control.t3_disturbance(0.004, 0.25)
 
   def force_error(average):
     cfg = control.LoopConfig(window=10, average_tensions=average)
-    _, rec = control.closed_loop(setup.replace(cfg=cfg), dist, jnp.array([300.0]), jax.random.PRNGKey(0),
-                                 segment=2.0, n_periods=40)
+    run = jax.jit(lambda s: control.closed_loop(s, dist, jnp.array([300.0]), jax.random.PRNGKey(0), segment=2.0,
+                                                n_periods=40, remat=False)[1])
+    rec = run(setup.replace(cfg=cfg))
     # F_e is sensed at the start of a period, the arm force recorded at its end: pair each with the previous record
     e = np.asarray(rec.F_e[1:, 0]) - np.asarray(rec.force[:-1])
     return float(np.std(e))
@@ -181,9 +188,9 @@ def test_closed_loop_gradient_matches_central_differences(short_loop):
 
 
 @pytest.mark.slow
-def test_scenarios_flag_rows_on_their_own(calibrated, pose_map, compensator):
+def test_scenarios_flag_rows_on_their_own(base_setup):
   """A scenario with an absurd (diverging) amplitude is flagged; its neighbours' metrics are bit-identical."""
-  setup = loop_setup(calibrated, pose_map, compensator)
+  setup = base_setup
   s = scenarios.draw(jax.random.PRNGKey(5), 3, 1.0)
   run = jax.jit(jax.vmap(lambda s: scenarios.run(setup, s, 1.0)))
   clean = run(s)
@@ -209,11 +216,11 @@ def test_tension_quantisation_passes_gradients_straight_through(calibrated):
 
 
 @pytest.mark.slow
-def test_gain_gradient_through_the_smoothed_plant_matches_central_differences(calibrated, pose_map, compensator):
+def test_gain_gradient_through_the_smoothed_plant_matches_central_differences(base_setup):
   """`tune.smoothed`: the exact gradient of a 1 s closed-loop stiffness loss w.r.t. the log-gains, through the
   whole loop (no truncation), against central differences on the same smoothed plant."""
   from jaxtensegrity import tune
-  setup = loop_setup(calibrated, pose_map, compensator, control.LoopConfig(window=10, quantize=False))
+  setup = base_setup.replace(cfg=control.LoopConfig(window=10, quantize=False))
   setup = at_preload(tune.smoothed_setup(setup))
   dist = control.t3_disturbance(0.004, 2.0)
   z0 = tune.to_log(control.default_gains().replace(ki=jnp.asarray(0.3)))
