@@ -207,11 +207,11 @@ def test_tension_quantisation_passes_gradients_straight_through(calibrated):
   p = calibrated
   read = lambda T: sensors.tensions(p, T, jnp.zeros(4), jax.random.PRNGKey(0))
   T = jnp.array([2.0, 3.0, 4.0, 5.0])
-  r = read(T)
+  r = jax.jit(read)(T)
   step = float(p.tension_resolution)
   np.testing.assert_allclose(np.asarray(r) / step, np.round(np.asarray(r) / step), atol=1e-9,
                              err_msg="readings lie on the ADC grid")
-  J = jax.jacfwd(read)(T)
+  J = jax.jit(jax.jacfwd(read))(T)
   assert float(jnp.max(jnp.abs(jnp.diag(J)))) > 0.1, "rounding must not cut the reading's derivative"
 
 
