@@ -6,12 +6,14 @@ model, the start state, the gains, the feedback mode).
 """
 
 import os
+import warnings
 
 from jaxtensegrity import control, experiments
 from jaxtensegrity.params import JointParams
 from tendonsim.learn import checkpoint
 from tendonsim.learn import tensegrity as lt
 from tendonsim import progress as progress_
+from tendonsim import pytree_io
 
 MAP_NAMES = ("pose_map", "compensator")  # the checkpoints' directory (and .npz entry) names
 
@@ -39,16 +41,40 @@ def save_maps(out_dir: str, epochs: int, pose, comp, pose_rep: dict, comp_rep: d
   checkpoint.save(os.path.join(out_dir, "compensator"), epochs, comp, comp.config, {"report": comp_rep})
 
 
-def restore_maps(models: str, dtype: str | None = None):
+class OtherPlant(UserWarning):
+  """Networks restored for a plant other than the one they were trained on."""
+
+
+def plant_check(extras: dict, p: JointParams) -> str:
+  """"" when every checkpoint's recorded plant (`plant_hash`, written at training) is p, else a sentence saying
+  which were trained on another parameter set or do not record theirs. extras: {map name: checkpoint extra}."""
+  here = pytree_io.content_hash(p)
+  found = {name: (e.get("report") or {}).get("plant_hash") or e.get("plant_hash") for name, e in extras.items()}
+  other = [f"{n} ({h})" for n, h in found.items() if h is not None and h != here]
+  unknown = [n for n, h in found.items() if h is None]
+  parts = ([f"trained on another parameter set: {', '.join(other)}, this plant {here}"] if other else []) + \
+          ([f"no recorded plant: {', '.join(unknown)}"] if unknown else [])
+  return "; ".join(parts)
+
+
+def restore_maps(models: str, dtype: str | None = None, p: JointParams | None = None):
   """(pose, comp, origin) from a directory of pose_map/ and compensator/ checkpoints, or from an .npz export of
-  them (`learn.checkpoint.export_npz`). origin: one line saying where they came from."""
+  them (`learn.checkpoint.export_npz`). origin: one line saying where they came from. With the plant p, networks
+  trained on another parameter set (or not saying which) are named in origin and warned of (`OtherPlant`)."""
   if models.endswith(".npz"):
     pose, comp = checkpoint.import_npz(models, MAP_NAMES, dtype)
+    extras = {name: {} for name in MAP_NAMES}
   else:
-    pose, _, _ = checkpoint.restore(os.path.join(models, "pose_map"), dtype=dtype)
-    comp, _, _ = checkpoint.restore(os.path.join(models, "compensator"), dtype=dtype)
+    pose, _, pose_extra = checkpoint.restore(os.path.join(models, "pose_map"), dtype=dtype)
+    comp, _, comp_extra = checkpoint.restore(os.path.join(models, "compensator"), dtype=dtype)
+    extras = {"pose_map": pose_extra, "compensator": comp_extra}
   inputs = {v: k for k, v in lt.POSE_INPUTS.items()}.get(pose.config.in_dim, "?")
-  return pose, comp, f"restored from {models} (pose map inputs {inputs})"
+  origin = f"restored from {models} (pose map inputs {inputs})"
+  mismatch = plant_check(extras, p) if p is not None else ""
+  if mismatch:
+    warnings.warn(f"networks in {models}: {mismatch}", OtherPlant, stacklevel=2)
+    origin += f"; {mismatch}"
+  return pose, comp, origin
 
 
 def estimators(p: JointParams, *, models: str | None = None, seed: int = 0, pose_inputs: str = "imu+tension",
@@ -57,7 +83,7 @@ def estimators(p: JointParams, *, models: str | None = None, seed: int = 0, pose
   default size, the pose map's inputs from pose_inputs). dtype "float32" needs `models` (the networks are
   trained in float64): ValueError otherwise."""
   if models:
-    return restore_maps(models, dtype)
+    return restore_maps(models, dtype, p)
   if dtype == "float32":
     raise ValueError("float32 estimators must be restored from trained checkpoints (models)")
   pose, comp, _, _ = train_maps(p, seed, lt.TrainSettings(), pose_inputs=pose_inputs, progress=progress)

@@ -15,6 +15,7 @@ from jaxtensegrity.params import JointParams
 from tendonsim.learn import checkpoint, nets, train
 from tendonsim.learn import tensegrity as lt
 from tendonsim import progress as progress_
+from tendonsim import pytree_io
 
 
 @dataclasses.dataclass(frozen=True)
@@ -45,6 +46,7 @@ def run(p: JointParams, job: Job, meta: dict, progress=None):
   """Trains (or resumes) the job's network on plant p; checkpoints carry meta. Returns (model, report,
   epoch resumed from)."""
   x, y, in_dim, out_dim, truth = data(p, job)
+  meta = {**meta, "plant_hash": pytree_io.content_hash(p)}  # `learn.setup.restore_maps` compares it
   s = job.settings
   cfg = nets.NetConfig(in_dim=in_dim, out_dim=out_dim, hidden=s.hidden, layers=s.layers, activation=s.activation,
                        name=job.network)

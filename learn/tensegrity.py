@@ -20,6 +20,7 @@ import numpy as np
 from jaxtensegrity import datasets
 from jaxtensegrity.params import JointParams
 from tendonsim.learn import nets, train
+from tendonsim import pytree_io
 
 POSE_OUT = 3
 COMP_IN, COMP_OUT = 19, 3
@@ -111,7 +112,7 @@ def train_pose_map(p: JointParams, seed: int, settings: TrainSettings = TrainSet
   val = np.asarray(hist["val_indices"], dtype=int)
   truth = train.evaluate(model, x[val], data.z_true[ok][val])
   err = np.linalg.norm(np.asarray(model(jnp.asarray(x[val]))) - data.z_true[ok][val], axis=1)
-  report = {"inputs": inputs, "samples": int(ok.sum()), "collapsed": int((~ok).sum()), "held_out": int(val.size),
+  report = {"inputs": inputs, "plant_hash": pytree_io.content_hash(p), "samples": int(ok.sum()), "collapsed": int((~ok).sum()), "held_out": int(val.size),
             "held_out_rmse_3d_m": float(np.sqrt(np.mean(err ** 2))), "held_out_max_3d_m": float(err.max()),
             "held_out_vs_truth": truth, "final_train_loss": hist["train_loss"][-1],
             "final_val_loss": hist["val_loss"][-1], "settings": dataclasses.asdict(settings)}
@@ -146,8 +147,8 @@ def train_compensator(p: JointParams, p_ctrl: JointParams, pose_model, seed: int
   val = np.asarray(hist["val_indices"], dtype=int)
   raw = np.linalg.norm(y[val], axis=1)  # |F_e - F_hat|: Eq. (3)'s error
   left = np.linalg.norm(np.asarray(model(jnp.asarray(x[val]))) - y[val], axis=1)
-  report = {"samples": int(ok.sum()), "collapsed": int((~ok).sum()), "held_out": int(val.size),
-            "eq3_force_error_rms_N": float(np.sqrt(np.mean(raw ** 2))),
+  report = {"plant_hash": pytree_io.content_hash(p), "samples": int(ok.sum()), "collapsed": int((~ok).sum()),
+            "held_out": int(val.size), "eq3_force_error_rms_N": float(np.sqrt(np.mean(raw ** 2))),
             "eq4_force_error_rms_N": float(np.sqrt(np.mean(left ** 2))),
             "final_train_loss": hist["train_loss"][-1], "final_val_loss": hist["val_loss"][-1],
             "settings": dataclasses.asdict(settings)}

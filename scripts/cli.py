@@ -10,6 +10,7 @@ Bad input ends with a one-line `error: ...` and exit status 2.
 
 import argparse
 import sys
+import warnings
 
 from tendonsim.scripts import design_cmd, frontend, params_cmd, replay_cmd, reproduce_cmd, sweep_cmd, sysid_cmd, train_cmd, tune_cmd
 from tendonsim.errors import InputError, OutputExists
@@ -44,8 +45,13 @@ def _parser() -> argparse.ArgumentParser:
   return cliargs.harden(ap)  # finite floats, bounded seeds, positive counts; one-line argparse errors
 
 
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+  print(f"warning: {message}", file=sys.stderr if file is None else file)
+
+
 def main(argv=None) -> int:
   args = _parser().parse_args(argv)
+  warnings.showwarning = _one_line_warning  # a library warning is one line for a user, without a source path
   try:
     return HANDLERS[args.command](args)
   except OutputExists as e:

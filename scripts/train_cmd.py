@@ -156,7 +156,7 @@ def _end_to_end(args, p, progress) -> int:
   if args.networks == "both":  # the pose map trained with it, beside the compensator (the input map is kept)
     pose_dir = os.path.join(args.out, "end_to_end_pose_map")
     checkpoint.save(pose_dir, args.steps, nets.merge(pose, params["pose"], nets.split(pose)[2]), pose.config,
-                    {"end_to_end_from": os.path.abspath(args.pose_map)})
+                    {"end_to_end_from": os.path.abspath(args.pose_map), "plant_hash": pytree_io.content_hash(p)})
   pytree_io.write_atomic(os.path.join(args.out, "end_to_end.json"), pytree_io.dumps(report), overwrite=True)
   plots.end_to_end_curves(os.path.join(args.out, "end_to_end.png"), report, before, after)
   b, a = report["supervised"]["stiffness_rel_rmse"], report["end_to_end"]["stiffness_rel_rmse"]

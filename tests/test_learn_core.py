@@ -237,3 +237,25 @@ def test_last_layer_fine_tuning_moves_only_the_output_layers_of_the_trained_netw
     e2e.trainable_labels(params, "first")
   with pytest.raises(ValueError, match="networks"):
     e2e.trainable_labels(params, "last", "pose")
+
+
+def test_restored_networks_say_when_they_were_trained_on_another_plant(tmp_path):
+  """`learn.setup.restore_maps` compares the plant each checkpoint was trained on (its `plant_hash`) with the plant
+  it will run on: the same set restores quietly, another set warns (`OtherPlant`) and says so in the origin line."""
+  import warnings
+
+  from jaxtensegrity import params
+  from tendonsim.learn import setup as ls
+  from tendonsim import pytree_io
+  design, calibrated = params.design(), params.calibrated()
+  x7, x19, y = np.ones((4, 7)), np.ones((4, 19)), np.zeros((4, 3))
+  make = lambda n, x: nets.make(nets.NetConfig(in_dim=x.shape[1], out_dim=3, hidden=4, layers=1, name=n), x, y, 0)
+  rep = {"plant_hash": pytree_io.content_hash(design)}
+  ls.save_maps(str(tmp_path), 1, make("pose_map", x7), make("compensator", x19), rep, rep)
+  with warnings.catch_warnings():
+    warnings.simplefilter("error")
+    _, _, origin = ls.restore_maps(str(tmp_path), p=design)
+  assert "another parameter set" not in origin, origin
+  with pytest.warns(ls.OtherPlant, match="another parameter set"):
+    _, _, origin = ls.restore_maps(str(tmp_path), p=calibrated)
+  assert pytree_io.content_hash(calibrated) in origin and rep["plant_hash"] in origin, origin
