@@ -138,7 +138,7 @@ class Record:
   tension: jax.Array  # (4,) N, true joint-side tensions
   F_e: jax.Array  # (3,) N, estimated applied force
   z_hat: jax.Array  # (3,) m, the pose map's holder position (the K_hat window's samples are F_e and z_hat)
-  z_err: jax.Array  # () m, pose-map error |z - z_true|
+  z_err: jax.Array  # () m, pose-map error |z_hat - z_true| at the sensing instant
   bend: jax.Array  # rad
 
 
@@ -202,6 +202,7 @@ class LoopState:
 
   d: mjx.Data  # physics state
   ts: Any  # tendon state the sensors read (period-averaged tensions when cfg.average_tensions)
+  T_prev: jax.Array  # (4,) N, the tensions the sensors read one period earlier (their rate drives the hinge friction)
   F_buf: jax.Array  # (window, 3) N, estimated forces of the K_hat window
   z_buf: jax.Array  # (window, 3) m, estimated holder positions
   Fa_buf: jax.Array  # (window, 3) N, the arm's force (ground truth window)
@@ -236,10 +237,11 @@ def closed_loop(setup: ControlSetup, dist: Disturbance, targets, key, *, segment
   pose_map = lambda e, f: setup.pose_fn(nets["pose"], e, f)
   comp = lambda x: setup.comp_fn(nets["comp"], x)
 
-  def sense(d, ts, k):
+  def sense(d, ts, T_prev, k):
     k1, k2 = jax.random.split(k)
     _, _, R = _holder(p, d)
-    F_t = sensors.tensions(p, ts.tension, ts.rate, k1, quantize=cfg.quantize)
+    rate = (ts.tension - T_prev) / Tc  # N/s, the tension's rate over the last period: the hinge's friction direction
+    F_t = sensors.tensions(p, ts.tension, rate, k1, quantize=cfg.quantize)
     euler = sensors.imu(p, R, k2)
     return estimator.estimate(p_ctrl, euler, F_t, pose_map, comp, setup.compensation)
 
@@ -259,10 +261,12 @@ def closed_loop(setup: ControlSetup, dist: Disturbance, targets, key, *, segment
   def period(c: LoopState, i):
     d, ts, F_buf, z_buf, Fa_buf, za_buf, integ, s_f, key = (c.d, c.ts, c.F_buf, c.z_buf, c.Fa_buf, c.za_buf,
                                                            c.integ, c.s_f, c.key)
+    T_prev = c.T_prev
     if truncate:
-      d, ts = jax.lax.stop_gradient((d, ts))
+      d, ts, T_prev = jax.lax.stop_gradient((d, ts, T_prev))
     key, k = jax.random.split(key)
-    est = sense(d, ts, k)
+    est = sense(d, ts, T_prev, k)
+    T_sensed = ts.tension
     F_buf = jnp.concatenate([F_buf[1:], est.F_e[None]])
     z_buf = jnp.concatenate([z_buf[1:], est.z[None]])
     k_hat, rms = estimator.window_stiffness(F_buf, z_buf)  # paper Eq. (1)
@@ -285,21 +289,20 @@ def closed_loop(setup: ControlSetup, dist: Disturbance, targets, key, *, segment
       ts = ts.replace(tension=jnp.mean(per_step[0], axis=0), rate=jnp.mean(per_step[1], axis=0))
     h, _, R = _holder(p, d)
     f = push_force(d, (i + 1) * Tc)
-    z_true = h
     rec = Record(t=(i + 1) * Tc, push=displacement(dist, (i + 1) * Tc), deflection=jnp.dot(dirn, h - h0),
                  force=jnp.dot(dirn, f), force_peak=jnp.max(per_step[2]), k_hat=k_hat, k_true=k_true, trust=trust, k_target=k_star, tension_cmd=t_cmd,
-                 tension=t_end, F_e=est.F_e, z_hat=est.z, z_err=jnp.linalg.norm(est.z - z_true),
+                 tension=t_end, F_e=est.F_e, z_hat=est.z, z_err=jnp.linalg.norm(est.z - h_now),
                  bend=jnp.arccos(jnp.clip(R[2, 2], -1.0, 1.0)))
-    return LoopState(d=d, ts=ts, F_buf=F_buf, z_buf=z_buf, Fa_buf=Fa_buf, za_buf=za_buf, integ=integ, s_f=s_f,
-                     key=key), rec
+    return LoopState(d=d, ts=ts, T_prev=T_sensed, F_buf=F_buf, z_buf=z_buf, Fa_buf=Fa_buf, za_buf=za_buf,
+                     integ=integ, s_f=s_f, key=key), rec
 
   body = jax.checkpoint(period) if remat else period
   zero = jnp.zeros(3, d0.qpos.dtype)
   d_init, ts0 = model.step(p, m, d0, d0.ctrl, zero, D_h)  # one step to have a tendon state to sense
-  est0 = sense(d_init, ts0, jax.random.fold_in(key, 1 << 20))
+  est0 = sense(d_init, ts0, ts0.tension, jax.random.fold_in(key, 1 << 20))
   zf = jnp.zeros((), d0.qpos.dtype)
   h_init, _, _ = _holder(p, d_init)
-  carry = LoopState(d=d_init, ts=ts0, F_buf=jnp.broadcast_to(est0.F_e, (cfg.window, 3)),
+  carry = LoopState(d=d_init, ts=ts0, T_prev=ts0.tension, F_buf=jnp.broadcast_to(est0.F_e, (cfg.window, 3)),
                     z_buf=jnp.broadcast_to(est0.z, (cfg.window, 3)), Fa_buf=jnp.zeros((cfg.window, 3), d0.qpos.dtype),
                     za_buf=jnp.broadcast_to(h_init, (cfg.window, 3)), integ=zf, s_f=zf, key=key)
   last, rec = jax.lax.scan(body, carry, jnp.arange(n_periods))
