@@ -13,10 +13,14 @@ object at their junction would be pressed twice at one point.
 Beyond the thesis's model, friction (`contact_mu`, zero reproduces the
 thesis) acts along the surface through a bristle state per contact
 (`friction.bristle`: holds up to mu N without creep, slides at mu N), with
-tangential stiffness `contact_kt` and LuGre damping `contact_ct`. The object's
-rotation is not modelled. Joint torques are moment arm times the perpendicular
-force component (Eq. 16-18), summed per joint (Eq. 19); the object takes the
-opposite forces.
+tangential stiffness `contact_kt` and LuGre damping `contact_ct`. Joint
+torques are moment arm times the perpendicular force component (Eq. 16-18),
+summed per joint (Eq. 19); the object takes the opposite forces, at the
+contact points: a free planar body, whose rotation about the plane normal
+takes the moment of each contact force about its centre. The normal springs
+point through the centre, so only friction turns the object, and the slip
+speed the bristles see includes the object surface's speed from that
+rotation.
 """
 
 import jax
@@ -159,24 +163,33 @@ def finger_points(p: GripperParams, q, side: int, centre):
   return points
 
 
-def relative_velocity(p: GripperParams, q, side: int, centre, qdot, centre_vel):
-  """Contact points (2, 2) of a finger and their velocities relative to the object's centre (2, 2)."""
-  pts, vel = jax.jvp(finger_points(p, q, side, centre), (q,), (qdot,))
-  return pts, vel - centre_vel
+def relative_velocity(p: GripperParams, q, side: int, centre, qdot, centre_vel, omega=0.0):
+  """Contact points (2, 2) of a finger and their velocities (2, 2) relative to the object's material at them.
 
-
-def finger_object(p: GripperParams, q, side: int, centre, qdot, centre_vel, z, dt):
-  """Contact of one finger: (joint torques (2,), force on the object (2,), squeezes (2,)).
-
-  z: (2,) bristle deflections of its proximal and tip contacts.
+  The object moves at centre_vel and turns at omega (rad/s, counter-clockwise
+  about the plane normal): its material at a point r from the centre moves
+  at centre_vel + omega (-r_y, r_x).
   """
-  pts, rel_vel = relative_velocity(p, q, side, centre, qdot, centre_vel)
+  pts, vel = jax.jvp(finger_points(p, q, side, centre), (q,), (qdot,))
+  r = pts - centre
+  return pts, vel - centre_vel - omega * jnp.stack([-r[:, 1], r[:, 0]], axis=1)
+
+
+def finger_object(p: GripperParams, q, side: int, centre, qdot, centre_vel, z, dt, omega=0.0):
+  """Contact of one finger: (joint torques (2,), force (2,) and moment about its centre () on the object,
+  squeezes (2,)).
+
+  z: (2,) bristle deflections of its proximal and tip contacts; omega: the
+  object's angular speed (rad/s, counter-clockwise).
+  """
+  pts, rel_vel = relative_velocity(p, q, side, centre, qdot, centre_vel, omega)
   f, sq = contact_forces(p, pts, centre, rel_vel, z, dt)
   joints, _, _ = frames(p, q, side)
   _, inward = finger_frame(p, side)
   t1 = jnp.sum(_cross(pts - joints[0], f))  # Eq. (16), (18)
   t2 = jnp.sum(ON_JOINT2_MERGED * _cross(pts - joints[1], f))  # Eq. (17)
-  return inward * jnp.stack([t1, t2]), -jnp.sum(f, axis=0), sq  # Eq. (19)
+  moment = -jnp.sum(_cross(pts - centre, f))  # the opposite forces, at the contact points
+  return inward * jnp.stack([t1, t2]), -jnp.sum(f, axis=0), moment, sq  # Eq. (19)
 
 
 def contact_jacobian(p: GripperParams, q, side: int):

@@ -1,7 +1,8 @@
 """The gripper as an MJX model: MJCF built from the parameters, and a step.
 
-Two fingers of two hinges each (q > 0 closes) and an object on two slides, in
-the vertical plane. The three tendons are fixed tendons of the MJCF, per finger
+Two fingers of two hinges each (q > 0 closes) and an object free in the
+vertical plane (two slides and a hinge about the plane normal), a solid
+cylinder of the object's radius and mass. The three tendons are fixed tendons of the MJCF, per finger
 and, through the differential, per carrier (the mean of the two fingers'
 branches); the motors are integrator actuators on the carriers with zero gain,
 so their activation is the motor angle theta and their control the velocity
@@ -29,6 +30,8 @@ from tendonsim import smooth
 from tendonsim.mjx_data import match_step_dtypes
 
 QA, QB, QOBJ = slice(0, 2), slice(2, 4), slice(4, 6)
+QROT = 6  # the object's rotation (rad, counter-clockwise about the plane normal)
+NQ = 7
 OBJECT_BODY = 5
 N_MOTORS = 3
 Z_CONTACT = slice(3, 7)  # contact bristles (m): A proximal, A tip, B proximal, B tip
@@ -91,7 +94,8 @@ def mjcf(p: GripperParams, object_y: float | None = None) -> str:
     <body name="object" pos="0 {oy:.12g} 0">
       <joint name="object_x" type="slide" axis="1 0 0"/>
       <joint name="object_y" type="slide" axis="0 1 0"/>
-      <inertial pos="0 0 0" mass="{float(p.object_mass):.12g}" diaginertia="{_v([0.4 * float(p.object_mass) * R**2] * 3)}"/>
+      <joint name="object_r" type="hinge" axis="0 0 1"/>
+      <inertial pos="0 0 0" mass="{float(p.object_mass):.12g}" diaginertia="{_v(object_inertia(p))}"/>
       <geom type="cylinder" size="{R:.12g} {W:.12g}" rgba="0.9 0.6 0.2 0.6"/>
     </body>
   </worldbody>
@@ -105,6 +109,14 @@ def mjcf(p: GripperParams, object_y: float | None = None) -> str:
 """
 
 
+def object_inertia(p: GripperParams):
+  """Principal moments (3,) kg m^2 of the object, a solid cylinder of radius R and length 2 W (the phalanx width
+  each side of the plane): m (3 R^2 + h^2) / 12 across, m R^2 / 2 about its axis, the plane normal."""
+  m, R, h = p.object_mass, p.object_radius, 2.0 * p.width
+  across = m * (3 * R**2 + h**2) / 12
+  return jnp.stack([across, across, 0.5 * m * R**2])
+
+
 def mj_model(p: GripperParams, object_y=None) -> mujoco.MjModel:
   return mujoco.MjModel.from_xml_string(mjcf(p, object_y))
 
@@ -114,11 +126,12 @@ def put_model(p: GripperParams, object_y=None) -> mjx.Model:
 
 
 def apply_params(m: mjx.Model, p: GripperParams) -> mjx.Model:
-  """Writes masses and gravity of p into the traced model fields (gradients reach them)."""
+  """Writes masses, the object's inertia and gravity of p into the traced model fields (gradients reach them)."""
   mass = m.body_mass.at[jnp.array([1, 2, 3, 4])].set(jnp.tile(jnp.asarray(p.phalanx_mass), 2))
   mass = mass.at[OBJECT_BODY].set(p.object_mass)
+  inertia = m.body_inertia.at[OBJECT_BODY].set(object_inertia(p).astype(m.body_inertia.dtype))
   g = jnp.concatenate([jnp.asarray(p.gravity), jnp.zeros(1)]).astype(m.opt.gravity.dtype)
-  return m.replace(body_mass=mass, opt=m.opt.replace(gravity=g))
+  return m.replace(body_mass=mass, body_inertia=inertia, opt=m.opt.replace(gravity=g))
 
 
 def spring_state(p: GripperParams, theta, qA, qB, qdA, qdB):
@@ -160,14 +173,22 @@ def finger_torques(p: GripperParams, F, q, qd, direction, z_joint, dt):
 ANCHOR_K, ANCHOR_C = 1e4, 20.0  # N/m, N s/m: the fixture that holds a supported object (Exp. 4)
 
 
+def object_load(f_object, dtype):
+  """An external load on the object as (3,): force (2,) at its centre, or force and moment (3,) N, N m."""
+  f = jnp.asarray(f_object, dtype)
+  return f if f.shape[-1] == 3 else jnp.concatenate([f, jnp.zeros(1, dtype)])
+
+
 def generalized_forces(p: GripperParams, d: mjx.Data, anchor=None, f_object=None):
-  """qfrc_applied (6,) from the current state, and a dict of what the protocols read.
+  """qfrc_applied (NQ,) from the current state, and a dict of what the protocols read.
 
   anchor: (2,) position at which a fixture holds the object (Exp. 4's object
-  rests in the set-up); None leaves the object free under gravity.
+  rests in the set-up), at rotation 0 (the fixture grips it at its rim: the
+  same stiffness there); None leaves the object free under gravity.
+  f_object: an external load, (2,) force at the centre or (3,) with a moment.
   """
-  qA, qB, c = d.qpos[QA], d.qpos[QB], d.qpos[QOBJ]
-  vA, vB, vc = d.qvel[QA], d.qvel[QB], d.qvel[QOBJ]
+  qA, qB, c, rot = d.qpos[QA], d.qpos[QB], d.qpos[QOBJ], d.qpos[QROT]
+  vA, vB, vc, omega = d.qvel[QA], d.qvel[QB], d.qvel[QOBJ], d.qvel[QROT]
   dt = p.timestep
   x, _ = spring_state(p, d.act[:N_MOTORS], qA, qB, vA, vB)
   F = springs.force(p, x)
@@ -176,16 +197,19 @@ def generalized_forces(p: GripperParams, d: mjx.Data, anchor=None, f_object=None
   tA = finger_torques(p, F, qA, vA, direction, zj[:2], dt)
   tB = finger_torques(p, F, qB, vB, direction, zj[2:], dt)
   zc = d.act[Z_CONTACT]
-  cA, fA, sqA = contact.finger_object(p, qA, -1, c, vA, vc, zc[:2], dt)
-  cB, fB, sqB = contact.finger_object(p, qB, 1, c, vB, vc, zc[2:], dt)
-  f_obj = fA + fB + contact.palm_force(p, c)
+  cA, fA, mA, sqA = contact.finger_object(p, qA, -1, c, vA, vc, zc[:2], dt, omega)
+  cB, fB, mB, sqB = contact.finger_object(p, qB, 1, c, vB, vc, zc[2:], dt, omega)
+  f_obj = fA + fB + contact.palm_force(p, c)  # the palm is frictionless: its force points through the centre
+  moment = mA + mB
   if anchor is not None:  # a stiff fixture carries the object's weight and holds it in place
     f_obj = f_obj - p.object_mass * jnp.asarray(p.gravity) - ANCHOR_K * (c - anchor) - ANCHOR_C * vc
+    moment = moment - p.object_radius**2 * (ANCHOR_K * rot + ANCHOR_C * omega)
+  load = jnp.concatenate([f_obj, moment[None]])
   if f_object is not None:
-    f_obj = f_obj + f_object
-  qfrc = jnp.concatenate([tA + cA, tB + cB, f_obj])
+    load = load + object_load(f_object, load.dtype)
+  qfrc = jnp.concatenate([tA + cA, tB + cB, load])
   info = {"x": x, "F": F, "contact_A": jnp.linalg.norm(fA), "contact_B": jnp.linalg.norm(fB),
-          "squeeze": jnp.concatenate([sqA, sqB])}
+          "squeeze": jnp.concatenate([sqA, sqB]), "moment": moment}
   return qfrc, info
 
 
@@ -193,13 +217,13 @@ def bristles_next(p: GripperParams, d: mjx.Data, qvel_new):
   """Bristle states (N_ACT - N_MOTORS,) after a step: positions and capacities of its start, velocities of its end."""
   dt = p.timestep
   qA, qB, c = d.qpos[QA], d.qpos[QB], d.qpos[QOBJ]
-  vA, vB, vc = qvel_new[QA], qvel_new[QB], qvel_new[QOBJ]
+  vA, vB, vc, omega = qvel_new[QA], qvel_new[QB], qvel_new[QOBJ], qvel_new[QROT]
   x, xdot = spring_state(p, d.act[:N_MOTORS], qA, qB, vA, vB)
   F = springs.force(p, x)
   zc = d.act[Z_CONTACT]
   zs = []
   for q, v, side, z in ((qA, vA, -1, zc[:2]), (qB, vB, 1, zc[2:])):
-    pts, rel = contact.relative_velocity(p, q, side, c, v, vc)
+    pts, rel = contact.relative_velocity(p, q, side, c, v, vc, omega)
     zs.append(contact.bristles_next(p, pts, c, rel, z, dt))
   z_line = _line_bristle(p, d.act[Z_LINE], -dt * xdot)  # hauling in: the line moves towards its spring
   cap = bushing_capacity(p, F)
@@ -211,7 +235,7 @@ def bristles_next(p: GripperParams, d: mjx.Data, qvel_new):
 
 def step(p: GripperParams, m: mjx.Model, d: mjx.Data, ctrl, anchor=None, f_object=None, qfrc_extra=None):
   """One physics step: forces from the state, MuJoCo's Euler step, then the bristle update. ctrl: (3,) motor speeds;
-  qfrc_extra: optional (6,) generalized force added (a test rig's torques)."""
+  qfrc_extra: optional (NQ,) generalized force added (a test rig's torques)."""
   qfrc, info = generalized_forces(p, d, anchor, f_object)
   if qfrc_extra is not None:
     qfrc = qfrc + qfrc_extra
@@ -222,11 +246,14 @@ def step(p: GripperParams, m: mjx.Model, d: mjx.Data, ctrl, anchor=None, f_objec
 
 
 def make_data(p: GripperParams, m: mjx.Model, qA=None, qB=None, obj=None, theta=None) -> mjx.Data:
+  """Data at rest: finger joints qA, qB (2,), the object at obj ((2,) centre at rotation 0, or (3,) with its
+  rotation), motor angles theta (3,); the bristles relaxed."""
   d = mjx.make_data(m)
   dt = d.qpos.dtype
   qA = jnp.zeros(2) if qA is None else qA
   qB = qA if qB is None else qB
-  obj = jnp.zeros(2) if obj is None else obj
+  obj = jnp.zeros(3) if obj is None else jnp.asarray(obj)
+  obj = obj if obj.shape[-1] == 3 else jnp.concatenate([obj, jnp.zeros(1, obj.dtype)])
   theta = jnp.zeros(3) if theta is None else theta
   act = jnp.concatenate([jnp.asarray(theta, dt), jnp.zeros(N_ACT - N_MOTORS, dt)])  # bristles start relaxed
   d = d.replace(qpos=jnp.concatenate([qA, qB, obj]).astype(dt), act=act)

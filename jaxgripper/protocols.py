@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxgripper import control, friction, kinematics, model, springs
+from jaxgripper import contact, control, friction, kinematics, model, springs
 from jaxgripper.params import GripperParams
 
 G1_FORCES = (10.0, 35.0, 60.0, 85.0, 110.0)  # N
@@ -57,6 +57,7 @@ class Trace:
   qA: jax.Array
   qB: jax.Array
   obj: jax.Array
+  rot: jax.Array  # (n,) rad, the object's rotation (counter-clockwise)
   F: jax.Array
   contact: jax.Array
   k: jax.Array  # (n, 2) Eq. (11) stiffness at the measured state
@@ -67,12 +68,12 @@ def closed_loop(p: GripperParams, m, d0, setpoints, anchor=None, f_object=None):
 
   setpoints: a Setpoint pytree with a leading axis (one per cycle). anchor:
   see `model.generalized_forces`. f_object:
-  optional (cycles, 2) external force on the object. Returns (final data, Trace per cycle).
+  optional (cycles, 2) external force on the object's centre, or (cycles, 3) with a moment (N m). Returns (final data, Trace per cycle).
   """
   m = model.apply_params(m, p)
   sub = int(round(p.control_period / p.timestep))
   n = setpoints.f_st.shape[0]
-  f_object = jnp.zeros((n, 2), d0.qpos.dtype) if f_object is None else f_object
+  f_object = jnp.zeros((n, 3), d0.qpos.dtype) if f_object is None else f_object
 
   def measure(d):
     qA, qB = d.qpos[model.QA], d.qpos[model.QB]
@@ -91,13 +92,13 @@ def closed_loop(p: GripperParams, m, d0, setpoints, anchor=None, f_object=None):
     d, info = jax.lax.scan(phys, d, None, length=sub)
     theta = d.act[:model.N_MOTORS]
     k = kinematics.stiffness_closed_form(p, theta, 0.5 * (d.qpos[model.QA] + d.qpos[model.QB]))
-    rec = (d.qpos[model.QA], d.qpos[model.QB], d.qpos[model.QOBJ], info["F"][-1],
+    rec = (d.qpos[model.QA], d.qpos[model.QB], d.qpos[model.QOBJ], d.qpos[model.QROT], info["F"][-1],
            jnp.stack([info["contact_A"][-1], info["contact_B"][-1]]), k)
     return (d, new_meas), rec
 
-  (dN, _), (qA, qB, obj, F, con, k) = jax.lax.scan(cycle, (d0, measure(d0)), (setpoints, f_object))
+  (dN, _), (qA, qB, obj, rot, F, con, k) = jax.lax.scan(cycle, (d0, measure(d0)), (setpoints, f_object))
   t = p.control_period * jnp.arange(1, n + 1)
-  return dN, Trace(t=t, qA=qA, qB=qB, obj=obj, F=F, contact=con, k=k)
+  return dN, Trace(t=t, qA=qA, qB=qB, obj=obj, rot=rot, F=F, contact=con, k=k)
 
 
 G4_OBJECT = {"object_radius": 0.025, "object_a": 2e5, "object_b": 1000.0}  # 50 mm foam ball, ~1 N/mm, stiffening
@@ -236,31 +237,48 @@ def normals(p: GripperParams, squeeze):
 
 
 def hold_phase(p: GripperParams, m, d0, f_object, steps: int):
-  """Physics steps with the motors stopped and an external force f_object(t) (2,) on the free object.
+  """Physics steps with the motors stopped and an external load f_object(t) ((2,) force at the centre or (3,)
+  with a moment) on the free object.
 
-  Returns the object's trace (steps, 2) and the contacts' normal forces (steps, 4)."""
+  Returns the object's trace (steps, 3): centre and rotation, and the contacts' normal forces (steps, 4)."""
   m = model.apply_params(m, p)
 
   def body(d, i):
     d, info = model.step(p, m, d, jnp.zeros(3), None, f_object(i * p.timestep))
-    return d, (d.qpos[model.QOBJ], normals(p, info["squeeze"]))
+    return d, (d.qpos[model.QOBJ.start:model.QROT + 1], normals(p, info["squeeze"]))
   _, (obj, nrm) = jax.lax.scan(body, d0, jnp.arange(steps))
   return obj, nrm
 
 
 STATIC_RAMP_S = 0.2  # s over which the static-hold load is applied
+TWIST_START, TWIST_S = 0.5, 0.02  # s after the ramp, s: the static hold's moment pulse
+
+
+def friction_moment(p: GripperParams, d):
+  """The largest friction moment (N m) the contacts can put on the object about its centre: mu N |r| summed."""
+  c = d.qpos[model.QOBJ]
+  nrm = normals(p, model.generalized_forces(p, d)[1]["squeeze"])
+  arms = []
+  for q, side in ((d.qpos[model.QA], -1), (d.qpos[model.QB], 1)):
+    pts = contact.finger_points(p, q, side, c)(q)
+    arms.append(jnp.linalg.norm(pts - c, axis=1))
+  return p.contact_mu * jnp.sum(nrm * jnp.concatenate(arms))
 
 
 def static_hold(p: GripperParams, m, load_factor, grasp_force: float = 2.0, hold_time: float = 5.0,
-                grasp_time: float = 1.5):
+                grasp_time: float = 1.5, twist=0.0):
   """Both sides of the friction law on a free object (no fixture).
 
   The fingers pinch the object on their straight middle faces (parallel, so
   the normals are horizontal and only friction carries vertical load), the
   set-up lets go and the motors stop. A vertical load (weight plus an external
   force) ramped to load_factor x the slip load mu (sum of normal forces at
-  release) over STATIC_RAMP_S is then held for hold_time.
-  Returns (drift of the object after the ramp (m), its largest displacement (m), slip load (N), trace).
+  release) over STATIC_RAMP_S is then held for hold_time. twist: an
+  off-centre push's moment about the centre, as a factor on `friction_moment`
+  at release (counter-clockwise positive), for TWIST_S from TWIST_START after
+  the ramp (the push's force itself is left out).
+  Returns (drift of the object after the ramp (m), its largest displacement (m), slip load (N), trace: the
+  object's centre and rotation (steps, 3) and the normal forces).
   """
   y0 = -(p.L1 + 0.5 * p.L2)
   d0 = model.make_data(p, m, jnp.array([-0.15, 0.0]), None, jnp.array([0.0, y0]),
@@ -271,14 +289,16 @@ def static_hold(p: GripperParams, m, load_factor, grasp_force: float = 2.0, hold
   slip_load = p.contact_mu * jnp.sum(normals(p, info["squeeze"]))
   weight = -p.object_mass * p.gravity[1]
   extra = load_factor * slip_load - weight  # downward external force on top of the weight
+  moment = twist * friction_moment(p, d1)
 
   def f_object(t):
-    return jnp.stack([0.0 * t, -jnp.clip(t / STATIC_RAMP_S, 0.0, 1.0) * extra])
+    on = (t >= STATIC_RAMP_S + TWIST_START) & (t < STATIC_RAMP_S + TWIST_START + TWIST_S)
+    return jnp.stack([0.0 * t, -jnp.clip(t / STATIC_RAMP_S, 0.0, 1.0) * extra, jnp.where(on, moment, 0.0)])
   steps = int(round((STATIC_RAMP_S + hold_time) / p.timestep))
   obj, nrm = hold_phase(p, m, d1, f_object, steps)
   i0 = int(round(STATIC_RAMP_S / p.timestep))
-  disp = jnp.linalg.norm(obj - d1.qpos[model.QOBJ], axis=1)
-  drift = jnp.linalg.norm(obj[-1] - obj[i0])
+  disp = jnp.linalg.norm(obj[:, :2] - d1.qpos[model.QOBJ], axis=1)
+  drift = jnp.linalg.norm(obj[-1, :2] - obj[i0, :2])
   return drift, jnp.max(disp), slip_load, (obj, nrm)
 
 
@@ -311,7 +331,7 @@ def g2_loop(p: GripperParams, m, force, cycles: float = 1.25):
     tau = amp * jnp.sin(2 * jnp.pi * t / G2_PERIOD)
     q1, v1 = d.qpos[jnp.array([0, 2])], d.qvel[jnp.array([0, 2])]
     rig = -RIG_K * q1 - RIG_C * v1
-    extra = jnp.stack([rig[0], tau, rig[1], tau, 0.0 * tau, 0.0 * tau])
+    extra = jnp.stack([rig[0], tau, rig[1], tau, 0.0 * tau, 0.0 * tau, 0.0 * tau])
     d, _ = model.step(p, m, d, jnp.zeros(3), far, None, extra)
     return d, None
 

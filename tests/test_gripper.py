@@ -124,7 +124,7 @@ def test_no_constraint_rows_and_c_engine_tendons(gp):
   fwd = jax.jit(lambda d: mjx.forward(mx, d))
   J = np.asarray(kinematics.tendon_jacobian(gp))
   for _ in range(4):
-    q = rng.uniform(-0.3, 1.2, 6)
+    q = rng.uniform(-0.3, 1.2, model.NQ)
     d.qpos[:] = q
     mujoco.mj_forward(m, d)
     dxx = fwd(model.make_data(gp, mx, jnp.asarray(q[:2]), jnp.asarray(q[2:4]), jnp.asarray(q[4:])))

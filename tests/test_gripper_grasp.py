@@ -26,17 +26,26 @@ def test_bristle_holds_below_capacity_and_slides_at_it():
   assert float(friction.bristle_rate(zs, 1e-3, cap, k, w, 6e-4)) < 1e-6, "no bristle rate while sliding"
 
 
-def test_static_hold_both_sides_of_the_friction_law(cal):
+def test_static_hold_both_sides_of_the_friction_law_and_the_object_turns(cal):
   """Free 50 g object on the middle faces: at 0.5 x and 0.9 x its slip load it drifts < 1 mm in 5 s; at 1.2 x it
-  slips."""
+  slips. The centred, symmetric grasp leaves it unrotated; a moment pulse (an off-centre push) below the contacts'
+  friction moment turns it elastically and it returns, one above it turns it for good, the way it was pushed."""
   p = cal.replace(**{k: jnp.asarray(v) for k, v in protocols.G5_OBJECT.items()}, object_mass=jnp.asarray(0.05))
   m = model.put_model(p)
-  run = jax.jit(jax.vmap(lambda lf: protocols.static_hold(p, m, lf, 2.0)[:3]))
-  drift, dmax, slip_load = (np.asarray(x) for x in run(jnp.array([0.5, 0.9, 1.2])))
+  run = jax.jit(jax.vmap(lambda lf, tw: protocols.static_hold(p, m, lf, 2.0, twist=tw)))
+  drift, dmax, slip_load, (obj, _) = run(jnp.array([0.5, 0.9, 1.2, 0.5, 0.5]), jnp.array([0.0, 0.0, 0.0, 0.3, -1.5]))
+  drift, dmax, slip_load, rot = (np.asarray(x) for x in (drift, dmax, slip_load, obj[:, :, 2]))
   assert slip_load[0] > 2.0, f"the pinch must press: slip load {slip_load[0]:.3f} N"
   assert drift[0] < 1e-3, f"held at half the slip load: drift {1e3 * drift[0]:.4f} mm in 5 s"
   assert drift[1] < 1e-3, f"held at 0.9 x the slip load: drift {1e3 * drift[1]:.4f} mm in 5 s"
   assert dmax[2] > 0.05, f"at 1.2 x the slip load the object must slip: moved {1e3 * dmax[2]:.2f} mm"
+  still = np.max(np.abs(rot[:3]))
+  assert still < 1e-9, f"a centred symmetric grasp must not turn the object: {still:.3g} rad"
+  small, big = rot[3], rot[4]
+  assert small.max() > 1e-4 and abs(small[-1]) < 0.05 * small.max(), \
+      f"a pulse at 0.3 x the friction moment: turned {small.max():.3g} rad, {small[-1]:.3g} rad at the end"
+  assert big[-1] < -0.1 and abs(big[-1] - big[-200]) < 1e-3, \
+      f"a pulse at 1.5 x the friction moment (clockwise) must turn it for good: {big[-1]:.4f} rad at the end"
 
 
 def test_stiff_forces_are_stable_at_rest(cal):
@@ -48,7 +57,8 @@ def test_stiff_forces_are_stable_at_rest(cal):
   d0 = model.make_data(p, m, jnp.array([0.03, -0.03]), None, jnp.array([0.0, float(y0)]))
 
   def step_map(x):
-    d = d0.replace(qpos=x[:6], qvel=x[6:12], act=d0.act.at[3:].set(x[12:]))
+    n = model.NQ
+    d = d0.replace(qpos=x[:n], qvel=x[n:2 * n], act=d0.act.at[3:].set(x[2 * n:]))
     d1, _ = model.step(p, m, d, jnp.zeros(3), jnp.array([0.0, float(y0)]))
     return jnp.concatenate([d1.qpos, d1.qvel, d1.act[3:]])
   x0 = jnp.concatenate([d0.qpos, d0.qvel, d0.act[3:]])
@@ -63,7 +73,7 @@ def test_friction_and_contact_gradients_match_central_differences(cal):
   m = model.apply_params(model.put_model(p), p)
   y0 = float(-(p.L1 + 0.5 * p.L2))
   d0 = model.make_data(p, m, jnp.array([0.05, -0.05]), None, jnp.array([0.0, y0 + 1e-3]))
-  d0 = d0.replace(qvel=jnp.array([0.2, -0.1, 0.1, 0.3, 0.01, -0.02]),
+  d0 = d0.replace(qvel=jnp.array([0.2, -0.1, 0.1, 0.3, 0.01, -0.02, 0.5]),  # the object turning too
                   act=d0.act.at[3:].set(jnp.array([1e-4, -2e-4, 1e-4, 3e-4, 2e-5, -3e-5, 1e-5, 1e-3, -2e-3, 5e-4, 1e-4])))
   names = ("contact_mu", "contact_kt", "contact_ct", "object_b", "joint_mu", "joint_stick_k", "route_slip", "stick_width")
   scale = np.array([float(getattr(p, n)) for n in names])
@@ -75,7 +85,7 @@ def test_friction_and_contact_gradients_match_central_differences(cal):
     def body(d, _):
       return model.step(q, mm, d, jnp.array([0.5, -0.3, 0.2]))[0], None
     d, _ = jax.lax.scan(body, d0, None, length=40)
-    return jnp.sum(d.qpos[4:] * jnp.array([3.0, 1.0])) * 1e3 + jnp.sum(d.act[3:] * 1e3)
+    return jnp.sum(d.qpos[4:] * jnp.array([3.0, 1.0, 0.05])) * 1e3 + jnp.sum(d.act[3:] * 1e3)
 
   grad = np.asarray(jax.jit(jax.grad(loss))(jnp.zeros(len(names))))
   f = jax.jit(loss)
