@@ -26,6 +26,34 @@ def _fig(fid, quantity, units, paper, sim, note="", params=None, x=None):
   return f
 
 
+def fig21_grasps(p: GripperParams, m) -> dict:
+  """Thesis Fig. 21's off-centre and envelope grasps (`protocols.fig21_cases`, `grasp_release`) as JSON-ready
+  dicts, with the fingers' outlines and the object's centre at the grasp and at the end."""
+  cases = protocols.fig21_cases(p)
+  batch = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *cases.values())
+  out = jax.jit(jax.vmap(lambda c: protocols.grasp_release(p, m, c)))(batch)
+  tr1, tr2 = out.pop("traces")
+  res = {}
+  for i, (name, case) in enumerate(cases.items()):
+    r = {k: (np.asarray(v[i], float).tolist() if np.ndim(v[i]) else float(v[i])) for k, v in out.items()}
+    r["held"] = bool(out["held"][i])
+    r["case"] = {k: float(getattr(case, k)) for k in ("diameter", "mass", "offset", "height", "proximal_force",
+                                                      "distal_force", "q2")}
+    for when, tr in (("grasp", tr1), ("end", tr2)):
+      r["obj_" + when] = np.asarray(tr.obj[i, -1]).tolist()
+      r["outlines_" + when] = [_outline(p, tr.qA[i, -1], -1), _outline(p, tr.qB[i, -1], 1)]
+    r["t"] = np.concatenate([np.asarray(tr1.t[i]), np.asarray(tr1.t[i, -1] + tr2.t[i])]).tolist()
+    r["rot_trace"] = np.concatenate([np.asarray(tr1.rot[i]), np.asarray(tr2.rot[i])]).tolist()
+    r["y_trace"] = np.concatenate([np.asarray(tr1.obj[i, :, 1]), np.asarray(tr2.obj[i, :, 1])]).tolist()
+    res[name] = r
+  return res
+
+
+def _outline(p: GripperParams, q, side: int):
+  joints, (d1, _), (d2, _) = contact.frames(p, q, side)
+  return np.asarray(jnp.stack([joints[0], joints[1], joints[1] + (p.L2 + p.width) * d2])).tolist()
+
+
 def run(p: GripperParams, seed: int, progress=None):
   del seed  # the gripper protocols draw no noise: the same parameters give the same numbers
   timings, raw, figs = {}, {}, []
@@ -123,10 +151,7 @@ def run(p: GripperParams, seed: int, progress=None):
       jnp.asarray(grid_m.ravel()), jnp.asarray(grid_d.ravel())))
   j50 = diameters.index(2 * protocols.G5_OBJECT["object_radius"])
   _, _, grasp_f, _, (tr1, tr2) = jax.jit(lambda: protocols.g5_hold(p, m5, jnp.asarray(0.4)))()
-  outlines = []
-  for q, side in ((tr1.qA[-1], -1), (tr1.qB[-1], 1)):  # the grasp, just before release
-    joints, (d1, _), (d2, _) = contact.frames(p, q, side)
-    outlines.append(np.asarray(jnp.stack([joints[0], joints[1], joints[1] + (p.L2 + p.width) * d2])).tolist())
+  outlines = [_outline(p, tr1.qA[-1], -1), _outline(p, tr1.qB[-1], 1)]  # the grasp, just before release
   held50, drop50 = held[:, j50], drop[:, j50]
   heaviest = max([mm for mm, h in zip(protocols.G5_MASSES, held50) if h], default=None)
   i400 = protocols.G5_MASSES.index(0.4)
@@ -149,6 +174,27 @@ def run(p: GripperParams, seed: int, progress=None):
                    "(the 10 mm bound is the paper column)"))
   timings["G5"] = time.perf_counter() - t0
   bar.update(1)
+
+  t0 = time.perf_counter()
+  raw["G5"]["fig21"] = fig21 = fig21_grasps(p, m5)
+  off, env = fig21["off_centre"], fig21["envelope"]
+  angles = lambda c, when: c["qA_" + when] + c["qB_" + when]
+  figs.append(_fig("G5.offcentre_drop", "drop of a 30 mm, 200 g object placed 10 mm off centre, 5 s after release",
+                   "m", 0.01, off["drop"], f"thesis Fig. 21: off-centre objects were grasped; q1 at the grasp A "
+                   f"{off['qA_grasp'][0]:.3f}, B {off['qB_grasp'][0]:.3f} rad (the differential's common mode); "
+                   f"the object turned {np.degrees(off['rotation']):.1f} deg after release"))
+  figs.append(_fig("G5.offcentre_q", "off-centre pinch: q1, q2 of finger A, then B, 5 s after release", "rad",
+                   [None] * 4, angles(off, "end"), f"at the grasp: {', '.join('%.3f' % v for v in angles(off, 'grasp'))}"))
+  figs.append(_fig("G5.envelope_drop", "drop of G5's 50 mm cylinder (200 g) in an envelope grasp, 5 s after release",
+                   "m", 0.01, env["drop"], "thesis §IV, Fig. 21: desired force on both phalanges; negative: drawn "
+                   "towards the palm"))
+  figs.append(_fig("G5.envelope_contact", "envelope grasp: smallest normal force of the four phalanx contacts, "
+                   "5 s after release", "N", None, float(min(env["normals_end"])),
+                   "both phalanges of both fingers in contact (A proximal, A tip, B proximal, B tip: "
+                   + ", ".join("%.2f" % v for v in env["normals_end"]) + " N)"))
+  figs.append(_fig("G5.envelope_q", "envelope grasp: q1, q2 of finger A, then B, 5 s after release", "rad",
+                   [None] * 4, angles(env, "end"), f"at the grasp: {', '.join('%.3f' % v for v in angles(env, 'grasp'))}"))
+  timings["G5.fig21"] = time.perf_counter() - t0
 
   t0 = time.perf_counter()
   m2 = model.put_model(p)

@@ -231,6 +231,72 @@ def g5_hold(p: GripperParams, m, mass, grasp_time: float = 3.0, hold_time: float
   return held, sag, contact_f, lost_after, (tr1, tr2)
 
 
+@struct.dataclass
+class GraspCase:
+  """One grasp of thesis Fig. 21: the object, where the set-up places it, and the operator's setpoints."""
+
+  diameter: jax.Array  # m
+  mass: jax.Array  # kg
+  offset: jax.Array  # m, centre's x from the centre line (+: towards finger B)
+  height: jax.Array  # m, centre's y (the fingers point down: negative)
+  proximal_force: jax.Array  # N, Eq. (20)'s desired force on the mid-proximal point (0: a pinch)
+  distal_force: jax.Array  # N, on the distal point
+  q2: jax.Array  # rad, joint-2 setpoint of the outer loop; nan: parallel distal phalanges (q2 = -q1)
+
+
+FIG21_MASS = 0.2  # kg: the thesis's products weigh 100-200 g (§I)
+CONTACT_ON = 0.05  # N: a contact carrying less has let go (as g5_hold and the sweep)
+
+
+def fig21_cases(p: GripperParams) -> dict:
+  """The two grasps of Fig. 21 the model runs, on G5's ECOFLEX stiffness (240 N/m per contact), 200 g each.
+
+  off_centre: a 30 mm object placed 10 mm towards finger B at the fingertip-pinch height, pinched (the sweep
+  places objects at most 5 mm off): the differential's common mode must let finger B stop first and A close
+  further. envelope: G5's larger 50 mm cylinder set at 0.8 L1 below the palm, between the proximal phalanges,
+  the operator asking for the pinch force on both phalanges and joint 2 closed inwards to 1 rad (thesis §IV:
+  non-zero desired force on all phalanges gives an envelope grasp; q2 inwards draws the object in).
+  """
+  pinch = control.pinch_force(p, FIG21_MASS)
+  f = lambda *v: GraspCase(*(jnp.asarray(x, jnp.result_type(float)) for x in v))
+  return {"off_centre": f(0.03, FIG21_MASS, 0.01, g4_object_y(p), 0.0, pinch, jnp.nan),
+          "envelope": f(0.05, FIG21_MASS, 0.0, -ENVELOPE_HEIGHT * p.L1, pinch, pinch, ENVELOPE_Q2)}
+
+
+ENVELOPE_HEIGHT = 0.8  # x L1: the envelope object's centre, between the proximal phalanges
+ENVELOPE_Q2 = 1.0  # rad, joint 2 closed round the object
+
+
+def grasp_release(p: GripperParams, m, case: GraspCase, grasp_time: float = 3.0, hold_time: float = G5_HOLD_S):
+  """A Fig. 21 grasp: the fingers start fully opened (q1 at its stop) round the object, which the set-up holds
+  at its place for grasp_time while the controller closes; then the set-up lets go for hold_time.
+
+  Returns a dict: joint angles (2,) of both fingers at release and at the end, the object's rotation and
+  displacement from its place at release, its drop, the normal forces (4,) (A proximal, A tip, B proximal,
+  B tip) at release and at the end, `held` (dropped under 10 mm, both fingers in contact, finite), and
+  the traces of both phases.
+  """
+  p = p.replace(**{k: jnp.asarray(v) for k, v in G5_OBJECT.items()})
+  p = p.replace(object_mass=case.mass, object_radius=0.5 * case.diameter)
+  c0 = jnp.stack([case.offset, case.height])
+  q0 = jnp.stack([jnp.asarray(p.q_min)[0], 0.0 * case.offset])
+  d0 = model.make_data(p, m, q0, None, c0, kinematics.theta_for_cocontraction(p, 2.0))
+  n1 = int(round(grasp_time / p.control_period))
+  n2 = int(round(hold_time / p.control_period))
+  sp = lambda n: control.Setpoint(contact_force=jnp.tile(jnp.stack([case.proximal_force, case.distal_force]), (n, 1)),
+                                  f_st=jnp.zeros(n), q2=jnp.full(n, case.q2))
+  d1, tr1 = closed_loop(p, m, d0, sp(n1), anchor=c0)
+  d2, tr2 = closed_loop(p, m, d1, sp(n2))
+  nrm = lambda d: normals(p, model.generalized_forces(p, d)[1]["squeeze"])
+  drop = tr1.obj[-1, 1] - tr2.obj[-1, 1]
+  contact_f = jnp.min(tr2.contact[-1])
+  held = (drop < 0.01) & (contact_f > CONTACT_ON) & jnp.all(jnp.isfinite(tr2.obj))
+  return {"qA_grasp": d1.qpos[model.QA], "qB_grasp": d1.qpos[model.QB], "qA_end": d2.qpos[model.QA],
+          "qB_end": d2.qpos[model.QB], "rotation": d2.qpos[model.QROT] - d1.qpos[model.QROT],
+          "displacement": d2.qpos[model.QOBJ] - d1.qpos[model.QOBJ], "drop": drop,
+          "normals_grasp": nrm(d1), "normals_end": nrm(d2), "held": held, "traces": (tr1, tr2)}
+
+
 def normals(p: GripperParams, squeeze):
   """Elastic normal forces (..., 4) N of the contacts from their squeezes (thesis §6)."""
   return p.object_a * squeeze**2 + p.object_b * squeeze

@@ -6,11 +6,10 @@ and the slope of the co-contraction ramp after the grasp. The sweep's ramp
 (`sweep.setpoints`) spans the whole hold phase whatever its end value, so it
 has no rate of its own; here the scenario's `f_st_end` is the stiffening
 *requirement* and the controller ramps to it at `ramp_rate` N/s, then holds it.
-Everything else runs as in `sweep.simulate` with `release=False` (the object
-held by the set-up, the sweep's `--supported` mode): released, this model
-loses every grasp within 0.03-0.13 s whatever the gains (8 scenarios of 2.5 s
-under three gain sets, among them both tuned ones), so no gain could change
-the released metrics.
+Everything else runs as in `sweep.simulate`: by default the set-up lets the
+object go after the grasp (`release=True`, Exp. 5), so the gains are tuned
+and judged on a free object; `release=False` keeps the fixture (Exp. 4, the
+sweep's `--supported` mode).
 
 Loss of one scenario (float64), means over the hold-phase
 controller cycles:
@@ -18,6 +17,9 @@ controller cycles:
   + W_Q2 ((q2 - q2 at release) / Q2_SCALE)^2, both fingers      joint-2 drift
   + W_ST (co-contraction shortfall / F_ST_SCALE)^2              stiffening not reached
   + W_LOST ramp(CONTACT_HOLD - contact force) / CONTACT_HOLD     letting go (smooth)
+  + W_SLIP (ramp(y at release - y) / DISPLACEMENT_MAX)^2        the object sliding out (smooth)
+The setpoint is the one the controller was given (`sweep.pinch_setpoint`: the
+drawn force raised to the mass rule).
 The shortfall is n . (F*(q) - F) / (n . n), n = (1, 1, 2): how far the spring
 forces F lie below the actuator setpoint F*(q) of Eq. (20) with the full
 `f_st_end`, along the co-contraction direction (the row-space part carries
@@ -65,6 +67,8 @@ F_ST_SCALE = 25.0  # N of co-contraction: the largest f_st_end the sweep draws
 W_Q2 = 0.5
 W_ST = 1.0
 W_LOST = 1.0
+W_SLIP = 1.0
+SLIP_WIDTH = 1e-3  # m, smoothing width of the slide penalty's onset
 CONTACT_HOLD = 1.0  # N, contact force below which letting go is penalised
 CONTACT_WIDTH = 0.1  # N, smoothing width of that penalty
 RAMP_DESIGN = 25.0 / (protocols.G4_STOP - protocols.G4_START)  # N/s, Exp. 4: 0 -> 25 N over 10 s
@@ -127,10 +131,12 @@ def apply(p: GripperParams, s: gscen.Scenario, gains: Gains, horizon_s: float):
   return p, sp.replace(f_st=jnp.clip(gains.ramp_rate * tau, 0.0, s.f_st_end))
 
 
-def run_setpoints(p: GripperParams, m, s: gscen.Scenario, sp: control.Setpoint, horizon_s: float):
-  """`sweep.simulate`'s two phases with release=False and the given setpoints: (Trace, n1).
+def run_setpoints(p: GripperParams, m, s: gscen.Scenario, sp: control.Setpoint, horizon_s: float,
+                  release: bool = True):
+  """`sweep.simulate`'s two phases with the given setpoints: (Trace, n1).
 
-  p: the scenario's parameters (`sweep.scenario_params`) with the gains.
+  p: the scenario's parameters (`sweep.scenario_params`) with the gains; release: the set-up lets the object go
+  after the grasp (else it keeps holding it).
   """
   _, n1 = gscen.cycles(p, horizon_s)
   c0 = jnp.stack([s.offset, jnp.asarray(protocols.g4_object_y(p), s.offset.dtype)])
@@ -140,15 +146,16 @@ def run_setpoints(p: GripperParams, m, s: gscen.Scenario, sp: control.Setpoint, 
   head = lambda x: x[:n1]
   tail = lambda x: x[n1:]
   d1, tr1 = protocols.closed_loop(p, m, d0, jax.tree_util.tree_map(head, sp), anchor=c0, f_object=fo[:n1])
-  _, tr2 = protocols.closed_loop(p, m, d1, jax.tree_util.tree_map(tail, sp), anchor=c0, f_object=fo[n1:])
+  _, tr2 = protocols.closed_loop(p, m, d1, jax.tree_util.tree_map(tail, sp), anchor=None if release else c0,
+                                 f_object=fo[n1:])
   tr2 = tr2.replace(t=tr2.t + p.control_period * n1)
   return jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b]), tr1, tr2), n1
 
 
-def simulate(p_base: GripperParams, m, s: gscen.Scenario, gains: Gains, horizon_s: float):
-  """One scenario with the tuned gains and ramp, the object held by the set-up: (Trace, n1)."""
+def simulate(p_base: GripperParams, m, s: gscen.Scenario, gains: Gains, horizon_s: float, release: bool = True):
+  """One scenario with the tuned gains and ramp: (Trace, n1)."""
   p, sp = apply(gscen.scenario_params(p_base, s), s, gains, horizon_s)
-  return run_setpoints(p, m, s, sp, horizon_s)
+  return run_setpoints(p, m, s, sp, horizon_s, release)
 
 
 def loss_terms(p: GripperParams, s: gscen.Scenario, tr: protocols.Trace, n1: int) -> dict:
@@ -157,51 +164,60 @@ def loss_terms(p: GripperParams, s: gscen.Scenario, tr: protocols.Trace, n1: int
   p: the scenario's parameters with the gains (the setpoint F* of the shortfall uses them).
   """
   c = tr.contact[n1:]  # (nh, 2) N
-  force = jnp.mean((jnp.mean(c, axis=1) - s.force) ** 2) / s.force**2
+  f_set = gscen.pinch_setpoint(p, s)
+  force = jnp.mean((jnp.mean(c, axis=1) - f_set) ** 2) / f_set**2
   q2 = jnp.stack([tr.qA[:, 1], tr.qB[:, 1]], axis=1)
   drift = jnp.mean(((q2[n1:] - q2[n1 - 1]) / Q2_SCALE) ** 2)
-  target = control.Setpoint(contact_force=jnp.stack([0.0 * s.force, s.force]), f_st=s.f_st_end, q2=jnp.nan * s.force)
+  target = control.Setpoint(contact_force=jnp.stack([0.0 * f_set, f_set]), f_st=s.f_st_end, q2=jnp.nan * f_set)
   q_mean = 0.5 * (tr.qA[n1:] + tr.qB[n1:])
   f_star = jax.vmap(lambda q: control.actuator_setpoint(p, q, target))(q_mean)  # (nh, 3)
   n = control.COCONTRACTION
   shortfall = (f_star - tr.F[n1:]) @ n / (n @ n)
   stiffen = jnp.mean((shortfall / F_ST_SCALE) ** 2)
   lost = jnp.mean(jnp.sum(smooth.ramp(CONTACT_HOLD - c, CONTACT_WIDTH), axis=1)) / CONTACT_HOLD
-  return {"force": force, "q2": drift, "stiffen": stiffen, "lost": lost}
+  slide = smooth.ramp(tr.obj[n1 - 1, 1] - tr.obj[n1:, 1], SLIP_WIDTH) / gscen.DISPLACEMENT_MAX
+  return {"force": force, "q2": drift, "stiffen": stiffen, "lost": lost, "slip": jnp.mean(slide**2)}
 
 
 def total(terms: dict) -> jax.Array:
-  return terms["force"] + W_Q2 * terms["q2"] + W_ST * terms["stiffen"] + W_LOST * terms["lost"]
+  return (terms["force"] + W_Q2 * terms["q2"] + W_ST * terms["stiffen"] + W_LOST * terms["lost"]
+          + W_SLIP * terms["slip"])
 
 
-def scenario_loss(z: jax.Array, p_base: GripperParams, m, s: gscen.Scenario, horizon_s: float) -> jax.Array:
+def scenario_loss(z: jax.Array, p_base: GripperParams, m, s: gscen.Scenario, horizon_s: float,
+                  release: bool = True) -> jax.Array:
   """The loss of one scenario at log-gains z (3,)."""
   gains = from_log(z)
   p, sp = apply(gscen.scenario_params(p_base, s), s, gains, horizon_s)
-  tr, n1 = run_setpoints(p, m, s, sp, horizon_s)
+  tr, n1 = run_setpoints(p, m, s, sp, horizon_s, release)
   return total(loss_terms(p, s, tr, n1))
 
 
-def scenario_rows(z: jax.Array, p_base: GripperParams, m, s: gscen.Scenario, horizon_s: float) -> dict:
+def scenario_rows(z: jax.Array, p_base: GripperParams, m, s: gscen.Scenario, horizon_s: float,
+                  release: bool = True) -> dict:
   """One scenario at log-gains z: the loss, its terms and the sweep's metrics (`sweep.metrics`, `diverged`)."""
   p, sp = apply(gscen.scenario_params(p_base, s), s, from_log(z), horizon_s)
-  tr, n1 = run_setpoints(p, m, s, sp, horizon_s)
+  tr, n1 = run_setpoints(p, m, s, sp, horizon_s, release)
   terms = loss_terms(p, s, tr, n1)
-  out = {"loss": total(terms), **{"loss_" + k: v for k, v in terms.items()}, **gscen.metrics(s, tr, n1)}
-  return flag_bad(out, (tr.qA, tr.qB, tr.obj, tr.F, tr.contact), bound=gscen.STATE_BOUND)
+  out = {"loss": total(terms), **{"loss_" + k: v for k, v in terms.items()},
+         **gscen.metrics(s, tr, n1, gscen.pinch_setpoint(p, s))}
+  out = flag_bad(out, (tr.qA, tr.qB, tr.obj, tr.F, tr.contact), bound=gscen.STATE_BOUND)
+  out["cause"] = jnp.where(out["diverged"], 4, out["cause"])
+  return out
 
 
-def _value_and_grad(z, p_base, m, s, horizon_s):
+def _value_and_grad(z, p_base, m, s, horizon_s, release=True):
   """Loss and its gradient (3,) by forward mode: one jvp per log-gain, vmapped."""
-  f = lambda z: scenario_loss(z, p_base, m, s, horizon_s)
+  f = lambda z: scenario_loss(z, p_base, m, s, horizon_s, release)
   g, v = jax.jacfwd(lambda z: (lambda v: (v, v))(f(z)), has_aux=True)(z)
   return v, g
 
 
 # Entry points: jitted once per process, so that the tuners and `evaluate` share compiled code for equal
-# batch sizes (p_base and m are traced arguments, the horizon fixes the scan lengths).
-batch_rows = jax.jit(jax.vmap(scenario_rows, in_axes=(None, None, None, 0, None)), static_argnums=4)
-batch_value_and_grad = jax.jit(jax.vmap(_value_and_grad, in_axes=(None, None, None, 0, None)), static_argnums=4)
+# batch sizes (p_base and m are traced arguments, the horizon and release fix the scan lengths and the fixture).
+batch_rows = jax.jit(jax.vmap(scenario_rows, in_axes=(None, None, None, 0, None, None)), static_argnums=(4, 5))
+batch_value_and_grad = jax.jit(jax.vmap(_value_and_grad, in_axes=(None, None, None, 0, None, None)),
+                               static_argnums=(4, 5))
 
 
 minibatches = tuning.minibatches
@@ -215,7 +231,7 @@ START_BOX = float(np.log(10.0))  # half-width of the starts' box in log-gain spa
 
 
 def screen(p_base: GripperParams, m, b: gscen.Scenario, z0: jax.Array, starts: int, seed: int,
-           horizon_s: float, half_width: float = START_BOX) -> tuple[jax.Array, dict]:
+           horizon_s: float, half_width: float = START_BOX, release: bool = True) -> tuple[jax.Array, dict]:
   """The start of the descent: z0 and `starts` Latin-hypercube points around it (`tendonsim.starts`), each
   evaluated on the minibatch b; the lowest mean loss wins. Costs (starts + 1) x batch evaluations.
   Returns (log-gains, {"log_gains": candidates, "loss": their minibatch losses, "evaluations": cumulative
@@ -223,14 +239,15 @@ def screen(p_base: GripperParams, m, b: gscen.Scenario, z0: jax.Array, starts: i
   cands = np.concatenate([np.asarray(z0)[None], latin_hypercube(np.random.default_rng(seed + 2), starts,
                                                                 np.asarray(z0), half_width)])
   cands = np.stack([project(c, p_base) for c in cands])
-  losses = [_batch_loss(batch_rows(jnp.asarray(c), p_base, m, b, horizon_s)) for c in cands]
+  losses = [_batch_loss(batch_rows(jnp.asarray(c), p_base, m, b, horizon_s, release)) for c in cands]
   best = int(np.argmin(losses))
   evals = [(i + 1) * b.force.shape[0] for i in range(len(cands))]
   return jnp.asarray(cands[best]), {"log_gains": cands.tolist(), "loss": losses, "evaluations": evals, "best": best}
 
 
 def tune_gradient(p_base: GripperParams, m, train: gscen.Scenario, gains0: Gains, *, steps: int, batch: int,
-                  lr: float, seed: int, horizon_s: float, outlier: float = 10.0, starts: int = 0, progress=None):
+                  lr: float, seed: int, horizon_s: float, outlier: float = 10.0, starts: int = 0, progress=None,
+                  release: bool = True):
   """Adam on the log-gains, minibatches of `batch` training scenarios: (gains, history).
 
   `steps` minibatch evaluations in all: with starts > 0 the first (starts + 1)
@@ -253,11 +270,11 @@ def tune_gradient(p_base: GripperParams, m, train: gscen.Scenario, gains0: Gains
   batches = minibatches(n, batch, steps - starts if starts else steps, seed)
   z, spent, screened = project(to_log(gains0), p_base), 0, None
   if starts:
-    z, screened = screen(p_base, m, _take(train, batches[0]), z, starts, seed, horizon_s)
+    z, screened = screen(p_base, m, _take(train, batches[0]), z, starts, seed, horizon_s, release=release)
     batches, spent = batches[1:], (starts + 1) * batch
 
   def value_and_grads(z, idx):
-    v, g = batch_value_and_grad(z, p_base, m, _take(train, idx), horizon_s)
+    v, g = batch_value_and_grad(z, p_base, m, _take(train, idx), horizon_s, release)
     return v, jnp.isfinite(v), g
   tx = optax.chain(tuning.robust_mean(median_factor=outlier), optax.adam(lr))
   z, hist = tuning.descend(value_and_grads, z, batches, tx, project=lambda z: project(z, p_base), spent=spent,
@@ -278,7 +295,8 @@ generations = tuning.generations
 
 
 def tune_random(p_base: GripperParams, m, train: gscen.Scenario, gains0: Gains, *, budget: int, batch: int,
-                seed: int, horizon_s: float, population: int = 4, sigma: float = 0.5, progress=None):
+                seed: int, horizon_s: float, population: int = 4, sigma: float = 0.5, progress=None,
+                release: bool = True):
   """Derivative-free baseline: a (1+lambda) evolution strategy on the log-gains: (gains, history).
 
   Each generation draws a fresh minibatch of `batch` training scenarios and
@@ -293,27 +311,29 @@ def tune_random(p_base: GripperParams, m, train: gscen.Scenario, gains0: Gains, 
   sizes = generations(budget, batch, population)
   rng = np.random.default_rng(seed + 1)
   batches = minibatches(train.force.shape[0], batch, len(sizes), seed)
-  loss = lambda c, idx: _batch_loss(batch_rows(jnp.asarray(c), p_base, m, _take(train, idx), horizon_s))
+  loss = lambda c, idx: _batch_loss(batch_rows(jnp.asarray(c), p_base, m, _take(train, idx), horizon_s, release))
   z, hist = tuning.evolve(loss, to_log(gains0), sizes, batches, rng, sigma=sigma,
                           project=lambda z: project(z, p_base), progress=progress)
   return from_log(jnp.asarray(z)), hist
 
 
 def evaluate_rows(p_base: GripperParams, m, scen: gscen.Scenario, gains: Gains, horizon_s: float,
-                  chunk: int) -> dict:
+                  chunk: int, release: bool = True) -> dict:
   """Per-scenario rows (NumPy) of `scenario_rows` under the gains, in chunks of `chunk` (the last one padded)."""
   z = to_log(gains)
-  return chunked(lambda b: batch_rows(z, p_base, m, b, horizon_s), scen, chunk, pad=True)
+  return chunked(lambda b: batch_rows(z, p_base, m, b, horizon_s, release), scen, chunk, pad=True)
 
 
-SPREAD = ("loss", "loss_force", "loss_q2", "loss_stiffen", "loss_lost", "final_force_error", "q2_deviation",
-          "max_contact_force")
+SPREAD = ("loss", "loss_force", "loss_q2", "loss_stiffen", "loss_lost", "loss_slip", "final_force_error",
+          "q2_deviation", "max_contact_force", "max_displacement")
 
 
 def spread(rows: dict) -> dict:
   """Mean, std, median (over the healthy rows) of the loss, its terms and the sweep metrics; counts."""
   ok = ~np.asarray(rows["diverged"], bool)
   out = {"n": int(ok.size), "diverged": int((~ok).sum()), "grasp_lost": int(np.asarray(rows["grasp_lost"])[ok].sum())}
+  cause = np.asarray(rows["cause"])
+  out["causes"] = {name: int((cause == code).sum()) for code, name in gscen.CAUSES.items() if code}
   for k in SPREAD:
     v = np.asarray(rows[k], float)[ok]
     out[k] = {"mean": float(v.mean()), "std": float(v.std()), "median": float(np.median(v))} if v.size else None
@@ -324,10 +344,10 @@ def spread(rows: dict) -> dict:
 
 
 def evaluate(p_base: GripperParams, m, held_out: gscen.Scenario, gains: Gains, horizon_s: float,
-             chunk: int = 8) -> dict:
+             chunk: int = 8, release: bool = True) -> dict:
   """Held-out spreads (`spread`) under the gains; chunk: scenarios per compiled call (use the tuners' batch
   to reuse their compilation)."""
-  return spread(evaluate_rows(p_base, m, held_out, gains, horizon_s, chunk))
+  return spread(evaluate_rows(p_base, m, held_out, gains, horizon_s, chunk, release))
 
 
 HORIZON_S = 2.5  # s: 1.25 s grasp, 1.25 s hold
@@ -346,11 +366,12 @@ def _bar(progress, total, desc):
 def study(p: GripperParams, opts: tuning.TuneOptions, progress=None) -> dict:
   """Gradient tuning (`tune_gradient`, `opts.starts` screened starts) against the (1+lambda) search
   (`tune_random`, the same budget) from the design gains, then both and the initial set on held-out scenarios
-  (another draw of the sweep's generator), the object held by the set-up. Returns the tune.json document less the
-  front end's meta (parameter set, version, device)."""
+  (another draw of the sweep's generator), the object let go after the grasp (`opts.supported`: held by the set-up
+  throughout). Returns the tune.json document less the front end's meta (parameter set, version, device)."""
   horizon = HORIZON_S if opts.horizon is None else opts.horizon
   lr, starts = (LR if opts.lr is None else opts.lr), (STARTS if opts.starts is None else opts.starts)
   population = POPULATION if opts.population is None else opts.population
+  release = not opts.supported
   base = gscen.base_params(p)
   gscen.cycles(base, horizon)  # a bad horizon is an error before any work
   key = jax.random.PRNGKey(opts.seed)
@@ -362,25 +383,27 @@ def study(p: GripperParams, opts: tuning.TuneOptions, progress=None) -> dict:
   wall, t0 = {}, time.perf_counter()
   bar, cb = _bar(progress, opts.steps - (starts + 1 if starts else 0), "gradient tuning")
   g_grad, h_grad = tune_gradient(base, m, train, g0, steps=opts.steps, batch=opts.batch, lr=lr, seed=opts.seed,
-                                 horizon_s=horizon, starts=starts, progress=cb)
+                                 horizon_s=horizon, starts=starts, progress=cb, release=release)
   bar.close()
   wall["gradient_s"], t0 = time.perf_counter() - t0, time.perf_counter()
   bar, cb = _bar(progress, len(generations(budget, opts.batch, population)), "random search")
   g_rand, h_rand = tune_random(base, m, train, g0, budget=budget, batch=opts.batch, seed=opts.seed,
-                               horizon_s=horizon, population=population, sigma=opts.sigma, progress=cb)
+                               horizon_s=horizon, population=population, sigma=opts.sigma, progress=cb,
+                               release=release)
   bar.close()
   wall["random_s"], t0 = time.perf_counter() - t0, time.perf_counter()
   gains = {"initial": g0, "gradient": g_grad, "random": g_rand}
-  held_out = {n: evaluate(base, m, held, gains[n], horizon, chunk=opts.batch) for n in GAIN_SETS}
+  held_out = {n: evaluate(base, m, held, gains[n], horizon, chunk=opts.batch, release=release) for n in GAIN_SETS}
   wall["held_out_s"] = time.perf_counter() - t0
   steady = lambda s: float(np.mean(np.diff(s))) if len(s) > 1 else None  # the first step includes compilation
   wall["gradient_step_s_steady"] = steady(h_grad["seconds"])
   wall["random_generation_s_steady"] = steady(h_rand["seconds"])
-  meta = {"seed": opts.seed, "horizon_s": horizon, "grasp_s": gscen.grasp_time(horizon), "release": False,
+  meta = {"seed": opts.seed, "horizon_s": horizon, "grasp_s": gscen.grasp_time(horizon), "release": release,
           "train": opts.train, "held_out": opts.held_out, "steps": opts.steps, "batch": opts.batch, "lr": lr,
           "starts": starts, "population": population, "sigma0": opts.sigma, "wall_time_s": wall,
           "loss": {"Q2_SCALE_rad": Q2_SCALE, "F_ST_SCALE_N": F_ST_SCALE, "W_Q2": W_Q2, "W_ST": W_ST,
-                   "W_LOST": W_LOST, "CONTACT_HOLD_N": CONTACT_HOLD}}
+                   "W_LOST": W_LOST, "CONTACT_HOLD_N": CONTACT_HOLD, "W_SLIP": W_SLIP,
+                   "DISPLACEMENT_MAX_m": gscen.DISPLACEMENT_MAX}}
   evals = {"gradient": h_grad["evaluations"][-1], "random": h_rand["evaluations"][-1], "budget": budget,
            "held_out_per_gain_set": opts.held_out}
   return {"meta": meta, "evaluations": evals, "gains": {n: as_dict(g) for n, g in gains.items()},

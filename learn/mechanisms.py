@@ -201,7 +201,7 @@ def _gripper_run_one(loop, s, config: SweepOptions):
 
 def _gripper_loss(loop, s, z, config: SweepOptions):
   from jaxgripper import tune
-  return tune.scenario_loss(z, *loop, s, config.horizon)
+  return tune.scenario_loss(z, *loop, s, config.horizon, config.release)
 
 
 REGISTRY = {

@@ -326,6 +326,38 @@ def g2_loops(path, g2, paper_range, paper_err):
   _save(fig, path)
 
 
+def g5_fig21(path, fig21):
+  """Thesis Fig. 21's off-centre pinch and envelope grasp: the fingers and the object at the grasp (light) and 5 s
+  after release (solid), with both fingers' joint angles; the object's height and rotation over time."""
+  fig, axes = plt.subplots(1, 3, figsize=(13, 4.6), layout="constrained")
+  titles = {"off_centre": "off-centre pinch", "envelope": "envelope grasp"}
+  for ax, (name, c) in zip(axes[:2], fig21.items()):
+    r = 0.5 * c["case"]["diameter"]
+    for when, alpha, ls in (("grasp", 0.35, "--"), ("end", 1.0, "-")):
+      for line in c["outlines_" + when]:
+        line = 1e3 * np.asarray(line)
+        ax.plot(line[:, 0], line[:, 1], ls, color="C0", lw=5 if when == "end" else 3, alpha=alpha,
+                solid_capstyle="round")
+      ax.add_patch(plt.Circle(1e3 * np.asarray(c["obj_" + when]), 1e3 * r, color="C1", alpha=0.45 * alpha,
+                              fill=when == "end", ls=ls))
+    ax.axhline(0.0, color="gray", lw=3)
+    q = lambda k: ", ".join("%.2f" % v for v in c[k])
+    ax.set_title(f"{titles.get(name, name)}: {'held' if c['held'] else 'lost'} (drop {1e3 * c['drop']:.1f} mm)
+"
+                 f"q (A1, A2 | B1, B2) grasp {q('qA_grasp')} | {q('qB_grasp')}
+end {q('qA_end')} | {q('qB_end')} rad",
+                 fontsize=8)
+    ax.set_aspect("equal"); ax.set_xlabel("x (mm)"); ax.set_ylabel("y (mm)"); ax.grid(alpha=0.3)
+  ax = axes[2]
+  for i, (name, c) in enumerate(fig21.items()):
+    t = np.asarray(c["t"])
+    ax.plot(t, 1e3 * (np.asarray(c["y_trace"]) - c["y_trace"][0]), color=f"C{i}", label=f"{titles.get(name, name)}: height")
+    ax.plot(t, np.degrees(c["rot_trace"]), ":", color=f"C{i}", label=f"{titles.get(name, name)}: rotation (deg)")
+  ax.set_xlabel("time (s)"); ax.set_ylabel("object height change (mm), rotation (deg)"); ax.grid(alpha=0.3)
+  ax.legend(fontsize=7); ax.set_title("the set-up lets go at the end of the grasp phase", fontsize=8)
+  _save(fig, path)
+
+
 def g5_map(path, g5):
   """G5: held (o) or lost (x) over object mass and diameter, with the drop 5 s after release."""
   fig, ax = plt.subplots(figsize=(6, 4.2))

@@ -68,6 +68,10 @@ CRITERIA = {
     "G4.q2_dev": Criterion("max", 0.025, "thesis: < 0.025 rad joint deviation"),
     "G5.mass": Criterion("min", 0.4, "thesis: every object tried was held, the heaviest 400 g"),
     "G5.drop_400g": Criterion("max", 0.01, "held: displaced less than 10 mm in the 5 s after release"),
+    "G5.offcentre_drop": Criterion("max", 0.01, "thesis Fig. 21: objects placed off centre were held"),
+    "G5.envelope_drop": Criterion("max", 0.01, "thesis Fig. 21: envelope grasps held"),
+    "G5.envelope_contact": Criterion("min", 0.05, "envelope: both phalanges of both fingers in contact"),
+    # not judged: G5.offcentre_q, G5.envelope_q (the thesis shows Fig. 21's grasps as photographs, no angles)
     "G6.slow": Criterion("factor", 2.0, "the prototype's +-5 deg, within a factor 2 (the model's error sources)"),
     "G6.fast": Criterion("factor", 2.0, "the prototype's +-10 deg, within a factor 2"),
     "G6.mean": Criterion("factor", 2.0, "the prototype's mean of about 3 deg, within a factor 2"),
@@ -269,6 +273,22 @@ def gripper_section(figures, raw, set_name) -> str:
           + ", ".join(f"{1e3 * d:.0f} mm: {sum(bool(r[j]) for r in mp['held'])}/{len(mp['masses'])} held"
                       for j, d in enumerate(mp["diameters"]))
           + "): the heavy masses need setpoints whose squeeze of the soft object reaches its radius.", ""]
+  if "fig21" in g5:
+    oc, en = g5["fig21"]["off_centre"], g5["fig21"]["envelope"]
+    qs = lambda c, w: ", ".join("%.3f" % v for v in c["qA_" + w] + c["qB_" + w])
+    out += ["### G5 off-centre and envelope grasps (thesis Fig. 21)", "",
+            f"Off-centre pinch: a {1e3 * oc['case']['diameter']:.0f} mm, {1e3 * oc['case']['mass']:.0f} g object placed "
+            f"{1e3 * oc['case']['offset']:.0f} mm towards finger B; q (A1, A2, B1, B2) at the grasp {qs(oc, 'grasp')} rad "
+            f"(the differential's common mode: finger B stops at the object, A closes further), 5 s after release "
+            f"{qs(oc, 'end')} rad; it moved {1e3 * oc['displacement'][0]:+.1f} mm across, dropped "
+            f"{1e3 * oc['drop']:.1f} mm, turned {np.degrees(oc['rotation']):+.1f} deg: "
+            f"{'held' if oc['held'] else 'lost'}. Envelope grasp: the {1e3 * en['case']['diameter']:.0f} mm "
+            f"cylinder between the proximal phalanges, desired force {en['case']['proximal_force']:.2f} N on both "
+            f"phalanges, q2 setpoint {en['case']['q2']:g} rad; q at the grasp {qs(en, 'grasp')}, at the end "
+            f"{qs(en, 'end')} rad; normal forces at the end (A prox, A tip, B prox, B tip) "
+            + ", ".join("%.2f" % v for v in en["normals_end"])
+            + f" N; drop {1e3 * en['drop']:.1f} mm (negative: drawn towards the palm): "
+            f"{'held' if en['held'] else 'lost'}.", ""]
   if "G2" in raw:
     g2 = raw["G2"]
     out += ["### G2 joint-2 torque-deflection (Exp. 3)", "",

@@ -54,6 +54,7 @@ def _gripper_protocols(work, part, name, plots, report):
                   q2_dev=limit("G4.q2_dev"), factor=limit("G4.k2_factor"))
   plots.g5_grasp(os.path.join(work, "g5_grasp.png"), raw["G5"], targets.GRIPPER["G5.mass"])
   plots.g5_map(os.path.join(work, "g5_map.png"), raw["G5"])
+  plots.g5_fig21(os.path.join(work, "g5_fig21.png"), raw["G5"]["fig21"])
   plots.g2_loops(os.path.join(work, "g2_hysteresis.png"), raw["G2"], targets.GRIPPER["G2.k2"], targets.GRIPPER["G2.k2_err"])
   return report.gripper_section(part.figures, raw, name)
 

@@ -3,8 +3,8 @@
   tendonsim tune --mechanism gripper|tensegrity [--steps 15] [--batch 8] [--lr ...] [--horizon ...] [--train 64]
                  [--held-out 64] [--seed 0] [--params design|calibrated|PATH] [--out DIR] [--force] [--no-progress]
 
-The study is the mechanism's (`jaxgripper.tune.study`: Kp1, Kp2 and the co-contraction ramp rate, the object held
-by the set-up; `jaxtensegrity.tune.study`: ki, kp, bandwidth and excitation gate through the smoothed plant): Adam
+The study is the mechanism's (`jaxgripper.tune.study`: Kp1, Kp2 and the co-contraction ramp rate, the object let
+go after the grasp, or held by the set-up with --supported; `jaxtensegrity.tune.study`: ki, kp, bandwidth and excitation gate through the smoothed plant): Adam
 on the loss gradient over minibatches of training scenarios, an evolution strategy with the same number of
 closed-loop scenario evaluations, then the gain sets on held-out scenarios. DIR gets tune.json (gains, held-out
 spreads, evaluation counts, histories, wall times, device) and tune.png.
@@ -25,7 +25,8 @@ ONLY = {  # options one mechanism reads: their default, and why the other refuse
                    "models": (None, "applies to --mechanism tensegrity only")},
     "gripper": {"population": (None, "the tensegrity's random search is a (1+1) strategy; --population is for "
                                      "--mechanism gripper"),
-                "starts": (None, "screened starts are implemented for --mechanism gripper only")}}
+                "starts": (None, "screened starts are implemented for --mechanism gripper only"),
+                "supported": (False, "applies to --mechanism gripper only (the object the set-up holds)")}}
 
 
 def add_arguments(parser) -> None:
@@ -52,6 +53,9 @@ def add_arguments(parser) -> None:
                       help="gripper: Latin-hypercube starts (a factor 10 either way per gain) screened with the "
                            "initial gains on one minibatch before the descent, one minibatch evaluation each, out of "
                            "--steps (default: gripper 4; 0 starts at the initial gains)")
+  parser.add_argument("--supported", action="store_true",
+                      help="gripper: the set-up keeps holding the object after the grasp (Exp. 4's fixture) while "
+                           "the gains are tuned and judged (default: it lets go, Exp. 5: a free object)")
   parser.add_argument("--seed", type=int, default=0, help="seed of scenarios, minibatches and candidates (default: 0)")
   parser.add_argument("--params", default=frontend.DEFAULT_PARAMS, help=frontend.PARAMS_HELP)
   parser.add_argument("--out", default="tune-out", help="output directory (default: tune-out)")

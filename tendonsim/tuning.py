@@ -172,3 +172,4 @@ class TuneOptions:
   start: str = "default"  # tensegrity: default | detuned | NAME=VALUE,... (`jaxtensegrity.tune.start_gains`)
   friction_width: float | None = None  # tensegrity: friction-sign width of the smoothed plant, m/s (0: the plant)
   perturbed: bool = False  # tensegrity: each scenario's plant drawn within the sysid intervals
+  supported: bool = False  # gripper: the set-up keeps holding the object after the grasp (default: let go)

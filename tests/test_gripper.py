@@ -109,6 +109,28 @@ def test_contact_torques_match_virtual_work(gp):
                                  err_msg=f"contact torques (N m), side {side}, q {np.asarray(q)}")
 
 
+def test_contact_power_balances_on_the_turning_object(gp):
+  """The contact forces do work only through the slip: joint torques . q' + force on the object . c' + its moment .
+  omega = sum of f . (relative velocity at the contacts), the object turning; and a turning object alone
+  (fingers and centre still) is braked by the friction (negative power)."""
+  p = gp.replace(object_radius=np.float64(0.03))
+  rng = np.random.default_rng(4)
+  c = jnp.array([0.004, -0.07])
+  for side in (-1, 1):
+    q = jnp.array([0.1, 0.45])
+    z = jnp.asarray(rng.uniform(-1e-4, 1e-4, 2))
+    qd, vc, om = jnp.asarray(rng.normal(size=2)), jnp.asarray(0.05 * rng.normal(size=2)), float(rng.normal())
+    tau, f_obj, moment, sq = contact.finger_object(p, q, side, c, qd, vc, z, 6e-4, om)
+    assert float(jnp.max(sq)) > 1e-3, "the test needs real contact"
+    pts, rel = contact.relative_velocity(p, q, side, c, qd, vc, om)
+    f, _ = contact.contact_forces(p, pts, c, rel, z, 6e-4)
+    power = float(tau @ qd + f_obj @ vc + moment * om)
+    np.testing.assert_allclose(power, float(jnp.sum(f * rel)), rtol=1e-10, err_msg=f"side {side}")
+    assert abs(float(moment)) > 1e-5, "friction must turn the object"
+    _, _, m_spin, _ = contact.finger_object(p, q, side, c, jnp.zeros(2), jnp.zeros(2), jnp.zeros(2), 6e-4, 2.0)
+    assert float(m_spin) < 0, f"turning counter-clockwise, friction's moment must brake it: {float(m_spin):.3g} N m"
+
+
 @pytest.mark.slow
 def test_no_constraint_rows_and_c_engine_tendons(gp):
   from mujoco import mjx
@@ -216,6 +238,11 @@ def test_reproduce_gripper_figures(tmp_path):
   assert figs["G1.k2"]["paper"] == [0.25, 0.72] and figs["G3.20N"]["paper"] == [0.72, 0.61, 0.54]
   k2 = figs["G1.k2"]["sim"]
   assert 0 < k2[0] < k2[1], "joint-2 stiffness grows with co-contraction"
-  for png in ("cam_spring.png", "g1_torque_deflection.png", "g3_tension_route.png", "g4_stiffening.png", "g5_grasp.png"):
+  assert figs["G5.offcentre_drop"]["sim"] < 0.01 and figs["G5.envelope_drop"]["sim"] < 0.01, "Fig. 21's grasps hold"
+  assert figs["G5.envelope_contact"]["sim"] > 0.05, "the envelope grasp presses with both phalanges of both fingers"
+  qA1, _, qB1, _ = figs["G5.offcentre_q"]["sim"]
+  assert qA1 > qB1 + 0.02, f"off centre towards B, finger A must close further (common mode): q1 {qA1:.3f}, {qB1:.3f}"
+  for png in ("cam_spring.png", "g1_torque_deflection.png", "g3_tension_route.png", "g4_stiffening.png", "g5_grasp.png",
+              "g5_fig21.png"):
     assert (out / png).stat().st_size > 10_000, png
   assert "Eq. (11) gives the same numbers" in (out / "report.md").read_text()

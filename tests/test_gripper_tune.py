@@ -30,7 +30,7 @@ def setup():
 
 
 def _mean_loss(z, base, m, scen):
-  return float(np.mean(np.asarray(tune.batch_rows(jnp.asarray(z), base, m, scen, HORIZON)["loss"])))
+  return float(np.mean(np.asarray(tune.batch_rows(jnp.asarray(z), base, m, scen, HORIZON, True)["loss"])))
 
 
 @pytest.mark.slow
@@ -54,9 +54,9 @@ def test_random_search_spends_exactly_the_budget(setup, monkeypatch):
   calls = []
   inner = tune.batch_rows
 
-  def counting(z, p, mm, s, h):
+  def counting(z, p, mm, s, h, release):
     calls.append(int(s.force.shape[0]))
-    return inner(z, p, mm, s, h)
+    return inner(z, p, mm, s, h, release)
 
   monkeypatch.setattr(tune, "batch_rows", counting)
   budget = 5 * BATCH  # population 2: generations of 2 and 3 (a lone incumbent joins the one before)
@@ -69,6 +69,21 @@ def test_random_search_spends_exactly_the_budget(setup, monkeypatch):
                      horizon_s=HORIZON)
   assert hist["incumbent_loss"] == [min(hist["loss"][:2]), min(hist["loss"][2:])], \
       "the incumbent after each generation must be that generation's best on its minibatch"
+
+
+def test_tuning_sees_a_free_object_by_default(setup):
+  """The tuners' rows (the default, release=True) let the object go: a 40 N downward push in the hold phase slides
+  it out of the fingers, which the set-up's fixture would have held; the loss's slide term sees it."""
+  base, m, scen = setup
+  t1 = gscen.grasp_time(HORIZON)
+  push = scen.replace(pulse_force=scen.pulse_force.at[1].set(40.0), pulse_angle=scen.pulse_angle.at[1].set(-np.pi / 2),
+                      pulse_start=scen.pulse_start.at[1].set(t1), pulse_duration=scen.pulse_duration.at[1].set(0.1))
+  rows = tune.batch_rows(tune.to_log(tune.design_gains(base)), base, m, push, HORIZON, True)
+  lost, cause, disp = (np.asarray(rows[k]) for k in ("grasp_lost", "cause", "max_displacement"))
+  assert lost[1] and cause[1] in (1, 2) and disp[1] > gscen.DISPLACEMENT_MAX, \
+      f"pushed out: lost {lost[1]}, cause {gscen.CAUSES[int(cause[1])]}, moved {1e3 * disp[1]:.1f} mm"
+  assert float(rows["loss_slip"][1]) > 10 * float(rows["loss_slip"][0]) and float(rows["loss_slip"][1]) > 0.1, \
+      f"the slide term: {np.asarray(rows['loss_slip'])}"
 
 
 def test_tiny_gradient_run_lowers_the_training_loss(setup):
@@ -144,5 +159,7 @@ def test_cli_refuses_to_overwrite_without_force(tmp_path):
                                         "--train", "8"]))
   with pytest.raises(InputError, match="--perturbed"):
     tune_cmd.run(ap.parse_args(["--mechanism", "gripper", "--out", str(tmp_path / "x"), "--perturbed"]))
+  with pytest.raises(InputError, match="--supported"):
+    tune_cmd.run(ap.parse_args(["--mechanism", "tensegrity", "--out", str(tmp_path / "x"), "--supported"]))
   with pytest.raises(InputError, match="--starts"):
     tune_cmd.run(ap.parse_args(["--mechanism", "gripper", "--out", str(tmp_path / "x"), "--starts", "14"]))
