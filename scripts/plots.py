@@ -342,10 +342,8 @@ def g5_fig21(path, fig21):
                               fill=when == "end", ls=ls))
     ax.axhline(0.0, color="gray", lw=3)
     q = lambda k: ", ".join("%.2f" % v for v in c[k])
-    ax.set_title(f"{titles.get(name, name)}: {'held' if c['held'] else 'lost'} (drop {1e3 * c['drop']:.1f} mm)
-"
-                 f"q (A1, A2 | B1, B2) grasp {q('qA_grasp')} | {q('qB_grasp')}
-end {q('qA_end')} | {q('qB_end')} rad",
+    ax.set_title(f"{titles.get(name, name)}: {'held' if c['held'] else 'lost'} (drop {1e3 * c['drop']:.1f} mm)\n"
+                 f"q (A1, A2 | B1, B2) grasp {q('qA_grasp')} | {q('qB_grasp')}\nend {q('qA_end')} | {q('qB_end')} rad",
                  fontsize=8)
     ax.set_aspect("equal"); ax.set_xlabel("x (mm)"); ax.set_ylabel("y (mm)"); ax.grid(alpha=0.3)
   ax = axes[2]
