@@ -185,13 +185,17 @@ def run(p: GripperParams, seed: int, progress=None):
                    f"the object turned {np.degrees(off['rotation']):.1f} deg after release"))
   figs.append(_fig("G5.offcentre_q", "off-centre pinch: q1, q2 of finger A, then B, 5 s after release", "rad",
                    [None] * 4, angles(off, "end"), f"at the grasp: {', '.join('%.3f' % v for v in angles(off, 'grasp'))}"))
-  figs.append(_fig("G5.envelope_drop", "drop of G5's 50 mm cylinder (200 g) in an envelope grasp, 5 s after release",
-                   "m", 0.01, env["drop"], "thesis §IV, Fig. 21: desired force on both phalanges; negative: drawn "
-                   "towards the palm"))
+  figs.append(_fig("G5.envelope_drop", f"drop of a {1e3 * env['case']['diameter']:.0f} mm, 200 g firm object in an "
+                   "envelope grasp, 5 s after release", "m", 0.01, env["drop"],
+                   "thesis §IV, Fig. 21: desired force on both phalanges; negative: drawn towards the palm; "
+                   f"fingertips {1e3 * env['tip_gap'][1]:.1f} mm apart"))
   figs.append(_fig("G5.envelope_contact", "envelope grasp: smallest normal force of the four phalanx contacts, "
                    "5 s after release", "N", None, float(min(env["normals_end"])),
                    "both phalanges of both fingers in contact (A proximal, A tip, B proximal, B tip: "
                    + ", ".join("%.2f" % v for v in env["normals_end"]) + " N)"))
+  figs.append(_fig("G5.envelope_gap", "envelope grasp: gap between the fingertips across the centre line, 5 s after "
+                   "release", "m", None, env["tip_gap"][1], "negative: the fingers passed through each other (the "
+                   "model has no finger-finger contact), no grasp"))
   figs.append(_fig("G5.envelope_q", "envelope grasp: q1, q2 of finger A, then B, 5 s after release", "rad",
                    [None] * 4, angles(env, "end"), f"at the grasp: {', '.join('%.3f' % v for v in angles(env, 'grasp'))}"))
   timings["G5.fig21"] = time.perf_counter() - t0

@@ -237,6 +237,8 @@ class GraspCase:
 
   diameter: jax.Array  # m
   mass: jax.Array  # kg
+  object_a: jax.Array  # N/m^2, contact spring F = a d^2 + b d (thesis §6)
+  object_b: jax.Array  # N/m
   offset: jax.Array  # m, centre's x from the centre line (+: towards finger B)
   height: jax.Array  # m, centre's y (the fingers point down: negative)
   proximal_force: jax.Array  # N, Eq. (20)'s desired force on the mid-proximal point (0: a pinch)
@@ -249,22 +251,39 @@ CONTACT_ON = 0.05  # N: a contact carrying less has let go (as g5_hold and the s
 
 
 def fig21_cases(p: GripperParams) -> dict:
-  """The two grasps of Fig. 21 the model runs, on G5's ECOFLEX stiffness (240 N/m per contact), 200 g each.
+  """The two grasps of Fig. 21 the model runs, 200 g each.
 
-  off_centre: a 30 mm object placed 10 mm towards finger B at the fingertip-pinch height, pinched (the sweep
-  places objects at most 5 mm off): the differential's common mode must let finger B stop first and A close
-  further. envelope: G5's larger 50 mm cylinder set at 0.8 L1 below the palm, between the proximal phalanges,
-  the operator asking for the pinch force on both phalanges and joint 2 closed inwards to 1 rad (thesis §IV:
-  non-zero desired force on all phalanges gives an envelope grasp; q2 inwards draws the object in).
+  off_centre: a 30 mm object of G5's ECOFLEX stiffness (240 N/m per contact) placed 10 mm towards finger B at
+  the fingertip-pinch height, pinched (the sweep places objects at most 5 mm off): the differential's common
+  mode must let finger B stop first and A close further. envelope: a larger, 55 mm object of Exp. 4's foam
+  stiffness (Fig. 21's objects are mostly 3D-printed, firm) centred 1.1 L1 below the palm, just below joint 2;
+  the operator asks for the pinch force on both phalanges and joint 2 closed inwards to 0.6 rad (thesis §IV:
+  non-zero desired force on all phalanges gives an envelope grasp). The proximal phalanges rest splayed on
+  their opening stops and the middle ones wrap below the centre. A smaller object lets the middle phalanges
+  close past each other beneath it (`tip_gap` < 0): with a 40 mm base and 47.5 mm phalanges the fingertips meet
+  at q1 + q2 ~ 0.5 rad, so only an object wider than the base is wrapped by both phalanges.
   """
   pinch = control.pinch_force(p, FIG21_MASS)
   f = lambda *v: GraspCase(*(jnp.asarray(x, jnp.result_type(float)) for x in v))
-  return {"off_centre": f(0.03, FIG21_MASS, 0.01, g4_object_y(p), 0.0, pinch, jnp.nan),
-          "envelope": f(0.05, FIG21_MASS, 0.0, -ENVELOPE_HEIGHT * p.L1, pinch, pinch, ENVELOPE_Q2)}
+  soft, firm = (G5_OBJECT["object_a"], G5_OBJECT["object_b"]), (G4_OBJECT["object_a"], G4_OBJECT["object_b"])
+  return {"off_centre": f(0.03, FIG21_MASS, *soft, 0.01, g4_object_y(p), 0.0, pinch, jnp.nan),
+          "envelope": f(ENVELOPE_DIAMETER, FIG21_MASS, *firm, 0.0, -ENVELOPE_HEIGHT * p.L1, pinch, pinch, ENVELOPE_Q2)}
 
 
-ENVELOPE_HEIGHT = 0.8  # x L1: the envelope object's centre, between the proximal phalanges
-ENVELOPE_Q2 = 1.0  # rad, joint 2 closed round the object
+ENVELOPE_DIAMETER = 0.055  # m
+ENVELOPE_HEIGHT = 1.1  # x L1: the envelope object's centre, just below joint 2
+ENVELOPE_Q2 = 0.6  # rad, joint 2 closed round the object
+
+
+def tip_gap(p: GripperParams, d):
+  """Gap (m) across the centre line between the fingertips: finger B's innermost tip point less finger A's (each
+  its distal quarter circle's centre -+ its radius W). Negative: the fingers have passed through each other, which
+  the model does not stop (it has no finger-finger contact), so a grasp that needs it is not a grasp."""
+  tips = []
+  for q, side in ((d.qpos[model.QA], -1), (d.qpos[model.QB], 1)):
+    joints, (_, _), (d2, n2) = contact.frames(p, q, side)
+    tips.append(joints[1] + p.L2 * d2 - 0.5 * p.width * n2)
+  return (tips[1][0] - p.width) - (tips[0][0] + p.width)
 
 
 def grasp_release(p: GripperParams, m, case: GraspCase, grasp_time: float = 3.0, hold_time: float = G5_HOLD_S):
@@ -273,11 +292,11 @@ def grasp_release(p: GripperParams, m, case: GraspCase, grasp_time: float = 3.0,
 
   Returns a dict: joint angles (2,) of both fingers at release and at the end, the object's rotation and
   displacement from its place at release, its drop, the normal forces (4,) (A proximal, A tip, B proximal,
-  B tip) at release and at the end, `held` (dropped under 10 mm, both fingers in contact, finite), and
-  the traces of both phases.
+  B tip) at release and at the end, the `tip_gap` (2,) at both, `held` (dropped under 10 mm, both fingers in
+  contact, the fingertips clear of each other, finite), and the traces of both phases.
   """
-  p = p.replace(**{k: jnp.asarray(v) for k, v in G5_OBJECT.items()})
-  p = p.replace(object_mass=case.mass, object_radius=0.5 * case.diameter)
+  p = p.replace(object_mass=case.mass, object_radius=0.5 * case.diameter, object_a=case.object_a,
+                object_b=case.object_b)
   c0 = jnp.stack([case.offset, case.height])
   q0 = jnp.stack([jnp.asarray(p.q_min)[0], 0.0 * case.offset])
   d0 = model.make_data(p, m, q0, None, c0, kinematics.theta_for_cocontraction(p, 2.0))
@@ -290,8 +309,9 @@ def grasp_release(p: GripperParams, m, case: GraspCase, grasp_time: float = 3.0,
   nrm = lambda d: normals(p, model.generalized_forces(p, d)[1]["squeeze"])
   drop = tr1.obj[-1, 1] - tr2.obj[-1, 1]
   contact_f = jnp.min(tr2.contact[-1])
-  held = (drop < 0.01) & (contact_f > CONTACT_ON) & jnp.all(jnp.isfinite(tr2.obj))
-  return {"qA_grasp": d1.qpos[model.QA], "qB_grasp": d1.qpos[model.QB], "qA_end": d2.qpos[model.QA],
+  gap = jnp.stack([tip_gap(p, d1), tip_gap(p, d2)])
+  held = (drop < 0.01) & (contact_f > CONTACT_ON) & jnp.all(jnp.isfinite(tr2.obj)) & (gap[1] > 0)
+  return {"tip_gap": gap, "qA_grasp": d1.qpos[model.QA], "qB_grasp": d1.qpos[model.QB], "qA_end": d2.qpos[model.QA],
           "qB_end": d2.qpos[model.QB], "rotation": d2.qpos[model.QROT] - d1.qpos[model.QROT],
           "displacement": d2.qpos[model.QOBJ] - d1.qpos[model.QOBJ], "drop": drop,
           "normals_grasp": nrm(d1), "normals_end": nrm(d2), "held": held, "traces": (tr1, tr2)}

@@ -71,6 +71,7 @@ CRITERIA = {
     "G5.offcentre_drop": Criterion("max", 0.01, "thesis Fig. 21: objects placed off centre were held"),
     "G5.envelope_drop": Criterion("max", 0.01, "thesis Fig. 21: envelope grasps held"),
     "G5.envelope_contact": Criterion("min", 0.05, "envelope: both phalanges of both fingers in contact"),
+    "G5.envelope_gap": Criterion("min", 0.0, "the fingers cannot pass through each other"),
     # not judged: G5.offcentre_q, G5.envelope_q (the thesis shows Fig. 21's grasps as photographs, no angles)
     "G6.slow": Criterion("factor", 2.0, "the prototype's +-5 deg, within a factor 2 (the model's error sources)"),
     "G6.fast": Criterion("factor", 2.0, "the prototype's +-10 deg, within a factor 2"),
@@ -282,13 +283,16 @@ def gripper_section(figures, raw, set_name) -> str:
             f"(the differential's common mode: finger B stops at the object, A closes further), 5 s after release "
             f"{qs(oc, 'end')} rad; it moved {1e3 * oc['displacement'][0]:+.1f} mm across, dropped "
             f"{1e3 * oc['drop']:.1f} mm, turned {np.degrees(oc['rotation']):+.1f} deg: "
-            f"{'held' if oc['held'] else 'lost'}. Envelope grasp: the {1e3 * en['case']['diameter']:.0f} mm "
-            f"cylinder between the proximal phalanges, desired force {en['case']['proximal_force']:.2f} N on both "
+            f"{'held' if oc['held'] else 'lost'}. Envelope grasp: a {1e3 * en['case']['diameter']:.0f} mm firm "
+            f"object (Exp. 4's foam) just below joint 2, desired force {en['case']['proximal_force']:.2f} N on both "
             f"phalanges, q2 setpoint {en['case']['q2']:g} rad; q at the grasp {qs(en, 'grasp')}, at the end "
             f"{qs(en, 'end')} rad; normal forces at the end (A prox, A tip, B prox, B tip) "
             + ", ".join("%.2f" % v for v in en["normals_end"])
-            + f" N; drop {1e3 * en['drop']:.1f} mm (negative: drawn towards the palm): "
-            f"{'held' if en['held'] else 'lost'}.", ""]
+            + f" N; drop {1e3 * en['drop']:.1f} mm (negative: drawn towards the palm), fingertips "
+            f"{1e3 * en['tip_gap'][1]:.1f} mm apart: {'held' if en['held'] else 'lost'}. Held needs the "
+            "fingertips clear of each other: the model has no finger-finger contact, and with a 40 mm base and "
+            "47.5 mm phalanges an object narrower than the base lets the middle phalanges pass each other beneath "
+            "it.", ""]
   if "G2" in raw:
     g2 = raw["G2"]
     out += ["### G2 joint-2 torque-deflection (Exp. 3)", "",

@@ -239,7 +239,8 @@ def test_reproduce_gripper_figures(tmp_path):
   k2 = figs["G1.k2"]["sim"]
   assert 0 < k2[0] < k2[1], "joint-2 stiffness grows with co-contraction"
   assert figs["G5.offcentre_drop"]["sim"] < 0.01 and figs["G5.envelope_drop"]["sim"] < 0.01, "Fig. 21's grasps hold"
-  assert figs["G5.envelope_contact"]["sim"] > 0.05, "the envelope grasp presses with both phalanges of both fingers"
+  assert figs["G5.envelope_contact"]["sim"] > 0.05 and figs["G5.envelope_gap"]["sim"] > 0, \
+      "the envelope grasp presses with both phalanges of both fingers, the fingertips clear of each other"
   qA1, _, qB1, _ = figs["G5.offcentre_q"]["sim"]
   assert qA1 > qB1 + 0.02, f"off centre towards B, finger A must close further (common mode): q1 {qA1:.3f}, {qB1:.3f}"
   for png in ("cam_spring.png", "g1_torque_deflection.png", "g3_tension_route.png", "g4_stiffening.png", "g5_grasp.png",
