@@ -15,10 +15,11 @@ from the base set, by `model.put_model(p_base)`):
   diameter, stiffness: `object_radius`, `object_a`, `object_b` are array
     leaves read by the contact force laws (`contact.spring_forces`,
     `palm_force`); `p.replace` with traced values. The MJCF's cylinder size
-    and rotational inertia also use the radius, but MuJoCo contacts are off
-    and the object has only two slide joints, so neither enters the dynamics.
-  mass: `body_mass` through `model.apply_params` (`closed_loop` calls it),
-    and the fixture's weight compensation.
+    also uses the radius, but MuJoCo contacts are off, so it enters nothing.
+  mass: `body_mass`, and with the radius the object's inertia
+    (`model.object_inertia` into `body_inertia`), through
+    `model.apply_params` (`closed_loop` calls it), and the fixture's weight
+    compensation.
   placement: the object's qpos only. The force laws take qpos[4:6] as the
     centre in the gripper plane; the MJCF body offset is read by no force
     (checked: bit-identical runs for two offsets), so no model is rebuilt.

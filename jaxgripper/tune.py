@@ -14,11 +14,13 @@ sweep's `--supported` mode).
 Loss of one scenario (float64), means over the hold-phase
 controller cycles:
   ((mean finger contact force - setpoint) / setpoint)^2        force tracking
-  + W_Q2 ((q2 - q2 at release) / Q2_SCALE)^2, both fingers      joint-2 drift
+  + W_Q2 v^2 / (1 + v^2 / Q2_CAP), v = (q2 - q2 at release) / Q2_SCALE, both fingers   joint-2 drift
   + W_ST (co-contraction shortfall / F_ST_SCALE)^2              stiffening not reached
   + W_LOST ramp(CONTACT_HOLD - contact force) / CONTACT_HOLD     letting go (smooth)
-  + W_SLIP (ramp(y at release - y) / DISPLACEMENT_MAX)^2        the object sliding out (smooth)
-The setpoint is the one the controller was given (`sweep.pinch_setpoint`: the
+  + W_SLIP u^2 / (1 + u^2), u = ramp(y at release - y) / DISPLACEMENT_MAX   the object sliding out
+The slide term saturates at 1 and the drift term at Q2_CAP, so an object that
+falls (and keeps falling, the fingers closing on nothing) weighs like a lost
+grasp, not by the metres it falls or the radians the fingers close. The setpoint is the one the controller was given (`sweep.pinch_setpoint`: the
 drawn force raised to the mass rule).
 The shortfall is n . (F*(q) - F) / (n . n), n = (1, 1, 2): how far the spring
 forces F lie below the actuator setpoint F*(q) of Eq. (20) with the full
@@ -63,6 +65,7 @@ from tendonsim.starts import latin_hypercube
 from tendonsim.sweep import chunked, flag_bad
 
 Q2_SCALE = 0.1  # rad: a joint-2 drift of ~6 deg during the hold weighs like a 100 % force error
+Q2_CAP = 4.0  # the drift term's ceiling per cycle (reached past ~2 Q2_SCALE: fingers closing on a lost object)
 F_ST_SCALE = 25.0  # N of co-contraction: the largest f_st_end the sweep draws
 W_Q2 = 0.5
 W_ST = 1.0
@@ -167,7 +170,8 @@ def loss_terms(p: GripperParams, s: gscen.Scenario, tr: protocols.Trace, n1: int
   f_set = gscen.pinch_setpoint(p, s)
   force = jnp.mean((jnp.mean(c, axis=1) - f_set) ** 2) / f_set**2
   q2 = jnp.stack([tr.qA[:, 1], tr.qB[:, 1]], axis=1)
-  drift = jnp.mean(((q2[n1:] - q2[n1 - 1]) / Q2_SCALE) ** 2)
+  v2 = ((q2[n1:] - q2[n1 - 1]) / Q2_SCALE) ** 2
+  drift = jnp.mean(v2 / (1.0 + v2 / Q2_CAP))
   target = control.Setpoint(contact_force=jnp.stack([0.0 * f_set, f_set]), f_st=s.f_st_end, q2=jnp.nan * f_set)
   q_mean = 0.5 * (tr.qA[n1:] + tr.qB[n1:])
   f_star = jax.vmap(lambda q: control.actuator_setpoint(p, q, target))(q_mean)  # (nh, 3)
@@ -175,8 +179,8 @@ def loss_terms(p: GripperParams, s: gscen.Scenario, tr: protocols.Trace, n1: int
   shortfall = (f_star - tr.F[n1:]) @ n / (n @ n)
   stiffen = jnp.mean((shortfall / F_ST_SCALE) ** 2)
   lost = jnp.mean(jnp.sum(smooth.ramp(CONTACT_HOLD - c, CONTACT_WIDTH), axis=1)) / CONTACT_HOLD
-  slide = smooth.ramp(tr.obj[n1 - 1, 1] - tr.obj[n1:, 1], SLIP_WIDTH) / gscen.DISPLACEMENT_MAX
-  return {"force": force, "q2": drift, "stiffen": stiffen, "lost": lost, "slip": jnp.mean(slide**2)}
+  u2 = (smooth.ramp(tr.obj[n1 - 1, 1] - tr.obj[n1:, 1], SLIP_WIDTH) / gscen.DISPLACEMENT_MAX) ** 2
+  return {"force": force, "q2": drift, "stiffen": stiffen, "lost": lost, "slip": jnp.mean(u2 / (1.0 + u2))}
 
 
 def total(terms: dict) -> jax.Array:
@@ -401,7 +405,7 @@ def study(p: GripperParams, opts: tuning.TuneOptions, progress=None) -> dict:
   meta = {"seed": opts.seed, "horizon_s": horizon, "grasp_s": gscen.grasp_time(horizon), "release": release,
           "train": opts.train, "held_out": opts.held_out, "steps": opts.steps, "batch": opts.batch, "lr": lr,
           "starts": starts, "population": population, "sigma0": opts.sigma, "wall_time_s": wall,
-          "loss": {"Q2_SCALE_rad": Q2_SCALE, "F_ST_SCALE_N": F_ST_SCALE, "W_Q2": W_Q2, "W_ST": W_ST,
+          "loss": {"Q2_SCALE_rad": Q2_SCALE, "Q2_CAP": Q2_CAP, "F_ST_SCALE_N": F_ST_SCALE, "W_Q2": W_Q2, "W_ST": W_ST,
                    "W_LOST": W_LOST, "CONTACT_HOLD_N": CONTACT_HOLD, "W_SLIP": W_SLIP,
                    "DISPLACEMENT_MAX_m": gscen.DISPLACEMENT_MAX}}
   evals = {"gradient": h_grad["evaluations"][-1], "random": h_rand["evaluations"][-1], "budget": budget,

@@ -54,7 +54,8 @@ def gripper(path, doc) -> str:
   budget = doc["evaluations"]["budget"]
   gripper_curves(path, doc["history"]["gradient"], doc["history"]["random"], held,
                  f"gripper gain tuning: {budget} training evaluations each, {m['held_out']} held-out scenarios, "
-                 f"{m['horizon_s']:g} s, object held by the set-up")
+                 f"{m['horizon_s']:g} s, object " + ("let go after the grasp" if m.get("release") else
+                                                     "held by the set-up"))
   L = {n: held[n]["loss"]["mean"] for n in NAMES}
   w = m["wall_time_s"]
   return (f"held-out loss (mean over {m['held_out']}) initial {L['initial']:.4g}, gradient {L['gradient']:.4g}, "
