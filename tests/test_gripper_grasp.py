@@ -68,14 +68,16 @@ def test_stiff_forces_are_stable_at_rest(cal):
 
 
 def test_friction_and_contact_gradients_match_central_differences(cal):
-  """d(object position, bristles after 40 steps)/d(friction and contact parameters), reverse mode vs central FD."""
+  """d(object position and rotation, bristles after 40 steps)/d(friction, contact and object parameters), reverse
+  mode vs central FD."""
   p = cal.replace(**{k: jnp.asarray(v) for k, v in protocols.G5_OBJECT.items()}, object_mass=jnp.asarray(0.05))
   m = model.apply_params(model.put_model(p), p)
   y0 = float(-(p.L1 + 0.5 * p.L2))
   d0 = model.make_data(p, m, jnp.array([0.05, -0.05]), None, jnp.array([0.0, y0 + 1e-3]))
   d0 = d0.replace(qvel=jnp.array([0.2, -0.1, 0.1, 0.3, 0.01, -0.02, 0.5]),  # the object turning too
                   act=d0.act.at[3:].set(jnp.array([1e-4, -2e-4, 1e-4, 3e-4, 2e-5, -3e-5, 1e-5, 1e-3, -2e-3, 5e-4, 1e-4])))
-  names = ("contact_mu", "contact_kt", "contact_ct", "object_b", "joint_mu", "joint_stick_k", "route_slip", "stick_width")
+  names = ("contact_mu", "contact_kt", "contact_ct", "object_b", "joint_mu", "joint_stick_k", "route_slip", "stick_width",
+           "object_mass", "object_radius")  # the last two also through the turning object's inertia
   scale = np.array([float(getattr(p, n)) for n in names])
 
   def loss(t):

@@ -72,18 +72,19 @@ def test_random_search_spends_exactly_the_budget(setup, monkeypatch):
 
 
 def test_tuning_sees_a_free_object_by_default(setup):
-  """The tuners' rows (the default, release=True) let the object go: a 40 N downward push in the hold phase slides
-  it out of the fingers, which the set-up's fixture would have held; the loss's slide term sees it."""
+  """The tuners' rows (the default, release=True) let the object go: a 40 N downward push in the hold phase moves it
+  out of the fingers by more than the set-up's fixture (ANCHOR_K) could let it move under that push, and the loss's
+  slide term sees it."""
   base, m, scen = setup
-  t1 = gscen.grasp_time(HORIZON)
-  push = scen.replace(pulse_force=scen.pulse_force.at[1].set(40.0), pulse_angle=scen.pulse_angle.at[1].set(-np.pi / 2),
+  t1, push_n = gscen.grasp_time(HORIZON), 40.0
+  push = scen.replace(pulse_force=scen.pulse_force.at[1].set(push_n), pulse_angle=scen.pulse_angle.at[1].set(-np.pi / 2),
                       pulse_start=scen.pulse_start.at[1].set(t1), pulse_duration=scen.pulse_duration.at[1].set(0.1))
   rows = tune.batch_rows(tune.to_log(tune.design_gains(base)), base, m, push, HORIZON, True)
   lost, cause, disp = (np.asarray(rows[k]) for k in ("grasp_lost", "cause", "max_displacement"))
-  assert lost[1] and cause[1] in (1, 2) and disp[1] > gscen.DISPLACEMENT_MAX, \
+  fixture = push_n / model.ANCHOR_K  # m: the fixture's give under the push
+  assert lost[1] and cause[1] in (1, 2) and disp[1] > max(10 * fixture, gscen.DISPLACEMENT_MAX), \
       f"pushed out: lost {lost[1]}, cause {gscen.CAUSES[int(cause[1])]}, moved {1e3 * disp[1]:.1f} mm"
-  assert float(rows["loss_slip"][1]) > 10 * float(rows["loss_slip"][0]) and float(rows["loss_slip"][1]) > 0.1, \
-      f"the slide term: {np.asarray(rows['loss_slip'])}"
+  assert float(rows["loss_slip"][1]) > 0.9, f"the slide term saturates for an object pushed out: {rows['loss_slip']}"
 
 
 def test_tiny_gradient_run_lowers_the_training_loss(setup):
@@ -95,9 +96,9 @@ def test_tiny_gradient_run_lowers_the_training_loss(setup):
   assert hist["evaluations"] == [BATCH, 2 * BATCH, 3 * BATCH]
   before = _mean_loss(tune.to_log(g0), base, m, scen)
   after = _mean_loss(tune.to_log(g), base, m, scen)
-  # at this horizon the hold phase is 6 cycles and the fingers are still closing: the loss is dominated by
-  # terms no gain removes in 0.2 s, and 3 steps of 0.2 lower it by 0.05 % on the bristle-friction plant
-  # (4.36254 -> 4.36038; deterministic; a wrong-signed or wrong-loss gradient raises it)
+  # at this horizon the hold phase is 6 cycles and the fingers are still closing (the released object slides in
+  # both rows): the loss is dominated by terms no gain removes in 0.2 s, and 3 steps of 0.2 lower it by more than
+  # 0.02 % (deterministic; a wrong-signed or wrong-loss gradient raises it)
   assert after < (1 - 2e-4) * before, f"training loss after 3 Adam steps {after:.6g} is not below {before:.6g}"
 
 
