@@ -26,19 +26,17 @@ def _fig(fid, quantity, units, paper, sim, note="", params=None, x=None):
   return f
 
 
-def fig21_grasps(p: GripperParams, m) -> dict:
-  """Thesis Fig. 21's off-centre and envelope grasps (`protocols.fig21_cases`, `grasp_release`) as JSON-ready
-  dicts, with the fingers' outlines and the object's centre at the grasp and at the end."""
-  cases = protocols.fig21_cases(p)
-  batch = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *cases.values())
-  out = jax.jit(jax.vmap(lambda c: protocols.grasp_release(p, m, c)))(batch)
+def fig21_grasps(p: GripperParams, cases: dict, out: dict) -> dict:
+  """Thesis Fig. 21's grasps as JSON-ready dicts: cases (`protocols.fig21_cases`) and their `grasp_release`
+  results batched in that order, with the fingers' outlines and the object's centre at the grasp and at the end."""
+  out = dict(out)
   tr1, tr2 = out.pop("traces")
   res = {}
   for i, (name, case) in enumerate(cases.items()):
     r = {k: (np.asarray(v[i], float).tolist() if np.ndim(v[i]) else float(v[i])) for k, v in out.items()}
     r["held"] = bool(out["held"][i])
     r["case"] = {k: float(getattr(case, k)) for k in ("diameter", "mass", "offset", "height", "proximal_force",
-                                                      "distal_force", "q2")}
+                                                      "distal_force", "q2", "q1_start")}
     for when, tr in (("grasp", tr1), ("end", tr2)):
       r["obj_" + when] = np.asarray(tr.obj[i, -1]).tolist()
       r["outlines_" + when] = [_outline(p, tr.qA[i, -1], -1), _outline(p, tr.qB[i, -1], 1)]
@@ -145,16 +143,21 @@ def run(p: GripperParams, seed: int, progress=None):
   diameters = G5_DIAMETERS
   grid_m, grid_d = np.meshgrid(np.asarray(protocols.G5_MASSES), np.asarray(diameters), indexing="ij")
 
-  def one(mass, diameter):
-    return protocols.g5_hold(p, m5, mass, diameter=diameter)[:4]
-  held, drop, cf, lost = (np.asarray(v).reshape(grid_m.shape) for v in jax.jit(jax.vmap(one))(
-      jnp.asarray(grid_m.ravel()), jnp.asarray(grid_d.ravel())))
+  # one compiled call: G5's map over mass x diameter, then Fig. 21's two grasps
+  fig21_cases = protocols.fig21_cases(p)
+  cases = [protocols.g5_case(p, mm, diameter=dd) for mm, dd in zip(grid_m.ravel(), grid_d.ravel())]
+  cases += list(fig21_cases.values())
+  out = jax.jit(jax.vmap(lambda c: protocols.grasp_release(p, m5, c)))(
+      jax.tree_util.tree_map(lambda *x: jnp.stack(x), *cases))
+  n_map = grid_m.size
+  held, drop, cf, lost = (np.asarray(v)[:n_map].reshape(grid_m.shape) for v in jax.vmap(protocols.g5_verdict)(out))
   j50 = diameters.index(2 * protocols.G5_OBJECT["object_radius"])
-  _, _, grasp_f, _, (tr1, tr2) = jax.jit(lambda: protocols.g5_hold(p, m5, jnp.asarray(0.4)))()
+  i400 = protocols.G5_MASSES.index(0.4)
+  row = lambda i: jax.tree_util.tree_map(lambda x: x[i], out["traces"])
+  tr1, tr2 = row(i400 * len(diameters) + j50)
   outlines = [_outline(p, tr1.qA[-1], -1), _outline(p, tr1.qB[-1], 1)]  # the grasp, just before release
   held50, drop50 = held[:, j50], drop[:, j50]
   heaviest = max([mm for mm, h in zip(protocols.G5_MASSES, held50) if h], default=None)
-  i400 = protocols.G5_MASSES.index(0.4)
   setpoints = [float(control.pinch_force(p, mm)) for mm in protocols.G5_MASSES]
   raw["G5"] = {"masses": list(protocols.G5_MASSES), "held": held50.tolist(), "drop": drop50.tolist(),
                "contact": cf[:, j50].tolist(), "lost_after_s": lost[:, j50].tolist(), "setpoint_N": setpoints,
@@ -175,8 +178,7 @@ def run(p: GripperParams, seed: int, progress=None):
   timings["G5"] = time.perf_counter() - t0
   bar.update(1)
 
-  t0 = time.perf_counter()
-  raw["G5"]["fig21"] = fig21 = fig21_grasps(p, m5)
+  raw["G5"]["fig21"] = fig21 = fig21_grasps(p, fig21_cases, jax.tree_util.tree_map(lambda x: x[n_map:], out))
   off, env = fig21["off_centre"], fig21["envelope"]
   angles = lambda c, when: c["qA_" + when] + c["qB_" + when]
   figs.append(_fig("G5.offcentre_drop", "drop of a 30 mm, 200 g object placed 10 mm off centre, 5 s after release",
@@ -198,7 +200,6 @@ def run(p: GripperParams, seed: int, progress=None):
                    "model has no finger-finger contact), no grasp"))
   figs.append(_fig("G5.envelope_q", "envelope grasp: q1, q2 of finger A, then B, 5 s after release", "rad",
                    [None] * 4, angles(env, "end"), f"at the grasp: {', '.join('%.3f' % v for v in angles(env, 'grasp'))}"))
-  timings["G5.fig21"] = time.perf_counter() - t0
 
   t0 = time.perf_counter()
   m2 = model.put_model(p)

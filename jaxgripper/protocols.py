@@ -197,40 +197,6 @@ def g5_setpoints(p: GripperParams, n: int, force: float = 2.0, q2: float = jnp.n
                           q2=jnp.full(n, q2))
 
 
-def g5_hold(p: GripperParams, m, mass, grasp_time: float = 3.0, hold_time: float = G5_HOLD_S, force=None,
-            object_y: float | None = None, q2: float = jnp.nan, safety: float = control.GRASP_SAFETY,
-            diameter=None):
-  """Fingertip grasp of the object (held by the set-up for grasp_time), then let go: does it stay?
-
-  Contact friction (`contact_mu`) carries the weight; with the thesis's
-  frictionless model only geometry could. force: the distal contact-force
-  setpoint; None sets it as the operator would for this mass
-  (`control.pinch_force`). Held: it drops less than 10 mm in hold_time and
-  stays in contact. diameter: the object's (traced; default G5's 50 mm).
-  Returns (held, drop in m, final contact force in N, time to loss in s (inf if kept), traces).
-  """
-  p = p.replace(**{k: jnp.asarray(v) for k, v in G5_OBJECT.items()}, object_mass=mass)
-  if diameter is not None:
-    p = p.replace(object_radius=0.5 * diameter)
-  force = control.pinch_force(p, mass, safety) if force is None else force
-  y0 = g4_object_y(p) if object_y is None else object_y
-  d0 = model.make_data(p, m, jnp.array([-0.15, 0.0]), None, jnp.array([0.0, y0]),
-                       kinematics.theta_for_cocontraction(p, 2.0))
-  n1 = int(round(grasp_time / p.control_period))
-  n2 = int(round(hold_time / p.control_period))
-  sp = g5_setpoints(p, n1 + n2, force, q2)
-  first = jax.tree_util.tree_map(lambda x: x[:n1], sp)
-  second = jax.tree_util.tree_map(lambda x: x[n1:], sp)
-  d1, tr1 = closed_loop(p, m, d0, first, anchor=jnp.array([0.0, y0]))
-  d2, tr2 = closed_loop(p, m, d1, second)
-  sag = tr1.obj[-1, 1] - tr2.obj[-1, 1]  # > 0: the object dropped after release
-  contact_f = jnp.mean(tr2.contact[-1])
-  held = (sag < 0.01) & (contact_f > 0.05) & jnp.all(jnp.isfinite(tr2.obj))
-  lost = (tr1.obj[-1, 1] - tr2.obj[:, 1] > 0.01) | (jnp.mean(tr2.contact, axis=1) < 0.05)
-  lost_after = jnp.where(jnp.any(lost), tr2.t[jnp.argmax(lost)], jnp.inf)  # s after release
-  return held, sag, contact_f, lost_after, (tr1, tr2)
-
-
 @struct.dataclass
 class GraspCase:
   """One grasp of thesis Fig. 21: the object, where the set-up places it, and the operator's setpoints."""
@@ -244,10 +210,11 @@ class GraspCase:
   proximal_force: jax.Array  # N, Eq. (20)'s desired force on the mid-proximal point (0: a pinch)
   distal_force: jax.Array  # N, on the distal point
   q2: jax.Array  # rad, joint-2 setpoint of the outer loop; nan: parallel distal phalanges (q2 = -q1)
+  q1_start: jax.Array  # rad, both fingers' joint 1 at the start (q2 = 0)
 
 
 FIG21_MASS = 0.2  # kg: the thesis's products weigh 100-200 g (§I)
-CONTACT_ON = 0.05  # N: a contact carrying less has let go (as g5_hold and the sweep)
+CONTACT_ON = 0.05  # N: a finger carrying less has let go (the sweep's CONTACT_MIN)
 
 
 def fig21_cases(p: GripperParams) -> dict:
@@ -266,8 +233,10 @@ def fig21_cases(p: GripperParams) -> dict:
   pinch = control.pinch_force(p, FIG21_MASS)
   f = lambda *v: GraspCase(*(jnp.asarray(x, jnp.result_type(float)) for x in v))
   soft, firm = (G5_OBJECT["object_a"], G5_OBJECT["object_b"]), (G4_OBJECT["object_a"], G4_OBJECT["object_b"])
-  return {"off_centre": f(0.03, FIG21_MASS, *soft, 0.01, g4_object_y(p), 0.0, pinch, jnp.nan),
-          "envelope": f(ENVELOPE_DIAMETER, FIG21_MASS, *firm, 0.0, -ENVELOPE_HEIGHT * p.L1, pinch, pinch, ENVELOPE_Q2)}
+  opened = jnp.asarray(p.q_min)[0]  # fully opened round the object
+  return {"off_centre": f(0.03, FIG21_MASS, *soft, 0.01, g4_object_y(p), 0.0, pinch, jnp.nan, opened),
+          "envelope": f(ENVELOPE_DIAMETER, FIG21_MASS, *firm, 0.0, -ENVELOPE_HEIGHT * p.L1, pinch, pinch, ENVELOPE_Q2,
+                        opened)}
 
 
 ENVELOPE_DIAMETER = 0.055  # m
@@ -287,8 +256,9 @@ def tip_gap(p: GripperParams, d):
 
 
 def grasp_release(p: GripperParams, m, case: GraspCase, grasp_time: float = 3.0, hold_time: float = G5_HOLD_S):
-  """A Fig. 21 grasp: the fingers start fully opened (q1 at its stop) round the object, which the set-up holds
-  at its place for grasp_time while the controller closes; then the set-up lets go for hold_time.
+  """A grasp and its release (G5, Fig. 21): the fingers start opened (q1 = case.q1_start) round the object, which
+  the set-up holds at its place for grasp_time while the controller closes; then the set-up lets go for
+  hold_time.
 
   Returns a dict: joint angles (2,) of both fingers at release and at the end, the object's rotation and
   displacement from its place at release, its drop, the normal forces (4,) (A proximal, A tip, B proximal,
@@ -298,7 +268,7 @@ def grasp_release(p: GripperParams, m, case: GraspCase, grasp_time: float = 3.0,
   p = p.replace(object_mass=case.mass, object_radius=0.5 * case.diameter, object_a=case.object_a,
                 object_b=case.object_b)
   c0 = jnp.stack([case.offset, case.height])
-  q0 = jnp.stack([jnp.asarray(p.q_min)[0], 0.0 * case.offset])
+  q0 = jnp.stack([case.q1_start, 0.0 * case.q1_start])
   d0 = model.make_data(p, m, q0, None, c0, kinematics.theta_for_cocontraction(p, 2.0))
   n1 = int(round(grasp_time / p.control_period))
   n2 = int(round(hold_time / p.control_period))
@@ -315,6 +285,52 @@ def grasp_release(p: GripperParams, m, case: GraspCase, grasp_time: float = 3.0,
           "qB_end": d2.qpos[model.QB], "rotation": d2.qpos[model.QROT] - d1.qpos[model.QROT],
           "displacement": d2.qpos[model.QOBJ] - d1.qpos[model.QOBJ], "drop": drop,
           "normals_grasp": nrm(d1), "normals_end": nrm(d2), "held": held, "traces": (tr1, tr2)}
+
+
+G5_Q1_START = -0.15  # rad: G5's fingers start opened 0.15 rad round the object
+
+
+def g5_case(p: GripperParams, mass, force=None, object_y=None, q2=jnp.nan, safety: float = control.GRASP_SAFETY,
+            diameter=None) -> "GraspCase":
+  """G5's fingertip pinch of the ECOFLEX cylinder as a `GraspCase`: centred at the fingertip-pinch height
+  (`g4_object_y`) unless object_y, 50 mm unless diameter, the distal setpoint `control.pinch_force` for the mass
+  unless force, q2 nan (parallel distal phalanges)."""
+  dtype = jnp.result_type(float)
+  diameter = 2 * G5_OBJECT["object_radius"] if diameter is None else diameter
+  force = control.pinch_force(p, mass, safety) if force is None else force
+  y0 = g4_object_y(p) if object_y is None else object_y
+  f = lambda x: jnp.asarray(x, dtype)
+  return GraspCase(diameter=f(diameter), mass=f(mass), object_a=f(G5_OBJECT["object_a"]),
+                   object_b=f(G5_OBJECT["object_b"]), offset=f(0.0), height=f(y0), proximal_force=f(0.0),
+                   distal_force=f(force), q2=f(q2), q1_start=f(G5_Q1_START))
+
+
+def g5_verdict(out: dict):
+  """G5's reading of a `grasp_release` result: (held, drop in m, final mean contact force in N, time to loss in s
+  after release (inf if kept)). Held: it drops less than 10 mm in the hold and stays in contact."""
+  tr1, tr2 = out["traces"]
+  sag = out["drop"]
+  contact_f = jnp.mean(tr2.contact[-1])
+  held = (sag < 0.01) & (contact_f > CONTACT_ON) & jnp.all(jnp.isfinite(tr2.obj))
+  lost = (tr1.obj[-1, 1] - tr2.obj[:, 1] > 0.01) | (jnp.mean(tr2.contact, axis=1) < CONTACT_ON)
+  lost_after = jnp.where(jnp.any(lost), tr2.t[jnp.argmax(lost)], jnp.inf)
+  return held, sag, contact_f, lost_after
+
+
+def g5_hold(p: GripperParams, m, mass, grasp_time: float = 3.0, hold_time: float = G5_HOLD_S, force=None,
+            object_y: float | None = None, q2: float = jnp.nan, safety: float = control.GRASP_SAFETY,
+            diameter=None):
+  """Fingertip grasp of the object (held by the set-up for grasp_time), then let go: does it stay?
+
+  Contact friction (`contact_mu`) carries the weight; with the thesis's
+  frictionless model only geometry could. force: the distal contact-force
+  setpoint; None sets it as the operator would for this mass
+  (`control.pinch_force`). Held: it drops less than 10 mm in hold_time and
+  stays in contact. diameter: the object's (traced; default G5's 50 mm).
+  Returns (held, drop in m, final contact force in N, time to loss in s (inf if kept), traces).
+  """
+  out = grasp_release(p, m, g5_case(p, mass, force, object_y, q2, safety, diameter), grasp_time, hold_time)
+  return (*g5_verdict(out), out["traces"])
 
 
 def normals(p: GripperParams, squeeze):
