@@ -29,7 +29,7 @@ def gripper_curves(path, hist_grad, hist_rand, held, title) -> None:
   a.grid(alpha=0.3)
   a.legend(fontsize=7)
   terms = (("loss_force", 1.0, "force"), ("loss_q2", tune.W_Q2, "q2 drift"), ("loss_stiffen", tune.W_ST, "stiffening"),
-           ("loss_lost", tune.W_LOST, "letting go"))
+           ("loss_lost", tune.W_LOST, "letting go"), ("loss_slip", tune.W_SLIP, "sliding out"))
   x = np.arange(len(NAMES))
   bottom = np.zeros(len(NAMES))
   for k, w, label in terms:

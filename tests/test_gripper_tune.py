@@ -37,7 +37,7 @@ def _mean_loss(z, base, m, scen):
 def test_gradient_matches_central_differences(setup):
   base, m, scen = setup
   z = np.asarray(tune.to_log(tune.design_gains(base))) + np.array([0.1, -0.2, 0.5])  # off the design point
-  v, g = tune.batch_value_and_grad(jnp.asarray(z), base, m, scen, HORIZON)
+  v, g = tune.batch_value_and_grad(jnp.asarray(z), base, m, scen, HORIZON, True)
   g = np.asarray(g).mean(axis=0)
   assert np.all(np.isfinite(g)), f"gradient of the loss w.r.t. the log-gains is not finite: {g}"
   assert np.mean(np.asarray(v)) == pytest.approx(_mean_loss(z, base, m, scen), rel=1e-12), \
