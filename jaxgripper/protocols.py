@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxgripper import control, friction, kinematics, model, springs
+from jaxgripper import contact, control, friction, kinematics, model, springs
 from jaxgripper.params import GripperParams
 
 G1_FORCES = (10.0, 35.0, 60.0, 85.0, 110.0)  # N
@@ -57,6 +57,7 @@ class Trace:
   qA: jax.Array
   qB: jax.Array
   obj: jax.Array
+  rot: jax.Array  # (n,) rad, the object's rotation (counter-clockwise)
   F: jax.Array
   contact: jax.Array
   k: jax.Array  # (n, 2) Eq. (11) stiffness at the measured state
@@ -67,12 +68,12 @@ def closed_loop(p: GripperParams, m, d0, setpoints, anchor=None, f_object=None):
 
   setpoints: a Setpoint pytree with a leading axis (one per cycle). anchor:
   see `model.generalized_forces`. f_object:
-  optional (cycles, 2) external force on the object. Returns (final data, Trace per cycle).
+  optional (cycles, 2) external force on the object's centre, or (cycles, 3) with a moment (N m). Returns (final data, Trace per cycle).
   """
   m = model.apply_params(m, p)
   sub = int(round(p.control_period / p.timestep))
   n = setpoints.f_st.shape[0]
-  f_object = jnp.zeros((n, 2), d0.qpos.dtype) if f_object is None else f_object
+  f_object = jnp.zeros((n, 3), d0.qpos.dtype) if f_object is None else f_object
 
   def measure(d):
     qA, qB = d.qpos[model.QA], d.qpos[model.QB]
@@ -91,13 +92,13 @@ def closed_loop(p: GripperParams, m, d0, setpoints, anchor=None, f_object=None):
     d, info = jax.lax.scan(phys, d, None, length=sub)
     theta = d.act[:model.N_MOTORS]
     k = kinematics.stiffness_closed_form(p, theta, 0.5 * (d.qpos[model.QA] + d.qpos[model.QB]))
-    rec = (d.qpos[model.QA], d.qpos[model.QB], d.qpos[model.QOBJ], info["F"][-1],
+    rec = (d.qpos[model.QA], d.qpos[model.QB], d.qpos[model.QOBJ], d.qpos[model.QROT], info["F"][-1],
            jnp.stack([info["contact_A"][-1], info["contact_B"][-1]]), k)
     return (d, new_meas), rec
 
-  (dN, _), (qA, qB, obj, F, con, k) = jax.lax.scan(cycle, (d0, measure(d0)), (setpoints, f_object))
+  (dN, _), (qA, qB, obj, rot, F, con, k) = jax.lax.scan(cycle, (d0, measure(d0)), (setpoints, f_object))
   t = p.control_period * jnp.arange(1, n + 1)
-  return dN, Trace(t=t, qA=qA, qB=qB, obj=obj, F=F, contact=con, k=k)
+  return dN, Trace(t=t, qA=qA, qB=qB, obj=obj, rot=rot, F=F, contact=con, k=k)
 
 
 G4_OBJECT = {"object_radius": 0.025, "object_a": 2e5, "object_b": 1000.0}  # 50 mm foam ball, ~1 N/mm, stiffening
@@ -196,6 +197,126 @@ def g5_setpoints(p: GripperParams, n: int, force: float = 2.0, q2: float = jnp.n
                           q2=jnp.full(n, q2))
 
 
+@struct.dataclass
+class GraspCase:
+  """One grasp of thesis Fig. 21: the object, where the set-up places it, and the operator's setpoints."""
+
+  diameter: jax.Array  # m
+  mass: jax.Array  # kg
+  object_a: jax.Array  # N/m^2, contact spring F = a d^2 + b d (thesis §6)
+  object_b: jax.Array  # N/m
+  offset: jax.Array  # m, centre's x from the centre line (+: towards finger B)
+  height: jax.Array  # m, centre's y (the fingers point down: negative)
+  proximal_force: jax.Array  # N, Eq. (20)'s desired force on the mid-proximal point (0: a pinch)
+  distal_force: jax.Array  # N, on the distal point
+  q2: jax.Array  # rad, joint-2 setpoint of the outer loop; nan: parallel distal phalanges (q2 = -q1)
+  q1_start: jax.Array  # rad, both fingers' joint 1 at the start (q2 = 0)
+
+
+FIG21_MASS = 0.2  # kg: the thesis's products weigh 100-200 g (§I)
+CONTACT_ON = 0.05  # N: a finger carrying less has let go (the sweep's CONTACT_MIN)
+
+
+def fig21_cases(p: GripperParams) -> dict:
+  """The two grasps of Fig. 21 the model runs, 200 g each.
+
+  off_centre: a 30 mm object of G5's ECOFLEX stiffness (240 N/m per contact) placed 10 mm towards finger B at
+  the fingertip-pinch height, pinched (the sweep places objects at most 5 mm off): the differential's common
+  mode must let finger B stop first and A close further. envelope: a larger, 55 mm object of Exp. 4's foam
+  stiffness (Fig. 21's objects are mostly 3D-printed, firm) centred 1.1 L1 below the palm, just below joint 2;
+  the operator asks for the pinch force on both phalanges and joint 2 closed inwards to 0.6 rad (thesis §IV:
+  non-zero desired force on all phalanges gives an envelope grasp). The proximal phalanges rest splayed on
+  their opening stops and the middle ones wrap below the centre. A smaller object lets the middle phalanges
+  close past each other beneath it (`tip_gap` < 0): with a 40 mm base and 47.5 mm phalanges the fingertips meet
+  at q1 + q2 ~ 0.5 rad, so only an object wider than the base is wrapped by both phalanges.
+  """
+  pinch = control.pinch_force(p, FIG21_MASS)
+  f = lambda *v: GraspCase(*(jnp.asarray(x, jnp.result_type(float)) for x in v))
+  soft, firm = (G5_OBJECT["object_a"], G5_OBJECT["object_b"]), (G4_OBJECT["object_a"], G4_OBJECT["object_b"])
+  opened = jnp.asarray(p.q_min)[0]  # fully opened round the object
+  return {"off_centre": f(0.03, FIG21_MASS, *soft, 0.01, g4_object_y(p), 0.0, pinch, jnp.nan, opened),
+          "envelope": f(ENVELOPE_DIAMETER, FIG21_MASS, *firm, 0.0, -ENVELOPE_HEIGHT * p.L1, pinch, pinch, ENVELOPE_Q2,
+                        opened)}
+
+
+ENVELOPE_DIAMETER = 0.055  # m
+ENVELOPE_HEIGHT = 1.1  # x L1: the envelope object's centre, just below joint 2
+ENVELOPE_Q2 = 0.6  # rad, joint 2 closed round the object
+
+
+def tip_gap(p: GripperParams, d):
+  """Gap (m) across the centre line between the fingertips: finger B's innermost tip point less finger A's (each
+  its distal quarter circle's centre -+ its radius W). Negative: the fingers have passed through each other, which
+  the model does not stop (it has no finger-finger contact), so a grasp that needs it is not a grasp."""
+  tips = []
+  for q, side in ((d.qpos[model.QA], -1), (d.qpos[model.QB], 1)):
+    joints, (_, _), (d2, n2) = contact.frames(p, q, side)
+    tips.append(joints[1] + p.L2 * d2 - 0.5 * p.width * n2)
+  return (tips[1][0] - p.width) - (tips[0][0] + p.width)
+
+
+def grasp_release(p: GripperParams, m, case: GraspCase, grasp_time: float = 3.0, hold_time: float = G5_HOLD_S):
+  """A grasp and its release (G5, Fig. 21): the fingers start opened (q1 = case.q1_start) round the object, which
+  the set-up holds at its place for grasp_time while the controller closes; then the set-up lets go for
+  hold_time.
+
+  Returns a dict: joint angles (2,) of both fingers at release and at the end, the object's rotation and
+  displacement from its place at release, its drop, the normal forces (4,) (A proximal, A tip, B proximal,
+  B tip) at release and at the end, the `tip_gap` (2,) at both, `held` (dropped under 10 mm, both fingers in
+  contact, the fingertips clear of each other, finite), and the traces of both phases.
+  """
+  p = p.replace(object_mass=case.mass, object_radius=0.5 * case.diameter, object_a=case.object_a,
+                object_b=case.object_b)
+  c0 = jnp.stack([case.offset, case.height])
+  q0 = jnp.stack([case.q1_start, 0.0 * case.q1_start])
+  d0 = model.make_data(p, m, q0, None, c0, kinematics.theta_for_cocontraction(p, 2.0))
+  n1 = int(round(grasp_time / p.control_period))
+  n2 = int(round(hold_time / p.control_period))
+  sp = lambda n: control.Setpoint(contact_force=jnp.tile(jnp.stack([case.proximal_force, case.distal_force]), (n, 1)),
+                                  f_st=jnp.zeros(n), q2=jnp.full(n, case.q2))
+  d1, tr1 = closed_loop(p, m, d0, sp(n1), anchor=c0)
+  d2, tr2 = closed_loop(p, m, d1, sp(n2))
+  nrm = lambda d: normals(p, model.generalized_forces(p, d)[1]["squeeze"])
+  drop = tr1.obj[-1, 1] - tr2.obj[-1, 1]
+  contact_f = jnp.min(tr2.contact[-1])
+  gap = jnp.stack([tip_gap(p, d1), tip_gap(p, d2)])
+  held = (drop < 0.01) & (contact_f > CONTACT_ON) & jnp.all(jnp.isfinite(tr2.obj)) & (gap[1] > 0)
+  return {"tip_gap": gap, "qA_grasp": d1.qpos[model.QA], "qB_grasp": d1.qpos[model.QB], "qA_end": d2.qpos[model.QA],
+          "qB_end": d2.qpos[model.QB], "rotation": d2.qpos[model.QROT] - d1.qpos[model.QROT],
+          "displacement": d2.qpos[model.QOBJ] - d1.qpos[model.QOBJ], "drop": drop,
+          "normals_grasp": nrm(d1), "normals_end": nrm(d2), "held": held, "traces": (tr1, tr2)}
+
+
+G5_Q1_START = -0.15  # rad: G5's fingers start opened 0.15 rad round the object
+
+
+def g5_case(p: GripperParams, mass, force=None, object_y=None, q2=jnp.nan, safety: float = control.GRASP_SAFETY,
+            diameter=None) -> "GraspCase":
+  """G5's fingertip pinch of the ECOFLEX cylinder as a `GraspCase`: centred at the fingertip-pinch height
+  (`g4_object_y`) unless object_y, 50 mm unless diameter, the distal setpoint `control.pinch_force` for the mass
+  unless force, q2 nan (parallel distal phalanges)."""
+  dtype = jnp.result_type(float)
+  diameter = 2 * G5_OBJECT["object_radius"] if diameter is None else diameter
+  force = control.pinch_force(p, mass, safety) if force is None else force
+  y0 = g4_object_y(p) if object_y is None else object_y
+  f = lambda x: jnp.asarray(x, dtype)
+  return GraspCase(diameter=f(diameter), mass=f(mass), object_a=f(G5_OBJECT["object_a"]),
+                   object_b=f(G5_OBJECT["object_b"]), offset=f(0.0), height=f(y0), proximal_force=f(0.0),
+                   distal_force=f(force), q2=f(q2), q1_start=f(G5_Q1_START))
+
+
+def g5_verdict(out: dict):
+  """G5's reading of a `grasp_release` result: (held, drop in m, final mean contact force in N, time to loss in s
+  after release (inf if kept)). Held: it drops less than 10 mm in the hold and stays in contact."""
+  tr1, tr2 = out["traces"]
+  sag = out["drop"]
+  contact_f = jnp.mean(tr2.contact[-1])
+  held = (sag < 0.01) & (contact_f > CONTACT_ON) & jnp.all(jnp.isfinite(tr2.obj))
+  lost = (tr1.obj[-1, 1] - tr2.obj[:, 1] > 0.01) | (jnp.mean(tr2.contact, axis=1) < CONTACT_ON)
+  lost_after = jnp.where(jnp.any(lost), tr2.t[jnp.argmax(lost)], jnp.inf)
+  return held, sag, contact_f, lost_after
+
+
 def g5_hold(p: GripperParams, m, mass, grasp_time: float = 3.0, hold_time: float = G5_HOLD_S, force=None,
             object_y: float | None = None, q2: float = jnp.nan, safety: float = control.GRASP_SAFETY,
             diameter=None):
@@ -208,26 +329,8 @@ def g5_hold(p: GripperParams, m, mass, grasp_time: float = 3.0, hold_time: float
   stays in contact. diameter: the object's (traced; default G5's 50 mm).
   Returns (held, drop in m, final contact force in N, time to loss in s (inf if kept), traces).
   """
-  p = p.replace(**{k: jnp.asarray(v) for k, v in G5_OBJECT.items()}, object_mass=mass)
-  if diameter is not None:
-    p = p.replace(object_radius=0.5 * diameter)
-  force = control.pinch_force(p, mass, safety) if force is None else force
-  y0 = g4_object_y(p) if object_y is None else object_y
-  d0 = model.make_data(p, m, jnp.array([-0.15, 0.0]), None, jnp.array([0.0, y0]),
-                       kinematics.theta_for_cocontraction(p, 2.0))
-  n1 = int(round(grasp_time / p.control_period))
-  n2 = int(round(hold_time / p.control_period))
-  sp = g5_setpoints(p, n1 + n2, force, q2)
-  first = jax.tree_util.tree_map(lambda x: x[:n1], sp)
-  second = jax.tree_util.tree_map(lambda x: x[n1:], sp)
-  d1, tr1 = closed_loop(p, m, d0, first, anchor=jnp.array([0.0, y0]))
-  d2, tr2 = closed_loop(p, m, d1, second)
-  sag = tr1.obj[-1, 1] - tr2.obj[-1, 1]  # > 0: the object dropped after release
-  contact_f = jnp.mean(tr2.contact[-1])
-  held = (sag < 0.01) & (contact_f > 0.05) & jnp.all(jnp.isfinite(tr2.obj))
-  lost = (tr1.obj[-1, 1] - tr2.obj[:, 1] > 0.01) | (jnp.mean(tr2.contact, axis=1) < 0.05)
-  lost_after = jnp.where(jnp.any(lost), tr2.t[jnp.argmax(lost)], jnp.inf)  # s after release
-  return held, sag, contact_f, lost_after, (tr1, tr2)
+  out = grasp_release(p, m, g5_case(p, mass, force, object_y, q2, safety, diameter), grasp_time, hold_time)
+  return (*g5_verdict(out), out["traces"])
 
 
 def normals(p: GripperParams, squeeze):
@@ -236,31 +339,48 @@ def normals(p: GripperParams, squeeze):
 
 
 def hold_phase(p: GripperParams, m, d0, f_object, steps: int):
-  """Physics steps with the motors stopped and an external force f_object(t) (2,) on the free object.
+  """Physics steps with the motors stopped and an external load f_object(t) ((2,) force at the centre or (3,)
+  with a moment) on the free object.
 
-  Returns the object's trace (steps, 2) and the contacts' normal forces (steps, 4)."""
+  Returns the object's trace (steps, 3): centre and rotation, and the contacts' normal forces (steps, 4)."""
   m = model.apply_params(m, p)
 
   def body(d, i):
     d, info = model.step(p, m, d, jnp.zeros(3), None, f_object(i * p.timestep))
-    return d, (d.qpos[model.QOBJ], normals(p, info["squeeze"]))
+    return d, (d.qpos[model.QOBJ.start:model.QROT + 1], normals(p, info["squeeze"]))
   _, (obj, nrm) = jax.lax.scan(body, d0, jnp.arange(steps))
   return obj, nrm
 
 
 STATIC_RAMP_S = 0.2  # s over which the static-hold load is applied
+TWIST_START, TWIST_S = 0.5, 0.02  # s after the ramp, s: the static hold's moment pulse
+
+
+def friction_moment(p: GripperParams, d):
+  """The largest friction moment (N m) the contacts can put on the object about its centre: mu N |r| summed."""
+  c = d.qpos[model.QOBJ]
+  nrm = normals(p, model.generalized_forces(p, d)[1]["squeeze"])
+  arms = []
+  for q, side in ((d.qpos[model.QA], -1), (d.qpos[model.QB], 1)):
+    pts = contact.finger_points(p, q, side, c)(q)
+    arms.append(jnp.linalg.norm(pts - c, axis=1))
+  return p.contact_mu * jnp.sum(nrm * jnp.concatenate(arms))
 
 
 def static_hold(p: GripperParams, m, load_factor, grasp_force: float = 2.0, hold_time: float = 5.0,
-                grasp_time: float = 1.5):
+                grasp_time: float = 1.5, twist=0.0):
   """Both sides of the friction law on a free object (no fixture).
 
   The fingers pinch the object on their straight middle faces (parallel, so
   the normals are horizontal and only friction carries vertical load), the
   set-up lets go and the motors stop. A vertical load (weight plus an external
   force) ramped to load_factor x the slip load mu (sum of normal forces at
-  release) over STATIC_RAMP_S is then held for hold_time.
-  Returns (drift of the object after the ramp (m), its largest displacement (m), slip load (N), trace).
+  release) over STATIC_RAMP_S is then held for hold_time. twist: an
+  off-centre push's moment about the centre, as a factor on `friction_moment`
+  at release (counter-clockwise positive), for TWIST_S from TWIST_START after
+  the ramp (the push's force itself is left out).
+  Returns (drift of the object after the ramp (m), its largest displacement (m), slip load (N), trace: the
+  object's centre and rotation (steps, 3) and the normal forces).
   """
   y0 = -(p.L1 + 0.5 * p.L2)
   d0 = model.make_data(p, m, jnp.array([-0.15, 0.0]), None, jnp.array([0.0, y0]),
@@ -271,14 +391,16 @@ def static_hold(p: GripperParams, m, load_factor, grasp_force: float = 2.0, hold
   slip_load = p.contact_mu * jnp.sum(normals(p, info["squeeze"]))
   weight = -p.object_mass * p.gravity[1]
   extra = load_factor * slip_load - weight  # downward external force on top of the weight
+  moment = twist * friction_moment(p, d1)
 
   def f_object(t):
-    return jnp.stack([0.0 * t, -jnp.clip(t / STATIC_RAMP_S, 0.0, 1.0) * extra])
+    on = (t >= STATIC_RAMP_S + TWIST_START) & (t < STATIC_RAMP_S + TWIST_START + TWIST_S)
+    return jnp.stack([0.0 * t, -jnp.clip(t / STATIC_RAMP_S, 0.0, 1.0) * extra, jnp.where(on, moment, 0.0)])
   steps = int(round((STATIC_RAMP_S + hold_time) / p.timestep))
   obj, nrm = hold_phase(p, m, d1, f_object, steps)
   i0 = int(round(STATIC_RAMP_S / p.timestep))
-  disp = jnp.linalg.norm(obj - d1.qpos[model.QOBJ], axis=1)
-  drift = jnp.linalg.norm(obj[-1] - obj[i0])
+  disp = jnp.linalg.norm(obj[:, :2] - d1.qpos[model.QOBJ], axis=1)
+  drift = jnp.linalg.norm(obj[-1, :2] - obj[i0, :2])
   return drift, jnp.max(disp), slip_load, (obj, nrm)
 
 
@@ -311,7 +433,7 @@ def g2_loop(p: GripperParams, m, force, cycles: float = 1.25):
     tau = amp * jnp.sin(2 * jnp.pi * t / G2_PERIOD)
     q1, v1 = d.qpos[jnp.array([0, 2])], d.qvel[jnp.array([0, 2])]
     rig = -RIG_K * q1 - RIG_C * v1
-    extra = jnp.stack([rig[0], tau, rig[1], tau, 0.0 * tau, 0.0 * tau])
+    extra = jnp.stack([rig[0], tau, rig[1], tau, 0.0 * tau, 0.0 * tau, 0.0 * tau])
     d, _ = model.step(p, m, d, jnp.zeros(3), far, None, extra)
     return d, None
 

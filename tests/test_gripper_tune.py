@@ -30,14 +30,14 @@ def setup():
 
 
 def _mean_loss(z, base, m, scen):
-  return float(np.mean(np.asarray(tune.batch_rows(jnp.asarray(z), base, m, scen, HORIZON)["loss"])))
+  return float(np.mean(np.asarray(tune.batch_rows(jnp.asarray(z), base, m, scen, HORIZON, True)["loss"])))
 
 
 @pytest.mark.slow
 def test_gradient_matches_central_differences(setup):
   base, m, scen = setup
   z = np.asarray(tune.to_log(tune.design_gains(base))) + np.array([0.1, -0.2, 0.5])  # off the design point
-  v, g = tune.batch_value_and_grad(jnp.asarray(z), base, m, scen, HORIZON)
+  v, g = tune.batch_value_and_grad(jnp.asarray(z), base, m, scen, HORIZON, True)
   g = np.asarray(g).mean(axis=0)
   assert np.all(np.isfinite(g)), f"gradient of the loss w.r.t. the log-gains is not finite: {g}"
   assert np.mean(np.asarray(v)) == pytest.approx(_mean_loss(z, base, m, scen), rel=1e-12), \
@@ -54,9 +54,9 @@ def test_random_search_spends_exactly_the_budget(setup, monkeypatch):
   calls = []
   inner = tune.batch_rows
 
-  def counting(z, p, mm, s, h):
+  def counting(z, p, mm, s, h, release):
     calls.append(int(s.force.shape[0]))
-    return inner(z, p, mm, s, h)
+    return inner(z, p, mm, s, h, release)
 
   monkeypatch.setattr(tune, "batch_rows", counting)
   budget = 5 * BATCH  # population 2: generations of 2 and 3 (a lone incumbent joins the one before)
@@ -71,6 +71,22 @@ def test_random_search_spends_exactly_the_budget(setup, monkeypatch):
       "the incumbent after each generation must be that generation's best on its minibatch"
 
 
+def test_tuning_sees_a_free_object_by_default(setup):
+  """The tuners' rows (the default, release=True) let the object go: a 40 N downward push in the hold phase moves it
+  out of the fingers by more than the set-up's fixture (ANCHOR_K) could let it move under that push, and the loss's
+  slide term sees it."""
+  base, m, scen = setup
+  t1, push_n = gscen.grasp_time(HORIZON), 40.0
+  push = scen.replace(pulse_force=scen.pulse_force.at[1].set(push_n), pulse_angle=scen.pulse_angle.at[1].set(-np.pi / 2),
+                      pulse_start=scen.pulse_start.at[1].set(t1), pulse_duration=scen.pulse_duration.at[1].set(0.1))
+  rows = tune.batch_rows(tune.to_log(tune.design_gains(base)), base, m, push, HORIZON, True)
+  lost, cause, disp = (np.asarray(rows[k]) for k in ("grasp_lost", "cause", "max_displacement"))
+  fixture = push_n / model.ANCHOR_K  # m: the fixture's give under the push
+  assert lost[1] and cause[1] in (1, 2) and disp[1] > max(10 * fixture, gscen.DISPLACEMENT_MAX), \
+      f"pushed out: lost {lost[1]}, cause {gscen.CAUSES[int(cause[1])]}, moved {1e3 * disp[1]:.1f} mm"
+  assert float(rows["loss_slip"][1]) > 0.9, f"the slide term saturates for an object pushed out: {rows['loss_slip']}"
+
+
 def test_tiny_gradient_run_lowers_the_training_loss(setup):
   base, m, scen = setup
   # from half the design's Kp1 three steps of 0.2 end at Kp1 ~610, below `kp1_max` (1029): the bound does not
@@ -80,9 +96,9 @@ def test_tiny_gradient_run_lowers_the_training_loss(setup):
   assert hist["evaluations"] == [BATCH, 2 * BATCH, 3 * BATCH]
   before = _mean_loss(tune.to_log(g0), base, m, scen)
   after = _mean_loss(tune.to_log(g), base, m, scen)
-  # at this horizon the hold phase is 6 cycles and the fingers are still closing: the loss is dominated by
-  # terms no gain removes in 0.2 s, and 3 steps of 0.2 lower it by 0.05 % on the bristle-friction plant
-  # (4.36254 -> 4.36038; deterministic; a wrong-signed or wrong-loss gradient raises it)
+  # at this horizon the hold phase is 6 cycles and the fingers are still closing (the released object slides in
+  # both rows): the loss is dominated by terms no gain removes in 0.2 s, and 3 steps of 0.2 lower it by more than
+  # 0.02 % (deterministic; a wrong-signed or wrong-loss gradient raises it)
   assert after < (1 - 2e-4) * before, f"training loss after 3 Adam steps {after:.6g} is not below {before:.6g}"
 
 
@@ -144,5 +160,7 @@ def test_cli_refuses_to_overwrite_without_force(tmp_path):
                                         "--train", "8"]))
   with pytest.raises(InputError, match="--perturbed"):
     tune_cmd.run(ap.parse_args(["--mechanism", "gripper", "--out", str(tmp_path / "x"), "--perturbed"]))
+  with pytest.raises(InputError, match="--supported"):
+    tune_cmd.run(ap.parse_args(["--mechanism", "tensegrity", "--out", str(tmp_path / "x"), "--supported"]))
   with pytest.raises(InputError, match="--starts"):
     tune_cmd.run(ap.parse_args(["--mechanism", "gripper", "--out", str(tmp_path / "x"), "--starts", "14"]))
