@@ -62,12 +62,14 @@ class Trace:
   k: jax.Array  # (n, 2) Eq. (11) stiffness at the measured state
 
 
-def closed_loop(p: GripperParams, m, d0, setpoints, anchor=None, f_object=None):
+def closed_loop(p: GripperParams, m, d0, setpoints, anchor=None, f_object=None, unroll: int = 1):
   """Runs the controller (period control_period, one-cycle sensing delay) for len(setpoints) cycles.
 
   setpoints: a Setpoint pytree with a leading axis (one per cycle). anchor:
   see `model.generalized_forces`. f_object:
-  optional (cycles, 2) external force on the object. Returns (final data, Trace per cycle).
+  optional (cycles, 2) external force on the object. unroll: physics steps per
+  iteration of the compiled loop within a cycle (`jax.lax.scan`'s unroll; the
+  same arithmetic, fewer loop iterations). Returns (final data, Trace per cycle).
   """
   m = model.apply_params(m, p)
   sub = int(round(p.control_period / p.timestep))
@@ -88,7 +90,7 @@ def closed_loop(p: GripperParams, m, d0, setpoints, anchor=None, f_object=None):
     def phys(d, _):
       d, info = model.step(p, m, d, ctrl, anchor, fo)
       return d, info
-    d, info = jax.lax.scan(phys, d, None, length=sub)
+    d, info = jax.lax.scan(phys, d, None, length=sub, unroll=unroll)
     theta = d.act[:model.N_MOTORS]
     k = kinematics.stiffness_closed_form(p, theta, 0.5 * (d.qpos[model.QA] + d.qpos[model.QB]))
     rec = (d.qpos[model.QA], d.qpos[model.QB], d.qpos[model.QOBJ], info["F"][-1],

@@ -199,8 +199,10 @@ def pulse(p: GripperParams, s: Scenario, horizon_s: float) -> jax.Array:
   return (overlap / T * s.pulse_force)[:, None] * direction
 
 
-def simulate(p_base: GripperParams, m, s: Scenario, horizon_s: float = HORIZON_S, release: bool = True):
-  """One scenario's closed loop: the Trace over both phases (t continuous) and the grasp-phase length n1."""
+def simulate(p_base: GripperParams, m, s: Scenario, horizon_s: float = HORIZON_S, release: bool = True,
+             unroll: int = 1):
+  """One scenario's closed loop: the Trace over both phases (t continuous) and the grasp-phase length n1.
+  unroll: `protocols.closed_loop`'s."""
   p = scenario_params(p_base, s)
   _, n1 = cycles(p, horizon_s)
   c0 = jnp.stack([s.offset, jnp.asarray(protocols.g4_object_y(p), s.offset.dtype)])
@@ -208,9 +210,10 @@ def simulate(p_base: GripperParams, m, s: Scenario, horizon_s: float = HORIZON_S
   sp, fo = setpoints(p, s, horizon_s), pulse(p, s, horizon_s)
   head = lambda x: x[:n1]
   tail = lambda x: x[n1:]
-  d1, tr1 = protocols.closed_loop(p, m, d0, jax.tree_util.tree_map(head, sp), anchor=c0, f_object=fo[:n1])
+  d1, tr1 = protocols.closed_loop(p, m, d0, jax.tree_util.tree_map(head, sp), anchor=c0, f_object=fo[:n1],
+                                  unroll=unroll)
   _, tr2 = protocols.closed_loop(p, m, d1, jax.tree_util.tree_map(tail, sp), anchor=None if release else c0,
-                                 f_object=fo[n1:])
+                                 f_object=fo[n1:], unroll=unroll)
   tr2 = tr2.replace(t=tr2.t + p.control_period * n1)
   return jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b]), tr1, tr2), n1
 
@@ -246,12 +249,13 @@ def metrics(s: Scenario, tr: protocols.Trace, n1: int, setpoint=None) -> dict:
   }
 
 
-def run_one(p_base: GripperParams, m, s: Scenario, horizon_s: float = HORIZON_S, release: bool = True) -> dict:
+def run_one(p_base: GripperParams, m, s: Scenario, horizon_s: float = HORIZON_S, release: bool = True,
+            unroll: int = 1) -> dict:
   """One scenario: its parameters echoed, its metrics, and `diverged` (non-finite or blown-up trace).
 
   p_base: the base set (`base_params`); m: `model.put_model(p_base)`.
   """
-  tr, n1 = simulate(p_base, m, s, horizon_s, release)
+  tr, n1 = simulate(p_base, m, s, horizon_s, release, unroll)
   out = {k: getattr(s, k) for k in RANGES}
   out.update(metrics(s, tr, n1, pinch_setpoint(scenario_params(p_base, s), s)))
   out = flag_bad(out, (tr.qA, tr.qB, tr.obj, tr.F, tr.contact), bound=STATE_BOUND)

@@ -119,6 +119,9 @@ class LoopConfig:
   # tension readings averaged over the control period (the load cells' ADC runs at the physics rate; a boxcar
   # anti-alias filter): False samples the last step, which aliases the capstan friction's stick-slip chatter
   average_tensions: bool = struct.field(pytree_node=False, default=True)
+  # physics steps per iteration of the compiled loop within a period (`jax.lax.scan`'s unroll): the same
+  # arithmetic, fewer loop iterations
+  unroll: int = struct.field(pytree_node=False, default=1)
 
 
 @struct.dataclass
@@ -278,7 +281,7 @@ def closed_loop(setup: ControlSetup, dist: Disturbance, targets, key, *, segment
     t_cmd = soft_clip(sm.a + sm.b * k_star + integ + gains.kp * trust * err, sm.t_min, sm.t_max, SATURATION_WIDTH)
     s_f = s_f + alpha * ((t_cmd - sm.tension0) / sm.k_modulator - s_f)
     d = d.replace(ctrl=(sm.slider0 + s_f).astype(d.ctrl.dtype))
-    (d, ts, _), per_step = jax.lax.scan(physics, (d, ts, i), jnp.arange(sub))
+    (d, ts, _), per_step = jax.lax.scan(physics, (d, ts, i), jnp.arange(sub), unroll=cfg.unroll)
     t_end = ts.tension  # the last step's, for the record
     if cfg.average_tensions:  # what the next period's sensing reads (ts is used for nothing else)
       ts = ts.replace(tension=jnp.mean(per_step[0], axis=0), rate=jnp.mean(per_step[1], axis=0))

@@ -1,0 +1,58 @@
+"""Benchmark timing both mechanisms share (`scripts/bench_sweep.py`): a jitted batched run's world-steps per second,
+and the MuJoCo C engine's `mujoco.rollout` of an MjModel on host threads as its baseline."""
+
+import time
+
+import jax
+import numpy as np
+
+
+def batch_size(scen) -> int:
+  """Leading-axis length of a scenario batch (every leaf shares it)."""
+  return int(jax.tree_util.tree_leaves(scen)[0].shape[0])
+
+
+def peak_memory() -> dict:
+  """{"peak_bytes": device peak} where the device keeps statistics, else {"peak_rss_bytes": the process's}."""
+  try:
+    return {"peak_bytes": int(jax.devices()[0].memory_stats().get("peak_bytes_in_use", 0))}
+  except Exception:  # CPU devices keep no memory statistics
+    import resource
+    return {"peak_rss_bytes": int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)}
+
+
+def throughput(run, scen, steps: int):
+  """(metrics, row) of a jitted batched run on scen, timed on its second call: compile time, seconds,
+  world-steps per second (steps per scenario), rows diverged, peak memory (`peak_memory`)."""
+  b = batch_size(scen)
+  t0 = time.perf_counter()
+  out = jax.block_until_ready(run(scen))
+  first = time.perf_counter() - t0
+  t0 = time.perf_counter()
+  out = jax.block_until_ready(run(scen))
+  dt = time.perf_counter() - t0
+  row = {"batch": b, "compile_and_first_s": first, "compile_s": first - dt, "seconds": dt,
+         "world_steps_per_s": b * steps / dt, "diverged": int(np.sum(out["diverged"]))}
+  row.update(peak_memory())
+  return out, row
+
+
+def rollout_rate(mj, n_batch: int, n_steps: int, threads: int, ctrl=None) -> dict:
+  """World-steps/s of `mujoco.rollout` of mj from its default state, n_batch worlds of n_steps steps each on
+  `threads` threads (ctrl (n_batch, n_steps, nu), default zero), timed after a 10-step warm-up; and whether
+  every state stayed finite."""
+  import mujoco
+  from mujoco import rollout
+  data = [mujoco.MjData(mj) for _ in range(threads)]
+  d0 = mujoco.MjData(mj)
+  state0 = np.zeros(mujoco.mj_stateSize(mj, mujoco.mjtState.mjSTATE_FULLPHYSICS))
+  mujoco.mj_getState(mj, d0, state0, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+  init = np.tile(state0, (n_batch, 1))
+  ctrl = np.zeros((n_batch, n_steps, mj.nu)) if ctrl is None else ctrl
+  with rollout.Rollout(nthread=threads) as r:
+    r.rollout([mj] * n_batch, data, init, ctrl[:, :10])  # warm-up
+    t0 = time.perf_counter()
+    st, _ = r.rollout([mj] * n_batch, data, init, ctrl)
+    dt = time.perf_counter() - t0
+  return {"batch": n_batch, "steps": n_steps, "threads": threads, "seconds": dt,
+          "world_steps_per_s": n_batch * n_steps / dt, "finite": bool(np.all(np.isfinite(st)))}
