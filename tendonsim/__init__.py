@@ -10,6 +10,7 @@ package imports none of them. It holds what both need once:
   targets    - the documents' reported figures
   stats      - spreads and paired differences over per-scenario values
   progress   - the progress-bar protocol of long calls
+  bench      - benchmark timing: batched world-steps/s, `mujoco.rollout` baselines
 """
 
 import os as _os
