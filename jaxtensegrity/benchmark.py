@@ -13,15 +13,18 @@ from tendonsim import bench
 
 def gradient_cost(setup: control.ControlSetup, scen, horizon: float) -> dict:
   """Seconds of the summed tuning loss over scen (`tune.scenario_loss`, the plant itself) and of its reverse-mode
-  gradient w.r.t. the log-gains, each timed on its second call, and their ratio."""
+  gradient w.r.t. the log-gains, each compiled ahead of time (compile_*_s) and then timed on one call, and their
+  ratio."""
   z = tune.to_log(control.default_gains())
   fwd = jax.jit(lambda z, s: jnp.sum(jax.vmap(lambda q: tune.scenario_loss(z, setup, q, horizon)[0])(s)))
   grad = jax.jit(jax.grad(fwd))
   times = {}
   for name, f in (("forward", fwd), ("gradient", grad)):
-    jax.block_until_ready(f(z, scen))
     t0 = time.perf_counter()
-    jax.block_until_ready(f(z, scen))
+    compiled = f.lower(z, scen).compile()
+    times[f"compile_{name}_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    jax.block_until_ready(compiled(z, scen))
     times[name] = time.perf_counter() - t0
   return {"batch": int(scen.amplitude.shape[0]), "horizon_s": horizon, **times,
           "ratio": times["gradient"] / times["forward"], "remat": "jax.checkpoint per 50 ms control period"}

@@ -127,11 +127,17 @@ def main(argv=None) -> int:
          "devices": len(jax.devices()), "host_cpus": os.cpu_count(), "dtype": args.dtype, "horizon_s": H,
          "steps_per_scenario": steps, "unroll": args.unroll, "jax": jax.__version__, "sweep": [],
          "timestep_s": p.timestep}
+  def dump():  # after every measurement, so that a run stopped part-way keeps what it measured
+    if args.out:
+      with open(args.out, "w") as f:
+        json.dump(res, f, indent=1)
+
   batches = [int(x) for x in args.batches.split(",") if int(x) > 0]
   for i, b in enumerate(batches):
     out, row = bench.throughput(run, draw(jax.random.PRNGKey(args.seed), b), steps)
     res["sweep"].append(row)
     print(json.dumps(row), flush=True)
+    dump()
     if i == 0 and args.save_rows:
       np.savez(args.save_rows, **{k: np.asarray(v) for k, v in out.items()})
   if args.compare and args.save_rows:
@@ -156,6 +162,7 @@ def main(argv=None) -> int:
       row.update(bench.peak_memory())
       res["gradient"].append(row)
       print(json.dumps({"gradient": row}), flush=True)
+      dump()
 
   if args.rollout_batch > 0:
     from jaxgripper import benchmark as gbench
@@ -166,9 +173,7 @@ def main(argv=None) -> int:
     c = res["mujoco_rollout"]["world_steps_per_s"]
     res["speedup_vs_rollout"] = {str(r["batch"]): r["world_steps_per_s"] / c for r in res["sweep"]}
     print(json.dumps({"speedup_vs_rollout": res["speedup_vs_rollout"]}), flush=True)
-  if args.out:
-    with open(args.out, "w") as f:
-      json.dump(res, f, indent=1)
+  dump()
   return 0
 
 

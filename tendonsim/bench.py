@@ -21,18 +21,28 @@ def peak_memory() -> dict:
     return {"peak_rss_bytes": int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)}
 
 
+WARM_S = 5.0  # s
+
+
 def throughput(run, scen, steps: int):
-  """(metrics, row) of a jitted batched run on scen, timed on its second call: compile time, seconds,
-  world-steps per second (steps per scenario), rows diverged, peak memory (`peak_memory`)."""
+  """(metrics, row) of a jitted batched run on scen: compiled ahead of time (compile_s), then timed on one call
+  (seconds; the arguments already on the device), on a second where the first took under WARM_S (one-time
+  costs of a first call matter only there): world-steps per second (steps per scenario), rows diverged, peak
+  memory (`peak_memory`)."""
   b = batch_size(scen)
+  scen = jax.device_put(scen)
   t0 = time.perf_counter()
-  out = jax.block_until_ready(run(scen))
-  first = time.perf_counter() - t0
+  compiled = run.lower(scen).compile()
+  compile_s = time.perf_counter() - t0
   t0 = time.perf_counter()
-  out = jax.block_until_ready(run(scen))
+  out = jax.block_until_ready(compiled(scen))
   dt = time.perf_counter() - t0
-  row = {"batch": b, "compile_and_first_s": first, "compile_s": first - dt, "seconds": dt,
-         "world_steps_per_s": b * steps / dt, "diverged": int(np.sum(out["diverged"]))}
+  if dt < WARM_S:
+    t0 = time.perf_counter()
+    out = jax.block_until_ready(compiled(scen))
+    dt = time.perf_counter() - t0
+  row = {"batch": b, "compile_s": compile_s, "seconds": dt, "world_steps_per_s": b * steps / dt,
+         "diverged": int(np.sum(out["diverged"]))}
   row.update(peak_memory())
   return out, row
 
