@@ -34,7 +34,7 @@ def native_mjcf(p: GripperParams) -> str:
     tension through the carrier's coefficients J / 2;
   - the bushings (stick stiffness and viscous drag) as joint stiffness about q = 0 and joint damping;
   - the two fingers' contact on the object as stiffness (twice the object's linear rate object_b) and the
-    object's contact damping on its slides.
+    object's contact damping on its slides, and the same at the rim (times R^2) on its rotation.
   Joint stops and the routing and contact frictions have no stand-in (a native limit or contact would add
   constraint rows, which the MJX model has none of). The motors stay zero-gain integrators, as in the MJX model.
   """
@@ -56,6 +56,9 @@ def native_mjcf(p: GripperParams) -> str:
   for a in ("x", "y"):
     xml = xml.replace(f'<joint name="object_{a}" type="slide"',
                       f'<joint name="object_{a}" stiffness="{ko:.9g}" damping="{co:.9g}" type="slide"')
+  R2 = float(p.object_radius) ** 2  # the same contact springs acting at the rim resist the object's turning
+  xml = xml.replace('<joint name="object_r" type="hinge"',
+                    f'<joint name="object_r" stiffness="{ko * R2:.9g}" damping="{co * R2:.9g}" type="hinge"')
   return xml
 
 
