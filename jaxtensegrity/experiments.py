@@ -134,9 +134,9 @@ class ImpulseSetup:
 def impulse_setup() -> ImpulseSetup:
   f = lambda x: jnp.asarray(x, dtype=float)
   # The arm is fitted, not argued: a free-drive UR5e's apparent mass at the flange is not in the documents;
-  # 2.0 kg without damping is fitted to the paper's T5 ratio (+43.5 %; the measurements are in docs/results.md).
+  # 2.8 kg without damping is fitted to the paper's T5 ratio (+43.5 %) on the calibrated joint (docs/results.md).
   return ImpulseSetup(tissue_k=f(TISSUE_K), tissue_c=f(TISSUE_C), height=f(0.010), width=f(0.04), time=f(0.5),
-                      arm_mass=f(2.0), arm_damping=f(0.0))
+                      arm_mass=f(2.8), arm_damping=f(0.0))
 
 
 def _pulse_disturbance(s: ImpulseSetup) -> control.Disturbance:

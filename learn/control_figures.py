@@ -14,7 +14,7 @@ PAPER = targets.TENSEGRITY
 
 
 def run(p: JointParams, seed: int, out_dir: str | None = None, settings: lt.TrainSettings = lt.TrainSettings(),
-        pose_inputs: str = "imu+tension", progress=None):
+        pose_inputs: str = "imu", progress=None):
   """Returns (figures, raw, timings). The maps' checkpoints go under out_dir (None: not saved).
   pose_inputs, progress: see `learn.setup.train_maps`."""
   timings, raw, figures = {}, {}, []
@@ -28,13 +28,14 @@ def run(p: JointParams, seed: int, out_dir: str | None = None, settings: lt.Trai
   t0 = time.perf_counter()
   # the controller's stiffness model comes from T1 on the same joint, as in the paper
   setup = ls.control_setup(p, pose, comp)
-  raw["T3"] = ex.run_t3(setup, seed)
+  raw["T3"] = {**ex.run_t3(setup, seed), "r_distal_m": float(p.r_distal)}
   rmse, per_target, reduction = raw["T3"]["rmse"], raw["T3"]["per_target"], raw["T3"]["reduction"]
   timings["T3"] = time.perf_counter() - t0
   params = {"disturbance": "0-8 mm at 0.25 Hz along T1's push direction, bilateral arm coupling 2e4 N/m",
             "targets_N_per_mm": raw["T3"]["targets"], "segment_s": ex.T3_SEGMENT, "preload_N": ex.T3_PRELOAD,
             "control": "20 Hz sensing, 4 s (one-breath) window for Eq. (1), 2 Hz command bandwidth, integral gain "
-                       "0.02 N/(N/m)/s",
+                       f"{float(setup.gains.ki):g} N/(N/m)/s, integral authority "
+                       f"{100 * setup.cfg.integral_authority:g} % of the target stiffness (inf: the full range)",
             "ground_truth": "least-squares slope of the arm's force over displacement in each cycle's first half"}
   for i, name in enumerate(("mode1", "mode2")):
     figures.append({"id": f"T3.{name}", "quantity": f"stiffness-control RMSE over the 12 cycles, feedback mode {i + 1}",

@@ -19,7 +19,7 @@ class ReproduceOptions:
   """What `reproduce` may vary beyond the parameters and the seed (the tensegrity's networks)."""
 
   paper_size: bool = False  # T3-T5 with the paper's 10 x 100 networks instead of 4 x 64
-  pose_inputs: str = "imu+tension"  # the pose map's inputs: "imu+tension" (holds under load) or "imu" (the paper's z = g(R))
+  pose_inputs: str = "imu"  # the pose map's inputs: "imu" (the paper's z = g(R)) or "imu+tension" (beyond the paper)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -32,7 +32,7 @@ class SweepOptions:
   release: bool = True  # gripper: let the object go after the grasp (Exp. 5) instead of holding it (Exp. 4)
   mode: str = "compensated"  # tensegrity: feedback mode, `jaxtensegrity.control.MODES`
   models: str | None = None  # tensegrity: trained networks (`learn.setup.restore_maps`); None: train them here
-  pose_inputs: str = "imu+tension"  # tensegrity, networks trained here: the pose map's inputs
+  pose_inputs: str = "imu"  # tensegrity, networks trained here: the pose map's inputs
   float32: bool = False  # tensegrity: restore the networks in single precision
 
 
@@ -127,7 +127,7 @@ class TuneInputs:
   """What a tuning study needs beyond its options: the tensegrity's networks (`learn.setup.estimators`)."""
 
   models: str | None = None
-  pose_inputs: str = "imu+tension"
+  pose_inputs: str = "imu"
 
 
 def _tensegrity_tune(p, opts, inputs: TuneInputs = TuneInputs(), progress=None) -> dict:

@@ -77,7 +77,7 @@ def restore_maps(models: str, dtype: str | None = None, p: JointParams | None = 
   return pose, comp, origin
 
 
-def estimators(p: JointParams, *, models: str | None = None, seed: int = 0, pose_inputs: str = "imu+tension",
+def estimators(p: JointParams, *, models: str | None = None, seed: int = 0, pose_inputs: str = "imu",
                dtype: str | None = None, progress=None):
   """(pose, comp, origin): restored from `models` (`restore_maps`) or else trained here on p (seeded, the small
   default size, the pose map's inputs from pose_inputs). dtype "float32" needs `models` (the networks are

@@ -349,7 +349,8 @@ def _t3_mode1(t3) -> str:
           f"({100 * (k_hat / k - 1):+.0f} %), its command at a tension limit {100 * at_limit:.0f} % of the time: "
           + ("pinned, it no longer tracks, and the limit's stiffness sets its error." if at_limit >= 0.5 else
              "its estimate's bias, not the controller, sets its error.")
-          + " A diagnosis of this loop on the calibrated set is in docs/results.md (2026-12-18).")
+          + " The diagnosis of this loop, and the fixation radius it fixed, are in docs/results.md "
+          "(\"The fixation radius from T3\").")
 
 
 def _fig9_text(f9) -> list[str]:
@@ -402,9 +403,14 @@ def control_section(figures, raw) -> str:
          "computed from the pose map, and the central tendon (8 mm long, carrying about three times an actuation "
          "tension) turns a pose error dz into a force error of roughly T4 dz / l4: at 0.5 mm and 20 N that is "
          "1.2 N, as large as the load itself. "
-         + ("The pose map is trained (as in the paper) on unloaded, locked poses; under the arm's push the distal "
-            "frame also translates as the rope swings about P, which R does not show (`--pose-inputs imu+tension` "
-            "gives the map the tensions, which do). " if loaded is None else
+         + ("The pose map is trained (as in the paper) on unloaded, locked poses. Under the arm's push the distal "
+            "frame tilts about P and also translates as the rope swings; with the calibrated fixations "
+            f"(r_distal {1e3 * t3['r_distal_m']:.1f} mm, fixed by this figure: docs/results.md) the inclined "
+            "actuation tendons turn most of a transverse push into tilt, which R shows, so g(R) errs by at most "
+            f"{max(t3['pose_error_max_mm']):.2f} mm during the run. With wide fixations (30 mm) the push "
+            "translates the frame instead, g(R) errs by ~1.5 mm and the central tendon's force along the wrong "
+            "direction exceeds the stiffness being estimated (K^ < 0, the command pinned at 12 N). "
+            if loaded is None else
             "The pose map reads the tensions too, which show the rope's swing under the push that R does not. ")
          + "The compensator, trained on static loads, removes most of the remaining force error; mode 2's mean "
          f"estimate over the second half is "

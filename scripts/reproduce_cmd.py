@@ -20,10 +20,10 @@ def add_arguments(sub) -> None:
   r.add_argument("--force", action="store_true", help="replace an existing output directory")
   r.add_argument("--no-progress", action="store_true", help="no progress bars")
   r.add_argument("--paper-size", action="store_true", help="T3-T5 with the paper's 10 x 100 networks (slower)")
-  r.add_argument("--pose-inputs", choices=("imu", "imu+tension"), default="imu+tension",
-                 help="T3-T5 pose map: g(R, F_t) from the IMU and the tension readings, trained on the static loads "
-                      "as well (default: it holds under load, as the prototype's g(R) did) or z = g(R) from the IMU "
-                      "alone (the paper's inputs; under load the simulated frame translates, which R does not show)")
+  r.add_argument("--pose-inputs", choices=("imu", "imu+tension"), default="imu",
+                 help="T3-T5 pose map: z = g(R) from the IMU alone (default: the paper's inputs, which hold under "
+                      "load on the calibrated joint, as on the prototype) or g(R, F_t) from the IMU and the tension "
+                      "readings, trained on the static loads as well (beyond the paper)")
 
 
 def _tensegrity_protocols(work, part, name, plots, report):

@@ -43,9 +43,9 @@ def add_arguments(parser) -> None:
                       help="tensegrity: directory with pose_map/ and compensator/ checkpoints (e.g. a reproduce "
                            "output's models/) or an .npz of them (python -m tendonsim.scripts.bench_sweep --export); default: "
                            "train the small networks first")
-  parser.add_argument("--pose-inputs", choices=("imu", "imu+tension"), default="imu+tension",
+  parser.add_argument("--pose-inputs", choices=("imu", "imu+tension"), default="imu",
                       help="tensegrity, networks trained here (no --models): the pose map's inputs, the IMU alone "
-                           "(the paper's z = g(R)) or with the tension readings (default; holds under load)")
+                           "(default: the paper's z = g(R)) or with the tension readings (beyond the paper)")
   parser.add_argument("--mode", type=int, choices=(1, 2), default=2,
                       help="tensegrity feedback mode: 1 model-based, 2 with the compensator (default: 2)")
   parser.add_argument("--no-progress", action="store_true", help="no progress bar")

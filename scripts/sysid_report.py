@@ -20,7 +20,12 @@ def report(results) -> str:
       lines.append(f"| `{n}` | {a:.5g} | {b:.5g}{at} | {ch} | {ci:.3g} | {bd} |")
     res = np.array(r["residuals_sigma"])
     lines += ["", f"Residuals (tolerance units): {', '.join(f'{v:+.2f}' for v in res)}; cost "
-              f"{r['cost'][0]:.4g} -> {r['cost'][-1]:.4g} in {len(r['cost']) - 1} accepted steps, {r['seconds']:.1f} s.", ""]
+              f"{r['cost'][0]:.4g} -> {r['cost'][-1]:.4g} in {len(r['cost']) - 1} accepted steps, {r['seconds']:.1f} s.",
+              "", f"chi^2/dof {r['reduced_chi2']:.3g} on {r['dof']} dof (p = {r['p_value']:.3g}; the tolerance "
+              "plays the noise, so this says whether the model reaches the figures within it).", ""]
+    for n, f in r.get("fixed", {}).items():
+      lines += [f"Fixed before the fit, not by these figures: `{n}` {f['value']:.5g} (design {f['design']:.5g}); "
+                "T1 cannot determine it, the closed loop's T3 does (`sysid.paper.TENSEGRITY_OPEN`, docs/results.md).", ""]
     eig = np.array(r["eig"])
     weak = [i for i, v in enumerate(eig) if v < 1e-6 * eig.max()]
     if weak:
@@ -38,7 +43,10 @@ def report(results) -> str:
     lines.append("")
   lines += ["## Plausibility", "",
             "- Tensegrity: the modulator spring, the fixation depth and the sheath friction stay within the ranges "
-            "argued in `jaxtensegrity/params.py` when the fitted values lie inside their bounds (table above).",
+            "argued in `jaxtensegrity/params.py` when the fitted values lie inside their bounds (table above). A "
+            "sheath friction at its lower bound means T1 alone asks for none at this fixation radius: it trades "
+            "against the spring (at 30 mm the fit gave 0.07 with a 524 N/m spring), so T1 does not determine it "
+            "and the sweeps do not perturb it.",
             "- Gripper: a and b replace the thesis's a = 2 N/cm^2, b = 0, which cannot give G1's range (see the "
             "reproduce report); the losses are Coulomb-like per element, and proportional friction (bushing, pins) "
             "is driven to its lower bound where the table says so: Exp. 2's losses do not grow with tension.", ""]

@@ -25,9 +25,9 @@ def add_arguments(sub) -> None:
   t.add_argument("--params", default=frontend.DEFAULT_PARAMS, help=frontend.PARAMS_HELP)
   t.add_argument("--pose-map", default=None, help="compensator: directory of the trained pose map")
   t.add_argument("--inputs", choices=("imu", "imu+tension"), default=None,
-                 help="pose map: g(R, F_t) from the IMU and the tension readings, trained on the static-load "
-                      "equilibria as well (default: holds under load, as reproduce's) or z = g(R) from the IMU alone "
-                      "(the paper's inputs)")
+                 help="pose map: z = g(R) from the IMU alone (default: the paper's inputs, as reproduce's) or "
+                      "g(R, F_t) from the IMU and the tension readings, trained on the static-load equilibria as "
+                      "well (beyond the paper)")
   t.add_argument("--paper-size", action="store_true", help="10 hidden layers of 100 (default 4 x 64)")
   t.add_argument("--epochs", type=int, default=None, help="epochs (default 300; 400 with --paper-size)")
   t.add_argument("--save-every", type=int, default=50, help="epochs (or end-to-end steps) between checkpoints")
@@ -104,7 +104,7 @@ def cmd_train(args, load_params, progress) -> int:
     raise InputError("--end-to-end applies to the compensator only")
   if args.inputs is not None and args.network != "pose-map":
     raise InputError(f"--inputs {args.inputs}: applies to the pose map only (the compensator's inputs are fixed)")
-  args.inputs = args.inputs or "imu+tension"
+  args.inputs = args.inputs or "imu"
   runtime.setup(x64=True)
   with runtime.quiet_stdout():
     from tendonsim.learn import checkpoint, supervised

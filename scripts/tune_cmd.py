@@ -63,9 +63,9 @@ def add_arguments(parser) -> None:
   parser.add_argument("--models", default=None,
                       help="tensegrity: directory with pose_map/ and compensator/ checkpoints, or an .npz of them "
                            "(python -m tendonsim.scripts.bench_sweep --export) (default: train them)")
-  parser.add_argument("--pose-inputs", choices=("imu", "imu+tension"), default="imu+tension",
+  parser.add_argument("--pose-inputs", choices=("imu", "imu+tension"), default="imu",
                       help="tensegrity, networks trained here (no --models): the pose map's inputs, the IMU alone "
-                           "(the paper's z = g(R)) or with the tension readings (default; holds under load)")
+                           "(default: the paper's z = g(R)) or with the tension readings (beyond the paper)")
   parser.add_argument("--friction-width", type=float, default=None,
                       help="tensegrity: friction-sign width (m/s) of the smoothed plant the gradient is taken "
                            "through, its Stribeck excess off (default 0.01; 0: the plant itself)")

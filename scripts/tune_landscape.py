@@ -76,7 +76,7 @@ def main(argv=None) -> int:
       ap.error(f"--run: '{d}' has a {run['meta']['horizon_s']} s horizon, '{runs[0][0]}' "
                f"{runs[0][1]['meta']['horizon_s']} s")
   p, _ = frontend.load_params("calibrated", "tensegrity")
-  pose, comp, origin = ls.estimators(p, models=args.models, seed=0, pose_inputs="imu+tension")
+  pose, comp, origin = ls.estimators(p, models=args.models, seed=0, pose_inputs="imu")
   setup = ls.control_setup(p, pose, comp, t1_points=11)
   device = str(jax.devices()[0].device_kind)
   if runs:  # one compilation serves every run

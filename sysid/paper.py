@@ -8,6 +8,7 @@ tolerance that plays the role of the measurement noise.
 """
 
 import jax
+import numpy as np
 import jax.numpy as jnp
 
 from jaxgripper import protocols as gprot
@@ -23,6 +24,11 @@ G3_PAPER = (targets.GRIPPER["G3"][20.0], targets.GRIPPER["G3"][90.0])  # at 20 a
 G3_SIGMA = 0.01  # absolute efficiency
 
 TENSEGRITY_FIT = ("spring_k", "d_fix", "mu_sheath")
+# The fixation radius, which T1 cannot determine (a wider rim trades against a stiffer spring there), fixed by the
+# closed loop: it sets how far the distal frame translates rather than tilts under a transverse push, so whether
+# z = g(R) sees the push; at 17 mm T3's mode-1 error and Eq. (3)'s bias match the prototype's (docs/results.md,
+# "The fixation radius from T3").
+TENSEGRITY_OPEN = {"r_distal": 0.0178}  # m
 TENSEGRITY_BOUNDS = {"spring_k": (100.0, 5000.0), "d_fix": (0.020, 0.045), "mu_sheath": (0.0, 0.3)}
 GRIPPER_FIT = ("spring_a", "spring_b", "constant_loss[0:2]", "constant_loss[2:4]", "constant_loss[4:8]", "bushing_mu", "pin_mu")
 GRIPPER_BOUNDS = {"spring_a": (1e3, 2e5), "spring_b": (0.0, 5e3), "constant_loss[0:2]": (0.0, 10.0),
@@ -72,7 +78,9 @@ def perturbation_sigmas(names=TENSEGRITY_FIT):
   sig = []
   for n in names:
     i = fit_["names"].index(n)
-    sig.append(fit_["ci95"][i] / 1.96 / abs(fit_["fitted"][i]))
+    value, half = fit_["fitted"][i], fit_["ci95"][i]
+    # a parameter fitted to a zero bound has no relative spread (a relative draw of 0 stays 0): not perturbed
+    sig.append(0.0 if value == 0.0 or half is None or half != half else half / 1.96 / abs(value))
   return tuple(sig)
 
 
@@ -83,7 +91,6 @@ def fit_target(mechanism: str, p, names, bounds, make_residual, *, iterations: i
   seconds, bounds; the fitted parameters)."""
   import time
 
-  import numpy as np
   items = fit.parse(type(p), list(names), bounds)
   theta0 = fit.start_inside(items, fit.values(p, items))
   res = make_residual(p, items)
@@ -101,7 +108,9 @@ def fit_target(mechanism: str, p, names, bounds, make_residual, *, iterations: i
   return {"mechanism": mechanism, "names": [it.name for it in items], "initial": fit.values(p, items).tolist(),
           "fitted": theta.tolist(), "ci95": stats["ci95"].tolist(), "corr": stats["corr"].tolist(),
           "eig": stats["eig"].tolist(), "directions": stats["directions"].tolist(),
-          "residuals_sigma": stats["r"].tolist(), "cost": history, "seconds": time.perf_counter() - t0,
+          "residuals_sigma": stats["r"].tolist(), "chi2": stats["chi2"], "dof": stats["dof"],
+          "reduced_chi2": stats["reduced_chi2"], "p_value": stats["p_value"],
+          "cost": history, "seconds": time.perf_counter() - t0,
           "bounds": [[it.lo, it.hi] for it in items]}, fitted
 
 
@@ -111,7 +120,11 @@ def fit_documents(on_step=None) -> dict:
   from jaxgripper import params as gparams
   from jaxtensegrity import params as tparams
   cb = lambda mech: None if on_step is None else (lambda k, q, cost: on_step(mech, k, q, cost))
-  return {"tensegrity": fit_target("tensegrity", tparams.design(), TENSEGRITY_FIT, TENSEGRITY_BOUNDS,
-                                   tensegrity_residual, on_step=cb("tensegrity")),
+  design = tparams.design()
+  start = design.replace(**{k: np.full_like(getattr(design, k), v) for k, v in TENSEGRITY_OPEN.items()})
+  summary, fitted = fit_target("tensegrity", start, TENSEGRITY_FIT, TENSEGRITY_BOUNDS, tensegrity_residual,
+                               on_step=cb("tensegrity"))
+  summary["fixed"] = {k: {"design": float(getattr(design, k)), "value": v} for k, v in TENSEGRITY_OPEN.items()}
+  return {"tensegrity": (summary, fitted),
           "gripper": fit_target("gripper", gparams.design(), GRIPPER_FIT, GRIPPER_BOUNDS, gripper_residual,
                                 on_step=cb("gripper"))}
