@@ -127,6 +127,10 @@ class LoopConfig:
   # estimate whose bias grows as the tension moves (pose-map error under load, springs near release) can drive
   # it to a tension limit, which a bound of 0.1 stops short of (docs/results.md). inf (default): the full range.
   integral_authority: float = struct.field(pytree_node=False, default=float("inf"))
+  # the integral holds for one window after a target change: the window still holds the previous target's
+  # response, an error the feed-forward step has already acted on (integrating it overshoots the new target);
+  # measured on T3 in docs/results.md. Default off: the paper's law is unstated, the plain integral is the baseline
+  hold_after_step: bool = struct.field(pytree_node=False, default=False)
 
 
 @struct.dataclass
@@ -288,7 +292,9 @@ def closed_loop(setup: ControlSetup, dist: Disturbance, targets, key, *, segment
     err = k_star - k_hat
     span = sm.t_max - sm.t_min
     authority = jnp.minimum(span, cfg.integral_authority * sm.b * k_star)
-    integ = soft_clip(integ + gains.ki * trust * err * Tc, -authority, authority, SATURATION_WIDTH)
+    settled = targets_at(targets, segment, t - cfg.window * Tc) == k_star if cfg.hold_after_step else True
+    integ = soft_clip(integ + jnp.where(settled, gains.ki * trust * err * Tc, 0.0), -authority, authority,
+                      SATURATION_WIDTH)
     t_cmd = soft_clip(sm.a + sm.b * k_star + integ + gains.kp * trust * err, sm.t_min, sm.t_max, SATURATION_WIDTH)
     s_f = s_f + alpha * ((t_cmd - sm.tension0) / sm.k_modulator - s_f)
     d = d.replace(ctrl=(sm.slider0 + s_f).astype(d.ctrl.dtype))
