@@ -404,12 +404,12 @@ def control_section(figures, raw) -> str:
          "tension) turns a pose error dz into a force error of roughly T4 dz / l4: at 0.5 mm and 20 N that is "
          "1.2 N, as large as the load itself. "
          + ("The pose map is trained (as in the paper) on unloaded, locked poses. Under the arm's push the distal "
-            "frame tilts about P and also translates as the rope swings; with the calibrated fixations "
-            f"(r_distal {1e3 * t3['r_distal_m']:.1f} mm, fixed by this figure: docs/results.md) the inclined "
-            "actuation tendons turn most of a transverse push into tilt, which R shows, so g(R) errs by at most "
-            f"{max(t3['pose_error_max_mm']):.2f} mm during the run. With wide fixations (30 mm) the push "
-            "translates the frame instead, g(R) errs by ~1.5 mm and the central tendon's force along the wrong "
-            "direction exceeds the stiffness being estimated (K^ < 0, the command pinned at 12 N). "
+            "frame tilts about P and also translates as the rope swings. Fixations inside the holes' radius "
+            "incline the actuation tendons, which turns a transverse push into tilt that R shows; fixations as "
+            "wide as the holes (the design's 30 mm) leave it a translation R does not show (there g(R) erred by "
+            "2.5-3.6 mm in T3 and mode 1 read a negative stiffness). This joint's fixations are at "
+            f"{1e3 * t3['r_distal_m']:.1f} mm (the calibrated set's 17.8 mm is fixed by this figure: "
+            f"docs/results.md) and g(R) errs by at most {max(t3['pose_error_max_mm']):.2f} mm during the run. "
             if loaded is None else
             "The pose map reads the tensions too, which show the rope's swing under the push that R does not. ")
          + "The compensator, trained on static loads, removes most of the remaining force error; mode 2's mean "
