@@ -24,10 +24,11 @@ G3_PAPER = (targets.GRIPPER["G3"][20.0], targets.GRIPPER["G3"][90.0])  # at 20 a
 G3_SIGMA = 0.01  # absolute efficiency
 
 TENSEGRITY_FIT = ("spring_k", "d_fix", "mu_sheath")
-# The fixation radius, which T1 cannot determine (a wider rim trades against a stiffer spring there), fixed by the
-# closed loop: it sets how far the distal frame translates rather than tilts under a transverse push, so whether
-# z = g(R) sees the push; at 17 mm T3's mode-1 error and Eq. (3)'s bias match the prototype's (docs/results.md,
-# "The fixation radius from T3").
+# The fixation radius, which T1 cannot determine (a narrower rim trades against a stiffer spring there), chosen
+# from a scan of the closed loop (a tuning of an open parameter, not an identification): it sets how far the
+# distal frame translates rather than tilts under a transverse push, so whether z = g(R) sees the push. 17.8 mm
+# is the narrowest radius scanned at which mode 1 did not cycle; the scan, its seed spread and the sheath friction
+# it forces to 0 are in docs/results.md, "The fixation radius from T3".
 TENSEGRITY_OPEN = {"r_distal": 0.0178}  # m
 TENSEGRITY_BOUNDS = {"spring_k": (100.0, 5000.0), "d_fix": (0.020, 0.045), "mu_sheath": (0.0, 0.3)}
 GRIPPER_FIT = ("spring_a", "spring_b", "constant_loss[0:2]", "constant_loss[2:4]", "constant_loss[4:8]", "bushing_mu", "pin_mu")
