@@ -22,7 +22,10 @@ def report(results) -> str:
     lines += ["", f"Residuals (tolerance units): {', '.join(f'{v:+.2f}' for v in res)}; cost "
               f"{r['cost'][0]:.4g} -> {r['cost'][-1]:.4g} in {len(r['cost']) - 1} accepted steps, {r['seconds']:.1f} s.",
               "", f"chi^2/dof {r['reduced_chi2']:.3g} on {r['dof']} dof (p = {r['p_value']:.3g}; the tolerance "
-              "plays the noise, so this says whether the model reaches the figures within it).", ""]
+              "plays the noise, so this says whether the model reaches the figures within it"
+              + ("; T1's 6 and 9 N targets lie on the paper's line through its two measured end points, so the "
+                 "figures are two numbers and the test has effectively no degree of freedom" if mech == "tensegrity"
+                 else "") + ").", ""]
     for n, f in r.get("fixed", {}).items():
       lines += [f"Fixed before the fit, not by these figures: `{n}` {f['value']:.5g} (design {f['design']:.5g}); "
                 "T1 cannot determine it, the closed loop's T3 does (`sysid.paper.TENSEGRITY_OPEN`, docs/results.md).", ""]
