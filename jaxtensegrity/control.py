@@ -7,7 +7,7 @@ the holder position (pose map), and updates the stiffness estimate K_hat (Eq. 1)
 over a sliding window. The data-driven stiffness model (T1's regression,
 tension = a + b K) gives the feed-forward tension for the target; an integral
 (and optional proportional) term on K* - K_hat corrects it while the window is
-excited (within an optional authority, `LoopConfig.integral_authority`). The tension command becomes a common slider offset through the
+excited. The tension command becomes a common slider offset through the
 modulator rate, low-passed at the control bandwidth (paper §3.1: 2 Hz), and the
 sliders follow through the servo model of `model.py`.
 
@@ -122,15 +122,6 @@ class LoopConfig:
   # physics steps per iteration of the compiled loop within a period (`jax.lax.scan`'s unroll): the same
   # arithmetic, fewer loop iterations
   unroll: int = struct.field(pytree_node=False, default=1)
-  # the integral's authority, as a fraction of the target stiffness: it may move the feed-forward tension by at
-  # most b * fraction * K* (b the stiffness model's slope). The integral corrects the T1 model's error; an
-  # estimate whose bias grows as the tension moves (pose-map error under load, springs near release) can drive
-  # it to a tension limit, which a bound of 0.1 stops short of (docs/results.md). inf (default): the full range.
-  integral_authority: float = struct.field(pytree_node=False, default=float("inf"))
-  # the integral holds for one window after a target change: the window still holds the previous target's
-  # response, an error the feed-forward step has already acted on (integrating it overshoots the new target);
-  # measured on T3 in docs/results.md. Default off: the paper's law is unstated, the plain integral is the baseline
-  hold_after_step: bool = struct.field(pytree_node=False, default=False)
 
 
 @struct.dataclass
@@ -291,10 +282,7 @@ def closed_loop(setup: ControlSetup, dist: Disturbance, targets, key, *, segment
     k_star = targets_at(targets, segment, t)
     err = k_star - k_hat
     span = sm.t_max - sm.t_min
-    authority = jnp.minimum(span, cfg.integral_authority * sm.b * k_star)
-    settled = targets_at(targets, segment, t - cfg.window * Tc) == k_star if cfg.hold_after_step else True
-    integ = soft_clip(integ + jnp.where(settled, gains.ki * trust * err * Tc, 0.0), -authority, authority,
-                      SATURATION_WIDTH)
+    integ = soft_clip(integ + gains.ki * trust * err * Tc, -span, span, SATURATION_WIDTH)
     t_cmd = soft_clip(sm.a + sm.b * k_star + integ + gains.kp * trust * err, sm.t_min, sm.t_max, SATURATION_WIDTH)
     s_f = s_f + alpha * ((t_cmd - sm.tension0) / sm.k_modulator - s_f)
     d = d.replace(ctrl=(sm.slider0 + s_f).astype(d.ctrl.dtype))

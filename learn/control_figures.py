@@ -34,8 +34,7 @@ def run(p: JointParams, seed: int, out_dir: str | None = None, settings: lt.Trai
   params = {"disturbance": "0-8 mm at 0.25 Hz along T1's push direction, bilateral arm coupling 2e4 N/m",
             "targets_N_per_mm": raw["T3"]["targets"], "segment_s": ex.T3_SEGMENT, "preload_N": ex.T3_PRELOAD,
             "control": "20 Hz sensing, 4 s (one-breath) window for Eq. (1), 2 Hz command bandwidth, integral gain "
-                       f"{float(setup.gains.ki):g} N/(N/m)/s, integral authority "
-                       f"{100 * setup.cfg.integral_authority:g} % of the target stiffness (inf: the full range)",
+                       f"{float(setup.gains.ki):g} N/(N/m)/s",
             "ground_truth": "least-squares slope of the arm's force over displacement in each cycle's first half"}
   for i, name in enumerate(("mode1", "mode2")):
     figures.append({"id": f"T3.{name}", "quantity": f"stiffness-control RMSE over the 12 cycles, feedback mode {i + 1}",

@@ -349,7 +349,7 @@ def _t3_mode1(t3) -> str:
           f"({100 * (k_hat / k - 1):+.0f} %), its command at a tension limit {100 * at_limit:.0f} % of the time: "
           + ("pinned, it no longer tracks, and the limit's stiffness sets its error." if at_limit >= 0.5 else
              "its estimate's bias, not the controller, sets its error.")
-          + " The diagnosis of this loop, and the fixation radius it fixed, are in docs/results.md "
+          + " The diagnosis of this loop, and the fixation radius tuned on it, are in docs/results.md "
           "(\"The fixation radius from T3\").")
 
 
@@ -408,8 +408,8 @@ def control_section(figures, raw) -> str:
             "incline the actuation tendons, which turns a transverse push into tilt that R shows; fixations as "
             "wide as the holes (the design's 30 mm) leave it a translation R does not show (there g(R) erred by "
             "2.5-3.6 mm in T3 and mode 1 read a negative stiffness). This joint's fixations are at "
-            f"{1e3 * t3['r_distal_m']:.1f} mm (the calibrated set's 17.8 mm was chosen by scanning this figure, a tuning: "
-            f"docs/results.md) and g(R) errs by at most {max(t3['pose_error_max_mm']):.2f} mm during the run. "
+            f"{1e3 * t3['r_distal_m']:.1f} mm (the calibrated set's 17.8 mm was chosen by scanning this "
+            f"figure, a tuning: docs/results.md) and g(R) errs by at most {max(t3['pose_error_max_mm']):.2f} mm during the run. "
             if loaded is None else
             "The pose map reads the tensions too, which show the rope's swing under the push that R does not. ")
          + "The compensator, trained on static loads, removes most of the remaining force error; mode 2's mean "

@@ -352,13 +352,13 @@ def test_integral_removes_a_stiffness_model_error_that_feed_forward_keeps(calibr
   with the controller's stiffness model (tension = a + b K) offset by MODEL_ERROR N: the feed-forward alone
   then commands the wrong tension and keeps the error, the integral must remove it. Both runs share one compiled
   loop (the gains are traced): the default gains and the same with ki = 0. The error is the target minus K_hat
-  over the last cycle (what the integral nulls); the default's must be under half the feed-forward's (6 s is about
-  one time constant b / ki of the loop, which leaves e^-1 of a first-order error).
+  over the last cycle (what the integral nulls); the default's must be under a quarter of the feed-forward's (6 s:
+  on the calibrated joint b / ki, the loop's time constant, is ~6 s).
   In the feedback run the command stays off the limits for at least four fifths of the run and K_hat stays
   positive once the window is full. (K_hat's agreement with the window's true stiffness is not asserted at this
-  2 Hz: on the calibrated joint the arm-side slope over one 2 Hz cycle is 207 N/m against K_hat's 325, beyond the
-  probe's inertia, 0.22 kg x (2 pi 2 Hz)^2 = 35 N/m; T3's 0.25 Hz is where reproduce compares them.) The estimator is the loaded pose map g(R, F_t)
-  and a compensator trained with it: with the paper's g(R) and its compensator the same run ends 60 N/m off
+  2 Hz: on the calibrated joint the arm-side slope over one 2 Hz cycle is 207 N/m against K_hat's 325, beyond
+  the probe's inertia, 0.22 kg x (2 pi 2 Hz)^2 = 35 N/m, and not explained; T3's 0.25 Hz is where reproduce
+  compares them.) The estimator is the loaded pose map g(R, F_t) and a compensator trained with it: with the paper's g(R) and its compensator the same run ends 60 N/m off
   with the integral against 57 N/m without (measured 2026-12-20, 3 s): at this 2 Hz, 4 mm push that K^ does not
   rise with the tension, so no integral could null its error."""
   MODEL_ERROR, TARGET = 1.5, 310.0
@@ -377,7 +377,7 @@ def test_integral_removes_a_stiffness_model_error_that_feed_forward_keeps(calibr
   assert abs(e_ff) > 0.5 * MODEL_ERROR / float(sm.b), (
       f"feed-forward alone: K_hat error {e_ff:.1f} N/m for a {MODEL_ERROR:g} N model error (at least "
       f"{0.5 * MODEL_ERROR / float(sm.b):.1f} N/m expected from the static model's slope)")
-  assert abs(e_fb) < 0.5 * abs(e_ff), f"K_hat error {e_fb:.1f} N/m with the integral vs {e_ff:.1f} N/m without"
+  assert abs(e_fb) < 0.25 * abs(e_ff), f"K_hat error {e_fb:.1f} N/m with the integral vs {e_ff:.1f} N/m without"
   cmd = np.asarray(fb.tension_cmd)
   at_limit = np.mean((cmd < float(sm.t_min) + 0.3) | (cmd > float(sm.t_max) - 0.3))
   assert at_limit <= 0.2, f"command at a limit {at_limit:.0%} of the run ({cmd.min():.2f}-{cmd.max():.2f} N)"
