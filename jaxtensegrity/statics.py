@@ -42,7 +42,6 @@ class Equilibrium:
   bend: jax.Array  # () rad, angle between the distal and base axes
   slack: jax.Array  # (4,) bool, tension below SLACK_TENSION
   collapsed: jax.Array  # () bool, no equilibrium: unsolved, a tendon slack, or bent past range
-  newton_steps: jax.Array  # () Newton steps taken (a float count) (`newton_root`; the cap means it did not stall)
 
 
 def pose(x: jax.Array):
@@ -89,46 +88,34 @@ def _merit(r):
   return jnp.sqrt(jnp.sum((r * scale) ** 2))
 
 
-def newton_root(f: Callable, x0: jax.Array, iterations: int = 40):
-  """Root of f by Newton steps with a best-of line search; implicit gradients (`jax.lax.custom_root`).
-
-  The loop stops at the first step whose best trial no longer lowers the merit, or after `iterations` steps. From
-  there on every further step would return x unchanged, so the result equals that of `iterations` steps exactly.
-  Returns (x, steps taken, the stalled one included): steps == iterations means the cap ended it.
-  """
+def newton_root(f: Callable, x0: jax.Array, iterations: int = 40) -> jax.Array:
+  """Root of f by Newton steps with a best-of line search; implicit gradients."""
   alphas = jnp.array([1.0, 0.5, 0.25, 0.1, 0.03, 0.01])
 
-  def step(f, x):
-    J, r = jax.jacfwd(lambda y: (lambda r: (r, r))(f(y)), has_aux=True)(x)  # r and J from one evaluation of f
-    dx = jnp.linalg.solve(J, -r)
-    dx = jnp.where(jnp.all(jnp.isfinite(dx)), dx, jnp.zeros_like(dx))
-    trial = x[None] + alphas[:, None] * dx[None]
-    merits = jax.vmap(lambda y: _merit(f(y)))(trial)
-    merits = jnp.where(jnp.isfinite(merits), merits, jnp.inf)
-    best = jnp.argmin(merits)
-    moved = merits[best] < _merit(r)
-    return jnp.where(moved, trial[best], x), moved
-
   def solve(f, x0):
-    def body(c):
-      i, x, _ = c
-      x, moved = step(f, x)
-      return i + 1, x, moved
-    n, x, _ = jax.lax.while_loop(lambda c: (c[0] < iterations) & c[2], body,
-                                 (jnp.zeros((), jnp.int32), x0, jnp.ones((), bool)))
-    return x, n.astype(x.dtype)  # a float: custom_root's JVP gives its aux a (zero) tangent of its own dtype
+    def body(_, x):
+      r = f(x)
+      J = jax.jacfwd(f)(x)
+      dx = jnp.linalg.solve(J, -r)
+      dx = jnp.where(jnp.all(jnp.isfinite(dx)), dx, jnp.zeros_like(dx))
+      trial = x[None] + alphas[:, None] * dx[None]
+      merits = jax.vmap(lambda y: _merit(f(y)))(trial)
+      merits = jnp.where(jnp.isfinite(merits), merits, jnp.inf)
+      best = jnp.argmin(merits)
+      return jnp.where(merits[best] < _merit(r), trial[best], x)
+    return jax.lax.fori_loop(0, iterations, body, x0)
 
   def tangent_solve(g, y):
     return jnp.linalg.solve(jax.jacfwd(g)(y), y)
 
-  return jax.lax.custom_root(f, x0, solve, tangent_solve, has_aux=True)
+  return jax.lax.custom_root(f, x0, solve, tangent_solve)
 
 
 def initial_guess(p: JointParams) -> jax.Array:
   return jnp.concatenate([geometry.reference_origin(p), jnp.zeros(3)])
 
 
-def _package(p, x, motor_pos, f_ext, D_point, slide, steps) -> Equilibrium:
+def _package(p, x, motor_pos, f_ext, D_point, slide) -> Equilibrium:
   r, ts = net_wrench(p, x[:6], motor_pos, f_ext, D_point, slide)
   B_o, R = pose(x)
   bend = jnp.arccos(jnp.clip(R[2, 2], -1.0, 1.0))
@@ -138,7 +125,7 @@ def _package(p, x, motor_pos, f_ext, D_point, slide, steps) -> Equilibrium:
   return Equilibrium(B_o=B_o, rotvec=x[3:6], B_R_D=R, L=ts.L, tension=ts.tension,
                      motor_tension=ts.motor_tension, take_up=ts.take_up, motor_pos=motor_pos,
                      ext_force=f_ext, wrench_residual=r, residual_norm=res, bend=bend, slack=slack,
-                     collapsed=collapsed, newton_steps=steps)
+                     collapsed=collapsed)
 
 
 def _defaults(p, f_ext, D_point, slide):
@@ -158,8 +145,8 @@ def equilibrium(p: JointParams, motor_pos, f_ext=None, D_point=None, slide=None,
   f_ext, D_point, slide = _defaults(p, f_ext, D_point, slide)
   x0 = initial_guess(p) if x0 is None else x0
   f = lambda x: net_wrench(p, x, motor_pos, f_ext, D_point, slide)[0]
-  x, n = newton_root(f, x0, iterations)
-  return _package(p, x, motor_pos, f_ext, D_point, slide, n)
+  x = newton_root(f, x0, iterations)
+  return _package(p, x, motor_pos, f_ext, D_point, slide)
 
 
 def pretension(p: JointParams, target, f_ext=None, D_point=None, iterations: int = 40) -> Equilibrium:
@@ -171,8 +158,8 @@ def pretension(p: JointParams, target, f_ext=None, D_point=None, iterations: int
     r, ts = net_wrench(p, y[:6], y[6:9], f_ext, D_point, slide)
     return jnp.concatenate([r, ts.tension[:3] - target])
   y0 = jnp.concatenate([initial_guess(p), jnp.zeros(3)])
-  y, n = newton_root(f, y0, iterations)
-  return _package(p, y[:6], y[6:9], f_ext, D_point, slide, n)
+  y = newton_root(f, y0, iterations)
+  return _package(p, y[:6], y[6:9], f_ext, D_point, slide)
 
 
 def pushed(p: JointParams, motor_pos, direction, delta, B_start, D_point=None, slide=None,
@@ -191,8 +178,8 @@ def pushed(p: JointParams, motor_pos, direction, delta, B_start, D_point=None, s
     gap = jnp.dot(d, B_o + R @ D_point - B_start) - delta
     return jnp.concatenate([r, (PUSH_SCALE * gap)[None]])
   y0 = jnp.concatenate([initial_guess(p) if x0 is None else x0, jnp.zeros(1)])
-  y, n = newton_root(f, y0, iterations)
-  return _package(p, y[:6], motor_pos, y[6] * d, D_point, slide, n), y[6]
+  y = newton_root(f, y0, iterations)
+  return _package(p, y[:6], motor_pos, y[6] * d, D_point, slide), y[6]
 
 
 def estimate_force(L: jax.Array, F_t: jax.Array) -> jax.Array:

@@ -33,3 +33,30 @@ def test_rollout_rate_steps_the_native_gripper_finitely(native):
   _, mj = native
   row = bench.rollout_rate(mj, 4, 50, 2)
   assert row["finite"] and row["batch"] == 4 and row["steps"] == 50 and row["world_steps_per_s"] > 0
+
+
+def test_profile_summary_counts_stream_kernels_only(tmp_path):
+  """`scripts/profile_summary.py` on a made-up trace: kernels on the GPU's stream threads are counted, the derived
+  "XLA Ops" line and the host's events are not; busy time, span and per-step figures follow from them."""
+  import gzip
+  import json
+
+  from tendonsim.scripts import profile_summary
+  ev = [{"ph": "M", "name": "process_name", "pid": 1, "args": {"name": "/device:GPU:0"}},
+        {"ph": "M", "name": "process_name", "pid": 2, "args": {"name": "/host:CPU"}},
+        {"ph": "M", "name": "thread_name", "pid": 1, "tid": 7, "args": {"name": "Stream #13(Compute)"}},
+        {"ph": "M", "name": "thread_name", "pid": 1, "tid": 8, "args": {"name": "XLA Ops"}}]
+  ev += [{"ph": "X", "pid": 1, "tid": 7, "name": "fusion_a" if k % 3 else "fusion_b", "ts": 10.0 * k, "dur": 4.0}
+         for k in range(9)]  # 9 kernels of 4 us, one every 10 us: span 84 us
+  ev += [{"ph": "X", "pid": 1, "tid": 8, "name": "op", "ts": 0.0, "dur": 90.0},
+         {"ph": "X", "pid": 2, "tid": 1, "name": "host", "ts": 0.0, "dur": 500.0}]
+  d = tmp_path / "plugins" / "profile" / "run"
+  d.mkdir(parents=True)
+  with gzip.open(d / "vm.trace.json.gz", "wt") as f:
+    json.dump({"traceEvents": ev}, f)
+  assert profile_summary.main([str(tmp_path), "--steps", "3", "--out", str(tmp_path / "s.json")]) == 0
+  s = json.loads((tmp_path / "s.json").read_text())
+  assert s["kernels"] == 9 and s["busy_us"] == pytest.approx(36.0) and s["span_us"] == pytest.approx(84.0)
+  assert s["kernels_per_step"] == pytest.approx(3.0) and s["busy_fraction"] == pytest.approx(36.0 / 84.0)
+  assert s["top"][0]["name"] == "fusion_a" and s["top"][0]["count"] == 6
+  assert profile_summary.main([str(tmp_path / "none")]) == 2

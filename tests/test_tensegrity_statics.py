@@ -28,25 +28,6 @@ def test_residual_below_1e9(design, solve):
     assert not np.any(np.asarray(eq.collapsed)), f"unexpected collapse at {tension} N pretension"
 
 
-def test_newton_stops_when_stalled_and_loses_nothing(design):
-  """The Newton loop ends at its first stalled step, well before the cap, at a converged root, and reports the
-  steps it took; capped there it returns the same pose bit for bit as with the full 40."""
-  eq0 = jax.jit(lambda p: statics.pretension(p, 4.0))(design)
-  solve = jax.jit(lambda p, n: statics.equilibrium(p, eq0.motor_pos, f_ext=jnp.asarray(LOADS[3]), iterations=n),
-                  static_argnums=1)
-  eq = solve(design, 40)
-  n = int(eq.newton_steps)
-  assert 2 < n < 40, f"Newton steps taken {n} (cap 40)"
-  assert float(eq.residual_norm) < statics.RESIDUAL_TOL, f"residual {float(eq.residual_norm):.2e} N at the stall"
-  capped = solve(design, n)
-  np.testing.assert_array_equal(np.asarray(capped.rotvec), np.asarray(eq.rotvec), err_msg="rotvec capped at n vs 40")
-  np.testing.assert_array_equal(np.asarray(capped.B_o), np.asarray(eq.B_o), err_msg="B_o capped at n vs 40 (m)")
-  # the count is exact: the n-th step is the stalled one, so n - 1 steps give the same pose and n - 2 another
-  np.testing.assert_array_equal(np.asarray(solve(design, n - 1).rotvec), np.asarray(eq.rotvec),
-                                err_msg=f"rotvec after {n - 1} steps vs the stall at {n}")
-  assert np.any(np.asarray(solve(design, n - 2).rotvec) != np.asarray(eq.rotvec)), f"step {n - 1} did not move"
-
-
 def test_pretension_hits_targets(design):
   eq = jax.jit(lambda p: statics.pretension(p, jnp.array([3.0, 4.0, 5.0])))(design)
   np.testing.assert_allclose(eq.tension[:3], [3.0, 4.0, 5.0], atol=1e-9, err_msg="joint-side tensions vs targets (N)")
