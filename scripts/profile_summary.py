@@ -47,8 +47,8 @@ def summarise(events, steps: int = 0, top: int = 12) -> dict:
     by[e["name"]][0] += 1
     by[e["name"]][1] += e["dur"]
   ranked = sorted(by.items(), key=lambda kv: -kv[1][1])[:top]
-  out = {"device_processes": sorted(set(pids.values())), "threads": sorted({threads.get((e["pid"], e.get("tid")), "")
-                                                                           for e in kernels}), "kernels": len(kernels), "span_us": t1 - t0,
+  lines = sorted({threads.get((e["pid"], e.get("tid")), "") for e in kernels})
+  out = {"device_processes": sorted(set(pids.values())), "threads": lines, "kernels": len(kernels), "span_us": t1 - t0,
          "busy_us": busy, "busy_fraction": busy / (t1 - t0), "mean_kernel_us": busy / len(kernels),
          "top": [{"name": n[:120], "count": c, "total_us": d, "share": d / busy} for n, (c, d) in ranked]}
   if steps > 0:

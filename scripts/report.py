@@ -409,7 +409,8 @@ def control_section(figures, raw) -> str:
             "wide as the holes (the design's 30 mm) leave it a translation R does not show (there g(R) erred by "
             "2.5-3.6 mm in T3 and mode 1 read a negative stiffness). This joint's fixations are at "
             f"{1e3 * t3['r_distal_m']:.1f} mm (the calibrated set's 17.8 mm was chosen by scanning this "
-            f"figure, a tuning: docs/results.md) and g(R) errs by at most {max(t3['pose_error_max_mm']):.2f} mm during the run. "
+            "figure, a tuning: docs/results.md) and g(R) errs by at most "
+            f"{max(t3['pose_error_max_mm']):.2f} mm during the run. "
             if loaded is None else
             "The pose map reads the tensions too, which show the rope's swing under the push that R does not. ")
          + "The compensator, trained on static loads, removes most of the remaining force error; mode 2's mean "

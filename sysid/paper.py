@@ -27,8 +27,8 @@ TENSEGRITY_FIT = ("spring_k", "d_fix", "mu_sheath")
 # The fixation radius, which T1 cannot determine (a narrower rim trades against a stiffer spring there), chosen
 # from a scan of the closed loop (a tuning of an open parameter, not an identification): it sets how far the
 # distal frame translates rather than tilts under a transverse push, so whether z = g(R) sees the push. 17.8 mm
-# is the narrowest radius scanned at which neither mode cycled or pinned on seed 0; the scan, its seed spread and the sheath friction
-# it forces to 0 are in docs/results.md, "The fixation radius from T3".
+# is the narrowest radius scanned at which neither mode cycled or pinned on seed 0; the scan, its seed spread and
+# the sheath friction it forces to 0 are in docs/results.md, "The fixation radius from T3".
 TENSEGRITY_OPEN = {"r_distal": 0.0178}  # m
 TENSEGRITY_BOUNDS = {"spring_k": (100.0, 5000.0), "d_fix": (0.020, 0.045), "mu_sheath": (0.0, 0.3)}
 GRIPPER_FIT = ("spring_a", "spring_b", "constant_loss[0:2]", "constant_loss[2:4]", "constant_loss[4:8]", "bushing_mu", "pin_mu")
@@ -80,9 +80,9 @@ def perturbation_sigmas(names=TENSEGRITY_FIT):
   for n in names:
     i = fit_["names"].index(n)
     value, half = fit_["fitted"][i], fit_["ci95"][i]
-    # a parameter the fit leaves without an interval (NaN, stored as null: at a zero bound or unidentifiable)
-    # is not perturbed
-    sig.append(0.0 if half is None or half != half else half / 1.96 / abs(value))
+    # not perturbed: a parameter the fit leaves without an interval (NaN, stored as null: at a zero bound or
+    # unidentifiable), or one fitted to exactly 0 (a relative draw of 0 stays 0)
+    sig.append(0.0 if value == 0.0 or half is None or half != half else half / 1.96 / abs(value))
   return tuple(sig)
 
 

@@ -358,9 +358,9 @@ def test_integral_removes_a_stiffness_model_error_that_feed_forward_keeps(calibr
   positive once the window is full. (K_hat's agreement with the window's true stiffness is not asserted at this
   2 Hz: on the calibrated joint the arm-side slope over one 2 Hz cycle is 207 N/m against K_hat's 325, beyond
   the probe's inertia, 0.22 kg x (2 pi 2 Hz)^2 = 35 N/m, and not explained; T3's 0.25 Hz is where reproduce
-  compares them.) The estimator is the loaded pose map g(R, F_t) and a compensator trained with it: with the paper's g(R) and its compensator the same run ends 60 N/m off
-  with the integral against 57 N/m without (measured 2026-12-20, 3 s): at this 2 Hz, 4 mm push that K^ does not
-  rise with the tension, so no integral could null its error."""
+  compares them.) The estimator is the loaded pose map g(R, F_t) and a compensator trained with it: at this 2 Hz,
+  4 mm push the paper's g(R) gives a K^ that does not rise with the tension, so no integral could null its error
+  (docs/results.md)."""
   MODEL_ERROR, TARGET = 1.5, 310.0
   comp = lt.train_compensator(calibrated, calibrated, loaded_pose_map[0], seed=0,
                               settings=lt.TrainSettings(layers=3, hidden=32, epochs=120))
