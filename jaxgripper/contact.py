@@ -192,8 +192,21 @@ def finger_object(p: GripperParams, q, side: int, centre, qdot, centre_vel, z, d
   return inward * jnp.stack([t1, t2]), -jnp.sum(f, axis=0), moment, sq  # Eq. (19)
 
 
-def contact_jacobian(p: GripperParams, q, side: int):
-  """J_c (2, 2): inward normal speed of the two dominant points per joint speed (thesis §IV)."""
+def contact_jacobian(p: GripperParams, q, side: int, centre=None):
+  """J_c (2, 2): inward normal speed of the two dominant points per joint speed (thesis §IV).
+
+  centre: (2,) the object's centre where it is known (a fixtured object, Exp. 4): the rows are then taken at
+  the points of the proximal phalanx and of the tip (`finger_points`) nearest it, along the normal through it,
+  where its contact springs act (Eq. 16-19), instead of at the fixed dominant points. A pinch at the
+  middle-face/arc junction has moment arms 47.6 / 94.9 mm about joints 2 / 1, the 30 deg point 43.6 / 87.7 mm:
+  the dominant point's J_c then delivers 8 % less normal force than asked.
+  """
+  if centre is not None:
+    pts_of = finger_points(p, q, side, centre)
+    J = jax.jacfwd(pts_of)(q)  # (2 points, 2 coords, 2 joints)
+    rel = centre - pts_of(q)
+    n = rel / jnp.sqrt(jnp.sum(rel**2, axis=1, keepdims=True) + 1e-18)  # the finger's outward normal there
+    return jnp.einsum("pc,pcj->pj", n, J)
   rows = []
   for feature, s in DOMINANT:
     J = jax.jacfwd(lambda qq: surface_point(p, qq, side, feature, s)[0])(q)  # (2 coords, 2 joints)

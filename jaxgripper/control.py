@@ -39,11 +39,13 @@ class Setpoint:
   contact_force: jax.Array  # (2,) N on the mid-proximal and distal-tip points; proximal 0 -> pinch
   f_st: jax.Array  # () N, co-contraction force (on springs 1, 2; spring 3 gets twice)
   q2: jax.Array  # () rad, desired joint-2 angle, or nan for a parallel pinch (q2 = -q1)
+  object_centre: jax.Array | None = None  # (2,) m, a known (fixtured) object's centre: J_c at its contacts; None:
+  # the thesis's dominant points (C = 2)
 
 
 def actuator_setpoint(p: GripperParams, q, sp: Setpoint):
   """Thesis Eq. (20): spring force setpoints F_a* (3,) for finger pose q (both fingers alike)."""
-  Jc = contact.contact_jacobian(p, q, -1)
+  Jc = contact.contact_jacobian(p, q, -1, sp.object_centre)
   tau = Jc.T @ sp.contact_force  # closing torque that balances the desired contact forces
   J = kinematics.tendon_jacobian(p)
   f = -jnp.linalg.pinv(J.T) @ tau  # tau_a = -J^T F_a, Eq. (6)

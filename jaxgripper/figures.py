@@ -132,7 +132,7 @@ def run(p: GripperParams, seed: int, progress=None):
                    g4["force_change_rel"], "thesis prototype +-0.65 N (9.2 %); thesis claims < 10 %"))
   figs.append(_fig("G4.k2_factor", "joint-2 stiffness factor over the ramp (Eq. 11)", "1", PAPER["G4.k_factor"],
                    g4["k2_factor"], f"co-contraction ramp 0 -> {g4['f_st_end']:.1f} N on springs 1, 2 (twice on spring 3), "
-                   "set from the forces at 15 s so that Eq. (11) triples k2 (the operator's target)"))
+                   "set from the force setpoint at 15 s so that Eq. (11) triples k2 (the operator's target)"))
   figs.append(_fig("G4.q2_dev", "largest joint-2 deviation while stiffening", "rad", PAPER["G4.q2_dev"],
                    g4["q2_deviation"], "thesis: < 0.025 rad"))
   timings["G4"] = time.perf_counter() - t0

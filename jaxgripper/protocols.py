@@ -118,13 +118,15 @@ def g4_object_y(p: GripperParams) -> float:
   return -(p.L1 + p.L2) - 0.5 * p.width * (1 - jnp.cos(jnp.pi / 6))
 
 
-def g4_setpoints(p: GripperParams, force: float = 10.0, f_st_end: float = 25.0, end: float = G4_END):
-  """Pinch at `force` on the distal point; co-contraction ramped 0 -> f_st_end over 15-25 s."""
+def g4_setpoints(p: GripperParams, force: float = 10.0, f_st_end: float = 25.0, end: float = G4_END, centre=None):
+  """Pinch at `force` on the distal point; co-contraction ramped 0 -> f_st_end over 15-25 s. centre: (2,) the
+  fixtured object's centre, given to the controller (`control.Setpoint.object_centre`); None: dominant points."""
   n = int(round(end / p.control_period))
   t = p.control_period * jnp.arange(n)
   ramp = jnp.clip((t - G4_START) / (G4_STOP - G4_START), 0.0, 1.0) * f_st_end
+  c = None if centre is None else jnp.tile(jnp.asarray(centre, t.dtype), (n, 1))
   return control.Setpoint(contact_force=jnp.tile(jnp.array([0.0, force]), (n, 1)), f_st=ramp,
-                          q2=jnp.full(n, jnp.nan))
+                          q2=jnp.full(n, jnp.nan), object_centre=c)
 
 
 def g4_start(p: GripperParams, m, object_y):
@@ -145,7 +147,12 @@ def spring_rate_at(p: GripperParams, F):
 def g4_cocontraction(p: GripperParams, F_start, factor: float = G4_FACTOR):
   """Co-contraction f_st (N) that multiplies Eq. (11)'s k2 = r2^2 (k_s1 + k_s2) by `factor`, from the spring forces
   F_start (3,) at the grasp equilibrium: the operator ramps Eq. (20)'s F_st to the stiffness wanted (the thesis
-  watches Eq. 11 during Exp. 4). Bisection on the monotone k2(f_st)."""
+  watches Eq. 11 during Exp. 4). Bisection on the monotone k2(f_st).
+
+  F_start should be the controller's setpoint F_a* (what it holds, and adds f_st (1, 1, 2) to), not the measured
+  forces: those carry the q2 loop's offset (+-e on springs 1, 2, which cancels in Eq. 11's sum of deflections but
+  not in the rates of forces) and a spring on its floor c sits in the smoothed slack onset (F < c), where
+  sqrt(b^2 + 4 a (F - c)) is not Eq. (11)'s slope; from the measured forces k2 landed at 2.998x."""
   target = factor * jnp.sum(spring_rate_at(p, F_start)[:2])
 
   def body(_, lohi):
@@ -158,15 +165,19 @@ def g4_cocontraction(p: GripperParams, F_start, factor: float = G4_FACTOR):
 
 
 def g4_run(p: GripperParams, m, d0, object_y, force: float = 10.0, factor: float = G4_FACTOR):
-  """Exp. 4 in two parts: the pinch settles at `force` until G4_START; f_st is then set by `g4_cocontraction`
-  from the forces reached and ramped 0 -> f_st over G4_START..G4_STOP. Returns (the Trace over 0..G4_END, f_st)."""
+  """Exp. 4 in two parts: the pinch settles at `force` until G4_START (the controller told the fixture's centre,
+  so Eq. 20's J_c is taken where the object touches); f_st is then set by `g4_cocontraction` from the
+  controller's force setpoint reached and ramped 0 -> f_st over G4_START..G4_STOP. Returns (the Trace over
+  0..G4_END, f_st)."""
   n1 = int(round(G4_START / p.control_period))
-  sp = g4_setpoints(p, force, 0.0)
-  head = jax.tree_util.tree_map(lambda x: x[:n1], sp)
   anchor = jnp.array([0.0, object_y])
+  sp = g4_setpoints(p, force, 0.0, centre=anchor)
+  head = jax.tree_util.tree_map(lambda x: x[:n1], sp)
   d1, tr1 = closed_loop(p, m, d0, head, anchor=anchor)
-  f_st = g4_cocontraction(p, tr1.F[-1], factor)
-  tail = g4_setpoints(p, force, f_st)
+  q_meas = 0.5 * (tr1.qA[-1] + tr1.qB[-1])
+  F_set = control.actuator_setpoint(p, q_meas, jax.tree_util.tree_map(lambda x: x[-1], head))  # what it holds
+  f_st = g4_cocontraction(p, F_set, factor)
+  tail = g4_setpoints(p, force, f_st, centre=anchor)
   tail = jax.tree_util.tree_map(lambda x: x[n1:], tail)
   _, tr2 = closed_loop(p, m, d1, tail, anchor=anchor)
   tr2 = tr2.replace(t=tr2.t + p.control_period * n1)

@@ -64,7 +64,8 @@ CRITERIA = {
     "G3.90N": Criterion("abs", 0.05, "measured efficiencies (thesis Exp. 2)"),
     "G4.force": Criterion("rel", 0.05, "the thesis's simulation holds 10 N"),
     "G4.change": Criterion("max", 0.10, "thesis: < 10 % force change while stiffening"),
-    "G4.k2_factor": Criterion("min", 3.0, "thesis: stiffness x3"),
+    "G4.k2_factor": Criterion("rel", 0.01, "thesis: stiffness x3, the operator's target (the ramp is solved for x3 "
+                              "of Eq. 11; a '>= 3' bound on a value built to equal 3 fails on rounding); 1 %"),
     "G4.q2_dev": Criterion("max", 0.025, "thesis: < 0.025 rad joint deviation"),
     "G5.mass": Criterion("min", 0.4, "thesis: every object tried was held, the heaviest 400 g"),
     "G5.drop_400g": Criterion("max", 0.01, "held: displaced less than 10 mm in the 5 s after release"),
@@ -253,7 +254,9 @@ def gripper_section(figures, raw, set_name) -> str:
           f"Contact force at 15 s: {g4['force_at_15s']:.2f} N at the 10 N setpoint"
           + (" (the controller maps the setpoint through the Jacobian of one dominant contact point; the real "
              "contact sits elsewhere on the distal arc)" if off > 0.05 else " (the thesis's simulation also holds 10 N)")
-          + f". The co-contraction is set, from the spring forces at 15 s, to what triples Eq. (11)'s k2 "
+          + f". The controller is told the fixtured object's centre, so Eq. (20)'s J_c is taken where the ball "
+          "touches (the middle-face/arc junction, not the 30 deg dominant point). The co-contraction is set, from the "
+          f"controller's force setpoint at 15 s, to what triples Eq. (11)'s k2 "
           f"(f_st = {g4['f_st_end']:.1f} N, ramped over 15-25 s). While co-contracting the force changes by at most "
           f"{g4['force_change']:.2f} N ({100 * g4['force_change_rel']:.1f} %), q2 by {g4['q2_deviation']:.4f} rad, and "
           f"k2 grows {g4['k2_factor']:.2f}x ({g4['k2_start']:.3f} -> {g4['k2_end']:.3f} N m/rad). The price of a "

@@ -51,7 +51,7 @@ def _gripper_protocols(work, part, name, plots, report):
   plots.g3_route(os.path.join(work, "g3_tension_route.png"), raw["G3"], targets.GRIPPER["G3"])
   limit = lambda fid: report.CRITERIA[fid].value
   plots.g4_traces(os.path.join(work, "g4_stiffening.png"), raw["G4"], change=limit("G4.change"),
-                  q2_dev=limit("G4.q2_dev"), factor=limit("G4.k2_factor"))
+                  q2_dev=limit("G4.q2_dev"), factor=targets.GRIPPER["G4.k_factor"])  # a target, judged +-1 %
   plots.g5_grasp(os.path.join(work, "g5_grasp.png"), raw["G5"], targets.GRIPPER["G5.mass"])
   plots.g5_map(os.path.join(work, "g5_map.png"), raw["G5"])
   plots.g5_fig21(os.path.join(work, "g5_fig21.png"), raw["G5"]["fig21"])

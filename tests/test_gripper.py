@@ -132,6 +132,18 @@ def test_contact_power_balances_on_the_turning_object(gp):
 
 
 @pytest.mark.slow
+def test_contact_jacobian_at_a_known_centre(gp):
+  """J_c taken at a known object's contacts equals the dominant point's row where the object touches there."""
+  q = jnp.array([0.15, 0.2])
+  feature, s = contact.DOMINANT[1]
+  pt, n = contact.surface_point(gp, q, -1, feature, s)
+  centre = pt + 0.025 * n  # a 25 mm ball touching the quarter circle at the dominant 30 deg point
+  at_dominant = contact.contact_jacobian(gp, q, -1)
+  at_centre = contact.contact_jacobian(gp, q, -1, centre)
+  np.testing.assert_allclose(np.asarray(at_centre[1]), np.asarray(at_dominant[1]), rtol=1e-9, atol=1e-12,
+                             err_msg="J_c tip row (m/rad) at the object's contact vs at the dominant point")
+
+
 def test_no_constraint_rows_and_c_engine_tendons(gp):
   from mujoco import mjx
   m = model.mj_model(gp)
