@@ -32,7 +32,10 @@ from tendonsim import smooth
 
 N_FEATURES = 3  # proximal, middle, distal
 ON_JOINT2 = jnp.array([0.0, 1.0, 1.0])  # middle and distal contacts load joint 2 (and joint 1)
-DOMINANT = ((0, 0.5), (2, 1.0 / 3.0))  # the controller's C = 2 points: mid proximal, distal at 30 deg (thesis §IV)
+# The controller's C = 2 points (thesis Eq. 20 leaves them open): mid proximal, and the distal phalanx where its
+# middle face meets the quarter circle, where a pinched object touches (G4's ball: ~2 deg round the arc). The
+# arc's 30 deg point, used before, put the moment arm 4 mm short, 8 % less normal force than asked.
+DOMINANT = ((0, 0.5), (2, 0.0))
 
 
 def finger_frame(p: GripperParams, side: int):
@@ -193,13 +196,11 @@ def finger_object(p: GripperParams, q, side: int, centre, qdot, centre_vel, z, d
 
 
 def contact_jacobian(p: GripperParams, q, side: int, centre=None):
-  """J_c (2, 2): inward normal speed of the two dominant points per joint speed (thesis §IV).
+  """J_c (2, 2): inward normal speed of the two dominant points per joint speed (thesis Eq. 20).
 
   centre: (2,) the object's centre where it is known (a fixtured object, Exp. 4): the rows are then taken at
   the points of the proximal phalanx and of the tip (`finger_points`) nearest it, along the normal through it,
-  where its contact springs act (Eq. 16-19), instead of at the fixed dominant points. A pinch at the
-  middle-face/arc junction has moment arms 47.6 / 94.9 mm about joints 2 / 1, the 30 deg point 43.6 / 87.7 mm:
-  the dominant point's J_c then delivers 8 % less normal force than asked.
+  where its contact springs act (Eq. 16-19), instead of at the fixed dominant points (`DOMINANT`).
   """
   if centre is not None:
     pts_of = finger_points(p, q, side, centre)

@@ -40,7 +40,7 @@ class Setpoint:
   f_st: jax.Array  # () N, co-contraction force (on springs 1, 2; spring 3 gets twice)
   q2: jax.Array  # () rad, desired joint-2 angle, or nan for a parallel pinch (q2 = -q1)
   object_centre: jax.Array | None = None  # (2,) m, a known (fixtured) object's centre: J_c at its contacts; None:
-  # the thesis's dominant points (C = 2)
+  # the fixed dominant points (`contact.DOMINANT`, C = 2)
 
 
 def actuator_setpoint(p: GripperParams, q, sp: Setpoint):

@@ -16,7 +16,12 @@ integrator actuators of zero gain and zero control, and `step` writes their
 update after MuJoCo's step, from the new velocities (semi-implicit, like
 MuJoCo's Euler): so the state stays one mjx.Data and every friction is a
 position-like (stiffness) force, not a steep velocity function integrated
-explicitly.
+explicitly. The lines' viscoelastic relaxation (thesis Exp. 2, Fig. 17: the
+tension at the joint falls while the motors pause with the springs at their
+setpoint) rides there too: a loss per line that lags relax_fraction times
+the spring force by relax_time (`friction.relax`), subtracted from the
+tension that reaches the fingers. The encoders, and so the controller, see
+the spring's deflection, not this loss.
 """
 
 import jax.numpy as jnp
@@ -37,7 +42,8 @@ N_MOTORS = 3
 Z_CONTACT = slice(3, 7)  # contact bristles (m): A proximal, A tip, B proximal, B tip
 Z_LINE = slice(7, 10)  # routing bristles of lines 1-3 (m): +route_slip hauling in, -route_slip paying out
 Z_JOINT = slice(10, 14)  # bushing bristles (rad): A q1, A q2, B q1, B q2
-N_ACT = 14
+Z_RELAX = slice(14, 17)  # relaxed tension of lines 1-3 (N): the viscoelastic loss between spring and joint (Exp. 2)
+N_ACT = 17
 
 
 def _v(x):
@@ -191,7 +197,8 @@ def generalized_forces(p: GripperParams, d: mjx.Data, anchor=None, f_object=None
   vA, vB, vc, omega = d.qvel[QA], d.qvel[QB], d.qvel[QOBJ], d.qvel[QROT]
   dt = p.timestep
   x, _ = spring_state(p, d.act[:N_MOTORS], qA, qB, vA, vB)
-  F = springs.force(p, x)
+  F_spring = springs.force(p, x)
+  F = F_spring - d.act[Z_RELAX]  # line tension at the fingers: the spring's less the relaxed part (Exp. 2)
   direction = line_direction(p, d.act[Z_LINE])
   zj = d.act[Z_JOINT]
   tA = finger_torques(p, F, qA, vA, direction, zj[:2], dt)
@@ -208,18 +215,20 @@ def generalized_forces(p: GripperParams, d: mjx.Data, anchor=None, f_object=None
   if f_object is not None:
     load = load + object_load(f_object, load.dtype)
   qfrc = jnp.concatenate([tA + cA, tB + cB, load])
-  info = {"x": x, "F": F, "contact_A": jnp.linalg.norm(fA), "contact_B": jnp.linalg.norm(fB),
+  info = {"x": x, "F": F, "F_spring": F_spring, "contact_A": jnp.linalg.norm(fA), "contact_B": jnp.linalg.norm(fB),
           "squeeze": jnp.concatenate([sqA, sqB]), "moment": moment}
   return qfrc, info
 
 
 def bristles_next(p: GripperParams, d: mjx.Data, qvel_new):
-  """Bristle states (N_ACT - N_MOTORS,) after a step: positions and capacities of its start, velocities of its end."""
+  """Bristle and relaxation states (N_ACT - N_MOTORS,) after a step: positions and capacities of its start,
+  velocities of its end."""
   dt = p.timestep
   qA, qB, c = d.qpos[QA], d.qpos[QB], d.qpos[QOBJ]
   vA, vB, vc, omega = qvel_new[QA], qvel_new[QB], qvel_new[QOBJ], qvel_new[QROT]
   x, xdot = spring_state(p, d.act[:N_MOTORS], qA, qB, vA, vB)
-  F = springs.force(p, x)
+  F_spring = springs.force(p, x)
+  F = F_spring - d.act[Z_RELAX]
   zc = d.act[Z_CONTACT]
   zs = []
   for q, v, side, z in ((qA, vA, -1, zc[:2]), (qB, vB, 1, zc[2:])):
@@ -230,7 +239,8 @@ def bristles_next(p: GripperParams, d: mjx.Data, qvel_new):
   zj = d.act[Z_JOINT]
   z_joint = [friction.bristle(friction.bristle(zj[i:i + 2], 0.0, cap, p.joint_stick_k, p.stick_width), dt * v,
                               cap, p.joint_stick_k, p.stick_width) for i, v in ((0, vA), (2, vB))]
-  return jnp.concatenate(zs + [z_line] + z_joint)
+  z_relax, _ = friction.relax(d.act[Z_RELAX], F_spring, p, dt)
+  return jnp.concatenate(zs + [z_line] + z_joint + [z_relax])
 
 
 def step(p: GripperParams, m: mjx.Model, d: mjx.Data, ctrl, anchor=None, f_object=None, qfrc_extra=None):
@@ -247,7 +257,7 @@ def step(p: GripperParams, m: mjx.Model, d: mjx.Data, ctrl, anchor=None, f_objec
 
 def make_data(p: GripperParams, m: mjx.Model, qA=None, qB=None, obj=None, theta=None) -> mjx.Data:
   """Data at rest: finger joints qA, qB (2,), the object at obj ((2,) centre at rotation 0, or (3,) with its
-  rotation), motor angles theta (3,); the bristles relaxed."""
+  rotation), motor angles theta (3,); the bristles relaxed, the lines not yet (no tension lost)."""
   d = mjx.make_data(m)
   dt = d.qpos.dtype
   qA = jnp.zeros(2) if qA is None else qA

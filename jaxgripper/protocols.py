@@ -51,6 +51,31 @@ def g3(p: GripperParams, tensions=(20.0, 90.0)):
   return jnp.stack([friction.along_route(p, t, 0.0)[idx] / t for t in tensions])
 
 
+def g3_pause(p: GripperParams, m, tension: float = 90.0, ramp: float = 2.0, pause: float = 3.0, line: int = 0):
+  """Exp. 2's pause (Fig. 17): the fingers clamped at q = 0 (the rig's force sensor holds the tendon), one motor
+  drives its spring from rest to `tension` N over `ramp` s and then stops for `pause` s, through `model.step`.
+  Returns (t (n,), spring force (n,), line tension at the joint (n,)) of that line, one sample per control period:
+  the encoders read the first, the sensor the second, which relaxes while the motor is paused. m: `model.put_model(p)`."""
+  m = model.apply_params(m, p)
+  d0 = model.make_data(p, m)
+  theta_end = springs.deflection_for(p, jnp.full(3, tension))[line] / p.r_a
+  speed = jnp.zeros(3).at[line].set(theta_end / ramp)
+  sub = int(round(p.control_period / p.timestep))
+  n = int(round((ramp + pause) / p.control_period))
+  clamp = lambda d: d.replace(qpos=d0.qpos, qvel=d0.qvel)
+
+  def cycle(d, k):
+    ctrl = jnp.where(k * p.control_period < ramp, speed, 0.0)
+
+    def phys(d, _):
+      d, info = model.step(p, m, clamp(d), ctrl)
+      return d, (info["F_spring"][line], info["F"][line])
+    d, (fs, fl) = jax.lax.scan(phys, d, None, length=sub)
+    return d, (fs[-1], fl[-1])
+  _, (f_spring, f_line) = jax.lax.scan(cycle, d0, jnp.arange(n))
+  return p.control_period * jnp.arange(1, n + 1), f_spring, f_line
+
+
 @struct.dataclass
 class Trace:
   t: jax.Array

@@ -114,6 +114,17 @@ def g3_route(path, g3, paper):
   _save(fig, path)
 
 
+def g3_pause(path, pause):
+  """Exp. 2's pause (thesis Fig. 17): the spring's force (what the encoders read) and the line tension at the
+  joint (the rig's force sensor) while one motor ramps its spring and then stops."""
+  fig, ax = plt.subplots(figsize=(6.5, 3.6))
+  ax.plot(pause["t"], pause["spring"], label="spring (encoders)")
+  ax.plot(pause["t"], pause["line"], label="line at the joint (sensor)")
+  ax.set_xlabel("time (s)"); ax.set_ylabel("tension (N)"); ax.set_title("G3: tension relaxes while the motor pauses")
+  ax.grid(alpha=0.3); ax.legend(fontsize=8)
+  _save(fig, path)
+
+
 def g4_traces(path, g4, start=15.0, end=25.0, change=0.10, q2_dev=0.025, factor=3.0):
   """Contact force, q2 and k2 through the pinch, with the thesis's limits while stiffening (start-end s):
   force within +-change of its value at start, q2 within +-q2_dev rad, k2 reaching factor x its start value."""

@@ -248,14 +248,21 @@ def gripper_section(figures, raw, set_name) -> str:
           "efficiency at both tensions; the thesis's losses are nearly constant in newtons (about 9 N at position 4). "
           "The model has a constant loss per element for that (`constant_loss`), zero in the design set because the "
           "thesis's model has none; system identification fits it.", ""]
-  off = abs(g4["force_at_15s"] - 10.0) / 10.0
+  if "pause" in g3:
+    ps = g3["pause"]
+    i_stop = int(np.searchsorted(ps["t"], 2.0))
+    out += [f"Pausing the motor for 3 s at {ps['spring'][-1]:.1f} N on the spring (Fig. 17's pauses), the line "
+            f"tension at the joint falls from {ps['line'][i_stop]:.1f} to {ps['line'][-1]:.1f} N while the encoders "
+            "read a constant spring force: the lines' viscoelastic relaxation (`relax_fraction`, `relax_time`), "
+            "which the controller cannot see. The thesis shows the drop and gives no number; both are assumed.", ""]
   F_end = np.asarray(g4["F"][-1])
   out += ["### G4 stiffening while pinching", "",
-          f"Contact force at 15 s: {g4['force_at_15s']:.2f} N at the 10 N setpoint"
-          + (" (the controller maps the setpoint through the Jacobian of one dominant contact point; the real "
-             "contact sits elsewhere on the distal arc)" if off > 0.05 else " (the thesis's simulation also holds 10 N)")
+          f"Contact force at 15 s: {g4['force_unrelaxed']:.2f} N at the 10 N setpoint with lines that do not relax, "
+          "as in the thesis's simulation (which holds 10 N), and "
+          f"{g4['force_at_15s']:.2f} N with the set's relaxation (the prototype: 7.08 N); the stiffening below is "
+          "that second run"
           + f". The controller is told the fixtured object's centre, so Eq. (20)'s J_c is taken where the ball "
-          "touches (the middle-face/arc junction, not the 30 deg dominant point). The co-contraction is set, from the "
+          "touches. The co-contraction is set, from the "
           f"controller's force setpoint at 15 s, to what triples Eq. (11)'s k2 "
           f"(f_st = {g4['f_st_end']:.1f} N, ramped over 15-25 s). While co-contracting the force changes by at most "
           f"{g4['force_change']:.2f} N ({100 * g4['force_change_rel']:.1f} %), q2 by {g4['q2_deviation']:.4f} rad, and "

@@ -49,6 +49,7 @@ def _gripper_protocols(work, part, name, plots, report):
   plots.cam(os.path.join(work, "cam_spring.png"), raw["cam"])
   plots.g1_family(os.path.join(work, "g1_torque_deflection.png"), raw["G1"], targets.GRIPPER)
   plots.g3_route(os.path.join(work, "g3_tension_route.png"), raw["G3"], targets.GRIPPER["G3"])
+  plots.g3_pause(os.path.join(work, "g3_pause.png"), raw["G3"]["pause"])
   limit = lambda fid: report.CRITERIA[fid].value
   plots.g4_traces(os.path.join(work, "g4_stiffening.png"), raw["G4"], change=limit("G4.change"),
                   q2_dev=limit("G4.q2_dev"), factor=targets.GRIPPER["G4.k_factor"])  # a target, judged +-1 %

@@ -23,6 +23,7 @@ GRIPPER = {
     "G1.ratio": (1.84, 1.93),  # k1/k2, thesis §VI
     "G3": {20.0: (0.72, 0.61, 0.54), 90.0: (0.95, 0.92, 0.90)},  # tension efficiency at positions 2-4, Exp. 2
     "G4.force": 10.0,  # N, pinch force the simulation holds, Exp. 4
+    "G4.force_prototype": 7.08,  # N, the prototype's pinch force at the 10 N setpoint, Exp. 4
     "G4.change_rel": 0.092,  # prototype's contact-force change while stiffening (+-9.2 %), Exp. 4
     "G4.k_factor": 3.0,  # joint-2 stiffness factor over the co-contraction ramp, Exp. 4
     "G4.q2_dev": 0.025,  # rad, joint-2 deviation bound while stiffening, Exp. 4

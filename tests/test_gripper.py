@@ -69,6 +69,21 @@ def test_relaxation_converges(gp):
                              err_msg="tension relaxes by relax_fraction at a long pause")
 
 
+def test_relaxation_in_the_dynamics_at_a_motor_pause(gp):
+  """Exp. 2's pause through model.step: the spring (encoders) holds its force while the line tension at the joint
+  decays towards (1 - relax_fraction) of it with relax_time, as the lag law gives."""
+  m = model.put_model(gp)
+  t, fs, fl = (np.asarray(v) for v in jax.jit(lambda q: protocols.g3_pause(q, m, 90.0, 2.0, 3.0))(gp))
+  i = int(np.searchsorted(t, 2.0)) + 1  # the first sample after the motor stopped
+  assert abs(fs[-1] - fs[i]) < 1e-3 * fs[-1], f"spring force over the pause: {fs[i]:.4f} -> {fs[-1]:.4f} N"
+  loss0, dt = fs[i] - fl[i], t[-1] - t[i]
+  want = float(gp.relax_fraction) * fs[-1] + (loss0 - float(gp.relax_fraction) * fs[-1]) * np.exp(-dt / float(gp.relax_time))
+  np.testing.assert_allclose(fs[-1] - fl[-1], want, rtol=1e-3,
+                             err_msg="relaxed tension (N) lost at the joint after the pause vs the first-order lag")
+  assert fl[i] - fl[-1] > 0.5 * float(gp.relax_fraction) * fs[-1] * (1 - np.exp(-dt / float(gp.relax_time))), \
+      "the line tension must fall while the motor pauses"
+
+
 @pytest.mark.parametrize("a", [2.0, 4.0])
 def test_cam_contour_gives_designed_force(a):
   cam = springs.thesis_cam(a)
@@ -133,15 +148,15 @@ def test_contact_power_balances_on_the_turning_object(gp):
 
 @pytest.mark.slow
 def test_contact_jacobian_at_a_known_centre(gp):
-  """J_c taken at a known object's contacts equals the dominant point's row where the object touches there."""
+  """J_c's tip row at a known object's contact equals the normal speed of the material point it touches."""
   q = jnp.array([0.15, 0.2])
-  feature, s = contact.DOMINANT[1]
+  feature, s = 2, 1.0 / 3.0  # the quarter circle's 30 deg point
   pt, n = contact.surface_point(gp, q, -1, feature, s)
-  centre = pt + 0.025 * n  # a 25 mm ball touching the quarter circle at the dominant 30 deg point
-  at_dominant = contact.contact_jacobian(gp, q, -1)
+  centre = pt + 0.025 * n  # a 25 mm ball touching there
+  want = n @ jax.jacfwd(lambda qq: contact.surface_point(gp, qq, -1, feature, s)[0])(q)
   at_centre = contact.contact_jacobian(gp, q, -1, centre)
-  np.testing.assert_allclose(np.asarray(at_centre[1]), np.asarray(at_dominant[1]), rtol=1e-9, atol=1e-12,
-                             err_msg="J_c tip row (m/rad) at the object's contact vs at the dominant point")
+  np.testing.assert_allclose(np.asarray(at_centre[1]), np.asarray(want), rtol=1e-9, atol=1e-12,
+                             err_msg="J_c tip row (m/rad) at the object's contact vs that point's normal speed")
 
 
 def test_no_constraint_rows_and_c_engine_tendons(gp):
@@ -255,7 +270,7 @@ def test_reproduce_gripper_figures(tmp_path):
       "the envelope grasp presses with both phalanges of both fingers, the fingertips clear of each other"
   qA1, _, qB1, _ = figs["G5.offcentre_q"]["sim"]
   assert qA1 > qB1 + 0.02, f"off centre towards B, finger A must close further (common mode): q1 {qA1:.3f}, {qB1:.3f}"
-  for png in ("cam_spring.png", "g1_torque_deflection.png", "g3_tension_route.png", "g4_stiffening.png", "g5_grasp.png",
+  for png in ("cam_spring.png", "g1_torque_deflection.png", "g3_tension_route.png", "g3_pause.png", "g4_stiffening.png", "g5_grasp.png",
               "g5_fig21.png"):
     assert (out / png).stat().st_size > 10_000, png
   assert "Eq. (11) gives the same numbers" in (out / "report.md").read_text()
