@@ -19,7 +19,13 @@ Everything is judged at static equilibria (`statics.pretension`,
 - the spring keeps travel: at the highest tension it is compressed by at
   most TRAVEL_USE of its travel, and the slider within its stroke.
 Objective: squared relative misfit of the stiffness at the two tensions plus
-a small pull towards the starting design.
+a small pull towards the starting design. The optimiser also sees the target
+as constraints, each stiffness end within BAND of the target's tolerance
+(SQP then steps onto the target along the constraints' linearisation,
+instead of descending a misfit whose curvature it must first learn), and
+every constraint MARGIN inside its limit (so that iterates converging onto
+a limit count as meeting it). `constraints` and the report keep the limits
+themselves.
 """
 
 import dataclasses
@@ -42,6 +48,10 @@ HI = np.array([0.045, 0.032, 2000.0, 0.040, 0.016])
 CONSTRAINTS = ("bandwidth", "tendon taut under load", "bend under load", "spring travel", "slider stroke")
 TRAVEL_USE = 0.9  # largest fraction of the spring travel used at the highest tension
 REGULARISATION = 1e-4  # weight of the pull towards the start, per unit of the [0, 1]-scaled variables
+BAND = 0.5  # the optimiser aims each stiffness end inside this fraction of the target's tolerance
+MARGIN = 0.01  # and keeps each constraint this far (relative to its limit) inside it
+TARGET_ROWS = ("stiffness low end above band", "stiffness high end above band", "stiffness low end below band",
+               "stiffness high end below band")
 PUSH = jnp.array([1.0, 0.0, 0.0])  # T1's push direction in the base frame
 LOAD_CONE = np.deg2rad(20.0)  # rad, contact forces within this angle of the probe axis
 # A contact force pushes the probe back towards the base (-z; the probe points along +z, down): along the
@@ -146,9 +156,17 @@ def misfit(target: Target, stiffness):
   return jnp.sum(((stiffness - want) / want) ** 2)
 
 
+def target_band(target: Target, stiffness):
+  """g (4,) <= 0 where each stiffness end lies within BAND x the tolerance of the target (order of TARGET_ROWS)."""
+  want = jnp.asarray(target.stiffness_range)
+  inner = BAND * target.tolerance
+  rel = (stiffness - want) / want
+  return jnp.concatenate([(rel - inner) / inner, (-rel - inner) / inner])
+
+
 def problem(base: JointParams, target: Target, start=None, draws=None) -> tdesign.Problem:
   """The joint's design problem. draws: optional (n, 2) of (spring_k factor, d_fix shift in m) as built;
-  the misfit is then averaged over them (the robust design), the constraints kept nominal."""
+  the misfit is then averaged over them (the robust design), the target band and the constraints kept nominal."""
   z0 = start_vector(base) if start is None else np.asarray(start)
   u0 = jnp.asarray((z0 - LO) / (HI - LO))
   draws = None if draws is None else jnp.asarray(draws)
@@ -162,7 +180,8 @@ def problem(base: JointParams, target: Target, start=None, draws=None) -> tdesig
     f = misfit(target, m["stiffness"]) if draws is None else jnp.mean(
         jax.vmap(lambda s: misfit(target, stiffness_only(z, s)))(draws))
     u = (z - LO) / (HI - LO)
-    return f + REGULARISATION * jnp.sum((u - u0) ** 2), constraints(base, target, z, m)
+    g = jnp.concatenate([constraints(base, target, z, m) + MARGIN, target_band(target, m["stiffness"])])
+    return f + REGULARISATION * jnp.sum((u - u0) ** 2), g
 
   def full(z):
     f, g = fg(z)
@@ -179,7 +198,7 @@ def problem(base: JointParams, target: Target, start=None, draws=None) -> tdesig
     g = np.asarray(constraints(base, target, jnp.asarray(z), m))
     return bool(ok and np.max(g) <= tdesign.FEASIBLE_TOL and float(m["residual_loaded"]) < statics.RESIDUAL_TOL)
 
-  return tdesign.Problem(names=NAMES, units=UNITS, start=z0, lo=LO, hi=HI, constraint_names=CONSTRAINTS,
+  return tdesign.Problem(names=NAMES, units=UNITS, start=z0, lo=LO, hi=HI, constraint_names=CONSTRAINTS + TARGET_ROWS,
                          value=value, value_and_grad=value_and_grad, reached=reached)
 
 

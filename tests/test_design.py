@@ -77,24 +77,29 @@ def test_gripper_target_file_errors(tmp_path):
     design.load_target(str(bad))
 
 
-def test_tensegrity_stiffness_gradient_through_implicit_statics_matches_central_differences():
-  import jax
-  import jax.numpy as jnp
-  from jaxtensegrity import design_problem as design, params, statics
-  base = params.design()
-  z0 = design.start_vector(base)
+@pytest.fixture(scope="module")
+def tensegrity_study():
+  from jaxtensegrity import design_problem as design, params
+  return design.study(params.design(), design.PAPER, budget=12)
 
-  def k(z):
-    p = design.unpack(base, z)
-    return design.tangent_stiffness(p, statics.pretension(p, 3.0))[0]
-  both = jax.jit(lambda z: (k(z), jax.jacfwd(k)(z)))  # one compilation serves the gradient and the differences
-  f = lambda z: both(z)[0]
-  grad = np.asarray(both(jnp.asarray(z0))[1])
-  for j in (0, 1, 2, 4):  # spring_travel does not act below the solid point
-    h = FD_STEP * (design.HI[j] - design.LO[j]) * 10
-    zp, zm = z0.copy(), z0.copy()
-    zp[j] += h
-    zm[j] -= h
-    fd = (float(f(jnp.asarray(zp))) - float(f(jnp.asarray(zm)))) / (2 * h)
-    assert abs(grad[j] - fd) <= 1e-4 * max(abs(fd), abs(grad[j])), (
-        f"dK/d{design.NAMES[j]}: implicit-statics gradient {grad[j]:.6g}, central differences {fd:.6g}")
+
+def test_tensegrity_design_meets_target_and_constraints(tensegrity_study):
+  """From the design set (T1 stiffness 23-33 % above the paper's) SLSQP reaches the paper's range within 12
+  evaluations, with every constraint met and the objective lowered."""
+  from jaxtensegrity import design_problem as design
+  run, before, after = tensegrity_study["run"], tensegrity_study["before"], tensegrity_study["after"]
+  want = np.array(design.PAPER.stiffness_range)
+  assert np.min(np.abs(np.array(before["stiffness"]) - want) / want) > 0.1, "the design set should start off target"
+  assert tensegrity_study["reached"], f"target not reached: stiffness {after['stiffness']} N/m vs {want.tolist()}"
+  err = np.abs(np.array(after["stiffness"]) - want) / want
+  assert np.all(err <= design.PAPER.tolerance), f"holder stiffness ends {after['stiffness']} N/m vs {want.tolist()}"
+  g = np.array(list(tensegrity_study["constraints_after"].values()))
+  assert np.max(g) <= 1e-6, f"a constraint is violated: {tensegrity_study['constraints_after']}"
+  assert run.f < 0.1 * run.history_f[0], f"objective {run.history_f[0]:.4g} -> {run.f:.4g}"
+
+
+def test_tensegrity_design_gradients_match_central_differences(tensegrity_study):
+  """The objective's and every constraint's (the target band included) gradients, implicit statics, vs FD."""
+  pr = tensegrity_study["problem"]
+  z = pr.from_unit(0.5 * (pr.to_unit(pr.start) + pr.to_unit(tensegrity_study["run"].z)))
+  _check_grads(pr, z, rel=1e-5)
