@@ -142,7 +142,8 @@ def run(p: GripperParams, seed: int, progress=None):
                    {"object": protocols.G4_OBJECT, "relax_fraction": 0.0}))
   figs.append(_fig("G4.force_relaxed", "pinch contact force at t = 15 s, 10 N setpoint, the set's line relaxation",
                    "N", PAPER["G4.force_prototype"], g4["force_at_15s"],
-                   f"thesis prototype 7.08 N; relax_fraction {float(p4.relax_fraction):g} (the rows below use this run)",
+                   f"thesis prototype 7.08 N; relax_fraction {float(p4.relax_fraction):g} "
+                   "(the rows below use this run)",
                    {"object": protocols.G4_OBJECT, "f_st_end_N": g4["f_st_end"]}))
   figs.append(_fig("G4.change", "largest contact-force change while stiffening, relative", "1", PAPER["G4.change_rel"],
                    g4["force_change_rel"], "thesis prototype +-0.65 N (9.2 %); thesis claims < 10 %"))

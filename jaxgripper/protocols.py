@@ -55,7 +55,8 @@ def g3_pause(p: GripperParams, m, tension: float = 90.0, ramp: float = 2.0, paus
   """Exp. 2's pause (Fig. 17): the fingers clamped at q = 0 (the rig's force sensor holds the tendon), one motor
   drives its spring from rest to `tension` N over `ramp` s and then stops for `pause` s, through `model.step`.
   Returns (t (n,), spring force (n,), line tension at the joint (n,)) of that line, one sample per control period:
-  the encoders read the first, the sensor the second, which relaxes while the motor is paused. m: `model.put_model(p)`."""
+  the encoders read the first, the sensor the second, which relaxes while the motor is paused.
+  m: `model.put_model(p)`."""
   m = model.apply_params(m, p)
   d0 = model.make_data(p, m)
   theta_end = springs.deflection_for(p, jnp.full(3, tension))[line] / p.r_a
@@ -177,7 +178,7 @@ def g4_cocontraction(p: GripperParams, F_start, factor: float = G4_FACTOR):
   F_start should be the controller's setpoint F_a* (what it holds, and adds f_st (1, 1, 2) to), not the measured
   forces: those carry the q2 loop's offset (+-e on springs 1, 2, which cancels in Eq. 11's sum of deflections but
   not in the rates of forces) and a spring on its floor c sits in the smoothed slack onset (F < c), where
-  sqrt(b^2 + 4 a (F - c)) is not Eq. (11)'s slope; from the measured forces k2 landed at 2.998x."""
+  sqrt(b^2 + 4 a (F - c)) is not Eq. (11)'s slope."""
   target = factor * jnp.sum(spring_rate_at(p, F_start)[:2])
 
   def body(_, lohi):

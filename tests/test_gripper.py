@@ -77,10 +77,11 @@ def test_relaxation_in_the_dynamics_at_a_motor_pause(gp):
   i = int(np.searchsorted(t, 2.0)) + 1  # the first sample after the motor stopped
   assert abs(fs[-1] - fs[i]) < 1e-3 * fs[-1], f"spring force over the pause: {fs[i]:.4f} -> {fs[-1]:.4f} N"
   loss0, dt = fs[i] - fl[i], t[-1] - t[i]
-  want = float(gp.relax_fraction) * fs[-1] + (loss0 - float(gp.relax_fraction) * fs[-1]) * np.exp(-dt / float(gp.relax_time))
+  frac, tau = float(gp.relax_fraction), float(gp.relax_time)
+  want = frac * fs[-1] + (loss0 - frac * fs[-1]) * np.exp(-dt / tau)
   np.testing.assert_allclose(fs[-1] - fl[-1], want, rtol=1e-3,
                              err_msg="relaxed tension (N) lost at the joint after the pause vs the first-order lag")
-  assert fl[i] - fl[-1] > 0.5 * float(gp.relax_fraction) * fs[-1] * (1 - np.exp(-dt / float(gp.relax_time))), \
+  assert fl[i] - fl[-1] > 0.5 * frac * fs[-1] * (1 - np.exp(-dt / tau)), \
       "the line tension must fall while the motor pauses"
 
 
@@ -260,17 +261,19 @@ def test_reproduce_gripper_figures(tmp_path):
   doc = json.loads((out / "figures.json").read_text())
   ids = {f["id"] for f in doc["figures"]}
   assert {"G1.k1", "G1.k2", "G1.ratio", "G3.20N", "G3.90N", "G4.force", "G4.k2_factor", "G5.mass", "G6.slow",
-          "G6.fast"} <= ids, ids
+          "G6.fast", "G3.relax", "G4.force_relaxed"} <= ids, ids
   figs = {f["id"]: f for f in doc["figures"]}
   assert figs["G1.k2"]["paper"] == [0.25, 0.72] and figs["G3.20N"]["paper"] == [0.72, 0.61, 0.54]
   k2 = figs["G1.k2"]["sim"]
   assert 0 < k2[0] < k2[1], "joint-2 stiffness grows with co-contraction"
   assert figs["G5.offcentre_drop"]["sim"] < 0.01 and figs["G5.envelope_drop"]["sim"] < 0.01, "Fig. 21's grasps hold"
+  assert figs["G3.relax"]["sim"] > 0, "the line tension at the joint falls while the motor pauses (Fig. 17)"
   assert figs["G5.envelope_contact"]["sim"] > 0.05 and figs["G5.envelope_gap"]["sim"] > 0, \
       "the envelope grasp presses with both phalanges of both fingers, the fingertips clear of each other"
   qA1, _, qB1, _ = figs["G5.offcentre_q"]["sim"]
   assert qA1 > qB1 + 0.02, f"off centre towards B, finger A must close further (common mode): q1 {qA1:.3f}, {qB1:.3f}"
-  for png in ("cam_spring.png", "g1_torque_deflection.png", "g3_tension_route.png", "g3_pause.png", "g4_stiffening.png", "g5_grasp.png",
+  for png in ("cam_spring.png", "g1_torque_deflection.png", "g3_tension_route.png", "g3_pause.png", "g4_stiffening.png",
+              "g5_grasp.png",
               "g5_fig21.png"):
     assert (out / png).stat().st_size > 10_000, png
   assert "Eq. (11) gives the same numbers" in (out / "report.md").read_text()

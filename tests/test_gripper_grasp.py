@@ -78,7 +78,7 @@ def test_friction_and_contact_gradients_match_central_differences(cal):
                   act=d0.act.at[3:].set(jnp.array([1e-4, -2e-4, 1e-4, 3e-4, 2e-5, -3e-5, 1e-5, 1e-3, -2e-3, 5e-4, 1e-4,
                                                       0.05, 0.02, 0.1])))  # relaxed tension (N) last
   names = ("contact_mu", "contact_kt", "contact_ct", "object_b", "joint_mu", "joint_stick_k", "route_slip", "stick_width",
-           "object_mass", "object_radius", "relax_fraction", "relax_time")  # object_*: also through the turning object's inertia
+           "object_mass", "object_radius", "relax_fraction", "relax_time")  # object_*: also through its inertia
   scale = np.array([float(getattr(p, n)) for n in names])
 
   def loss(t):
