@@ -7,8 +7,10 @@ the holder position (pose map), and updates the stiffness estimate K_hat (Eq. 1)
 over a sliding window. The data-driven stiffness model (T1's regression,
 tension = a + b K) gives the feed-forward tension for the target; an integral
 (and optional proportional) term on K* - K_hat corrects it while the window is
-excited. The tension command becomes a common slider offset through the
-modulator rate, low-passed at the control bandwidth (paper §3.1: 2 Hz), and the
+excited and holds only samples taken since the target last changed (Eq. 1 over
+a window that straddles a target step mixes two operating points: the slope of
+neither, see `LoopConfig.hold_after_step`). The tension command becomes a
+common slider offset through the modulator rate, low-passed at the control bandwidth (paper §3.1: 2 Hz), and the
 sliders follow through the servo model of `model.py`.
 
 The disturbance is the UR5e of paper §3.2 moving the holder along a direction
@@ -122,6 +124,12 @@ class LoopConfig:
   # physics steps per iteration of the compiled loop within a period (`jax.lax.scan`'s unroll): the same
   # arithmetic, fewer loop iterations
   unroll: int = struct.field(pytree_node=False, default=1)
+  # hold the feedback (integral and proportional) for one window after each change of the target: until the
+  # window is refilled it holds samples from before the step, when the tension, and with it the force offset
+  # and the slope, were another operating point's; their least-squares slope is neither stiffness, and the
+  # integral would wind up on it. The feed-forward (the stiffness model) carries the step meanwhile. The
+  # start is not held: the window's initial samples are the rest state at the preload.
+  hold_after_step: bool = struct.field(pytree_node=False, default=True)
 
 
 @struct.dataclass
@@ -213,6 +221,8 @@ class LoopState:
   integ: jax.Array  # () N, integral term
   s_f: jax.Array  # () m, low-passed common slider offset
   key: jax.Array  # PRNG key of the sensor noise
+  since: jax.Array  # () int, control periods since the target last changed (cfg.window at the start)
+  k_prev: jax.Array  # () N/m, the target of the previous period
 
 
 def closed_loop(setup: ControlSetup, dist: Disturbance, targets, key, *, segment: float, n_periods: int,
@@ -280,10 +290,12 @@ def closed_loop(setup: ControlSetup, dist: Disturbance, targets, key, *, segment
     trust = jax.nn.sigmoid((rms - gains.excitation) / (0.25 * gains.excitation))
     t = i * Tc
     k_star = targets_at(targets, segment, t)
+    since = jnp.where(k_star != c.k_prev, 0, c.since + 1)
+    w = trust * (since >= cfg.window).astype(trust.dtype) if cfg.hold_after_step else trust
     err = k_star - k_hat
     span = sm.t_max - sm.t_min
-    integ = soft_clip(integ + gains.ki * trust * err * Tc, -span, span, SATURATION_WIDTH)
-    t_cmd = soft_clip(sm.a + sm.b * k_star + integ + gains.kp * trust * err, sm.t_min, sm.t_max, SATURATION_WIDTH)
+    integ = soft_clip(integ + gains.ki * w * err * Tc, -span, span, SATURATION_WIDTH)
+    t_cmd = soft_clip(sm.a + sm.b * k_star + integ + gains.kp * w * err, sm.t_min, sm.t_max, SATURATION_WIDTH)
     s_f = s_f + alpha * ((t_cmd - sm.tension0) / sm.k_modulator - s_f)
     d = d.replace(ctrl=(sm.slider0 + s_f).astype(d.ctrl.dtype))
     (d, ts, _), per_step = jax.lax.scan(physics, (d, ts, i), jnp.arange(sub), unroll=cfg.unroll)
@@ -297,7 +309,7 @@ def closed_loop(setup: ControlSetup, dist: Disturbance, targets, key, *, segment
                  tension=t_end, F_e=est.F_e, z_hat=est.z, z_err=jnp.linalg.norm(est.z - h_now),
                  bend=jnp.arccos(jnp.clip(R[2, 2], -1.0, 1.0)))
     return LoopState(d=d, ts=ts, T_prev=T_sensed, F_buf=F_buf, z_buf=z_buf, Fa_buf=Fa_buf, za_buf=za_buf,
-                     integ=integ, s_f=s_f, key=key), rec
+                     integ=integ, s_f=s_f, key=key, since=since, k_prev=k_star), rec
 
   body = jax.checkpoint(period) if remat else period
   zero = jnp.zeros(3, d0.qpos.dtype)
@@ -307,7 +319,8 @@ def closed_loop(setup: ControlSetup, dist: Disturbance, targets, key, *, segment
   h_init, _, _ = _holder(p, d_init)
   carry = LoopState(d=d_init, ts=ts0, T_prev=ts0.tension, F_buf=jnp.broadcast_to(est0.F_e, (cfg.window, 3)),
                     z_buf=jnp.broadcast_to(est0.z, (cfg.window, 3)), Fa_buf=jnp.zeros((cfg.window, 3), d0.qpos.dtype),
-                    za_buf=jnp.broadcast_to(h_init, (cfg.window, 3)), integ=zf, s_f=zf, key=key)
+                    za_buf=jnp.broadcast_to(h_init, (cfg.window, 3)), integ=zf, s_f=zf, key=key,
+                    since=jnp.asarray(cfg.window, jnp.int32), k_prev=jnp.asarray(targets)[0])
   last, rec = jax.lax.scan(body, carry, jnp.arange(n_periods))
   return last.d, rec
 

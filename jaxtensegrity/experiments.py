@@ -41,12 +41,16 @@ def stiffness_model(p: JointParams, k_of_t1, t1_tensions, tension0: float = T3_P
                     t_min: float = 1.0, t_max=None) -> control.StiffnessModel:
   """The controller's model from a T1 run (paper §3.1): tension = a + b K, and the preload point.
 
-  t_max defaults to the highest T1 tension (12 N): the controller commands no tension beyond the range
-  its regression was fitted over. Past it the model extrapolates, and on the calibrated springs
-  (524 N/m x 25 mm = 13.1 N) the spring goes solid, the joint stiffens five-fold and an estimate
-  biased low runs the loop into that lock.
+  t_max defaults to the tension at which the first modulator spring has used half its travel
+  (spring_k x spring_travel / 2: 23 N on the calibrated 1851 N/m x 25 mm springs), well short of
+  solid, where the joint stiffens several-fold; and never below the highest T1 tension (the
+  regression's range, 12 N; the design set's 800 N/m springs reach half travel at 10 N). The
+  integral corrects the regression's extrapolation beyond 12 N. A 12 N cap pinned the loop at the
+  paper's top target, 0.34 N/mm, only 4 % below T1's 12 N stiffness, wherever the estimate read a
+  few per cent low.
   """
-  t_max = jnp.max(jnp.asarray(t1_tensions)) if t_max is None else t_max
+  if t_max is None:
+    t_max = jnp.maximum(jnp.max(jnp.asarray(t1_tensions)), jnp.min(0.5 * p.spring_k * p.spring_travel))
   A = jnp.stack([k_of_t1, jnp.ones_like(k_of_t1)], axis=1)
   b, a = jnp.linalg.lstsq(A, jnp.asarray(t1_tensions))[0]
   eq = statics.pretension(p, tension0)

@@ -329,10 +329,12 @@ def _t3_limits(t3) -> str:
   cmd = np.asarray(t3["tension_cmd"])
   half = cmd[:, cmd.shape[1] // 2:]
   at_lo, at_hi = np.mean(half < lo + 0.3, axis=1), np.mean(half > hi - 0.3, axis=1)
-  parts = [f"mode {i + 1} {100 * at_lo[i]:.0f} % at the {lo:g} N floor and {100 * at_hi[i]:.0f} % at the {hi:g} N top"
+  parts = [f"mode {i + 1} {100 * at_lo[i]:.0f} % at the {lo:.1f} N floor and {100 * at_hi[i]:.0f} % at the {hi:.1f} N top"
            for i in range(2)]
-  text = (f"Tension commands over T3's second half (limits {lo:g}-{hi:g} N, the top being T1's highest tension, "
-          "the range the stiffness model was fitted over): " + "; ".join(parts) + ".")
+  text = (f"Tension commands over T3's second half (limits {lo:.1f}-{hi:.1f} N, the top where the first modulator "
+          "spring has used half its travel, or T1's highest tension if that is higher): " + "; ".join(parts) + ". "
+          "The feedback waits one estimation window after each target step, until the window holds only the new "
+          "operating point's samples.")
   pinned = np.maximum(at_lo, at_hi) >= 0.5
   if t3["reduction"] < 0.5 and pinned.any():
     text += (f" The reduction ({100 * t3['reduction']:.1f} %) misses the 50 % mark with mode(s) "
@@ -406,7 +408,10 @@ def control_section(figures, raw) -> str:
          f"({100 * t3['reduction']:.1f} % reduction; paper {T['T3.mode1']} -> {T['T3.mode2']}, "
          f"{100 * T['T3.reduction']:.1f} %). Mean estimate K^ over the "
          f"second half: mode 1 {t3['k_hat_mean_last_half'][0]:.3f}, mode 2 {t3['k_hat_mean_last_half'][1]:.3f} N/mm; "
-         f"largest pose-map error during the run {t3['pose_error_max_mm'][0]:.2f} / {t3['pose_error_max_mm'][1]:.2f} mm.",
+         f"largest pose-map error during the run {t3['pose_error_max_mm'][0]:.2f} / {t3['pose_error_max_mm'][1]:.2f} mm."
+         + (" Both modes track closer than the prototype did, below the 35 % band: the simulated estimates err "
+            "less than the bench's, and which of the bench's error sources the model lacks is not identified."
+            if r1 < (1 - 0.35) * T["T3.mode1"] and r2 < (1 - 0.35) * T["T3.mode2"] else ""),
          "",
          ("Why mode 1 misses the paper's figure: " if r1 > 2 * T["T3.mode1"] else "What limits mode 1: ")
          + "Eq. (3) sums the four tendon forces along directions "
