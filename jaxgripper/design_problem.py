@@ -20,7 +20,10 @@ where the contour bends towards the roller, and the pressure angle below
 PRESSURE_ANGLE_MAX.
 The objective is the squared relative misfit of the two stiffness ends plus
 a small pull towards the starting design (so the optimum is unique: the
-cam's variables do not change the realised law).
+cam's variables do not change the realised law). The optimiser also sees
+the target as constraints (each k2 end within the target's tolerance) and
+keeps every constraint `tdesign.MARGIN` inside its limit; `constraints` and
+the report keep the limits themselves.
 """
 
 import dataclasses
@@ -43,6 +46,8 @@ HI = np.array([3e5, 5e3, 10.0, 6000.0, 0.12, 150.0, 0.02, 0.015, 0.010, 0.010])
 CONSTRAINTS = ("ratio k1/k2 low", "ratio k1/k2 high", "stiffening factor", "spring travel (G1 sweep)",
                "motor torque (MX-64)", "cam length (build volume x)", "cam width (build volume y)",
                "linear spring stretch", "roller curvature", "pressure angle")
+TARGET_ROWS = ("k2 low end above target", "k2 high end above target", "k2 low end below target",
+               "k2 high end below target")
 
 MOTOR_TORQUE = 6.0  # N m, Dynamixel MX-64 (thesis §VIII)
 BUILD_X, BUILD_Y = 0.330, 0.240  # m, Ultimaker S5 bed (thesis §2)
@@ -167,7 +172,9 @@ def problem(base: GripperParams, target: Target, start=None, law_draws=None) -> 
     else:
       f = jnp.mean(jax.vmap(lambda s: misfit(target, {"k2": k2_built(base, target, z, s)}))(draws))
     u = (z - lo) / (hi - lo)
-    return f + REGULARISATION * jnp.sum((u - u0) ** 2), constraints(base, target, m)
+    g = jnp.concatenate([constraints(base, target, m),
+                         tdesign.target_band(m["k2"], jnp.asarray(target.k2_range), target.tolerance)])
+    return f + REGULARISATION * jnp.sum((u - u0) ** 2), g + tdesign.MARGIN
 
   def full(z):
     f, g = fg(z)
@@ -184,7 +191,7 @@ def problem(base: GripperParams, target: Target, start=None, law_draws=None) -> 
     ok = np.all(np.abs(np.asarray(m["k2"]) - want) / want <= target.tolerance)
     return bool(ok and np.max(np.asarray(constraints(base, target, m))) <= tdesign.FEASIBLE_TOL)
 
-  return tdesign.Problem(names=NAMES, units=UNITS, start=z0, lo=lo, hi=hi, constraint_names=CONSTRAINTS,
+  return tdesign.Problem(names=NAMES, units=UNITS, start=z0, lo=lo, hi=hi, constraint_names=CONSTRAINTS + TARGET_ROWS,
                          value=value, value_and_grad=value_and_grad, reached=reached)
 
 
@@ -248,7 +255,7 @@ def study(base: GripperParams, target: Target, budget: int = 200, robust_draws=N
       {"title": "spring law, Eq. (7)", "xlabel": "deflection x_r (mm)", "ylabel": "force (N)",
        "series": {n: ((1e3 * cams[n]["x_r"]).tolist(), cams[n]["force"].tolist()) for n in cams}, "target": None}]
   return {"problem": pr, "run": run, "curves": curves, "before": _numbers(before), "after": _numbers(after),
-          "constraints_after": dict(zip(CONSTRAINTS, run.g.tolist())),
-          "active": tdesign.active_set(pr, run), "reached_at": tdesign.first_reached(pr, run),
+          "constraints_after": dict(zip(CONSTRAINTS, np.asarray(constraints(base, target, after)).tolist())),
+          "active": tdesign.active_set(pr, run, tdesign.MARGIN), "reached_at": tdesign.first_reached(pr, run),
           "reached": bool(pr.reached(run.z)), "params": p_after, "cams": cams, "g1_sweep": sweep,
           "g1_forces": list(protocols.G1_FORCES)}

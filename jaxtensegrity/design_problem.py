@@ -23,7 +23,7 @@ a small pull towards the starting design. The optimiser also sees the target
 as constraints, each stiffness end within the target's tolerance (SQP then
 steps onto the target along the constraints' linearisation, instead of
 descending a misfit whose curvature it must first learn), and keeps every
-constraint MARGIN inside its limit (a design margin: the optimum sits 1 %
+constraint `tdesign.MARGIN` inside its limit (a design margin: the optimum sits 1 %
 inside a binding limit, and iterates converging onto it count as meeting
 it). `constraints` and the report keep the limits themselves.
 """
@@ -48,7 +48,6 @@ HI = np.array([0.045, 0.032, 2000.0, 0.040, 0.016])
 CONSTRAINTS = ("bandwidth", "tendon taut under load", "bend under load", "spring travel", "slider stroke")
 TRAVEL_USE = 0.9  # largest fraction of the spring travel used at the highest tension
 REGULARISATION = 1e-4  # weight of the pull towards the start, per unit of the [0, 1]-scaled variables
-MARGIN = 0.01  # the optimiser keeps each constraint, the target's included, this far (relative) inside its limit
 TARGET_ROWS = ("stiffness low end above target", "stiffness high end above target", "stiffness low end below target",
                "stiffness high end below target")
 PUSH = jnp.array([1.0, 0.0, 0.0])  # T1's push direction in the base frame
@@ -157,9 +156,7 @@ def misfit(target: Target, stiffness):
 
 def target_band(target: Target, stiffness):
   """g (4,) <= 0 where each stiffness end lies within the target's tolerance (order of TARGET_ROWS)."""
-  want = jnp.asarray(target.stiffness_range)
-  rel = (stiffness - want) / want
-  return jnp.concatenate([rel / target.tolerance - 1.0, -rel / target.tolerance - 1.0])
+  return tdesign.target_band(stiffness, jnp.asarray(target.stiffness_range), target.tolerance)
 
 
 def problem(base: JointParams, target: Target, start=None, draws=None) -> tdesign.Problem:
@@ -178,7 +175,7 @@ def problem(base: JointParams, target: Target, start=None, draws=None) -> tdesig
     f = misfit(target, m["stiffness"]) if draws is None else jnp.mean(
         jax.vmap(lambda s: misfit(target, stiffness_only(z, s)))(draws))
     u = (z - LO) / (HI - LO)
-    g = jnp.concatenate([constraints(base, target, z, m), target_band(target, m["stiffness"])]) + MARGIN
+    g = jnp.concatenate([constraints(base, target, z, m), target_band(target, m["stiffness"])]) + tdesign.MARGIN
     return f + REGULARISATION * jnp.sum((u - u0) ** 2), g
 
   def full(z):
@@ -227,8 +224,7 @@ def study(base: JointParams, target: Target, budget: int = 200, robust_draws=Non
              "series": series, "target": (list(target.tensions), [k / 1e3 for k in target.stiffness_range])}]
   num = lambda m: {k: np.asarray(v).tolist() for k, v in m.items()}
   g_after = np.asarray(constraints(base, target, jnp.asarray(run.z), after))
-  active = [r if r["constraint"].startswith("bound ") else dict(r, g=r["g"] - MARGIN)  # g against the limit itself
-            for r in tdesign.active_set(pr, run)]
+  active = tdesign.active_set(pr, run, tdesign.MARGIN)
   return {"problem": pr, "run": run, "curves": curves, "before": num(before), "after": num(after),
           "constraints_after": dict(zip(CONSTRAINTS, g_after.tolist())), "active": active,
           "reached_at": tdesign.first_reached(pr, run), "reached": bool(pr.reached(run.z)), "params": p_after}

@@ -20,6 +20,7 @@ import json
 import time
 from typing import Callable
 
+import jax.numpy as jnp
 import numpy as np
 import scipy.optimize
 
@@ -27,6 +28,19 @@ from tendonsim.errors import InputError
 
 ACTIVE_TOL = 1e-4  # a constraint within this (relative) of its limit counts as active
 FEASIBLE_TOL = 1e-6  # largest constraint value that still counts as met
+# The optimiser keeps each constraint, a target band's included, this far (relative) inside its limit: a design
+# margin, so the optimum sits 1 % inside a binding limit and iterates converging onto a limit count as meeting it.
+MARGIN = 0.01
+
+
+def target_band(value, want, tolerance):
+  """g (2 n,) <= 0 where each value lies within `tolerance` (relative) of want: the rows above, then below.
+
+  A target given to SQP as constraints is stepped onto along their
+  linearisation, instead of descended as a misfit whose curvature the
+  optimiser must first learn."""
+  rel = (value - want) / want
+  return jnp.concatenate([rel / tolerance - 1.0, -rel / tolerance - 1.0])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -131,18 +145,19 @@ def first_reached(problem: Problem, run: Run):
   return None
 
 
-def active_set(problem: Problem, run: Run):
+def active_set(problem: Problem, run: Run, margin: float = 0.0):
   """Constraints and bounds that bind at the optimum, with their multipliers where the solver gives them.
 
   A multiplier lambda_i is the objective's decrease per unit relaxation of
   g_i (g is relative to its limit: relaxing the limit by 1 % buys about
-  0.01 lambda_i).
+  0.01 lambda_i). margin: what the problem added to g (`MARGIN`); the rows
+  report g against the limit itself.
   """
   rows = []
   for i, name in enumerate(problem.constraint_names):
     if run.g[i] > -ACTIVE_TOL:
       lam = None if run.multipliers is None else float(run.multipliers[i])
-      rows.append({"constraint": name, "g": float(run.g[i]), "multiplier": lam})
+      rows.append({"constraint": name, "g": float(run.g[i]) - margin, "multiplier": lam})
   u = problem.to_unit(run.z)
   for j, name in enumerate(problem.names):
     if u[j] < ACTIVE_TOL or u[j] > 1 - ACTIVE_TOL:
