@@ -33,8 +33,9 @@ from tendonsim import smooth
 N_FEATURES = 3  # proximal, middle, distal
 ON_JOINT2 = jnp.array([0.0, 1.0, 1.0])  # middle and distal contacts load joint 2 (and joint 1)
 # The controller's C = 2 points (thesis Eq. 20 leaves them open): mid proximal, and the distal phalanx where its
-# middle face meets the quarter circle, where a pinched object touches (G4's ball: ~2 deg round the arc). The
-# arc's 30 deg point, used before, put the moment arm 4 mm short, 8 % less normal force than asked.
+# middle face meets the quarter circle, where a pinched ball touches (G4's, from the contact model: ~2 deg round
+# the arc). The arc's 30 deg point, used before, put the moment arm 4 mm short: 8 % less normal force than asked,
+# and Fig. 21's off-centre pinch rolled out once the lines relaxed by 3 %.
 DOMINANT = ((0, 0.5), (2, 0.0))
 
 

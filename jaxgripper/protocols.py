@@ -140,7 +140,8 @@ def g4_params(p: GripperParams) -> GripperParams:
 
 
 def g4_object_y(p: GripperParams) -> float:
-  """Object centre at the first distal contact point of the straight fingers (a fingertip pinch)."""
+  """Object centre height for a fingertip pinch: level with the quarter circle's 30 deg point of the straight
+  fingers (the ball then touches near the face/arc junction once the fingers close on it)."""
   return -(p.L1 + p.L2) - 0.5 * p.width * (1 - jnp.cos(jnp.pi / 6))
 
 

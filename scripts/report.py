@@ -257,10 +257,10 @@ def gripper_section(figures, raw, set_name) -> str:
             "which the controller cannot see. The thesis shows the drop and gives no number; both are assumed.", ""]
   F_end = np.asarray(g4["F"][-1])
   out += ["### G4 stiffening while pinching", "",
-          f"Contact force at 15 s: {g4['force_unrelaxed']:.2f} N at the 10 N setpoint with lines that do not relax, "
+          f"Contact force at 15 s: {g4['force_at_15s']:.2f} N at the 10 N setpoint with lines that do not relax, "
           "as in the thesis's simulation (which holds 10 N), and "
-          f"{g4['force_at_15s']:.2f} N with the set's relaxation (the prototype: 7.08 N); the stiffening below is "
-          "that second run"
+          f"{g4['force_relaxed']:.2f} N with the set's relaxation (the prototype: 7.08 N); every G4 row and the "
+          "stiffening below are from the first run"
           + f". The controller is told the fixtured object's centre, so Eq. (20)'s J_c is taken where the ball "
           "touches. The co-contraction is set, from the "
           f"controller's force setpoint at 15 s, to what triples Eq. (11)'s k2 "

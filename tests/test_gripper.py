@@ -147,7 +147,6 @@ def test_contact_power_balances_on_the_turning_object(gp):
     assert float(m_spin) < 0, f"turning counter-clockwise, friction's moment must brake it: {float(m_spin):.3g} N m"
 
 
-@pytest.mark.slow
 def test_contact_jacobian_at_a_known_centre(gp):
   """J_c's tip row at a known object's contact equals the normal speed of the material point it touches."""
   q = jnp.array([0.15, 0.2])
@@ -160,6 +159,7 @@ def test_contact_jacobian_at_a_known_centre(gp):
                              err_msg="J_c tip row (m/rad) at the object's contact vs that point's normal speed")
 
 
+@pytest.mark.slow
 def test_no_constraint_rows_and_c_engine_tendons(gp):
   from mujoco import mjx
   m = model.mj_model(gp)
