@@ -128,7 +128,8 @@ class LoopConfig:
   # window is refilled it holds samples from before the step, when the tension, and with it the force offset
   # and the slope, were another operating point's; their least-squares slope is neither stiffness, and the
   # integral would wind up on it. The feed-forward (the stiffness model) carries the step meanwhile. The
-  # start is not held: the window's initial samples are the rest state at the preload.
+  # start is not held: the window's initial samples are the rest state at the preload. The hold never exceeds
+  # half a target's segment (`hold_periods`), so that the feedback acts on every target of a short scenario.
   hold_after_step: bool = struct.field(pytree_node=False, default=True)
 
 
@@ -225,6 +226,20 @@ class LoopState:
   k_prev: jax.Array  # () N/m, the target of the previous period
 
 
+def hold_periods(cfg: LoopConfig, segment: float) -> int:
+  """Control periods the feedback waits after a target step (`LoopConfig.hold_after_step`): one window, at most
+  half of a `segment` s target (a tuning scenario's 4 s targets under a 4 s window would otherwise run their
+  second target on the feed-forward alone); 0 when the hold is off. A traced segment (a single-target run of a
+  traced length, T5's or Fig. 9's, which never steps) gets the whole window."""
+  if not cfg.hold_after_step:
+    return 0
+  try:
+    n = int(round(float(segment) / cfg.control_period))
+  except jax.errors.ConcretizationTypeError:
+    return cfg.window
+  return min(cfg.window, n // 2)
+
+
 def closed_loop(setup: ControlSetup, dist: Disturbance, targets, key, *, segment: float, n_periods: int,
                 remat: bool = True, truncate: bool = False):
   """Runs the stiffness controller of `setup` against the disturbance for n_periods control periods.
@@ -249,6 +264,7 @@ def closed_loop(setup: ControlSetup, dist: Disturbance, targets, key, *, segment
   alpha = 1.0 - jnp.exp(-2.0 * jnp.pi * gains.bandwidth * Tc)  # first-order low-pass at the bandwidth
   pose_map = lambda e, f: setup.pose_fn(nets["pose"], e, f)
   comp = lambda x: setup.comp_fn(nets["comp"], x)
+  hold = hold_periods(cfg, segment)
 
   def sense(d, ts, T_prev, k):
     k1, k2 = jax.random.split(k)
@@ -291,7 +307,7 @@ def closed_loop(setup: ControlSetup, dist: Disturbance, targets, key, *, segment
     t = i * Tc
     k_star = targets_at(targets, segment, t)
     since = jnp.where(k_star != c.k_prev, 0, c.since + 1)
-    w = trust * (since >= cfg.window).astype(trust.dtype) if cfg.hold_after_step else trust
+    w = trust * (since >= hold).astype(trust.dtype) if hold > 0 else trust
     err = k_star - k_hat
     span = sm.t_max - sm.t_min
     integ = soft_clip(integ + gains.ki * w * err * Tc, -span, span, SATURATION_WIDTH)

@@ -387,17 +387,20 @@ def test_integral_removes_a_stiffness_model_error_that_feed_forward_keeps(calibr
 
 @pytest.mark.slow
 def test_feedback_waits_one_window_after_a_target_step(base_setup):
-  """1.5 s of closed loop, the target stepping 300 -> 330 N/m at 0.5 s, a 10-period window: for the window after
+  """2 s of closed loop, the target stepping 300 -> 330 N/m at 1 s, a 10-period window: for the window after
   the step the command is the new feed-forward plus the integral frozen (constant to 1e-9 N, as the window still
-  holds the old operating point's samples); before it and after it the feedback moves the command."""
+  holds the old operating point's samples); before it and after it the feedback moves the command. With 0.5 s
+  targets (10 periods) the hold is half a target, 5 periods."""
   cfg = control.LoopConfig(window=10, quantize=False)
   setup = at_preload(base_setup.replace(cfg=cfg))
   setup = setup.replace(gains=setup.gains.replace(ki=jnp.asarray(0.3)))
   _, rec = jax.jit(lambda s: control.closed_loop(s, control.t3_disturbance(0.004, 2.0), jnp.array([300.0, 330.0]),
-                                                 jax.random.PRNGKey(0), segment=0.5, n_periods=30))(setup)
+                                                 jax.random.PRNGKey(0), segment=1.0, n_periods=40))(setup)
   cmd, k = np.asarray(rec.tension_cmd), np.asarray(rec.k_target)
   i = int(np.argmax(k > 310.0))  # the first period at the new target
-  assert i == 10, f"the step falls at period {i}"
+  assert i == 20, f"the step falls at period {i}"
+  assert control.hold_periods(cfg, 1.0) == cfg.window and control.hold_periods(cfg, 0.5) == 5
+  assert control.hold_periods(cfg.replace(hold_after_step=False), 1.0) == 0
   held = cmd[i:i + cfg.window]
   assert np.ptp(held) < 1e-9, f"command while held: {held.min():.6f}-{held.max():.6f} N"
   assert abs(held[0] - cmd[i - 1]) > 0.1 * float(setup.sm.b) * 30.0, "the feed-forward carries the step"
