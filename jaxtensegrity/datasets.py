@@ -7,7 +7,7 @@ equilibrium the joint actually settles to under those sliders (the paper's
 "corrected in a torque-control manner"). The IMU reads R, the EM tracker z.
 
 Compensator (F_tilde = h(L, F_t, F_hat)): static loads of 0.5-5 N in 8
-directions in the plane parallel to the frame, at several pretensions; the
+directions in the plane parallel to the frame, at T1's four pretensions; the
 estimator records F_hat from the sensor readings and the trained pose map,
 and the target is what Eq. (4) must add: F_tilde = F_e - F_hat.
 
@@ -31,7 +31,10 @@ from jaxtensegrity.params import JointParams
 POSE_SAMPLES = 1953  # paper §2.2
 LOAD_MAGNITUDES = tuple(0.5 * (i + 1) for i in range(10))  # N, 0.5-5 N (paper §2.3)
 LOAD_DIRECTIONS = 8  # evenly spread in the plane parallel to the frame (paper §2.3)
-LOAD_TENSIONS = (2.0, 3.5, 5.0, 6.5, 8.0, 9.5, 11.0, 12.5)  # N, covering T3's operating range
+# N: the tension settings of the paper's stiffness tests (§3.1), the only ones the documents name; §3.2 gives the
+# compensator's loads and directions but no tension. T3's 0.28 N/mm target (~2 N) lies below them, where the paper
+# finds the compensator's improvement marginal
+LOAD_TENSIONS = (3.0, 6.0, 9.0, 12.0)
 
 
 @struct.dataclass

@@ -42,7 +42,7 @@ def stiffness_model(p: JointParams, k_of_t1, t1_tensions, tension0: float = T3_P
   """The controller's model from a T1 run (paper §3.1): tension = a + b K, and the preload point.
 
   t_max defaults to the tension at which the first modulator spring has used half its travel
-  (spring_k x spring_travel / 2: 23 N on the calibrated 1851 N/m x 25 mm springs), well short of
+  (spring_k x spring_travel / 2: 25 N on the calibrated 2001 N/m x 25 mm springs), well short of
   solid, where the joint stiffens several-fold; and never below the highest T1 tension (the
   regression's range, 12 N; the design set's 800 N/m springs reach half travel at 10 N). The
   integral corrects the regression's extrapolation beyond 12 N. A 12 N cap pinned the loop at the
@@ -200,7 +200,24 @@ def t3_summary(r: T3Result, sm: control.StiffnessModel, targets=T3_TARGETS) -> d
           "force": rec.force.tolist(), "k_hat": (rec.k_hat / 1e3).tolist(), "trust": rec.trust.tolist(),
           "tension_cmd": rec.tension_cmd.tolist(), "tension": rec.tension[:, :, :3].mean(axis=2).tolist(),
           "pose_error_max_mm": (rec.z_err.max(axis=1) * 1e3).tolist(),
-          "k_hat_mean_last_half": [float(np.mean(rec.k_hat[i, half:]) / 1e3) for i in range(rec.k_hat.shape[0])]}
+          "k_hat_mean_last_half": [float(np.mean(rec.k_hat[i, half:]) / 1e3) for i in range(rec.k_hat.shape[0])],
+          "k_true_mean_last_half": [float(np.mean(rec.k_true[i, half:]) / 1e3) for i in range(rec.k_true.shape[0])]}
+
+
+def t3_function(t3: dict, margin: float = 0.3) -> dict:
+  """Whether T3's loop controls, per mode, from `t3_summary`: the fraction of the second half the tension command
+  spends within `margin` N of a limit, the least-squares slope of the achieved stiffness over the targets (1:
+  the achieved rises as the target does), and the second half's mean estimate K^ relative to the window's true
+  stiffness (Eq. 1 on the arm's force and the true holder position), K^ / K_true - 1."""
+  import numpy as np
+  lo, hi = t3["tension_limits_N"]
+  cmd = np.asarray(t3["tension_cmd"])
+  half = cmd[:, cmd.shape[1] // 2:]
+  x = np.asarray(t3["targets"]) - np.mean(t3["targets"])
+  per = np.asarray(t3["per_target"])
+  return {"at_limit": np.mean((half < lo + margin) | (half > hi - margin), axis=1).tolist(),
+          "rise": (per @ x / (x @ x)).tolist(),
+          "k_hat_rel": (np.asarray(t3["k_hat_mean_last_half"]) / np.asarray(t3["k_true_mean_last_half"]) - 1).tolist()}
 
 
 def t5_summary(joint, rigid, rec: control.Record, impulse: ImpulseSetup) -> dict:

@@ -44,6 +44,19 @@ def run(p: JointParams, seed: int, out_dir: str | None = None, settings: lt.Trai
   figures.append({"id": "T3.reduction", "quantity": "RMSE reduction of mode 2 over mode 1", "units": "1",
                   "paper": PAPER["T3.reduction"], "sim": reduction, "rel_diff": targets.rel_diff(reduction, PAPER["T3.reduction"]),
                   "params": {}, "note": ""})
+  fn = ex.t3_function(raw["T3"])
+  for i in range(2):
+    figures.append({"id": f"T3.limit.mode{i + 1}", "quantity": f"time at a tension limit, T3's second half, mode {i + 1}",
+                    "units": "1", "paper": None, "sim": fn["at_limit"][i], "rel_diff": None, "params": {},
+                    "note": f"within 0.3 N of {raw['T3']['tension_limits_N'][0]:g} or {raw['T3']['tension_limits_N'][1]:.3g} N"})
+    figures.append({"id": f"T3.rise.mode{i + 1}", "quantity": f"achieved stiffness's slope over the targets, mode {i + 1}",
+                    "units": "1", "paper": None, "sim": fn["rise"][i], "rel_diff": None, "params": {},
+                    "note": "least squares over the four targets' achieved stiffness (1: rises as the target does); "
+                            "the paper's mode 1: 0.2510 -> 0.3021 N/mm over 0.28 -> 0.34, 0.85"})
+    figures.append({"id": f"T3.estimate.mode{i + 1}", "quantity": f"|K^ / K_true - 1|, T3's second half, mode {i + 1}",
+                    "units": "1", "paper": None, "sim": abs(fn["k_hat_rel"][i]), "rel_diff": None, "params": {},
+                    "note": f"K^ {raw['T3']['k_hat_mean_last_half'][i]:.4f} against the window's true "
+                            f"{raw['T3']['k_true_mean_last_half'][i]:.4f} N/mm ({100 * fn['k_hat_rel'][i]:+.1f} %)"})
   fmax = float(max(raw["T3"]["max_force"]))
   figures.append({"id": "T4", "quantity": "largest contact force over the T3 run (both modes)", "units": "N",
                   "paper": PAPER["T4"], "sim": fmax, "rel_diff": targets.rel_diff(fmax, PAPER["T4"]), "params": {},

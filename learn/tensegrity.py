@@ -72,7 +72,7 @@ def pose_dataset(p: JointParams, seed: int, n: int = datasets.POSE_SAMPLES) -> d
   return jax.tree.map(np.asarray, d)
 
 
-def loaded_pose_dataset(p: JointParams, seed: int, repeats: int = 2,
+def loaded_pose_dataset(p: JointParams, seed: int, repeats: int = 4,
                         tensions=datasets.LOAD_TENSIONS) -> datasets.PoseData:
   """The static-load equilibria of the compensator's grid (other noise draws), as pose samples."""
   T, F = datasets.load_grid(tensions, repeats=repeats)
@@ -129,7 +129,7 @@ def pose_fn_of(model):
   return (lambda prm, e, f: apply(prm[0], prm[1], pose_inputs(e, f, n))), (params, rest)
 
 
-def load_dataset(p: JointParams, p_ctrl: JointParams, pose_model, seed: int, repeats: int = 2,
+def load_dataset(p: JointParams, p_ctrl: JointParams, pose_model, seed: int, repeats: int = 4,
                  tensions=datasets.LOAD_TENSIONS) -> datasets.LoadData:
   pose_fn, pose_params = pose_fn_of(pose_model)
   T, F = datasets.load_grid(tensions, repeats=repeats)
@@ -148,6 +148,7 @@ def train_compensator(p: JointParams, p_ctrl: JointParams, pose_model, seed: int
   raw = np.linalg.norm(y[val], axis=1)  # |F_e - F_hat|: Eq. (3)'s error
   left = np.linalg.norm(np.asarray(model(jnp.asarray(x[val]))) - y[val], axis=1)
   report = {"plant_hash": pytree_io.content_hash(p), "samples": int(ok.sum()), "collapsed": int((~ok).sum()),
+            "tensions_N": sorted({float(t) for t in np.asarray(data.tension)}),
             "held_out": int(val.size), "eq3_force_error_rms_N": float(np.sqrt(np.mean(raw ** 2))),
             "eq4_force_error_rms_N": float(np.sqrt(np.mean(left ** 2))),
             "final_train_loss": hist["train_loss"][-1], "final_val_loss": hist["val_loss"][-1],

@@ -51,6 +51,12 @@ CRITERIA = {
     "T3.mode1": Criterion("rel", 0.35, "RMSE of 12 measured cycles; 35 %: the acceptance bound of issue 18"),
     "T3.mode2": Criterion("rel", 0.35, "RMSE of 12 measured cycles; 35 %: the acceptance bound of issue 18"),
     "T3.reduction": Criterion("min", 0.5, "the compensator halves mode 1's RMSE (paper 53.7 %)"),
+    **{f"T3.limit.mode{i}": Criterion("max", 0.20, "a loop at its limit is not controlling; 20 %: issue 18")
+       for i in (1, 2)},
+    **{f"T3.rise.mode{i}": Criterion("min", 0.5, "the achieved stiffness rises with the target, at least half as "
+                                     "fast (the prototype's mode 1: 0.85)") for i in (1, 2)},
+    **{f"T3.estimate.mode{i}": Criterion("max", 0.30, "K^ within 30 % of the window's true stiffness: issue 18")
+       for i in (1, 2)},
     "T4": Criterion("max", 6.0, "paper: contact force stays below 6 N"),
     "T5": Criterion("rel", 0.30, "one measured pulse; the free-drive arm fitted, the tissue assumed"),
     "Fig9.rc": Criterion("rel", 0.02, "the surface rise is fitted to this peak"),
@@ -396,7 +402,9 @@ def control_section(figures, raw) -> str:
          + f", held-out error against the true holder position {1e3 * pm['held_out_rmse_3d_m']:.3f} mm RMS "
          f"({1e3 * pm['held_out_max_3d_m']:.3f} mm max"
          + ("" if loaded is None else f"; {1e3 * loaded:.3f} mm RMS on the loaded samples") + "). "
-         f"Compensator: {cp['samples']} static loads 0.5-5 N in 8 directions at 8 tensions; held-out force error "
+         f"Compensator: {cp['samples']} static loads 0.5-5 N in 8 directions"
+         + (f" at {', '.join(f'{t:g}' for t in cp['tensions_N'])} N (T1's tension settings: the paper names none "
+            "for these loads)" if cp.get("tensions_N") else "") + "; held-out force error "
          f"{cp['eq3_force_error_rms_N']:.3f} N RMS with Eq. (3) alone (gravity included), "
          f"{cp['eq4_force_error_rms_N']:.3f} N with Eq. (4). The loop reads the tensions averaged over each 50 ms "
          "control period (a boxcar anti-alias filter; the last step alone aliases the capstan friction's "
@@ -423,7 +431,7 @@ def control_section(figures, raw) -> str:
             "incline the actuation tendons, which turns a transverse push into tilt that R shows; fixations as "
             "wide as the holes (the design's 30 mm) leave it a translation R does not show (there g(R) erred by "
             "2.5-3.6 mm in T3 and mode 1 read a negative stiffness). This joint's fixations are at "
-            f"{1e3 * t3['r_distal_m']:.1f} mm (the calibrated set's 17.8 mm was chosen by scanning this "
+            f"{1e3 * t3['r_distal_m']:.1f} mm (the calibrated set's radius was chosen by scanning this "
             "figure, a tuning: docs/results.md) and g(R) errs by at most "
             f"{max(t3['pose_error_max_mm']):.2f} mm during the run. "
             if loaded is None else

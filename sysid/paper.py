@@ -26,10 +26,11 @@ G3_SIGMA = 0.01  # absolute efficiency
 TENSEGRITY_FIT = ("spring_k", "d_fix", "mu_sheath")
 # The fixation radius, which T1 cannot determine (a narrower rim trades against a stiffer spring there), chosen
 # from a scan of the closed loop (a tuning of an open parameter, not an identification): it sets how far the
-# distal frame translates rather than tilts under a transverse push, so whether z = g(R) sees the push. 17.8 mm
-# is the narrowest radius scanned at which neither mode cycled or pinned on seed 0; the scan, its seed spread and
-# the sheath friction it forces to 0 are in docs/results.md, "The fixation radius from T3".
-TENSEGRITY_OPEN = {"r_distal": 0.0178}  # m
+# distal frame translates rather than tilts under a transverse push, so whether z = g(R) sees the push. 17.4 mm
+# is the radius of the rescan (after the loop's hold and command top) at which mode 1's T3 RMSE lay within 35 %
+# of the paper's on each of 8 noise seeds; the scans, their seed spread and the sheath friction T1 forces to 0
+# are in docs/results.md, "The fixation radius from T3".
+TENSEGRITY_OPEN = {"r_distal": 0.0174}  # m
 TENSEGRITY_BOUNDS = {"spring_k": (100.0, 5000.0), "d_fix": (0.020, 0.045), "mu_sheath": (0.0, 0.3)}
 GRIPPER_FIT = ("spring_a", "spring_b", "constant_loss[0:2]", "constant_loss[2:4]", "constant_loss[4:8]", "bushing_mu", "pin_mu")
 GRIPPER_BOUNDS = {"spring_a": (1e3, 2e5), "spring_b": (0.0, 5e3), "constant_loss[0:2]": (0.0, 10.0),
