@@ -206,7 +206,7 @@ def t3_summary(r: T3Result, sm: control.StiffnessModel, targets=T3_TARGETS) -> d
 
 def t3_function(t3: dict, margin: float = 0.3) -> dict:
   """Whether T3's loop controls, per mode, from `t3_summary`: the fraction of the second half the tension command
-  spends within `margin` N of a limit, the least-squares slope of the achieved stiffness over the targets (1:
+  spends within `margin` N of a limit (of the floor, of the top, of either), the least-squares slope of the achieved stiffness over the targets (1:
   the achieved rises as the target does), and the second half's mean estimate K^ relative to the window's true
   stiffness (Eq. 1 on the arm's force and the true holder position), K^ / K_true - 1."""
   import numpy as np
@@ -215,7 +215,8 @@ def t3_function(t3: dict, margin: float = 0.3) -> dict:
   half = cmd[:, cmd.shape[1] // 2:]
   x = np.asarray(t3["targets"]) - np.mean(t3["targets"])
   per = np.asarray(t3["per_target"])
-  return {"at_limit": np.mean((half < lo + margin) | (half > hi - margin), axis=1).tolist(),
+  return {"at_floor": np.mean(half < lo + margin, axis=1).tolist(), "at_top": np.mean(half > hi - margin, axis=1).tolist(),
+          "at_limit": np.mean((half < lo + margin) | (half > hi - margin), axis=1).tolist(),
           "rise": (per @ x / (x @ x)).tolist(),
           "k_hat_rel": (np.asarray(t3["k_hat_mean_last_half"]) / np.asarray(t3["k_true_mean_last_half"]) - 1).tolist()}
 

@@ -45,6 +45,7 @@ def run(p: JointParams, seed: int, out_dir: str | None = None, settings: lt.Trai
                   "paper": PAPER["T3.reduction"], "sim": reduction, "rel_diff": targets.rel_diff(reduction, PAPER["T3.reduction"]),
                   "params": {}, "note": ""})
   fn = ex.t3_function(raw["T3"])
+  lo1, hi1 = PAPER["T3.mode1_range"]
   for i in range(2):
     figures.append({"id": f"T3.limit.mode{i + 1}", "quantity": f"time at a tension limit, T3's second half, mode {i + 1}",
                     "units": "1", "paper": None, "sim": fn["at_limit"][i], "rel_diff": None, "params": {},
@@ -52,7 +53,8 @@ def run(p: JointParams, seed: int, out_dir: str | None = None, settings: lt.Trai
     figures.append({"id": f"T3.rise.mode{i + 1}", "quantity": f"achieved stiffness's slope over the targets, mode {i + 1}",
                     "units": "1", "paper": None, "sim": fn["rise"][i], "rel_diff": None, "params": {},
                     "note": "least squares over the four targets' achieved stiffness (1: rises as the target does); "
-                            "the paper's mode 1: 0.2510 -> 0.3021 N/mm over 0.28 -> 0.34, 0.85"})
+                            f"the paper's mode 1: {lo1:.4f} -> {hi1:.4f} N/mm over the targets, "
+                            f"{(hi1 - lo1) / (raw['T3']['targets'][-1] - raw['T3']['targets'][0]):.2f}"})
     figures.append({"id": f"T3.estimate.mode{i + 1}", "quantity": f"|K^ / K_true - 1|, T3's second half, mode {i + 1}",
                     "units": "1", "paper": None, "sim": abs(fn["k_hat_rel"][i]), "rel_diff": None, "params": {},
                     "note": f"K^ {raw['T3']['k_hat_mean_last_half'][i]:.4f} against the window's true "

@@ -331,10 +331,10 @@ def gripper_section(figures, raw, set_name) -> str:
 
 def _t3_limits(t3) -> str:
   """Where each mode's tension command sat over the second half of T3, from the run."""
+  from jaxtensegrity import experiments
   lo, hi = t3["tension_limits_N"]
-  cmd = np.asarray(t3["tension_cmd"])
-  half = cmd[:, cmd.shape[1] // 2:]
-  at_lo, at_hi = np.mean(half < lo + 0.3, axis=1), np.mean(half > hi - 0.3, axis=1)
+  fn = experiments.t3_function(t3)
+  at_lo, at_hi = np.asarray(fn["at_floor"]), np.asarray(fn["at_top"])
   parts = [f"mode {i + 1} {100 * at_lo[i]:.0f} % at the {lo:.1f} N floor and {100 * at_hi[i]:.0f} % at the {hi:.1f} N top"
            for i in range(2)]
   text = (f"Tension commands over T3's second half (limits {lo:.1f}-{hi:.1f} N, the top where the first modulator "
@@ -356,10 +356,8 @@ def _t3_limits(t3) -> str:
 def _t3_mode1(t3) -> str:
   """Mode 1's mean estimate against its achieved stiffness and its time at a tension limit over T3's second
   half, from the run."""
-  lo, hi = t3["tension_limits_N"]
-  cmd = np.asarray(t3["tension_cmd"])[0]
-  half = cmd[cmd.shape[0] // 2:]
-  at_limit = float(np.mean((half < lo + 0.3) | (half > hi - 0.3)))
+  from jaxtensegrity import experiments
+  at_limit = experiments.t3_function(t3)["at_limit"][0]
   per = np.asarray(t3["per_target"][0])
   k = float(np.mean(per[per.shape[0] // 2:]))
   k_hat = float(t3["k_hat_mean_last_half"][0])

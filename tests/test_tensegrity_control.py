@@ -70,6 +70,8 @@ def test_t3_function_reads_limits_rise_and_estimate_bias():
         "k_hat_mean_last_half": [0.33, 0.24], "k_true_mean_last_half": [0.30, 0.30]}
   fn = st.t3_function(t3)
   np.testing.assert_allclose(fn["at_limit"], [0.25, 0.0], atol=1e-12, err_msg="fraction of the second half at a limit")
+  np.testing.assert_allclose(fn["at_top"], [0.25, 0.0], atol=1e-12, err_msg="at the top")
+  np.testing.assert_allclose(fn["at_floor"], [0.0, 0.0], atol=1e-12, err_msg="at the floor")
   np.testing.assert_allclose(fn["rise"], [0.8, -0.5], rtol=1e-12, err_msg="least-squares slope over the targets")
   np.testing.assert_allclose(fn["k_hat_rel"], [0.1, -0.2], rtol=1e-12, err_msg="K^ / K_true - 1")
 
@@ -178,7 +180,8 @@ def test_period_averaged_tensions_track_the_arm_force_better(base_setup):
   """The loop senses the tensions averaged over each control period (`LoopConfig.average_tensions`): the
   capstan friction chatters within a period while the motion is slow, and the last step alone aliases that
   into the force estimate. Over 2 s of a breath-like push (0.25 Hz) the estimated force must follow the arm's
-  force at least twice as closely with the average (0.34 of the last step's error on the 17.4 mm set, 2026-12-21).
+  force at least 2.5 times as closely with the average (0.34 of the last step's error on the 17.4 mm set,
+  2026-12-21; the bound was 0.3 on the 17.8 mm set).
   The calibrated set's T1 fit drives the sheath friction to 0, so the plant
   here carries the design's PTFE sheath, 0.10."""
   setup = at_preload(base_setup)
@@ -194,7 +197,7 @@ def test_period_averaged_tensions_track_the_arm_force_better(base_setup):
     e = np.asarray(rec.F_e[1:, 0]) - np.asarray(rec.force[:-1])
     return float(np.std(e))
   averaged, last_step = force_error(True), force_error(False)
-  assert averaged < 0.5 * last_step, (f"F_e - arm force, std over the run: {averaged:.3f} N averaged over the "
+  assert averaged < 0.4 * last_step, (f"F_e - arm force, std over the run: {averaged:.3f} N averaged over the "
                                       f"period vs {last_step:.3f} N from its last step")
 
 
@@ -371,10 +374,11 @@ def test_integral_removes_a_stiffness_model_error_that_feed_forward_keeps(calibr
   """20 s of closed loop (mode 2) under T3's push (8 mm, 0.25 Hz, the one-breath K_hat window), at a 0.31 N/mm
   target, with the controller's stiffness model (tension = a + b K) offset by MODEL_ERROR N: the feed-forward
   alone then commands the wrong tension and keeps an error in K_hat (the model error and the estimator's own bias
-  together), which the integral must cut to under half. Both runs share one compiled loop (the gains are traced):
+  together), which the integral must cut to under 0.35 of it. Both runs share one compiled loop (the gains are traced):
   the default gains and the same with ki = 0. The error is the target minus K_hat over the last second (what the
   integral nulls). On the calibrated joint b / ki is ~6 s, but K_hat rises with the tension at only about a
-  third of the true stiffness's rate here, so the loop settles slower than that; 20 s leave the error at ~1/4.
+  third of the true stiffness's rate here, so the loop settles slower than that; 20 s leave 0.26 of it
+  (2.0 of 7.7 N/m, 2026-12-21; the bound was a quarter at the old 2 Hz push).
   In the feedback run the command stays off the limits for at least four fifths of the run and K_hat stays
   positive once the window is full. The estimator is the loaded pose map g(R, F_t) and a compensator trained
   with it. At faster pushes (1-2 Hz, one-cycle windows) K_hat on the 17.4 mm joint hardly rises with the
@@ -393,7 +397,7 @@ def test_integral_removes_a_stiffness_model_error_that_feed_forward_keeps(calibr
   err = lambda rec: float(np.mean(TARGET - np.asarray(rec.k_hat)[-20:]))
   e_fb, e_ff = err(fb), err(ff)
   assert abs(e_ff) > 0.01 * TARGET, f"feed-forward alone: K_hat error {e_ff:.1f} N/m, under 1 % of the target"
-  assert abs(e_fb) < 0.5 * abs(e_ff), f"K_hat error {e_fb:.1f} N/m with the integral vs {e_ff:.1f} N/m without"
+  assert abs(e_fb) < 0.35 * abs(e_ff), f"K_hat error {e_fb:.1f} N/m with the integral vs {e_ff:.1f} N/m without"
   cmd = np.asarray(fb.tension_cmd)
   at_limit = np.mean((cmd < float(sm.t_min) + 0.3) | (cmd > float(sm.t_max) - 0.3))
   assert at_limit <= 0.2, f"command at a limit {at_limit:.0%} of the run ({cmd.min():.2f}-{cmd.max():.2f} N)"
