@@ -62,7 +62,8 @@ def test_control_text_prints_what_the_run_measured():
   """The T3 and Fig. 9 sentences carry the run's numbers: two runs that differ give different text."""
   def t3(k_hat, cmd):
     return {"tension_limits_N": [1.0, 12.0], "tension_cmd": [[cmd] * 8, [5.0] * 8],
-            "per_target": [[0.30, 0.30, 0.32, 0.32], [0.3] * 4], "k_hat_mean_last_half": [k_hat, 0.3]}
+            "per_target": [[0.30, 0.30, 0.32, 0.32], [0.3] * 4], "k_hat_mean_last_half": [k_hat, 0.3],
+            "targets": [0.28, 0.30, 0.32, 0.34], "k_true_mean_last_half": [0.3, 0.3]}
   tracking, pinned = report._t3_mode1(t3(0.25, 5.0)), report._t3_mode1(t3(0.40, 12.0))
   assert "K^ 0.250 N/mm against an achieved 0.320 N/mm (-22 %)" in tracking and "limit 0 %" in tracking, tracking
   assert "K^ 0.400" in pinned and "limit 100 %" in pinned and "pinned" in pinned, pinned
