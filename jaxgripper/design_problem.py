@@ -39,9 +39,11 @@ from tendonsim.errors import InputError
 
 NAMES = ("spring_a", "spring_b", "spring_c", "cam_k", "cam_x0", "cam_F_p", "cam_R", "r_a", "r1", "r2")
 UNITS = ("N/m^2", "N/m", "N", "N/m", "m", "N", "m", "m", "m", "m")
-# Bounds: c >= 0.5 N (the thesis: offsets near zero are hard to make); rollers 3-20 mm radius (thesis: 10 and
-# 19 mm OD bearings); pulleys 4-15 mm radius (the 10 mm phalanx carries joint pulleys of 4-10 mm).
-LO = np.array([0.0, 0.0, 0.5, 300.0, 0.02, 2.0, 0.003, 0.004, 0.004, 0.004])
+# Bounds: a >= 0.1 N/cm^2 (a twentieth of the thesis's 2 N/cm^2; a = 0 with b = 0 is a constant-force spring with
+# no stiffness, unphysical for a stiffness modulator); b >= 0 (b = 0 is the thesis's cam, Eq. 23); c >= 0.5 N (the
+# thesis: offsets near zero are hard to make); rollers 3-20 mm radius (thesis: 10 and 19 mm OD bearings); pulleys
+# 4-15 mm radius (the 10 mm phalanx carries joint pulleys of 4-10 mm).
+LO = np.array([1e3, 0.0, 0.5, 300.0, 0.02, 2.0, 0.003, 0.004, 0.004, 0.004])
 HI = np.array([3e5, 5e3, 10.0, 6000.0, 0.12, 150.0, 0.02, 0.015, 0.010, 0.010])
 CONSTRAINTS = ("ratio k1/k2 low", "ratio k1/k2 high", "stiffening factor", "spring travel (G1 sweep)",
                "motor torque (MX-64)", "cam length (build volume x)", "cam width (build volume y)",
@@ -56,6 +58,12 @@ CURVATURE_MAX = 0.9  # R / (curvature radius) where the contour bends towards th
 PRESSURE_ANGLE_MAX = np.deg2rad(60.0)  # rad
 CAM_POINTS = 400  # RK4 steps of the contour inside the optimisation
 CSV_POINTS = 3600  # RK4 steps of the contour written for CAD
+# b = 0 (the thesis's cam) is a stationary point of every stiffness target: Eq. (7) gives k^2 = b^2 + 4 a (F - c)
+# on the rising branch, so dk/db = b / k = 0 there, and a gradient method started at b = 0 cannot see that b
+# changes the stiffness range (with b = 0 the ratio k(110 N) / k(10 N) is at least sqrt(11) = 3.3, above the
+# target's 2.9). The start is moved to b = B_START, a tenth of b's range, where dk/db is finite.
+B_START = 0.1 * 5e3  # N/m
+K2_FLOOR = 1e-6  # N m/rad, denominator floor of the reported stiffening factor (a slack spring gives k2 = 0)
 REGULARISATION = 1e-4  # weight of the pull towards the start, per unit of the [0, 1]-scaled variables
 
 
@@ -81,7 +89,9 @@ def load_target(path: str) -> Target:
 
 
 def start_vector(p: GripperParams, cam_design: springs.CamDesign) -> np.ndarray:
-  return np.array([float(p.spring_a), float(p.spring_b), float(p.spring_c), cam_design.k, cam_design.x0,
+  """The design vector of a parameter set and cam, with b moved to at least B_START (see there)."""
+  b = max(float(p.spring_b), B_START)
+  return np.array([float(p.spring_a), b, float(p.spring_c), cam_design.k, cam_design.x0,
                    cam_design.F_p, cam_design.R, float(p.r_a), float(p.r1), float(p.r2)])
 
 
@@ -97,7 +107,7 @@ def stiffening_factor(p: GripperParams, contact_force):
 
   The co-contraction F_st (springs 1, 2; 2 F_st on spring 3) rises until a
   spring reaches its travel or a motor its torque limit. Returns (factor,
-  largest F_st in N).
+  largest F_st in N, (k2 without, k2 with co-contraction) in N m/rad).
   """
   q = jnp.zeros(2)
   sp = control.Setpoint(contact_force=jnp.stack([0.0, contact_force]), f_st=jnp.asarray(0.0), q2=jnp.nan)
@@ -108,7 +118,8 @@ def stiffening_factor(p: GripperParams, contact_force):
   def k2(f):
     theta = (springs.deflection_for(p, f) - kinematics.tendon_jacobian(p) @ q) / p.r_a
     return kinematics.stiffness_autodiff(p, theta, q)[1]
-  return k2(f0 + f_st * control.COCONTRACTION) / k2(f0), f_st
+  k_without, k_with = k2(f0), k2(f0 + f_st * control.COCONTRACTION)
+  return k_with / jnp.maximum(k_without, K2_FLOOR), f_st, jnp.stack([k_without, k_with])
 
 
 def evaluate(base: GripperParams, target: Target, z, law_scale=(1.0, 1.0), cam_points: int = CAM_POINTS):
@@ -117,14 +128,15 @@ def evaluate(base: GripperParams, target: Target, z, law_scale=(1.0, 1.0), cam_p
   built = p.replace(spring_a=p.spring_a * law_scale[0], spring_b=p.spring_b * law_scale[1])
   forces = jnp.asarray(target.forces)
   g1 = protocols.g1(built, forces)
-  ratio = g1["k1"] / g1["k2"]
-  factor, f_st = stiffening_factor(built, target.contact_force)
+  ratio = g1["k1"] / jnp.maximum(g1["k2"], K2_FLOOR)
+  factor, f_st, k2_pair = stiffening_factor(built, target.contact_force)
   f_top = forces[-1]
   x_top = jnp.max(springs.deflection_for(built, f_top * control.COCONTRACTION)) + protocols.G1_SPAN * jnp.maximum(p.r1, p.r2)
   torque = 2.0 * f_top * p.r_a  # spring 3 carries 2 F at G1's top
   geo = cam.contour(cm, b, p.spring_travel + cm.R, cam_points)
   length, width = cam.extent(cm, geo)
   return {"k2": g1["k2"], "k1": g1["k1"], "ratio": ratio, "stiffening": factor, "stiffening_f_st": f_st,
+          "stiffening_k2": k2_pair,
           "x_top": x_top, "torque": torque, "cam_length": length, "cam_width": width,
           "stretch": jnp.max(geo.spring_force) / (2 * cm.k), "curvature": jnp.max(geo.curvature_R),
           "pressure_angle": jnp.max(jnp.arctan(geo.slope)), "cam_residual": jnp.max(jnp.abs(geo.residual))}
@@ -138,11 +150,15 @@ def k2_built(base: GripperParams, target: Target, z, law_scale):
 
 
 def constraints(base: GripperParams, target: Target, m):
-  """g (10,) <= 0 met, each relative to its limit (order of CONSTRAINTS)."""
+  """g (10,) <= 0 met, each relative to its limit (order of CONSTRAINTS).
+
+  The ratio and stiffening rows are cross-multiplied, (lo k2 - k1) / (lo k2_ref) instead of (lo - k1/k2) / lo:
+  the same sign and, at k2 = k2_ref, the same value, but finite where a spring is slack (k2 = 0)."""
   lo, hi = target.ratio
+  k_ref = jnp.asarray(target.k2_range)
   return jnp.stack([
-      (lo - jnp.min(m["ratio"])) / lo, (jnp.max(m["ratio"]) - hi) / hi,
-      (target.stiffening - m["stiffening"]) / target.stiffening,
+      jnp.max((lo * m["k2"] - m["k1"]) / (lo * k_ref)), jnp.max((m["k1"] - hi * m["k2"]) / (hi * k_ref)),
+      (target.stiffening * m["stiffening_k2"][0] - m["stiffening_k2"][1]) / (target.stiffening * k_ref[0]),
       (m["x_top"] - base.spring_travel) / base.spring_travel,
       (m["torque"] - MOTOR_TORQUE) / MOTOR_TORQUE,
       (m["cam_length"] - BUILD_X) / BUILD_X, (m["cam_width"] - BUILD_Y) / BUILD_Y,
@@ -192,7 +208,9 @@ def problem(base: GripperParams, target: Target, start=None, law_draws=None) -> 
     return bool(ok and np.max(np.asarray(constraints(base, target, m))) <= tdesign.FEASIBLE_TOL)
 
   return tdesign.Problem(names=NAMES, units=UNITS, start=z0, lo=lo, hi=hi, constraint_names=CONSTRAINTS + TARGET_ROWS,
-                         value=value, value_and_grad=value_and_grad, reached=reached)
+                         value=value, value_and_grad=value_and_grad, reached=reached,
+                         # the cam's four variables move only the pull towards the start (curvature 2 REGULARISATION)
+                         objective_scale=1.0 / REGULARISATION)
 
 
 def law_draws_from_sysid(fit: dict, n: int, seed: int) -> np.ndarray:
@@ -225,11 +243,12 @@ def _numbers(m):
   return {k: np.asarray(v).tolist() for k, v in m.items()}
 
 
-def study(base: GripperParams, target: Target, budget: int = 200, robust_draws=None) -> dict:
+def study(base: GripperParams, target: Target, budget: int = 200, robust_draws=None, starts: int = 0,
+          seed: int = 0) -> dict:
   """Optimises the design from `base` with SLSQP; returns before/after metrics, the run, the active set,
   the optimised parameters, the CAD contour and its round trip through the independent force route."""
   pr = problem(base, target, law_draws=robust_draws)
-  run = tdesign.solve_slsqp(pr, budget)
+  run, start_rows = tdesign.multi_start(pr, budget, starts, seed)
   metrics = jax.jit(lambda z: evaluate(base, target, z))
   g1 = jax.jit(protocols.g1)
   before, after = metrics(jnp.asarray(pr.start)), metrics(jnp.asarray(run.z))
@@ -257,5 +276,6 @@ def study(base: GripperParams, target: Target, budget: int = 200, robust_draws=N
   return {"problem": pr, "run": run, "curves": curves, "before": _numbers(before), "after": _numbers(after),
           "constraints_after": dict(zip(CONSTRAINTS, np.asarray(constraints(base, target, after)).tolist())),
           "active": tdesign.active_set(pr, run, tdesign.MARGIN), "reached_at": tdesign.first_reached(pr, run),
-          "reached": bool(pr.reached(run.z)), "params": p_after, "cams": cams, "g1_sweep": sweep,
+          "reached": bool(pr.reached(run.z)), "starts": start_rows,
+          "stationarity": tdesign.stationarity(pr, run.z), "params": p_after, "cams": cams, "g1_sweep": sweep,
           "g1_forces": list(protocols.G1_FORCES)}

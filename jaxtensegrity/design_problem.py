@@ -194,7 +194,8 @@ def problem(base: JointParams, target: Target, start=None, draws=None) -> tdesig
     return bool(ok and np.max(g) <= tdesign.FEASIBLE_TOL and float(m["residual_loaded"]) < statics.RESIDUAL_TOL)
 
   return tdesign.Problem(names=NAMES, units=UNITS, start=z0, lo=LO, hi=HI, constraint_names=CONSTRAINTS + TARGET_ROWS,
-                         value=value, value_and_grad=value_and_grad, reached=reached)
+                         value=value, value_and_grad=value_and_grad, reached=reached,
+                         objective_scale=1.0)  # every variable moves the misfit: its curvature is O(1) unscaled
 
 
 def draws_from_sysid(fit: dict, n: int, seed: int) -> np.ndarray:
@@ -208,10 +209,11 @@ def draws_from_sysid(fit: dict, n: int, seed: int) -> np.ndarray:
   return np.stack([1.0 + rel_k * e[:, 0], sd_d * e[:, 1]], axis=1)
 
 
-def study(base: JointParams, target: Target, budget: int = 200, robust_draws=None) -> dict:
+def study(base: JointParams, target: Target, budget: int = 200, robust_draws=None, starts: int = 0,
+          seed: int = 0) -> dict:
   """Optimises the design from `base` with SLSQP; before/after metrics, the run, the active set, the parameters."""
   pr = problem(base, target, draws=robust_draws)
-  run = tdesign.solve_slsqp(pr, budget)
+  run, start_rows = tdesign.multi_start(pr, budget, starts, seed)
   metrics = jax.jit(lambda z: evaluate(base, target, z))
   before, after = metrics(jnp.asarray(pr.start)), metrics(jnp.asarray(run.z))
   p_after = unpack(base, jnp.asarray(run.z))
@@ -227,4 +229,5 @@ def study(base: JointParams, target: Target, budget: int = 200, robust_draws=Non
   active = tdesign.active_set(pr, run, tdesign.MARGIN)
   return {"problem": pr, "run": run, "curves": curves, "before": num(before), "after": num(after),
           "constraints_after": dict(zip(CONSTRAINTS, g_after.tolist())), "active": active,
-          "reached_at": tdesign.first_reached(pr, run), "reached": bool(pr.reached(run.z)), "params": p_after}
+          "reached_at": tdesign.first_reached(pr, run), "reached": bool(pr.reached(run.z)), "starts": start_rows,
+          "stationarity": tdesign.stationarity(pr, run.z), "params": p_after}

@@ -1,13 +1,14 @@
 """`tendonsim design`: optimise a mechanism's design by gradient (SLSQP on JAX gradients).
 
   tendonsim design --mechanism gripper|tensegrity [--target thesis|paper|FILE] [--budget 200] [--robust N]
-                   [--params design|calibrated|PATH] [--out DIR] [--seed S] [--force]
+                   [--starts N] [--params design|calibrated|PATH] [--out DIR] [--seed S] [--force]
 
 Gripper: spring law a, b, c, cam k, x0, F_p, R and pulley radii r_a, r1, r2
 (jaxgripper/design_problem.py documents the targets, the constraints and the target
 JSON schema). Tensegrity: see jaxtensegrity/design_problem.py. DIR gets params.json
 (the optimised parameter file), design.json (variables, metrics before and
-after, constraints, active set with multipliers, evaluations), report.md,
+after, constraints, active set with multipliers, stationarity, evaluations,
+and `starts`: each start's outcome), report.md,
 design.png, and for the gripper cam_contour.csv (x, y in mm, for CAD) and cam.json.
 """
 
@@ -20,18 +21,26 @@ import numpy as np
 
 from tendonsim.errors import InputError
 
+MAX_BUDGET = 10_000  # evaluations per start: each is one model call (gripper about 1 ms, joint about 1 s)
+MAX_STARTS = 64
+MAX_ROBUST = 1024  # draws the objective averages over (each a vmapped copy of the model)
+
 
 def add_arguments(parser) -> None:
   parser.add_argument("--mechanism", choices=("gripper", "tensegrity"), required=True)
   parser.add_argument("--target", default=None,
                       help="thesis (gripper) | paper, wide (tensegrity: T1's 0.287-0.355 N/mm, or 0.2-0.5 N/mm) | FILE, "
                            "a JSON target (default: the document's)")
-  parser.add_argument("--budget", type=int, default=200, help="most model evaluations of the optimiser (default: 200)")
+  parser.add_argument("--budget", type=int, default=200,
+                      help=f"most model evaluations of the optimiser per start, 2-{MAX_BUDGET} (default: 200)")
+  parser.add_argument("--starts", type=int, default=0,
+                      help=f"perturbed starts besides the default one, each variable moved uniformly by up to 10 %% of its "
+                           f"range (seeded by --seed), 0-{MAX_STARTS}; the best result is written (default: 0)")
   parser.add_argument("--robust", type=int, default=0,
                       help="average the objective over N draws from the sysid 95 %% intervals (default: 0, nominal)")
   parser.add_argument("--params", default="design", help="design | calibrated | PATH: the starting set (default: design)")
   parser.add_argument("--out", default="design-out", help="output directory (default: design-out)")
-  parser.add_argument("--seed", type=int, default=0, help="seed of the robust draws (default: 0)")
+  parser.add_argument("--seed", type=int, default=0, help="seed of the robust draws and the perturbed starts (default: 0)")
   parser.add_argument("--force", action="store_true", help="replace an existing output directory")
 
 
@@ -44,10 +53,12 @@ def _sysid_fit(mechanism):
 def run(args, load_params) -> int:
   from tendonsim.scripts import design_report, runtime
   runtime.setup(x64=True)
-  if args.budget < 2:
-    raise InputError(f"option '--budget': {args.budget} must be at least 2")
-  if args.robust < 0:
-    raise InputError(f"option '--robust': {args.robust} must be >= 0")
+  if not 2 <= args.budget <= MAX_BUDGET:
+    raise InputError(f"option '--budget': {args.budget} must be 2-{MAX_BUDGET}")
+  if not 0 <= args.robust <= MAX_ROBUST:
+    raise InputError(f"option '--robust': {args.robust} must be 0-{MAX_ROBUST}")
+  if not 0 <= args.starts <= MAX_STARTS:
+    raise InputError(f"option '--starts': {args.starts} must be 0-{MAX_STARTS}")
   out = os.path.abspath(args.out)
   if os.path.exists(out) and not args.force:
     raise InputError(f"option '--out': {out} exists (use --force to replace it)")
@@ -62,7 +73,7 @@ def run(args, load_params) -> int:
     target = named[args.target] if args.target in named else design.load_target(args.target)
     draws = design.draws_from_sysid(_sysid_fit("tensegrity"), args.robust, args.seed) if args.robust else None
   t0 = time.perf_counter()
-  res = design.study(base, target, args.budget, draws)
+  res = design.study(base, target, args.budget, draws, starts=args.starts, seed=args.seed)
   seconds = time.perf_counter() - t0
   if os.path.exists(out):
     shutil.rmtree(out)

@@ -10,7 +10,8 @@ def summary(args, params_name, target, res, seconds) -> dict:
   return {
       "mechanism": args.mechanism, "params": params_name, "target": dataclasses.asdict(target),
       "robust_draws": args.robust, "seed": args.seed, "budget": args.budget, "optimiser": run.method,
-      "message": run.message, "evaluations": run.evaluations, "reached": res["reached"],
+      "message": run.message, "evaluations": run.evaluations, "stages": list(run.stages), "reached": res["reached"],
+      "stationarity": res["stationarity"], "starts": res["starts"],
       "reached_at_evaluation": res["reached_at"], "seconds": seconds,
       "variables": {n: {"units": u, "before": float(a), "after": float(b), "lo": float(lo), "hi": float(hi)}
                     for n, u, a, b, lo, hi in zip(pr.names, pr.units, pr.start, run.z, pr.lo, pr.hi)},
@@ -32,7 +33,13 @@ def markdown(s: dict) -> str:
            f"Start: `{s['params']}`; optimiser {s['optimiser']}, {s['evaluations']} evaluations in {s['seconds']:.1f} s "
            f"({s['message']}). Target {'reached' if s['reached'] else 'NOT reached'}"
            + (f" first at evaluation {s['reached_at_evaluation']}." if s["reached_at_evaluation"] else "."),
-           f"Objective {s['objective_before']:.4g} -> {s['objective_after']:.4g}. Robust draws: {s['robust_draws']}.", "",
+           f"Objective {s['objective_before']:.4g} -> {s['objective_after']:.4g}. Robust draws: {s['robust_draws']}. "
+           f"Stationarity (KKT residual relative to the objective's gradient, 0 at a local optimum): "
+           f"{s['stationarity']['residual']:.2g}.", "",
+           "## Starts", "", "| start | reached | objective | largest g | evaluations | finished by |", "|---|---|---|---|---|---|"]
+  lines += [f"| {r['start']} | {'yes' if r['reached'] else 'no'} | {r['objective']:.4g} | {r['max_constraint']:.2g} | "
+            f"{r['evaluations']} | {r['method']} |" for r in s["starts"]]
+  lines += ["",
            "## Target", "", "```", str(s["target"]), "```", "",
            "## Design variables", "", "| variable | units | before | after | bounds |", "|---|---|---|---|---|"]
   lines += [f"| {n} | {v['units']} | {v['before']:.5g} | {v['after']:.5g} | {v['lo']:.3g} - {v['hi']:.3g} |"
