@@ -31,7 +31,7 @@ from mujoco import mjx
 
 from jaxgripper import contact, friction, kinematics, springs
 from jaxgripper.params import GripperParams
-from tendonsim import smooth
+from tendonsim import lean, smooth
 from tendonsim.mjx_data import match_step_dtypes
 
 QA, QB, QOBJ = slice(0, 2), slice(2, 4), slice(4, 6)
@@ -243,14 +243,16 @@ def bristles_next(p: GripperParams, d: mjx.Data, qvel_new):
   return jnp.concatenate(zs + [z_line] + z_joint + [z_relax])
 
 
-def step(p: GripperParams, m: mjx.Model, d: mjx.Data, ctrl, anchor=None, f_object=None, qfrc_extra=None):
+def step(p: GripperParams, m: mjx.Model, d: mjx.Data, ctrl, anchor=None, f_object=None, qfrc_extra=None,
+         physics=lean.step):
   """One physics step: forces from the state, MuJoCo's Euler step, then the bristle update. ctrl: (3,) motor speeds;
-  qfrc_extra: optional (NQ,) generalized force added (a test rig's torques)."""
+  qfrc_extra: optional (NQ,) generalized force added (a test rig's torques); physics: the rigid-body step,
+  `tendonsim.lean.step` (mjx.step less the stages this model does not use) or mjx.step."""
   qfrc, info = generalized_forces(p, d, anchor, f_object)
   if qfrc_extra is not None:
     qfrc = qfrc + qfrc_extra
   ctrl = jnp.concatenate([jnp.asarray(ctrl, d.ctrl.dtype), jnp.zeros(N_ACT - N_MOTORS, d.ctrl.dtype)])
-  d1 = mjx.step(m, d.replace(ctrl=ctrl, qfrc_applied=qfrc.astype(d.qpos.dtype)))
+  d1 = physics(m, d.replace(ctrl=ctrl, qfrc_applied=qfrc.astype(d.qpos.dtype)))
   z = bristles_next(p, d, d1.qvel).astype(d1.act.dtype)
   return d1.replace(act=d1.act.at[N_MOTORS:].set(z)), info
 

@@ -21,6 +21,7 @@ from mujoco import mjx
 
 from jaxtensegrity import forces, geometry
 from jaxtensegrity.params import JointParams
+from tendonsim import lean
 from tendonsim.mjx_data import match_step_dtypes
 
 DISTAL_BODY = 1  # body id of the distal frame
@@ -141,14 +142,16 @@ def applied_wrench(p: JointParams, d: mjx.Data, B_f_ext, D_ext_point):
   return jnp.concatenate([force, moment_c]), ts
 
 
-def step(p: JointParams, m: mjx.Model, d: mjx.Data, ctrl, B_f_ext=None, D_ext_point=None):
-  """One MJX step under motor commands `ctrl` (3,) m and an external force; returns (data, tendon state)."""
+def step(p: JointParams, m: mjx.Model, d: mjx.Data, ctrl, B_f_ext=None, D_ext_point=None, physics=lean.step):
+  """One MJX step under motor commands `ctrl` (3,) m and an external force; returns (data, tendon state).
+  physics: the rigid-body step, `tendonsim.lean.step` (mjx.step less the stages this model does not use) or
+  mjx.step."""
   B_f_ext = jnp.zeros(3, d.qpos.dtype) if B_f_ext is None else B_f_ext
   D_ext_point = geometry.D_holder(p) if D_ext_point is None else D_ext_point
   wrench, ts = applied_wrench(p, d, B_f_ext, D_ext_point)
   xfrc = jnp.zeros_like(d.xfrc_applied).at[DISTAL_BODY].set(wrench)
   d = d.replace(ctrl=ctrl, xfrc_applied=xfrc)
-  return mjx.step(m, d), ts
+  return physics(m, d), ts
 
 
 def make_data(p: JointParams, m: mjx.Model, B_o=None, rotvec=None, motor_pos=None) -> mjx.Data:

@@ -89,7 +89,7 @@ def run(args, load_params) -> int:
                  "a": "N/m^2", "b": "N/m", "c": "N"}, "spring_3": "same contour with linear springs of 2k and preload 2 F_p",
                  "round_trip_max_rel_err": after["round_trip_max_rel_err"]}, fh, indent=1)
   with open(os.path.join(out, "design.json"), "w") as fh:
-    json.dump(summary, fh, indent=1)
+    json.dump(summary, fh, indent=1, allow_nan=False)  # a NaN is a bug in the problem, never written
   design_report.plot(os.path.join(out, "design.png"), args.mechanism, target, res)
   with open(os.path.join(out, "report.md"), "w") as fh:
     fh.write(design_report.markdown(summary))

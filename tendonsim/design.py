@@ -282,7 +282,8 @@ def multi_start(problem: Problem, budget: int, starts: int = 0, seed: int = 0, s
   """`solve` from the problem's start and from `starts` perturbed starts (`perturbed_starts`).
 
   Returns (best run, rows): the best run meets the target where any does,
-  with the lowest objective among those; rows: one dict per start (start
+  with the lowest objective among those, else has the least largest
+  constraint value; rows: one dict per start (start
   designs by name, reached, objective, largest constraint value, evaluations,
   the solver that finished, its stages)."""
   zs = [problem.start] + list(perturbed_starts(problem, starts, seed, spread)) if starts else [problem.start]
@@ -290,11 +291,12 @@ def multi_start(problem: Problem, budget: int, starts: int = 0, seed: int = 0, s
   for i, z0 in enumerate(zs):
     run = solve(problem, budget, z0)
     reached = bool(problem.reached(run.z))
-    runs.append((not reached, run.f, i, run))
+    violation = 0.0 if reached else max(float(np.max(run.g)), 0.0)
+    runs.append((not reached, violation, run.f, i, run))
     rows.append({"start": "default" if i == 0 else f"perturbed {i}", "z0": dict(zip(problem.names, np.asarray(z0).tolist())),
                  "reached": reached, "objective": run.f, "max_constraint": float(np.max(run.g)),
                  "evaluations": run.evaluations, "method": run.method, "stages": list(run.stages)})
-  return min(runs, key=lambda r: r[:3])[3], rows
+  return min(runs, key=lambda r: r[:4])[4], rows
 
 
 def first_reached(problem: Problem, run: Run):
