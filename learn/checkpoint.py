@@ -26,6 +26,7 @@ from tendonsim.errors import InputError
 FORMAT = 1
 MARKER = "COMPLETE"
 _STEP = re.compile(r"^step_(\d{8,})$")
+NPZ_BYTES = 1 << 30  # an export of two networks: the paper's 10 x 100 pair is under 1 MiB
 
 
 def step_dir(directory: str, step: int) -> str:
@@ -149,8 +150,12 @@ def import_npz(path: str, names: tuple[str, ...], dtype: str | None = None) -> l
   import json
   import zipfile
 
+  if not os.path.isfile(path):
+    raise InputError(f"network file '{path}': not a regular file")
+  if os.path.getsize(path) > NPZ_BYTES:
+    raise InputError(f"network file '{path}': larger than the {NPZ_BYTES >> 20} MiB read")
   try:
-    z = np.load(path)
+    z = np.load(path, allow_pickle=False)
     out = []
     for name in names:
       cfg = nets.NetConfig.from_dict(json.loads(bytes(z[f"{name}.config"]).decode()))
@@ -190,7 +195,7 @@ def _find(directory: str, step: int | None) -> str:
 
 
 def _meta(path: str) -> dict:
-  meta = pytree_io.read_json(os.path.join(path, "config.json"), "checkpoint config")
+  meta = pytree_io.read_json(os.path.join(path, "config.json"), "checkpoint config", pytree_io.STATE_BYTES)
   if not isinstance(meta, dict) or meta.get("format") != FORMAT:
     raise InputError(f"checkpoint '{path}': config.json is not checkpoint format {FORMAT}")
   return meta

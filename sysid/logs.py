@@ -99,7 +99,7 @@ def load(csv_path: str) -> Log:
       raise InputError(f"log '{csv_path}': column '{col}' must be in {unit}, sidecar says {schema.show(units.get(col), 40)}")
   _check_noise(side, meta.get("noise", {}), layout, INPUTS[key[1]])
   try:
-    rows = list(csv.reader(io.StringIO(pytree_io.read_text(csv_path, "log"), newline="")))
+    rows = list(csv.reader(io.StringIO(pytree_io.read_text(csv_path, "log", pytree_io.LOG_BYTES), newline="")))
   except csv.Error as e:
     raise InputError(f"log '{csv_path}': not a CSV file ({e})") from None
   if len(rows) < 2:

@@ -14,6 +14,8 @@ import hashlib
 import json
 import math
 import os
+import re
+import stat
 import tempfile
 from typing import Any, TypeVar
 
@@ -140,21 +142,47 @@ def content_hash(params: Any) -> str:
   return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
-def read_json(path: str, what: str) -> Any:
-  """Reads a JSON file; a missing or malformed file gives a one-line InputError."""
-  text = read_text(path, what)
+JSON_BYTES = 4 * 2**20  # a parameter file, sidecar or target: a few KiB in practice; 4 MiB is far beyond any
+LOG_BYTES = 256 * 2**20  # a bench log's CSV: 10^6+ rows of a few columns
+STATE_BYTES = 64 * 2**20  # the tool's own state files (a sweep manifest, a checkpoint's config.json)
+INT_DIGITS = 4300  # Python's int-string conversion limit (sys.get_int_max_str_digits()); no parameter comes near it
+
+
+def read_json(path: str, what: str, limit: int = JSON_BYTES) -> Any:
+  """Reads a JSON file of at most `limit` bytes; a missing, oversized or malformed file gives a one-line InputError."""
+  text = read_text(path, what, limit)
   try:
-    return json.loads(text, object_pairs_hook=_no_duplicates)  # NaN/Infinity parse: field validation names the field
-  except json.JSONDecodeError as e:
+    return json.loads(text, object_pairs_hook=_no_duplicates, parse_int=_int)  # NaN/Infinity parse: field
+  except json.JSONDecodeError as e:  # validation names the field
     raise InputError(f"{what} '{path}': not valid JSON (line {e.lineno}, column {e.colno}: {e.msg})") from None
   except RecursionError:
     raise InputError(f"{what} '{path}': JSON nested too deeply") from None
   except _Duplicate as e:
     raise InputError(f"{what} '{path}': key '{schema.show(e.args[0], 40)[1:-1]}' appears twice") from None
+  except _HugeInt as e:
+    raise InputError(f"{what} '{path}': key '{_key_before(text, e.args[0])}': an integer of {len(e.args[0])} "
+                     f"digits, beyond the {INT_DIGITS} digits read (no value comes near that)") from None
 
 
 class _Duplicate(Exception):
   pass
+
+
+class _HugeInt(Exception):
+  pass
+
+
+def _int(text: str) -> int:
+  """json's integer parser, with a one-line error (not Python's ValueError) past INT_DIGITS digits."""
+  if len(text.lstrip("-")) > INT_DIGITS:
+    raise _HugeInt(text)
+  return int(text)
+
+
+def _key_before(text: str, number: str) -> str:
+  """The last object key before `number` in `text` (where a JSON parser met it), shown short; '?' if none."""
+  keys = re.findall(r'"((?:[^"\\]|\\.)*)"\s*:', text[:max(text.find(number), 0)])
+  return schema.show(keys[-1], 40)[1:-1] if keys else "?"
 
 
 def _no_duplicates(pairs):
@@ -166,20 +194,29 @@ def _no_duplicates(pairs):
   return out
 
 
-MAX_INPUT_BYTES = 256 * 2**20
+def _size(n: int) -> str:
+  return f"{n >> 20} MiB" if n >= 2**20 else f"{n >> 10} KiB"
 
 
-def read_text(path: str, what: str) -> str:
-  """A UTF-8 text file's contents; unreadable, oversized, binary or non-UTF-8 files give a one-line InputError."""
+def read_text(path: str, what: str, limit: int = JSON_BYTES) -> str:
+  """A regular UTF-8 text file of at most `limit` bytes; a device, pipe or directory, an unreadable, oversized,
+  binary or non-UTF-8 file gives a one-line InputError. At most limit + 1 bytes are ever read."""
   try:
-    if os.path.isdir(path):
+    st = os.stat(path)
+    if stat.S_ISDIR(st.st_mode):
       raise InputError(f"{what} '{path}': is a directory")
-    if os.path.getsize(path) > MAX_INPUT_BYTES:
-      raise InputError(f"{what} '{path}': larger than {MAX_INPUT_BYTES >> 20} MiB")
-    with open(path, encoding="utf-8") as fh:
-      text = fh.read()
+    if not stat.S_ISREG(st.st_mode):
+      raise InputError(f"{what} '{path}': not a regular file (a device, pipe or socket)")
+    if st.st_size > limit:
+      raise InputError(f"{what} '{path}': {st.st_size} bytes, larger than the {_size(limit)} read")
+    with open(path, "rb") as fh:
+      raw = fh.read(limit + 1)
   except OSError as e:
     raise InputError(f"{what} '{path}': cannot read ({e.strerror})") from None
+  if len(raw) > limit:
+    raise InputError(f"{what} '{path}': larger than the {_size(limit)} read")
+  try:
+    text = raw.decode("utf-8")
   except UnicodeDecodeError as e:
     raise InputError(f"{what} '{path}': not UTF-8 text (byte {e.start})") from None
   if "\x00" in text:
@@ -277,8 +314,8 @@ def set_values(cls, data: dict, assignments: list[str], where: str = "--set") ->
     if name not in fields:
       raise schema.unknown_key(where, name, fields)
     try:
-      parsed = json.loads(value, parse_constant=lambda c: float(c))
-    except (json.JSONDecodeError, RecursionError):
+      parsed = json.loads(value, parse_constant=lambda c: float(c), parse_int=_int)
+    except (json.JSONDecodeError, RecursionError, _HugeInt):
       raise InputError(f"{where} {name}: value {schema.show(value)} is not a number or JSON list") from None
     out[name] = schema.broadcast(name, parsed, tuple(fields[name].metadata.get("shape", ())))
   return out

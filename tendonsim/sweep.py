@@ -113,7 +113,7 @@ def _open_store(out_dir: str, manifest: dict, overwrite: bool) -> None:
   old = None
   if os.path.exists(path):
     try:
-      old = pytree_io.read_json(path, "sweep manifest")
+      old = pytree_io.read_json(path, "sweep manifest", pytree_io.STATE_BYTES)
     except InputError:
       old = {"format": "unreadable"}
   keys = ("format", "config_hash", "n", "chunk", "scenarios_hash")
