@@ -37,7 +37,10 @@ def run_logs(args) -> int:
   from tendonsim.sysid import plots as sysid_plots
   from tendonsim import outputs
   owned = [args.out, args.out + ".fit.json"] + sysid_plots.residual_paths(args.out, args.logs)
-  outputs.check_files(owned, args.force, replaceable=owned if args.init == args.out else ())  # resuming: its own
+  resume = args.init == args.out
+  outputs.check_inputs({"log": args.logs, "sidecar": [lg + ".json" for lg in args.logs],
+                        "--init": None if resume else args.init}, owned)
+  outputs.check_files(owned, args.force, replaceable=owned if resume else (), marker=owned[1])  # .fit.json: last
   runtime.setup(x64=True)
   with runtime.quiet_stdout():
     import numpy as np
@@ -45,6 +48,7 @@ def run_logs(args) -> int:
     from tendonsim.sysid import experiments, fit, logs
     from tendonsim import pytree_io
   loaded = [logs.load(pth) for pth in args.logs]  # every log validated before any work
+  logs.check_distinct(loaded)
   for note in filter(None, (lg.masked_note() for lg in loaded)):
     print(note, file=sys.stderr)
   for lg in loaded:
@@ -56,6 +60,7 @@ def run_logs(args) -> int:
   names = [n for n in args.fit.split(",") if n]
   try:
     fit.parse(type(p), names)
+    experiments.check_dof(p, loaded, names)
   except InputError as e:
     raise InputError(f"--{e}") from None
   mod = frontend.params_module(args.mechanism)
@@ -66,14 +71,20 @@ def run_logs(args) -> int:
     bar.update(1)
     mod.save(_np_params(q), args.out, overwrite=True)
 
+  existed = os.path.exists(args.out)
   try:
     fitted, summary, st = experiments.fit_logs(p, loaded, names, on_step=keep)
+    fit.check_intervals(summary["fit"], np.asarray(summary["fitted"]), st)
+  except InputError:
+    if not existed and os.path.exists(args.out):
+      os.unlink(args.out)  # the parameters kept during a fit that is refused: nothing written
+    raise
   finally:
     bar.close()
   mod.save(_np_params(fitted), args.out, overwrite=True)
   summary["logs"] = args.logs
-  pytree_io.write_atomic(args.out + ".fit.json", pytree_io.dumps(summary), overwrite=True)
   pngs = sysid_plots.residual_plots(args.out, loaded, np.asarray(st["r"]))  # the fit's residuals: nothing recompiled
+  pytree_io.write_atomic(args.out + ".fit.json", pytree_io.dumps(summary), overwrite=True)  # last: the set is whole
   for line in fit.interval_lines(summary["fit"], np.asarray(summary["fitted"]), st):
     print(line, file=sys.stderr)
   test = summary["test"]
@@ -93,7 +104,7 @@ def run(args) -> int:
     return run_logs(args)
   out = os.path.abspath(args.out)
   from tendonsim import outputs
-  outputs.check_dir(args.out, args.force, owned=("*.json", "report.md", "*.png"))
+  outputs.check_dir(args.out, args.force, owned=("*.json", "report.md", "*.png"), marker="report.md")
   runtime.setup(x64=True)
   with runtime.quiet_stdout():
     from tendonsim.scripts import sysid_report

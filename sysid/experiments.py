@@ -15,6 +15,7 @@ from jaxtensegrity import geometry as tgeom
 from jaxtensegrity import protocols as tprot
 from jaxtensegrity import sensors as tsens
 from jaxtensegrity import statics as tstat
+from tendonsim.errors import InputError
 
 SIMULATED = {
     "tensegrity": ("load_deflection", "static_loads"),
@@ -166,6 +167,18 @@ def log_residual(p, logs, items, apply):
   return res
 
 
+def check_dof(p, logs, names) -> None:
+  """A fit of `names` to `logs` has more measured values than fitted ones (dof > 0), else a one-line InputError.
+  Rows marked invalid do not count."""
+  from tendonsim.sysid import fit
+  n = int(np.size(fit.values(p, fit.parse(type(p), list(names)))))
+  m = sum(int(np.size(lg.columns[c])) for lg in logs for c in measured_columns(lg))
+  if m <= n:
+    rows = sum(lg.n_rows for lg in logs)
+    raise InputError(f"fit {','.join(names)}: {n} value(s) to fit from {m} measured value(s) ({rows} row(s) in "
+                     f"{len(logs)} log(s)); a fit needs more measured values than fitted ones (dof {m - n})")
+
+
 def fit_logs(p, logs, names, *, iterations: int = 60, on_step=None):
   """Levenberg-Marquardt fit of the parameters `names` (e.g. "spring_a", "constant_loss[0:2]") of p to bench logs,
   from p moved inside the bounds. on_step(step, parameters, cost) after each accepted step (e.g. to keep the last
@@ -175,6 +188,7 @@ def fit_logs(p, logs, names, *, iterations: int = 60, on_step=None):
   import numpy as np
 
   from tendonsim.sysid import fit
+  check_dof(p, logs, names)
   items = fit.parse(type(p), list(names))
   theta0 = fit.start_inside(items, fit.values(p, items))
   res = log_residual(p, logs, items, fit.apply)

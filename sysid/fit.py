@@ -41,7 +41,7 @@ def parse(cls, names: list[str], bounds: dict[str, tuple[float, float]] | None =
   """Fit items from names, with the field's own bounds unless `bounds` overrides them."""
   fields = {f.name: f for f in pytree_io.array_fields(cls)}
   if not names:
-    raise InputError("--fit: no parameter named (expected NAME[,NAME...])")
+    raise InputError("fit: no parameter named (expected NAME[,NAME...])")
   items = []
   for raw in names:
     m = _NAME.match(raw.strip())
@@ -60,7 +60,7 @@ def parse(cls, names: list[str], bounds: dict[str, tuple[float, float]] | None =
     item = Item(m.group(1), index, lo, hi)
     for prev in items:
       if _overlap(prev, item, shape):
-        raise InputError(f"--fit: '{item.name}' overlaps '{prev.name}' (each value may be fitted once)")
+        raise InputError(f"fit: '{item.name}' overlaps '{prev.name}' (each value may be fitted once)")
     items.append(item)
   return items
 
@@ -315,6 +315,16 @@ def statistics(residual_theta: Callable, theta, n_dof_override: int | None = Non
   p_value = float(jax.scipy.special.gammaincc(0.5 * dof, 0.5 * chi2)) if m > n else float("nan")
   return {"cov": cov, "ci95": 1.959964 * sd, "corr": corr, "eig": w, "directions": V, "s2": s2, "m": m, "n": n,
           "r": r, "J": J, "chi2": chi2, "dof": dof, "reduced_chi2": s2, "p_value": p_value, "identifiable": identifiable}
+
+
+def check_intervals(names: list[str], theta, st: dict) -> None:
+  """A fit's result is usable: every fitted value finite and no 95 % half-width infinite (a NaN one, a
+  parameter the data leave unidentified, is `verdict`'s warning). Else a one-line InputError naming it."""
+  ci = np.asarray(st["ci95"], dtype=np.float64)
+  for name, v, h in zip(names, np.asarray(theta, dtype=np.float64), ci):
+    if not np.isfinite(v) or np.isinf(h):
+      raise InputError(f"fit {name}: fitted {v:.6g} +- {h:.3g}: the logs do not bound it (an infinite 95 % "
+                       "interval); check the logs' values and noise")
 
 
 def verdict(names: list[str], st: dict, suggest: list[str] = (), alpha: float = ALPHA) -> dict:

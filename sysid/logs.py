@@ -10,16 +10,21 @@ One layout per protocol (LAYOUTS: column -> unit). `noise` gives each measured
 column's standard deviation, which weights its residuals in a fit. Loading
 checks the sidecar, the columns and their units, NaN rows, empty files and,
 where there is a `time` column, that time increases; each problem is a one-line
-InputError naming the file and the column. Every measured column needs a
-finite, positive noise. Optional columns (VALIDITY): `valid` (1/0) marks rows
+InputError naming the file and the column. A cell is a plain decimal number
+(`NUMBER`: no `1_4`, hex or `nan`); a header names each column once; every
+value lies in its column's range (RANGES: an input within what the protocol
+sets, docs/logs.md; a measurement within what any bench could read). Every
+measured column needs a finite, positive noise. Optional columns (VALIDITY): `valid` (1/0) marks rows
 a simulation found collapsed or unconverged, with its `solve_residual`; rows
 with valid 0 are dropped at loading and listed in `Log.masked`.
 """
 
 import csv
+import hashlib
 import io
 import math
 import os
+import re
 
 import numpy as np
 
@@ -45,12 +50,30 @@ INPUTS = {  # columns that are set, not measured
     "spring_force_deflection": ("deflection",), "tension_route": ("spring", "q1"),
     "torque_deflection": ("f_st", "q2"), "stiffening_grasp": ("time",),
 }
+PROTOCOL_RANGES = {  # input column -> (lo, hi), SI: what the protocol sets (docs/logs.md, SPEC.md)
+    "load_deflection": {"tension_set": (3.0, 12.0), "deflection": (0.0, 0.005)},  # T1: 3-12 N, pushed 0-5 mm
+    "static_loads": {"fx": (-5.0, 5.0), "fy": (-5.0, 5.0), "fz": (-5.0, 5.0)},  # paper 2.3: loads of 0.5-5 N
+    "frequency_response": {"freq": (0.1, 15.0)},  # T2: 0.1-15 Hz
+    "dynamic_disturbance": {"time": (0.0, 3600.0), "displacement": (0.0, 0.008)},  # T3: 0-8 mm; at most an hour
+    "spring_force_deflection": {"deflection": (0.005, 0.075)},  # the thesis's spring test: 5-75 mm
+    "tension_route": {"spring": (10.0, 100.0), "q1": (0.0, 0.4)},  # thesis Exp. 2: 10-100 N, q1 0-0.4 rad
+    "torque_deflection": {"f_st": (10.0, 110.0), "q2": (-0.2, 0.2)},  # G1: 10-110 N, +-0.2 rad
+    "stiffening_grasp": {"time": (0.0, 3600.0)},  # at most an hour
+}
+READING_LIMITS = {  # unit -> largest |value| of a measured column: far beyond either bench, short of absurd
+    "N": 1e4,  # the gripper's spring at 75 mm reads ~600 N on the calibrated set; no load cell here reads 10 kN
+    "N m": 1e3,  # joint torques are below 1 N m
+    "m": 1.0,  # both mechanisms are under 0.3 m across
+    "rad": math.pi,  # an angle (Euler angles, q2) within one turn
+}
+NUMBER = re.compile(r"\s*[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?\s*")  # a plain decimal number: no 1_4, 0x1, nan
 
 
 class Log:
-  def __init__(self, path, meta, columns, masked=()):
+  def __init__(self, path, meta, columns, masked=(), digest=None):
     self.path, self.meta, self.columns = path, meta, columns
     self.masked = list(masked)  # file lines (1 = header) of rows left out for valid = 0
+    self.digest = digest  # sha256 of the CSV's text (`check_distinct`), None for a log made in memory
 
   def masked_note(self) -> str:
     """One line saying which rows are left out, or ''."""
@@ -98,29 +121,27 @@ def load(csv_path: str) -> Log:
     if units.get(col) != unit:
       raise InputError(f"log '{csv_path}': column '{col}' must be in {unit}, sidecar says {schema.show(units.get(col), 40)}")
   _check_noise(side, meta.get("noise", {}), layout, INPUTS[key[1]])
+  text = pytree_io.read_text(csv_path, "log", pytree_io.LOG_BYTES)
   try:
-    rows = list(csv.reader(io.StringIO(pytree_io.read_text(csv_path, "log", pytree_io.LOG_BYTES), newline="")))
+    rows = list(csv.reader(io.StringIO(text, newline="")))
   except csv.Error as e:
     raise InputError(f"log '{csv_path}': not a CSV file ({e})") from None
   if len(rows) < 2:
     raise InputError(f"log '{csv_path}': empty (no data rows)")
   header = [h.strip() for h in rows[0]]
+  twice = _first_repeat(header)
+  if twice is not None:
+    raise InputError(f"log '{csv_path}': column '{schema.show(twice, 40)[1:-1]}' appears twice in the header")
   missing = [c for c in layout if c not in header]
   if missing:
     raise InputError(f"log '{csv_path}': missing column '{missing[0]}'")
   data = {}
   for col in list(layout) + [c for c in VALIDITY if c in header]:
     j = header.index(col)
-    vals = []
-    for k, row in enumerate(rows[1:], start=2):
-      try:
-        v = float(row[j])
-      except (IndexError, ValueError):
-        raise InputError(f"log '{csv_path}': line {k}, column '{col}': not a number ({row[j] if j < len(row) else ''!r})") from None
-      if not math.isfinite(v):
-        raise InputError(f"log '{csv_path}': line {k}, column '{col}': {v} is not finite")
-      vals.append(v)
-    data[col] = np.array(vals)
+    data[col] = np.array([_cell(csv_path, k, col, row[j] if j < len(row) else "")
+                          for k, row in enumerate(rows[1:], start=2)])
+  for col in layout:
+    _check_range(csv_path, col, data[col], layout[col], *_range(key[1], col, layout[col]))
   if "time" in data and np.any(np.diff(data["time"]) <= 0):
     k = int(np.argmax(np.diff(data["time"]) <= 0)) + 3
     raise InputError(f"log '{csv_path}': line {k}, column 'time': time does not increase")
@@ -136,7 +157,59 @@ def load(csv_path: str) -> Log:
     masked = [int(k) + 2 for k in np.flatnonzero(valid == 0)]
     data = {c: v[valid == 1] for c, v in data.items()}
   data.pop("solve_residual", None)
-  return Log(csv_path, meta, data, masked)
+  return Log(csv_path, meta, data, masked, hashlib.sha256(text.encode()).hexdigest())
+
+
+def _first_repeat(names):
+  """The first name that appeared before it in `names`, or None."""
+  seen = set()
+  for name in names:
+    if name in seen:
+      return name
+    seen.add(name)
+  return None
+
+
+def _cell(path: str, line: int, col: str, text: str) -> float:
+  """One CSV cell as a float: a plain decimal number (NUMBER), finite; else a one-line error naming it."""
+  where = f"log '{path}': line {line}, column '{col}'"
+  try:
+    v = float(text)
+  except ValueError:
+    raise InputError(f"{where}: not a number ({schema.show(text, 40)})") from None
+  if not math.isfinite(v):
+    raise InputError(f"{where}: {schema.show(text.strip(), 40)} is not finite")
+  if not NUMBER.fullmatch(text):  # float() also reads '1_4' as 14
+    raise InputError(f"{where}: {schema.show(text, 40)} is not a plain decimal number (digits, one '.', an exponent)")
+  return v
+
+
+def _range(protocol: str, col: str, unit: str) -> tuple[float, float, str]:
+  """(lo, hi, why) of a column: the protocol's setting for an input, READING_LIMITS for a measurement."""
+  if col in PROTOCOL_RANGES.get(protocol, {}):
+    return (*PROTOCOL_RANGES[protocol][col], f"the range {protocol} sets (docs/logs.md)")
+  lim = READING_LIMITS.get(unit, math.inf)
+  return -lim, lim, "beyond any reading of this bench"
+
+
+def _check_range(path: str, col: str, vals: np.ndarray, unit: str, lo: float, hi: float, why: str) -> None:
+  """Every value of a column within [lo, hi], else a one-line error naming the first one outside."""
+  bad = (vals < lo) | (vals > hi)
+  if np.any(bad):
+    k = int(np.argmax(bad))
+    raise InputError(f"log '{path}': line {k + 2}, column '{col}': {float(vals[k])!r} {unit} is outside "
+                     f"[{lo:g}, {hi:g}] {unit}, {why}")
+
+
+def check_distinct(loaded) -> None:
+  """Each log counts once: no file given twice, no two files with the same CSV text (a one-line error)."""
+  for k, lg in enumerate(loaded):
+    for prev in loaded[:k]:
+      if os.path.realpath(lg.path) == os.path.realpath(prev.path):
+        raise InputError(f"log '{lg.path}': given twice (each log counts once in a fit)")
+      if lg.digest is not None and lg.digest == prev.digest:
+        raise InputError(f"log '{lg.path}': the same data as '{prev.path}' (identical CSV); each log counts once "
+                         "in a fit")
 
 
 def _check_noise(side, noise, layout, inputs) -> None:
