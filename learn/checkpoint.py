@@ -103,6 +103,22 @@ def latest(directory: str) -> int | None:
   return s[-1] if s else None
 
 
+def newest_readable(directory: str) -> tuple[int | None, list[str]]:
+  """(the newest complete checkpoint whose config, weights and optimiser state all read back, or None; one line
+  per newer one skipped, saying why). A checkpoint can be marked complete and still be damaged afterwards (a
+  file truncated or altered on disk); resuming then falls back to the one before it."""
+  skipped = []
+  for step in reversed(steps(directory)):
+    try:
+      restore(directory, step)
+      restore_opt_state(directory, step)
+      return step, skipped
+    except Exception as e:  # any failure to read it back (orbax, tensorstore, JSON) makes it unusable
+      skipped.append(f"checkpoint '{step_dir(directory, step)}' is damaged ({type(e).__name__}); "
+                     f"{'falling back to the one before it' if step != steps(directory)[0] else 'none is older'}")
+  return None, skipped
+
+
 def restore(directory: str, step: int | None = None, dtype: str | None = None) -> tuple[nets.MLP, nets.NetConfig, dict]:
   """(model, config, extra) of checkpoint `step` (default: the newest complete one); predictions bit-identical.
 

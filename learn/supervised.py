@@ -7,6 +7,7 @@ with the optimiser state, so a run resumes where it stopped.
 """
 
 import dataclasses
+import warnings
 
 import jax.numpy as jnp
 import numpy as np
@@ -16,6 +17,7 @@ from tendonsim.learn import checkpoint, nets, train
 from tendonsim.learn import tensegrity as lt
 from tendonsim import progress as progress_
 from tendonsim import pytree_io
+from tendonsim.errors import InputError
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,9 +44,49 @@ def data(p: JointParams, job: Job):
   return d.features[d.ok], d.target[d.ok], lt.COMP_IN, lt.COMP_OUT, None
 
 
+def resumable(out: str) -> int | None:
+  """The checkpoint step in `out` a resume continues from: the newest that reads back, each newer damaged one
+  skipped with a one-line warning (`checkpoint.newest_readable`); None if there is none."""
+  step, skipped = checkpoint.newest_readable(out)
+  for line in skipped:
+    warnings.warn(line, stacklevel=2)
+  return step
+
+
+SETTING_FLAGS = {"epochs": "--epochs", "lr": "--lr", "weight_decay": None, "batch_size": None, "activation": None}
+
+
+def check_resume(job: Job) -> int | None:
+  """The step a resume continues from (`resumable`), None if there is none. It continues the checkpoint's own
+  run: the same pose-map inputs, network size, optimiser settings and seed (`train.fit`'s condition for
+  continuing bit for bit); else a one-line InputError naming the option."""
+  step = resumable(job.out)
+  if step is None:
+    return None
+  cfg, extra = checkpoint.describe(job.out, step)
+  s, where = job.settings, f"the checkpoint in '{job.out}'"
+  if job.network == "pose-map" and extra.get("inputs", "imu") != job.inputs:
+    raise InputError(f"--inputs {job.inputs}: {where} was trained with --inputs {extra.get('inputs', 'imu')}; "
+                     "resume with that, or start over with --force (without --resume)")
+  if (cfg.hidden, cfg.layers) != (s.hidden, s.layers):
+    raise InputError(f"--resume: {where} has {cfg.layers} hidden layers of {cfg.hidden}, these settings {s.layers} "
+                     f"of {s.hidden} (--paper-size); resume with the same, or start over with --force (without --resume)")
+  old = extra.get("settings") or {}
+  for name, flag in SETTING_FLAGS.items():
+    if name in old and old[name] != getattr(s, name):
+      shown = f"{flag} {getattr(s, name)}" if flag else f"--resume: {name} {getattr(s, name)}"
+      raise InputError(f"{shown}: {where} was trained with {name} {old[name]}; a resumed run keeps its settings "
+                       "(resume with the same, or start over with --force, without --resume)")
+  if "seed" in extra and extra["seed"] != job.seed:
+    raise InputError(f"--seed {job.seed}: {where} was trained with --seed {extra['seed']}; a resumed run keeps "
+                     "its seed")
+  return step
+
+
 def run(p: JointParams, job: Job, meta: dict, progress=None):
   """Trains (or resumes) the job's network on plant p; checkpoints carry meta. Returns (model, report,
   epoch resumed from)."""
+  last = check_resume(job) if job.resume else None  # before any work
   x, y, in_dim, out_dim, truth = data(p, job)
   meta = {**meta, "plant_hash": pytree_io.content_hash(p)}  # `learn.setup.restore_maps` compares it
   s = job.settings
@@ -52,7 +94,6 @@ def run(p: JointParams, job: Job, meta: dict, progress=None):
                        name=job.network)
   model = nets.make(cfg, x, y, seed=job.seed)
   start, opt_state = 0, None
-  last = checkpoint.latest(job.out) if job.resume else None
   if last is not None:
     model, _, extra = checkpoint.restore(job.out, last)
     opt_state = checkpoint.restore_opt_state(job.out, last)

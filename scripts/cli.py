@@ -13,6 +13,7 @@ import sys
 import warnings
 
 from tendonsim.scripts import design_cmd, frontend, params_cmd, replay_cmd, reproduce_cmd, sweep_cmd, sysid_cmd, train_cmd, tune_cmd
+from tendonsim import cliargs
 from tendonsim.errors import InputError, OutputExists
 
 HANDLERS = {"reproduce": reproduce_cmd.run, "export-mjcf": params_cmd.run_export_mjcf, "sysid": sysid_cmd.run,
@@ -41,7 +42,6 @@ def _parser() -> argparse.ArgumentParser:
   de = sub.add_parser("design", help="optimise a mechanism's design (springs, cam, radii; joint geometry) by gradient",
                       description="SLSQP on JAX gradients of the design targets through the statics and the cam ODE.")
   design_cmd.add_arguments(de)
-  from tendonsim import cliargs
   return cliargs.harden(ap)  # finite floats, bounded seeds, positive counts; one-line argparse errors
 
 
@@ -53,6 +53,7 @@ def main(argv=None) -> int:
   args = _parser().parse_args(argv)
   warnings.showwarning = _one_line_warning  # a library warning is one line for a user, without a source path
   try:
+    cliargs.refuse_inapplicable(args)  # an option given where it does not apply (`cliargs.only`)
     return HANDLERS[args.command](args)
   except OutputExists as e:
     print(f"error: {e}; pass --force to {e.action}", file=sys.stderr)

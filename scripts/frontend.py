@@ -33,6 +33,11 @@ def load_params(spec: str, mechanism: str = "tensegrity"):
   return params.load(spec), os.path.abspath(spec)
 
 
+def params_path(spec: str) -> str | None:
+  """The file a --params value names, or None for a shipped set (design, calibrated)."""
+  return None if spec in ("design", "calibrated") else spec
+
+
 def git_commit() -> str:
   here = os.path.dirname(os.path.abspath(__file__))
   try:

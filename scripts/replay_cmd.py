@@ -3,6 +3,7 @@
 import os
 import sys
 
+from tendonsim import cliargs
 from tendonsim.scripts import frontend
 from tendonsim.errors import InputError
 
@@ -23,6 +24,9 @@ def add_arguments(sub, mechanisms):
   r.add_argument("--viewer", action="store_true", help="play in mujoco.viewer (needs a display) instead of a GIF")
   r.add_argument("--seed", type=int, default=0, help="unused: the run draws no noise; accepted for uniformity")
   r.add_argument("--force", action="store_true", help="overwrite an existing GIF")
+  for action in r._actions:
+    if action.dest in ("out", "png_dir", "force"):
+      cliargs.only(action, "does not apply with --viewer (nothing is written)", viewer=(False,))
 
 
 def run(args, load_params) -> int:

@@ -5,6 +5,7 @@ import shutil
 import sys
 import tempfile
 
+from tendonsim import cliargs
 from tendonsim.scripts import frontend
 from tendonsim.errors import InputError
 
@@ -24,6 +25,9 @@ def add_arguments(sub) -> None:
                  help="T3-T5 pose map: z = g(R) from the IMU alone (default: the paper's inputs, which hold under "
                       "load on the calibrated joint, as on the prototype) or g(R, F_t) from the IMU and the tension "
                       "readings, trained on the static loads as well (beyond the paper)")
+  for action in r._actions:
+    if action.dest in ("paper_size", "pose_inputs"):
+      cliargs.only(action, "applies to the tensegrity's T3-T5 only", mechanism=("tensegrity", "all"))
 
 
 def _tensegrity_protocols(work, part, name, plots, report):

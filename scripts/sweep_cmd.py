@@ -16,51 +16,64 @@ import time
 
 import numpy as np
 
+from tendonsim import cliargs, limits
 from tendonsim.scripts import frontend
 from tendonsim.errors import InputError
-
 
 def add_arguments(parser) -> None:
   """The sweep subcommand's options (the command line's `sweep` parser)."""
   parser.add_argument("--mechanism", choices=("tensegrity", "gripper"), required=True)
-  parser.add_argument("--n", type=int, default=4096, help="number of scenarios (default: 4096)")
+  parser.add_argument("--n", type=int, default=4096,
+                      help=f"number of scenarios (default: 4096; their table at ~{limits.SWEEP_ROW_BYTES >> 10} KiB a scenario "
+                           "within half this machine's memory)")
   parser.add_argument("--chunk", type=int, default=256,
-                      help="scenarios per compiled call and per saved chunk (default: 256; rounded up to a "
-                           "multiple of the device count)")
+                      help="scenarios per compiled call and per saved chunk (default: 256; cut to --n, rounded up "
+                           "to a multiple of the device count; --chunk x --horizon at ~"
+                           f"{limits.SWEEP_TRACE_BYTES_PER_S >> 10} KiB per scenario-second within half this machine's memory)")
   parser.add_argument("--horizon", type=float, default=None,
-                      help="simulated seconds per scenario (gripper default: 3.5 = 1.5 s grasp + 2 s hold)")
+                      help="simulated seconds per scenario (gripper default: 3.5 = 1.5 s grasp + 2 s hold; "
+                           "tensegrity: 12, at least 1)")
   parser.add_argument("--seed", type=int, default=0, help="seed of the scenario draws (default: 0)")
   parser.add_argument("--out", default="sweep-out", help="output directory (default: sweep-out)")
   parser.add_argument("--params", default=frontend.DEFAULT_PARAMS, help=frontend.PARAMS_HELP)
-  parser.add_argument("--supported", action="store_true",
+  cliargs.only(parser.add_argument("--supported", action="store_true",
                       help="gripper: the set-up keeps holding the object after the grasp (Exp. 4) instead of "
-                           "letting go (Exp. 5)")
+                           "letting go (Exp. 5)"), mechanism=("gripper",))
   parser.add_argument("--force", action="store_true", help="discard a sweep already in --out and start afresh")
   parser.add_argument("--float32", action="store_true",
                       help="single precision (default: float64; rows with a finger snapping off the object differ "
                            "after it, see jaxgripper/scenarios.py)")
-  parser.add_argument("--models", default=None,
+  cliargs.only(parser.add_argument("--models", default=None,
                       help="tensegrity: directory with pose_map/ and compensator/ checkpoints (e.g. a reproduce "
                            "output's models/) or an .npz of them (python -m tendonsim.scripts.bench_sweep --export); default: "
-                           "train the small networks first")
-  parser.add_argument("--pose-inputs", choices=("imu", "imu+tension"), default="imu",
+                           "train the small networks first"), mechanism=("tensegrity",))
+  cliargs.only(parser.add_argument("--pose-inputs", choices=("imu", "imu+tension"), default="imu",
                       help="tensegrity, networks trained here (no --models): the pose map's inputs, the IMU alone "
-                           "(default: the paper's z = g(R)) or with the tension readings (beyond the paper)")
-  parser.add_argument("--mode", type=int, choices=(1, 2), default=2,
-                      help="tensegrity feedback mode: 1 model-based, 2 with the compensator (default: 2)")
+                           "(default: the paper's z = g(R)) or with the tension readings (beyond the paper)"),
+               mechanism=("tensegrity",), models=(None,))
+  cliargs.only(parser.add_argument("--mode", type=int, choices=(1, 2), default=2,
+                                   help="tensegrity feedback mode: 1 model-based, 2 with the compensator (default: 2)"),
+               mechanism=("tensegrity",))
   parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def _check(args) -> None:
   from tendonsim import sweep
+  cliargs.refuse_inapplicable(args)
   for name, v, lo in (("--n", args.n, 1), ("--chunk", args.chunk, 1)):
     if v < lo:
       raise InputError(f"{name}: must be >= {lo}, got {v}")
+  args.chunk = min(args.chunk, args.n)  # no chunk larger than the sweep
   if args.mechanism == "tensegrity" and args.horizon is not None and not 1.0 <= args.horizon <= 600.0:
     raise InputError(f"--horizon: must be in [1, 600] s, got {args.horizon}")
+  if args.horizon is not None and not args.horizon <= cliargs.FLOAT_MAX["horizon"]:
+    raise InputError(f"--horizon: must be <= {cliargs.FLOAT_MAX['horizon']:g} s, got {args.horizon}")
+  limits.check_sweep(args.n, args.chunk, args.horizon or {"tensegrity": 12.0, "gripper": 3.5}[args.mechanism])
   if args.float32 and args.mechanism == "tensegrity" and not args.models:
     raise InputError("--float32 for the tensegrity needs --models DIR (networks trained in float64, e.g. by "
                      "`tendonsim reproduce`, under DIR/models)")
+  from tendonsim import outputs
+  outputs.check_inputs({"--params": frontend.params_path(args.params), "--models": args.models}, dirs=[args.out])
   out = os.path.abspath(args.out)
   if os.path.isdir(out) and os.listdir(out) and not args.force and not os.path.exists(os.path.join(out, sweep.MANIFEST)):
     raise InputError(f"output directory '{out}' exists and holds no sweep; pass --force to write into it")

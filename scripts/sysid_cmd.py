@@ -4,15 +4,18 @@
 import os
 import sys
 
+from tendonsim import cliargs
 from tendonsim.scripts import frontend
 from tendonsim.errors import InputError
+
+PAPER = "does not apply with --target paper (it fits both mechanisms to the documents' figures)"
 
 
 def add_arguments(sub) -> None:
   s = sub.add_parser("sysid", help="identify parameters from bench logs, or from the documents' figures",
                      description="Fit parameters by Levenberg-Marquardt on the JAX Jacobian, float64, CPU. "
                                  "Either LOG.csv files (each with its LOG.csv.json sidecar) or --target paper.")
-  s.add_argument("logs", nargs="*", help="bench logs (CSV with a JSON sidecar)")
+  cliargs.only(s.add_argument("logs", nargs="*", help="bench logs (CSV with a JSON sidecar)"), PAPER, target=(None,))
   s.add_argument("--target", choices=("paper",), default=None, help="paper: fit T1 (tensegrity) and G1, G3 (gripper)")
   s.add_argument("--mechanism", choices=frontend.MECHANISMS, default=None, help="mechanism of the logs")
   s.add_argument("--fit", default=None, help="comma-separated parameters to identify, e.g. spring_a,constant_loss[0:2]")
@@ -21,6 +24,9 @@ def add_arguments(sub) -> None:
   s.add_argument("--seed", type=int, default=0, help="unused by --target paper (deterministic); accepted for uniformity")
   s.add_argument("--force", action="store_true", help="replace an existing output directory")
   s.add_argument("--no-progress", action="store_true")
+  for action in s._actions:
+    if action.dest in ("mechanism", "fit", "init"):
+      cliargs.only(action, PAPER, target=(None,))
 
 
 def _np_params(q):

@@ -12,8 +12,21 @@ import dataclasses
 import os
 import sys
 
+from tendonsim import cliargs
 from tendonsim.scripts import frontend
 from tendonsim.errors import InputError
+
+E2E = "applies with --end-to-end only"
+SUPERVISED = "applies to supervised training; --end-to-end fine-tunes the checkpoint's own network"
+ONLY = {  # option -> (`cliargs.only` condition, why)
+    "--pose-map": ({"network": ("compensator",)}, "applies to the compensator only (its inputs come from it)"),
+    "--inputs": ({"network": ("pose-map",)}, "applies to the pose map only (the compensator's inputs are fixed)"),
+    "--end-to-end": ({"network": ("compensator",)}, "applies to the compensator only"),
+    "--force": ({"resume": (False,)}, "contradicts --resume: --force starts over, --resume continues"),
+    "--resume": ({"end_to_end": (False,)}, "--end-to-end always starts from the supervised checkpoint in --out"),
+    **{k: ({"end_to_end": (False,)}, SUPERVISED) for k in ("--paper-size", "--epochs", "--save-every")},
+    **{k: ({"end_to_end": (True,)}, E2E) for k in ("--steps", "--batch", "--horizon", "--held-out", "--validation",
+                                                     "--eval-every", "--layers", "--networks", "--estimate-weight")}}
 
 
 def add_arguments(sub) -> None:
@@ -30,7 +43,7 @@ def add_arguments(sub) -> None:
                       "well (beyond the paper)")
   t.add_argument("--paper-size", action="store_true", help="10 hidden layers of 100 (default 4 x 64)")
   t.add_argument("--epochs", type=int, default=None, help="epochs (default 300; 400 with --paper-size)")
-  t.add_argument("--save-every", type=int, default=50, help="epochs (or end-to-end steps) between checkpoints")
+  t.add_argument("--save-every", type=int, default=50, help="epochs between checkpoints (default 50)")
   t.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in --out")
   t.add_argument("--end-to-end", action="store_true",
                  help="compensator: fine-tune through the closed loop from the supervised checkpoint in --out")
@@ -53,6 +66,9 @@ def add_arguments(sub) -> None:
   t.add_argument("--seed", type=int, default=0)
   t.add_argument("--force", action="store_true", help="replace an existing --out")
   t.add_argument("--no-progress", action="store_true")
+  for action in t._actions:
+    if action.option_strings and action.option_strings[0] in ONLY:
+      cliargs.only(action, ONLY[action.option_strings[0]][1], **ONLY[action.option_strings[0]][0])
 
 
 def _settings(args, lt):
@@ -73,22 +89,11 @@ OWNED = ("step_*", ".tmp*", "report.json", "end_to_end.json", "end_to_end.png") 
 
 def _prepare_out(args):
   from tendonsim import outputs
+  outputs.check_inputs({"--pose-map": args.pose_map, "--params": frontend.params_path(args.params)}, dirs=[args.out])
   outputs.check_dir(args.out, args.force, resume=args.resume or args.end_to_end)
   if args.force and not args.end_to_end:
     outputs.clear_owned(args.out, OWNED)  # only what train wrote: other files in --out stay
   os.makedirs(args.out, exist_ok=True)
-
-
-def _check_resume(args, checkpoint, settings) -> None:
-  """--resume continues the checkpoint's own run: the same pose-map inputs and network size, else a one-line error."""
-  cfg, extra = checkpoint.describe(args.out)
-  if args.network == "pose-map" and extra.get("inputs", "imu") != args.inputs:
-    raise InputError(f"--inputs {args.inputs}: the checkpoint in '{args.out}' was trained with --inputs "
-                     f"{extra.get('inputs', 'imu')}; resume with that, or pass --force to start over")
-  if (cfg.hidden, cfg.layers) != (settings.hidden, settings.layers):
-    raise InputError(f"--resume: the checkpoint in '{args.out}' has {cfg.layers} hidden layers of {cfg.hidden}, "
-                     f"these settings {settings.layers} of {settings.hidden} (--paper-size); resume with the same, "
-                     "or pass --force to start over")
 
 
 def run(args) -> int:
@@ -100,21 +105,16 @@ def cmd_train(args, load_params, progress) -> int:
   from tendonsim.scripts import runtime
   if args.network == "compensator" and not args.pose_map:
     raise InputError("train compensator needs --pose-map DIR (a trained pose map)")
-  if args.end_to_end and args.network != "compensator":
-    raise InputError("--end-to-end applies to the compensator only")
-  if args.inputs is not None and args.network != "pose-map":
-    raise InputError(f"--inputs {args.inputs}: applies to the pose map only (the compensator's inputs are fixed)")
+  cliargs.refuse_inapplicable(args)
   args.inputs = args.inputs or "imu"
   runtime.setup(x64=True)
   with runtime.quiet_stdout():
-    from tendonsim.learn import checkpoint, supervised
+    from tendonsim.learn import supervised
     from tendonsim.learn import tensegrity as lt
     from tendonsim import pytree_io
   p, name = load_params(args.params, "tensegrity")
   settings = _settings(args, lt)
   _prepare_out(args)
-  if args.resume and not args.end_to_end and checkpoint.latest(args.out) is not None:
-    _check_resume(args, checkpoint, settings)
   if args.end_to_end:
     return _end_to_end(args, p, progress)
   job = supervised.Job(network=args.network, out=args.out, seed=args.seed, settings=settings, inputs=args.inputs,

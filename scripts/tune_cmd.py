@@ -14,19 +14,21 @@ import dataclasses
 import os
 import sys
 
+from tendonsim import cliargs
 from tendonsim.scripts import frontend
 from tendonsim.errors import InputError
 
 HORIZON_S = 2.5  # s: the gripper's default, jaxgripper.tune.HORIZON_S (importing it pulls JAX into --help)
-ONLY = {  # options one mechanism reads: their default, and why the other refuses them
-    "tensegrity": {"start": ("default", "implemented for --mechanism tensegrity only (the gripper screens --starts)"),
-                   "friction_width": (None, "applies to --mechanism tensegrity only"),
-                   "perturbed": (False, "plant perturbations are implemented for --mechanism tensegrity only"),
-                   "models": (None, "applies to --mechanism tensegrity only")},
-    "gripper": {"population": (None, "the tensegrity's random search is a (1+1) strategy; --population is for "
-                                     "--mechanism gripper"),
-                "starts": (None, "screened starts are implemented for --mechanism gripper only"),
-                "supported": (False, "applies to --mechanism gripper only (the object the set-up holds)")}}
+ONLY = {  # option -> (the mechanism that reads it, why the other refuses it): `cliargs.only`
+    "--start": ("tensegrity", "implemented for --mechanism tensegrity only (the gripper screens --starts)"),
+    "--friction-width": ("tensegrity", "applies to --mechanism tensegrity only"),
+    "--perturbed": ("tensegrity", "plant perturbations are implemented for --mechanism tensegrity only"),
+    "--models": ("tensegrity", "applies to --mechanism tensegrity only"),
+    "--pose-inputs": ("tensegrity", ""),
+    "--population": ("gripper", "the tensegrity's random search is a (1+1) strategy; --population is for "
+                                "--mechanism gripper"),
+    "--starts": ("gripper", "screened starts are implemented for --mechanism gripper only"),
+    "--supported": ("gripper", "applies to --mechanism gripper only (the object the set-up holds)")}
 
 
 def add_arguments(parser) -> None:
@@ -79,15 +81,15 @@ def add_arguments(parser) -> None:
                            "intervals (spring_k, d_fix, mu_sheath, as `sweep` draws them); the controller keeps the "
                            "nominal model")
   parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+  for action in parser._actions:
+    if action.option_strings and action.option_strings[0] in ONLY:
+      mech, why = ONLY[action.option_strings[0]]
+      cliargs.only(action, why, mechanism=(mech,), **({"models": (None,)} if action.dest == "pose_inputs" else {}))
 
 
 def _check(args) -> None:
   """Bad options as one-line errors, before any work (the mechanism's own checks follow in `run`)."""
-  other = "gripper" if args.mechanism == "tensegrity" else "tensegrity"
-  for name, (default, why) in ONLY[other].items():
-    v = getattr(args, name)
-    if v != default:
-      raise InputError(f"--{name.replace('_', '-')}{'' if isinstance(v, bool) else f' {v}'}: {why}")
+  cliargs.refuse_inapplicable(args)
   for name in ("steps", "batch", "train", "held_out"):
     if getattr(args, name) < 1:
       raise InputError(f"--{name.replace('_', '-')}: must be >= 1, got {getattr(args, name)}")
