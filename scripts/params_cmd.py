@@ -40,8 +40,9 @@ def add_arguments(sub) -> None:
 def run_export_mjcf(args) -> int:
   from tendonsim.scripts import runtime
   from tendonsim import pytree_io
-  args.out = args.out or f"{args.mechanism}.xml"
+  args.out = f"{args.mechanism}.xml" if args.out is None else args.out
   from tendonsim import outputs
+  outputs.check_inputs({"--params": frontend.params_path(args.params)}, [args.out])
   outputs.check_files([args.out], args.force)
   with runtime.quiet_stdout():
     model = frontend.model_module(args.mechanism)
@@ -58,7 +59,8 @@ def run_export_mjcf(args) -> int:
 def run_simulate(args) -> int:
   from tendonsim.scripts import runtime
   from tendonsim import outputs
-  outputs.check_files([args.out, args.out + ".json"], args.force)  # the log and its sidecar, before any work
+  outputs.check_inputs({"--params": frontend.params_path(args.params)}, [args.out, args.out + ".json"])
+  outputs.check_files([args.out, args.out + ".json"], args.force, marker=args.out)  # the CSV is written last
   runtime.setup(x64=True)
   with runtime.quiet_stdout():
     import jax
@@ -78,7 +80,8 @@ def run_simulate(args) -> int:
 def run_params(args) -> int:
   from tendonsim.scripts import runtime
   from tendonsim import outputs, pytree_io
-  if args.out:
+  if args.out is not None:
+    outputs.check_inputs({"--params": frontend.params_path(args.params)}, [args.out])
     outputs.check_files([args.out], args.force)
   with runtime.quiet_stdout():
     p, _ = frontend.load_params(args.params, args.mechanism)
@@ -86,7 +89,7 @@ def run_params(args) -> int:
   data = pytree_io.set_values(type(p), pytree_io.to_dict(p), args.set)  # a scalar fills a vector field
   q = mod.validate(pytree_io.from_dict(type(p), data, "--set"))
   text = mod.to_json(q)
-  if args.out:
+  if args.out is not None:
     pytree_io.write_atomic(args.out, text, overwrite=args.force)
     print(f"wrote {args.out}", file=sys.stderr)
   else:

@@ -32,7 +32,9 @@ def add_arguments(sub, mechanisms):
 def run(args, load_params) -> int:
   if not args.seconds > 0 or not args.fps > 0:
     raise InputError(f"--seconds and --fps must be > 0, got {args.seconds:g} and {args.fps:g}")
-  out = args.out or f"{args.mechanism}_replay.gif"
+  out = f"{args.mechanism}_replay.gif" if args.out is None else args.out
+  from tendonsim import outputs
+  outputs.check_inputs({"--params": frontend.params_path(args.params)}, [out], [args.png_dir])
   if not args.viewer and os.path.exists(out) and not args.force:
     raise InputError(f"output '{out}' exists; pass --force to overwrite it")
   if not args.viewer:

@@ -73,6 +73,7 @@ def run(args) -> int:
   from tendonsim.scripts import runtime
   out = os.path.abspath(args.out)
   from tendonsim import outputs
+  outputs.check_inputs({"--params": frontend.params_path(args.params)}, dirs=[args.out])
   outputs.check_dir(args.out, args.force, owned=("figures.json", "report.md", "*.png", "models"))
   mechanisms = frontend.MECHANISMS if args.mechanism == "all" else (args.mechanism,)
   if args.params not in ("design", "calibrated") and len(mechanisms) > 1:

@@ -141,7 +141,6 @@ def run(args) -> int:
     meta["cause_codes"] = {str(k): v for k, v in study.causes.items()}
   doc = {"meta": meta, "units": study.units, "summary": summ,
          "worst_case": None if worst is None else {k: np.asarray(v)[worst].item() for k, v in table.items()}}
-  pytree_io.write_atomic(os.path.join(out, "summary.json"), pytree_io.dumps(doc), overwrite=True)
   flag, words = study.flag
   headline = f"{summ['flags'].get(flag, 0)} {words}, {summ['diverged']} diverged" + "".join(
       f", {summ['flags'][k]} {k}" for k in study.bool_rows if k not in (flag, "diverged") and k in summ["flags"])
@@ -153,6 +152,7 @@ def run(args) -> int:
   if worst is not None:
     kind, kw = study.trace(worst)
     TRACES[kind](os.path.join(out, "worst_case.png"), kw, sweep_plots)
+  pytree_io.write_atomic(os.path.join(out, "summary.json"), pytree_io.dumps(doc), overwrite=True)  # last: complete
   print(f"wrote {out}/scenarios.csv, summary.json and plots: {args.n} scenarios ({info['computed']} computed, "
         f"{info['loaded']} loaded from finished chunks) in {wall:.1f} s"
         + (f", {rate:.1f} scenarios/s after compilation" if rate else "") + f"; {headline}", file=sys.stderr)

@@ -105,9 +105,12 @@ def _check_out(args) -> None:
   out = os.path.abspath(args.out)
   if os.path.exists(out) and not os.path.isdir(out):
     raise InputError(f"output '{args.out}' exists and is not a directory")
+  from tendonsim import outputs
+  outputs.check_inputs({"--params": frontend.params_path(args.params), "--models": args.models}, dirs=[args.out])
+  partial = "" if os.path.exists(os.path.join(out, "tune.json")) else ", from an incomplete run (no tune.json)"
   for f in ("tune.json", "tune.png"):
     if os.path.exists(os.path.join(out, f)) and not args.force:
-      raise InputError(f"output '{os.path.join(args.out, f)}' exists; pass --force to overwrite it")
+      raise InputError(f"output '{os.path.join(args.out, f)}' exists{partial}; pass --force to overwrite it")
 
 
 def run(args) -> int:
@@ -136,7 +139,7 @@ def run(args) -> int:
                  "jax": jax.__version__}
   out = os.path.abspath(args.out)
   os.makedirs(out, exist_ok=True)
-  pytree_io.write_atomic(os.path.join(out, "tune.json"), pytree_io.dumps(doc), overwrite=args.force)
   line = tune_plots.PLOTS[args.mechanism](os.path.join(out, "tune.png"), doc)
+  pytree_io.write_atomic(os.path.join(out, "tune.json"), pytree_io.dumps(doc), overwrite=True)  # last: the set is whole
   print(f"wrote {out}/tune.json and tune.png: {line}", file=sys.stderr)
   return 0

@@ -5,7 +5,7 @@ declared: every float option must be finite (and > 0 where POSITIVE_FLOATS
 names it), every integer a plain integer (> 0 for POSITIVE_INTS, >= 0 for
 NONNEGATIVE_INTS), `--seed` within a 64-bit signed integer; every size option
 at most its cap (INT_MAX, FLOAT_MAX; any other integer below INT_CAP), the cap
-stated in its --help; and argparse's two-line usage-plus-message errors become
+stated in its --help; every path option (PATHS) not empty; and argparse's two-line usage-plus-message errors become
 the one line `error: ...`.
 
 `only(action, **when)` marks an option that applies to some mechanisms or
@@ -42,6 +42,7 @@ FLOAT_MAX = {  # float option -> its cap
     "seconds": 60.0,  # s replayed: each frame is rendered and held for the GIF
     "fps": 60.0,  # frames per second of a replay
 }
+PATHS = {"out", "params", "init", "pose_map", "models", "png_dir"}  # options naming a file or directory: not empty
 GIVEN = "_given_options"  # the namespace attribute where `only` options record that they were given
 
 
@@ -79,6 +80,15 @@ def _int(lo: int | None, hi: int | None = None, below: bool = True):
   return parse
 
 
+def _path(text: str) -> str:
+  if not text.strip():
+    raise argparse.ArgumentTypeError(f"an empty path ({text!r}); name a file or directory")
+  return text
+
+
+_path.__name__ = "path"
+
+
 def _error(self, message):
   text = " ".join(str(message).split())
   if len(text) > errors.MAX_MESSAGE:
@@ -100,7 +110,9 @@ def harden(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
       for sub in action.choices.values():
         harden(sub)
       continue
-    if action.type is float:
+    if action.type is None and action.dest in PATHS and action.nargs is None:
+      action.type = _path
+    elif action.type is float:
       action.type = _float(action.dest in POSITIVE_FLOATS, FLOAT_MAX.get(action.dest))
       if action.dest in FLOAT_MAX:
         _cap_help(action, FLOAT_MAX[action.dest])

@@ -24,6 +24,8 @@ SYSTEM = ("/proc", "/sys", "/dev")  # pseudo file systems: never an output
 
 def _where(path: str) -> str:
   """Checks the place of an output: not in a pseudo file system, its nearest existing ancestor a writable directory."""
+  if not str(path).strip():
+    raise InputError(f"output {str(path)!r}: an empty path; name a file")
   full = os.path.abspath(path)
   real = os.path.realpath(full)
   for s in SYSTEM:
