@@ -46,8 +46,12 @@ def data(p: JointParams, job: Job):
 
 def resumable(out: str) -> int | None:
   """The checkpoint step in `out` a resume continues from: the newest that reads back, each newer damaged one
-  skipped with a one-line warning (`checkpoint.newest_readable`); None if there is none."""
+  skipped with a one-line warning (`checkpoint.newest_readable`); None if there is none, an InputError if
+  every one is damaged."""
   step, skipped = checkpoint.newest_readable(out)
+  if step is None and skipped:
+    raise InputError(f"--resume: every checkpoint in '{out}' is damaged ({skipped[0]}); start over with --force "
+                     "(without --resume)")
   for line in skipped:
     warnings.warn(line, stacklevel=2)
   return step
@@ -75,7 +79,7 @@ def check_resume(job: Job) -> int | None:
   for name, flag in SETTING_FLAGS.items():
     if name in old and old[name] != getattr(s, name):
       shown = f"{flag} {getattr(s, name)}" if flag else f"--resume: {name} {getattr(s, name)}"
-      raise InputError(f"{shown}: {where} was trained with {name} {old[name]}; a resumed run keeps its settings "
+      raise InputError(f"{shown}: {where} was trained with {flag or name} {old[name]}; a resumed run keeps its settings "
                        "(resume with the same, or start over with --force, without --resume)")
   if "seed" in extra and extra["seed"] != job.seed:
     raise InputError(f"--seed {job.seed}: {where} was trained with --seed {extra['seed']}; a resumed run keeps "

@@ -132,12 +132,13 @@ def cmd_train(args, load_params, progress) -> int:
 
 
 def _end_to_end(args, p, progress) -> int:
-  from tendonsim.learn import checkpoint, nets
+  from tendonsim.learn import checkpoint, nets, supervised
   from tendonsim.learn import end_to_end as e2e
   from tendonsim.learn import setup as ls
   from tendonsim.scripts import frontend, plots
   from tendonsim import pytree_io
-  if checkpoint.latest(args.out) is None:
+  start = supervised.resumable(args.out)  # a damaged newest checkpoint: the one before it, with a warning
+  if start is None:
     raise InputError(f"--end-to-end starts from a supervised compensator: none in '{args.out}' "
                      "(run `tendonsim train compensator` there first)")
   try:
@@ -148,9 +149,9 @@ def _end_to_end(args, p, progress) -> int:
   except ValueError as e:
     raise frontend.flag_error(e) from None
   pose, _, _ = checkpoint.restore(args.pose_map)
-  comp, cfg, extra = checkpoint.restore(args.out)
+  comp, cfg, extra = checkpoint.restore(args.out, start)
   params, report, before, after = e2e.study(ls.control_setup(p, pose, comp), opts, progress)
-  step = checkpoint.latest(args.out) + args.steps
+  step = start + args.steps
   checkpoint.save(args.out, step, nets.merge(comp, params["comp"], nets.split(comp)[2]), cfg,
                   {**extra, "end_to_end": report["history"]})
   if args.networks == "both":  # the pose map trained with it, beside the compensator (the input map is kept)
