@@ -68,6 +68,8 @@ PARAM_FILES = {
     "timestep_above_period": _pfile("gripper", timestep=0.002, control_period=0.001),
     "object_too_wide": _pfile("gripper", object_radius=0.032, q_min=[0.0, 0.0]),
     "gripper_gravity": _pfile("gripper", gravity=[0, -1e30]),
+    "int_5001_digits": '{"mechanism": "tensegrity", "base": "design", "params": {"central_k": 1' + "0" * 5000 + "}}",
+    "oversized": _pfile(central_k=1e5)[:-1] + " " * (5 * 2**20) + "}",  # 5 MiB: past the 4 MiB a JSON file may be
 }
 GRIPPER_FILES = {k for k, v in PARAM_FILES.items() if isinstance(v, str) and '"mechanism": "gripper"' in v} - {"wrong_mechanism"}
 
@@ -96,6 +98,12 @@ LOGS = {
     "csv_hex": ("deflection,force\n0x1,1.0\n", SIDE), "csv_blank_cell": ("deflection,force\n0.01,\n", SIDE),
     "valid_not_binary": ("deflection,force,valid\n0.01,1.0,2\n", dict(SIDE, units=dict(SIDE["units"], valid="1"))),
     "all_invalid": ("deflection,force,valid\n0.01,1.0,0\n0.02,2.0,0\n", dict(SIDE, units=dict(SIDE["units"], valid="1"))),
+    "duplicate_column": ("deflection,force,force\n0.01,1,2\n0.02,2,3\n0.03,3,4\n", SIDE),
+    "underscore": ("deflection,force\n0.01,1_4\n0.02,2\n0.03,3\n", SIDE),
+    "force_1e300": ("deflection,force\n0.01,1e300\n0.02,2\n0.03,3\n", SIDE),
+    "deflection_1e6": ("deflection,force\n1e6,1\n0.02,2\n0.03,3\n", SIDE),
+    "deflection_negative": ("deflection,force\n-0.5,1\n0.02,2\n0.03,3\n", SIDE),
+    "one_row": ("deflection,force\n0.01,1.0\n", SIDE),  # one value for one parameter: dof 0
 }
 
 
@@ -138,6 +146,10 @@ def corpus(tmp_path_factory):
   _write(os.path.join(root, "runs", "real", "notes.txt"), "mine, not train's\n")
   os.symlink(os.path.join(root, "runs", "real"), os.path.join(root, "runs", "link"))
   os.makedirs(os.path.join(root, "adir"))
+  _write(os.path.join(root, "good", "copy.csv"), GOOD_LOG)  # the same data under another name
+  _write(os.path.join(root, "good", "copy.csv.json"), SIDE)
+  _write(os.path.join(root, "good", "p.json"), _pfile("gripper"))
+  _write(os.path.join(root, "incomplete", "H"), _pfile("gripper"))  # a fit's kept parameters without H.fit.json
   return root
 
 
@@ -226,7 +238,95 @@ def _path_cases():
   ]
 
 
-CASES = _param_cases() + _log_cases() + _argument_cases() + _path_cases()
+def _issue29_cases():
+  """The last bad inputs of issue 29: devices as files, sizes past the machine, options that do not apply,
+  repeated or absurd data, outputs that are inputs."""
+  good, copy, p = "{root}/good/log.csv", "{root}/good/copy.csv", "{root}/good/p.json"
+  fit = ["--mechanism", "gripper", "--fit", "spring_a", "--no-progress"]
+  sim = ["simulate", "--mechanism", "gripper", "--protocol", "tension_route"]
+  sw = ["sweep", "--out", "{root}/sw", "--no-progress"]
+  return [
+      ("simulate-int-5001", sim + ["--params", "{root}/params/int_5001_digits.json", "--out", "{root}/n.csv"]),
+      ("params-dev-zero", ["params", "--mechanism", "tensegrity", "--params", "/dev/zero"]),
+      ("params-dev-urandom", ["params", "--mechanism", "tensegrity", "--params", "/dev/urandom"]),
+      ("simulate-dev-zero", sim + ["--params", "/dev/zero", "--out", "{root}/n.csv"]),
+      ("sysid-init-dev-zero", ["sysid", good, *fit, "--init", "/dev/zero", "--out", "{root}/f.json"]),
+      ("sweep-n-1e12", sw + ["--mechanism", "gripper", "--n", "1000000000000"]),
+      ("sweep-chunk-1e9", sw + ["--mechanism", "gripper", "--n", "8", "--chunk", "1000000000"]),
+      ("sweep-horizon-1e9", sw + ["--mechanism", "gripper", "--horizon", "1e9"]),
+      ("sweep-chunk-x-horizon", sw + ["--mechanism", "gripper", "--n", "65536", "--chunk", "65536", "--horizon", "600"]),
+      ("train-epochs-1e9", ["train", "pose-map", "--out", "{root}/runs/new", "--epochs", "1000000000"]),
+      ("tune-batch-1e6", ["tune", "--mechanism", "gripper", "--batch", "1000000", "--out", "{root}/tu"]),
+      ("design-budget-1e9", ["design", "--mechanism", "gripper", "--budget", "1000000000", "--out", "{root}/de"]),
+      ("replay-seconds-1e6", ["replay", "--seconds", "1e6", "--out", "{root}/r.gif"]),
+      ("log-twice", ["sysid", good, good, *fit, "--out", "{root}/f.json"]),
+      ("log-same-content", ["sysid", good, copy, *fit, "--out", "{root}/f.json"]),
+      ("log-one-row-two-params", ["sysid", "{root}/logs/one_row.csv", "--mechanism", "gripper", "--fit",
+                                  "spring_a,spring_b", "--out", "{root}/f.json"]),
+      ("paper-with-log", ["sysid", "--target", "paper", good, "--out", "{root}/pp"]),
+      ("paper-with-fit", ["sysid", "--target", "paper", "--fit", "spring_a", "--out", "{root}/pp"]),
+      ("paper-with-mechanism", ["sysid", "--target", "paper", "--mechanism", "gripper", "--out", "{root}/pp"]),
+      ("params-out-empty", ["params", "--mechanism", "gripper", "--out", ""]),
+      ("export-out-empty", ["export-mjcf", "--out", ""]),
+      ("sweep-gripper-models", sw + ["--mechanism", "gripper", "--models", "/nonexistent"]),
+      ("sweep-tensegrity-supported", sw + ["--mechanism", "tensegrity", "--supported"]),
+      ("sweep-gripper-mode", sw + ["--mechanism", "gripper", "--mode", "1"]),
+      ("sweep-gripper-pose-inputs", sw + ["--mechanism", "gripper", "--pose-inputs", "imu"]),
+      ("sweep-models-pose-inputs", sw + ["--mechanism", "tensegrity", "--models", "{root}/adir", "--pose-inputs", "imu"]),
+      ("tune-gripper-models", ["tune", "--mechanism", "gripper", "--models", "{root}/adir", "--out", "{root}/tu"]),
+      ("train-resume-force", ["train", "pose-map", "--out", "{root}/runs/real", "--resume", "--force"]),
+      ("train-pose-map-steps", ["train", "pose-map", "--out", "{root}/runs/new", "--steps", "3"]),
+      ("train-e2e-epochs", ["train", "compensator", "--pose-map", "{root}/adir", "--out", "{root}/runs/new",
+                            "--end-to-end", "--epochs", "3"]),
+      ("train-pose-map-pose-map", ["train", "pose-map", "--out", "{root}/runs/new", "--pose-map", "{root}/adir"]),
+      ("reproduce-gripper-paper-size", ["reproduce", "--mechanism", "gripper", "--paper-size", "--out", "{root}/rep"]),
+      ("replay-viewer-out", ["replay", "--viewer", "--out", "{root}/r.gif"]),
+      ("sysid-out-is-log", ["sysid", good, *fit, "--out", good, "--force"]),
+      ("sysid-out-is-sidecar", ["sysid", good, *fit, "--out", good + ".json", "--force"]),
+      ("simulate-out-is-params", sim + ["--params", p, "--out", p, "--force"]),
+      ("params-out-is-params", ["params", "--mechanism", "gripper", "--params", p, "--out", p, "--force"]),
+      ("export-out-is-params", ["export-mjcf", "--mechanism", "gripper", "--params", p, "--out", p, "--force"]),
+      ("sweep-out-holds-params", sw[:1] + ["--mechanism", "gripper", "--params", p, "--out", "{root}/good", "--force"]),
+      ("train-out-holds-pose-map", ["train", "compensator", "--pose-map", "{root}/runs/real/pm", "--out",
+                                    "{root}/runs/real", "--force"]),
+      ("sysid-incomplete-set", ["sysid", good, *fit, "--out", "{root}/incomplete/H"]),
+  ]
+
+
+# case -> what its one line must say: the option or field, and the value
+NEEDLES = {
+    "params-file-int_5001_digits": "key 'central_k': an integer of 5001 digits",
+    "simulate-int-5001": "an integer of 5001 digits", "params-file-oversized": "larger than the 4 MiB read",
+    "params-dev-zero": "'/dev/zero': not a regular file", "params-dev-urandom": "'/dev/urandom': not a regular file",
+    "sweep-n-1e12": "--n: must be <= 16777216, got 1000000000000",
+    "sweep-chunk-1e9": "--chunk: must be <= 65536, got 1000000000", "sweep-horizon-1e9": "--horizon: must be <= 600, got 1e9",
+    "sweep-chunk-x-horizon": "--chunk 65536 x --horizon 600 s: about", "train-epochs-1e9": "--epochs: must be <= 100000",
+    "tune-batch-1e6": "--batch: must be <= 4096", "design-budget-1e9": "--budget: must be <= 100000",
+    "replay-seconds-1e6": "--seconds: must be <= 60",
+    "log-duplicate_column": "column 'force' appears twice", "log-underscore": "'1_4' is not a plain decimal number",
+    "log-force_1e300": "line 2, column 'force': 1e+300 N is outside", "log-deflection_1e6": "column 'deflection': 1000000.0 m",
+    "log-deflection_negative": "column 'deflection': -0.5 m is outside [0.005, 0.075]",
+    "log-one_row": "(dof 0)", "log-one-row-two-params": "--fit spring_a,spring_b: 2 value(s) to fit from 1 measured",
+    "log-twice": "given twice", "log-same-content": "copy.csv': the same data as",
+    "paper-with-log": "does not apply with --target paper", "paper-with-fit": "--fit spring_a: does not apply with --target",
+    "paper-with-mechanism": "--mechanism gripper: does not apply", "params-out-empty": "--out: an empty path",
+    "export-out-empty": "--out: an empty path",
+    "sweep-gripper-models": "--models /nonexistent: applies with --mechanism tensegrity only",
+    "sweep-tensegrity-supported": "--supported: applies with --mechanism gripper only",
+    "sweep-gripper-mode": "--mode 1: applies with --mechanism tensegrity only",
+    "sweep-models-pose-inputs": "--pose-inputs imu: does not apply with --models",
+    "tune-gripper-models": "--models", "train-resume-force": "--force: contradicts --resume",
+    "train-pose-map-steps": "--steps 3: applies with --end-to-end only", "train-e2e-epochs": "--epochs 3: applies to supervised",
+    "train-pose-map-pose-map": "--pose-map", "reproduce-gripper-paper-size": "--paper-size: applies to the tensegrity",
+    "replay-viewer-out": "--out", "sysid-out-is-log": "is the input log", "sysid-out-is-sidecar": "is the input sidecar",
+    "simulate-out-is-params": "is the input --params", "params-out-is-params": "is the input --params",
+    "export-out-is-params": "is the input --params", "sweep-out-holds-params": "holds the input --params",
+    "train-out-holds-pose-map": "holds the input --pose-map",
+    "sysid-incomplete-set": "from an incomplete run (no", "fit-dup": "--fit: 'spring_a' overlaps",
+}
+
+
+CASES = _param_cases() + _log_cases() + _argument_cases() + _path_cases() + _issue29_cases()
 
 
 def _check(root, err, rc, name):
@@ -238,6 +338,7 @@ def _check(root, err, rc, name):
 
 
 def test_corpus_size():
+  assert set(NEEDLES) <= {n for n, _ in CASES}, set(NEEDLES) - {n for n, _ in CASES}
   assert len(CASES) >= 150 and len({n for n, _ in CASES}) == len(CASES)
 
 
@@ -250,12 +351,15 @@ def test_bad_input_is_one_line_and_changes_nothing(corpus, capsys, monkeypatch, 
     rc = cli.main(argv)
   except SystemExit as e:  # argparse exits itself
     rc = e.code
-  _check(corpus, capsys.readouterr().err, rc, name)
+  err = capsys.readouterr().err
+  _check(corpus, err, rc, name)
+  assert name not in NEEDLES or NEEDLES[name] in err, f"{name}: the line does not say {NEEDLES[name]!r}: {err!r}"
+  assert "----" not in err, f"{name}: a doubled option prefix: {err!r}"
   assert _hashes(corpus) == before, f"{name}: files changed: " + ", ".join(
       sorted(set(_hashes(corpus).items()) ^ set(before.items()), key=str)[:3].__repr__())
 
 
-@pytest.mark.parametrize("name", ["params-file-huge_int", "horizon-nan"])
+@pytest.mark.parametrize("name", ["params-file-huge_int", "horizon-nan", "sweep-n-1e12", "params-dev-urandom"])
 def test_real_process_exit_path(corpus, name):
   argv = dict(CASES)[name]
   before = _hashes(corpus)
