@@ -26,6 +26,7 @@ from tendonsim.errors import InputError
 FORMAT = 1
 MARKER = "COMPLETE"
 _STEP = re.compile(r"^step_(\d{8,})$")
+NPZ_BYTES = 1 << 30  # an export of two networks: the paper's 10 x 100 pair is under 1 MiB
 
 
 def step_dir(directory: str, step: int) -> str:
@@ -102,6 +103,22 @@ def latest(directory: str) -> int | None:
   return s[-1] if s else None
 
 
+def newest_readable(directory: str) -> tuple[int | None, list[str]]:
+  """(the newest complete checkpoint whose config, weights and optimiser state all read back, or None; one line
+  per newer one skipped, saying why). A checkpoint can be marked complete and still be damaged afterwards (a
+  file truncated or altered on disk); resuming then falls back to the one before it."""
+  skipped = []
+  for step in reversed(steps(directory)):
+    try:
+      restore(directory, step)
+      restore_opt_state(directory, step)
+      return step, skipped
+    except Exception as e:  # any failure to read it back (orbax, tensorstore, JSON) makes it unusable
+      skipped.append(f"checkpoint '{step_dir(directory, step)}' is damaged ({type(e).__name__}); "
+                     f"{'falling back to the one before it' if step != steps(directory)[0] else 'none is older'}")
+  return None, skipped
+
+
 def restore(directory: str, step: int | None = None, dtype: str | None = None) -> tuple[nets.MLP, nets.NetConfig, dict]:
   """(model, config, extra) of checkpoint `step` (default: the newest complete one); predictions bit-identical.
 
@@ -149,8 +166,12 @@ def import_npz(path: str, names: tuple[str, ...], dtype: str | None = None) -> l
   import json
   import zipfile
 
+  if not os.path.isfile(path):
+    raise InputError(f"network file '{path}': not a regular file")
+  if os.path.getsize(path) > NPZ_BYTES:
+    raise InputError(f"network file '{path}': larger than the {NPZ_BYTES >> 20} MiB read")
   try:
-    z = np.load(path)
+    z = np.load(path, allow_pickle=False)
     out = []
     for name in names:
       cfg = nets.NetConfig.from_dict(json.loads(bytes(z[f"{name}.config"]).decode()))
@@ -190,7 +211,7 @@ def _find(directory: str, step: int | None) -> str:
 
 
 def _meta(path: str) -> dict:
-  meta = pytree_io.read_json(os.path.join(path, "config.json"), "checkpoint config")
+  meta = pytree_io.read_json(os.path.join(path, "config.json"), "checkpoint config", pytree_io.STATE_BYTES)
   if not isinstance(meta, dict) or meta.get("format") != FORMAT:
     raise InputError(f"checkpoint '{path}': config.json is not checkpoint format {FORMAT}")
   return meta

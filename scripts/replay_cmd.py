@@ -3,6 +3,7 @@
 import os
 import sys
 
+from tendonsim import cliargs
 from tendonsim.scripts import frontend
 from tendonsim.errors import InputError
 
@@ -23,12 +24,17 @@ def add_arguments(sub, mechanisms):
   r.add_argument("--viewer", action="store_true", help="play in mujoco.viewer (needs a display) instead of a GIF")
   r.add_argument("--seed", type=int, default=0, help="unused: the run draws no noise; accepted for uniformity")
   r.add_argument("--force", action="store_true", help="overwrite an existing GIF")
+  for action in r._actions:
+    if action.dest in ("out", "png_dir", "force"):
+      cliargs.only(action, "does not apply with --viewer (nothing is written)", viewer=(False,))
 
 
 def run(args, load_params) -> int:
   if not args.seconds > 0 or not args.fps > 0:
     raise InputError(f"--seconds and --fps must be > 0, got {args.seconds:g} and {args.fps:g}")
-  out = args.out or f"{args.mechanism}_replay.gif"
+  out = f"{args.mechanism}_replay.gif" if args.out is None else args.out
+  from tendonsim import outputs
+  outputs.check_inputs({"--params": frontend.params_path(args.params)}, [out], [args.png_dir])
   if not args.viewer and os.path.exists(out) and not args.force:
     raise InputError(f"output '{out}' exists; pass --force to overwrite it")
   if not args.viewer:
