@@ -21,10 +21,6 @@ import numpy as np
 
 from tendonsim.errors import InputError
 
-MAX_BUDGET = 10_000  # evaluations per start: each is one model call (gripper about 1 ms, joint about 1 s)
-MAX_STARTS = 64
-MAX_ROBUST = 1024  # draws the objective averages over (each a vmapped copy of the model)
-
 
 def add_arguments(parser) -> None:
   parser.add_argument("--mechanism", choices=("gripper", "tensegrity"), required=True)
@@ -32,10 +28,10 @@ def add_arguments(parser) -> None:
                       help="thesis (gripper) | paper, wide (tensegrity: T1's 0.287-0.355 N/mm, or 0.2-0.5 N/mm) | FILE, "
                            "a JSON target (default: the document's)")
   parser.add_argument("--budget", type=int, default=200,
-                      help=f"most model evaluations of the optimiser per start, 2-{MAX_BUDGET} (default: 200)")
+                      help="most model evaluations of the optimiser per start, at least 2 (default: 200)")
   parser.add_argument("--starts", type=int, default=0,
-                      help=f"perturbed starts besides the default one, each variable moved uniformly by up to 10 %% of its "
-                           f"range (seeded by --seed), 0-{MAX_STARTS}; the best result is written (default: 0)")
+                      help="perturbed starts besides the default one, each variable moved uniformly by up to 10 %% of its "
+                           "range (seeded by --seed); the best result is written (default: 0)")
   parser.add_argument("--robust", type=int, default=0,
                       help="average the objective over N draws from the sysid 95 %% intervals (default: 0, nominal)")
   parser.add_argument("--params", default="design", help="design | calibrated | PATH: the starting set (default: design)")
@@ -53,12 +49,12 @@ def _sysid_fit(mechanism):
 def run(args, load_params) -> int:
   from tendonsim.scripts import design_report, runtime
   runtime.setup(x64=True)
-  if not 2 <= args.budget <= MAX_BUDGET:
-    raise InputError(f"option '--budget': {args.budget} must be 2-{MAX_BUDGET}")
-  if not 0 <= args.robust <= MAX_ROBUST:
-    raise InputError(f"option '--robust': {args.robust} must be 0-{MAX_ROBUST}")
-  if not 0 <= args.starts <= MAX_STARTS:
-    raise InputError(f"option '--starts': {args.starts} must be 0-{MAX_STARTS}")
+  if args.budget < 2:
+    raise InputError(f"option '--budget': {args.budget} must be at least 2")
+  if args.robust < 0:
+    raise InputError(f"option '--robust': {args.robust} must be >= 0")
+  if args.starts < 0:
+    raise InputError(f"option '--starts': {args.starts} must be >= 0")
   out = os.path.abspath(args.out)
   if os.path.exists(out) and not args.force:
     raise InputError(f"option '--out': {out} exists (use --force to replace it)")

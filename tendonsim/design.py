@@ -18,7 +18,6 @@ returns derivatives (`Run.seconds` states the wall-clock cost beside it).
 """
 
 import dataclasses
-import json
 import time
 from typing import Callable
 
@@ -26,6 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.optimize
 
+from tendonsim import pytree_io
 from tendonsim.errors import InputError
 
 ACTIVE_TOL = 1e-4  # a constraint within this (relative) of its limit counts as active
@@ -354,11 +354,9 @@ def read_target(path: str, base, ranges: tuple = (), positive: tuple = ()):
   Unknown keys, an unreadable file, a field of `ranges` that is not two positive increasing numbers and a field
   of `positive` that is not a positive number are one-line InputErrors naming the field.
   """
-  try:
-    with open(path) as fh:
-      raw = json.load(fh)
-  except (OSError, json.JSONDecodeError) as e:
-    raise InputError(f"target file '{path}': {e}") from None
+  raw = pytree_io.read_json(path, "target file")  # regular files only, size-limited, one-line errors
+  if not isinstance(raw, dict):
+    raise InputError(f"target file '{path}': a JSON object of target fields expected, not {type(raw).__name__}")
   fields = {f.name for f in dataclasses.fields(base)}
   for k in raw:
     if k not in fields:

@@ -155,6 +155,11 @@ def test_gripper_target_file_errors(tmp_path):
   bad.write_text('{"k2range": [0.2, 0.7]}')
   with pytest.raises(InputError, match="k2range"):
     design.load_target(str(bad))
+  bad.write_text('[0.2, 0.7]')
+  with pytest.raises(InputError, match="JSON object"):
+    design.load_target(str(bad))
+  with pytest.raises(InputError, match="not a regular file"):
+    design.load_target("/dev/zero")
 
 
 def _toy_problem():
