@@ -3,6 +3,7 @@ writes them): the vmapped sweep (`scenarios.run_one`) as one jitted batched func
 scenario, and the MuJoCo C engine's `mujoco.rollout` of the same MJCF as the baseline (timing: `tendonsim.bench`)."""
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from jaxgripper import kinematics, model, scenarios, springs
@@ -67,3 +68,19 @@ def rollout_baseline(p: GripperParams, n_batch: int, n_steps: int, threads: int)
   import mujoco
   mj = mujoco.MjModel.from_xml_string(native_mjcf(scenarios.base_params(p)))
   return bench.rollout_rate(mj, n_batch, n_steps, threads)
+
+
+BENCH_CTRL = (2.0, 2.0, 1.0)  # rad/s, motor speeds of `tendonsim bench step`: the fingers close on the object
+
+
+def stepper(p: GripperParams, physics, forces: bool = True):
+  """(step d -> d, d0) of `tendonsim bench step`: the gripper from rest closing on its object at fixed motor
+  speeds (BENCH_CTRL); forces=False leaves out the custom forces (springs, friction, contact: the rigid-body
+  step alone, the bristle update included)."""
+  m = model.apply_params(model.put_model(p), p)
+  d0 = model.make_data(p, m)
+  ctrl = jnp.asarray(BENCH_CTRL, d0.qpos.dtype)
+  if forces:
+    return (lambda d: model.step(p, m, d, ctrl, physics=physics)[0]), d0
+  full = jnp.concatenate([ctrl, jnp.zeros(model.N_ACT - model.N_MOTORS, d0.qpos.dtype)])
+  return (lambda d: physics(m, d.replace(ctrl=full))), d0

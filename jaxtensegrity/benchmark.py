@@ -7,7 +7,7 @@ import time
 import jax
 import jax.numpy as jnp
 
-from jaxtensegrity import control, tune
+from jaxtensegrity import control, model, tune
 from tendonsim import bench
 
 
@@ -35,7 +35,7 @@ def rollout_baseline(p, n_batch: int, n_steps: int, threads: int):
   import mujoco
   import numpy as np
 
-  from jaxtensegrity import forces, model
+  from jaxtensegrity import forces
   xml = model.mjcf(p)
   ref = np.asarray(forces.reference_lengths(p))
   k_ser = float(np.mean(p.spring_k * p.cable_k / (p.spring_k + p.cable_k)))
@@ -48,3 +48,17 @@ def rollout_baseline(p, n_batch: int, n_steps: int, threads: int):
                     f'<spatial name="t4" width="0.0008" stiffness="{float(p.central_k):.9g}" damping="15" '
                     f'springlength="0 {float(p.central_length):.9g}"')
   return bench.rollout_rate(mujoco.MjModel.from_xml_string(xml), n_batch, n_steps, threads)
+
+
+BENCH_CTRL = (0.004, 0.006, 0.005)  # m, slider commands of `tendonsim bench step`: every tendon taut
+
+
+def stepper(p, physics, forces: bool = True):
+  """(step d -> d, d0) of `tendonsim bench step`: the joint at its reference pose under fixed slider commands
+  (BENCH_CTRL); forces=False leaves out the tendon and contact wrench (the rigid-body step alone)."""
+  m = model.apply_params(model.put_model(p), p)
+  d0 = model.make_data(p, m)
+  ctrl = jnp.asarray(BENCH_CTRL, d0.qpos.dtype)
+  if forces:
+    return (lambda d: model.step(p, m, d, ctrl, physics=physics)[0]), d0
+  return (lambda d: physics(m, d.replace(ctrl=ctrl))), d0

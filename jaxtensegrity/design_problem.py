@@ -72,7 +72,9 @@ class Target:
 
 
 PAPER = Target()
-WIDE = Target(stiffness_range=(200.0, 500.0))  # the issue's example; with the 10 Hz floor its soft end is out of reach
+# An earlier issue's example. Not reachable: under the 10 Hz bandwidth floor the soft end cannot go below 276 N/m
+# (`stiffness_floor`; docs/results.md), above the 210 N/m its 5 % tolerance allows.
+WIDE = Target(stiffness_range=(200.0, 500.0))
 
 
 def load_target(path: str) -> Target:
@@ -198,6 +200,31 @@ def problem(base: JointParams, target: Target, start=None, draws=None) -> tdesig
                          objective_scale=1.0)  # every variable moves the misfit: its curvature is O(1) unscaled
 
 
+def stiffness_floor(base: JointParams, target: Target, budget: int = 150) -> dict:
+  """The lowest holder stiffness at the target's low tension that any design inside the bounds reaches with
+  every constraint met (the target band left out): where it lies above the target's soft end plus its
+  tolerance, no design reaches the target. SLSQP with recovery (`tdesign.solve`) from the start; returns the
+  floor (N/m), its stationarity (KKT residual) and the binding constraints with their multipliers."""
+  lo = target.stiffness_range[0]
+
+  def fg(z):
+    m = evaluate(base, target, z)
+    return m["stiffness"][0] / lo, constraints(base, target, z, m)
+
+  def full(z):
+    f, g = fg(z)
+    jf, jg = jax.jacfwd(fg)(z)
+    return f, g, jf, jg
+
+  pr = tdesign.Problem(names=NAMES, units=UNITS, start=start_vector(base), lo=LO, hi=HI, constraint_names=CONSTRAINTS,
+                       value=jax.jit(fg), value_and_grad=jax.jit(full), reached=lambda z: False)
+  run = tdesign.solve(pr, budget)
+  kkt = tdesign.stationarity(pr, run.z)
+  return {"floor": float(run.f * lo), "max_g": float(np.max(run.g)), "kkt_residual": kkt["residual"],
+          "binding": {k: v for k, v in kkt["multipliers"].items() if v > 1e-9},
+          "reachable": bool(run.f * lo <= lo * (1 + target.tolerance))}
+
+
 def draws_from_sysid(fit: dict, n: int, seed: int) -> np.ndarray:
   """(n, 2) (spring_k factor, d_fix shift in m) from the sysid fit's 95 % intervals (half-widths as 1.96 sigma)."""
   names = list(fit["names"])
@@ -227,7 +254,9 @@ def study(base: JointParams, target: Target, budget: int = 200, robust_draws=Non
   num = lambda m: {k: np.asarray(v).tolist() for k, v in m.items()}
   g_after = np.asarray(constraints(base, target, jnp.asarray(run.z), after))
   active = tdesign.active_set(pr, run, tdesign.MARGIN)
-  return {"problem": pr, "run": run, "curves": curves, "before": num(before), "after": num(after),
+  reached = bool(pr.reached(run.z))
+  floor = None if reached else stiffness_floor(base, target)
+  return {"stiffness_floor": floor, "problem": pr, "run": run, "curves": curves, "before": num(before), "after": num(after),
           "constraints_after": dict(zip(CONSTRAINTS, g_after.tolist())), "active": active,
           "reached_at": tdesign.first_reached(pr, run), "reached": bool(pr.reached(run.z)), "starts": start_rows,
           "stationarity": tdesign.stationarity(pr, run.z), "params": p_after}

@@ -11,7 +11,7 @@ def summary(args, params_name, target, res, seconds) -> dict:
       "mechanism": args.mechanism, "params": params_name, "target": dataclasses.asdict(target),
       "robust_draws": args.robust, "seed": args.seed, "budget": args.budget, "optimiser": run.method,
       "message": run.message, "evaluations": run.evaluations, "stages": list(run.stages), "reached": res["reached"],
-      "stationarity": res["stationarity"], "starts": res["starts"],
+      "stationarity": res["stationarity"], "starts": res["starts"], "stiffness_floor": res.get("stiffness_floor"),
       "reached_at_evaluation": res["reached_at"], "seconds": seconds,
       "variables": {n: {"units": u, "before": float(a), "after": float(b), "lo": float(lo), "hi": float(hi)}
                     for n, u, a, b, lo, hi in zip(pr.names, pr.units, pr.start, run.z, pr.lo, pr.hi)},
@@ -39,6 +39,12 @@ def markdown(s: dict) -> str:
            "## Starts", "", "| start | reached | objective | largest g | evaluations | finished by |", "|---|---|---|---|---|---|"]
   lines += [f"| {r['start']} | {'yes' if r['reached'] else 'no'} | {r['objective']:.4g} | {r['max_constraint']:.2g} | "
             f"{r['evaluations']} | {r['method']} |" for r in s["starts"]]
+  if s.get("stiffness_floor"):
+    fl = s["stiffness_floor"]
+    lines += ["", f"**Target unreachable** where the floor lies above its soft end: the lowest stiffness at the low "
+              f"tension that any design in the bounds reaches with every constraint met is {fl['floor']:.1f} N/m "
+              f"(KKT residual {fl['kkt_residual']:.1g}; binding: "
+              + ", ".join(f"{k} ({v:.3g})" for k, v in fl["binding"].items()) + ")."]
   lines += ["",
            "## Target", "", "```", str(s["target"]), "```", "",
            "## Design variables", "", "| variable | units | before | after | bounds |", "|---|---|---|---|---|"]

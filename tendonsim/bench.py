@@ -66,3 +66,27 @@ def rollout_rate(mj, n_batch: int, n_steps: int, threads: int, ctrl=None) -> dic
     dt = time.perf_counter() - t0
   return {"batch": n_batch, "steps": n_steps, "threads": threads, "seconds": dt,
           "world_steps_per_s": n_batch * n_steps / dt, "finite": bool(np.all(np.isfinite(st)))}
+
+
+def step_rate(step, d0, batch: int, steps: int, seed: int = 0):
+  """(final data, row) of `batch` worlds (d0 with velocities spread by 1e-3 of a unit, seeded) stepped `steps`
+  times by one vmapped step in a jitted scan: compiled ahead of time (compile_s), then timed on its second call
+  (seconds, world_steps_per_s)."""
+  keys = jax.random.split(jax.random.PRNGKey(seed), batch)
+  worlds = jax.vmap(lambda k: d0.replace(qvel=d0.qvel + 1e-3 * jax.random.normal(k, d0.qvel.shape, d0.qvel.dtype)))(keys)
+  run = jax.jit(lambda ds: jax.lax.scan(lambda dd, _: (jax.vmap(step)(dd), None), ds, None, length=steps)[0])
+  t0 = time.perf_counter()
+  compiled = run.lower(worlds).compile()
+  compile_s = time.perf_counter() - t0
+  jax.block_until_ready(compiled(worlds))
+  t0 = time.perf_counter()
+  out = jax.block_until_ready(compiled(worlds))
+  dt = time.perf_counter() - t0
+  return out, {"batch": batch, "steps": steps, "compile_s": compile_s, "seconds": dt,
+               "steps_per_s": batch * steps / dt}
+
+
+def state_difference(a, b) -> float:
+  """Largest absolute difference of the state (qpos, qvel, act) between two data of the same shape."""
+  return float(max(np.max(np.abs(np.asarray(getattr(a, f)) - np.asarray(getattr(b, f))), initial=0.0)
+                   for f in ("qpos", "qvel", "act")))

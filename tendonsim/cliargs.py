@@ -34,6 +34,7 @@ INT_MAX = {  # size option -> its cap: far beyond any run in the documents, shor
     "train": 1 << 20, "held_out": 1 << 20, "validation": 1 << 20,  # scenarios drawn at once
     "population": 1024, "starts": 1024, "robust": 10_000,  # candidates, starts, draws evaluated in full
     "budget": 100_000,  # model evaluations of an optimiser
+    "worlds": 1 << 20,  # worlds stepped at once by `bench step` (an MJX data is ~10 KiB a world)
     "save_every": 100_000, "eval_every": 100_000,
 }
 INT_CAP = 10**9  # any other integer option (not --seed)

@@ -1,0 +1,86 @@
+"""`tendonsim bench step`: world-steps per second of a mechanism's step, lean against mjx.step.
+
+  tendonsim bench step --mechanism M [--batch 256] [--steps 1000] [--impl lean|mjx|both] [--dtype float64]
+                       [--baseline rollout] [--seed 0] --out F.json [--force]
+
+Each impl runs `--batch` worlds of the mechanism's own step (custom forces
+included; `<package>.benchmark.stepper`) for `--steps` steps in one vmapped,
+jitted scan, compiled ahead of time without the persistent compilation cache
+(compile_s is a cold compile), timed on its second call. forces_share: the
+share of the step's time the custom forces take, 1 - t(step without them) /
+t(step). With --impl both: max_state_diff, the largest qpos/qvel/act
+difference between the two after the run. --baseline rollout adds MuJoCo's C
+engine (`mujoco.rollout`, every host core) on the mechanism's MJCF with native
+stand-ins for the custom forces.
+"""
+
+import datetime
+import importlib
+import json
+import os
+
+from tendonsim import outputs
+from tendonsim.errors import InputError
+from tendonsim.scripts import frontend
+
+IMPLS = ("lean", "mjx")
+
+
+def add_arguments(sub) -> None:
+  bp = sub.add_parser("bench", help="benchmarks: world-steps per second of the step (lean against mjx.step)",
+                      description="Benchmarks of the simulator; writes a JSON file with machine, commit and numbers.")
+  which = bp.add_subparsers(dest="bench", required=True)
+  st = which.add_parser("step", help="world-steps/s of a mechanism's step, lean and mjx.step, and its forces' share",
+                        description=__doc__.split("\n\n")[1])
+  st.add_argument("--mechanism", choices=frontend.MECHANISMS, required=True)
+  st.add_argument("--batch", dest="worlds", type=int, default=256, help="worlds stepped at once (default: 256)")
+  st.add_argument("--steps", type=int, default=1000, help="steps of each world (default: 1000)")
+  st.add_argument("--impl", choices=IMPLS + ("both",), default="both", help="which step (default: both)")
+  st.add_argument("--dtype", choices=("float32", "float64"), default="float64", help="precision (default: float64)")
+  st.add_argument("--baseline", choices=("none", "rollout"), default="none",
+                  help="rollout: MuJoCo's C engine on every host core, same worlds and steps (default: none)")
+  st.add_argument("--params", default=frontend.DEFAULT_PARAMS, help=frontend.PARAMS_HELP)
+  st.add_argument("--seed", type=int, default=0, help="seed of the worlds' initial velocity spread (default: 0)")
+  st.add_argument("--out", required=True, help="the JSON file written")
+  st.add_argument("--force", action="store_true", help="replace an existing --out")
+
+
+def run(args) -> int:
+  import jax
+  jax.config.update("jax_enable_x64", args.dtype == "float64")
+  if args.worlds < 1 or args.steps < 1:
+    raise InputError(f"option '--batch' and '--steps': {args.worlds}, {args.steps} must be at least 1")
+  outputs.check_files([args.out], args.force)
+  from mujoco import mjx
+  from tendonsim import bench, lean
+  from tendonsim.learn import mechanisms
+  mech = mechanisms.get(args.mechanism)
+  benchmark = importlib.import_module(f"{mech.package}.benchmark")
+  p, name = frontend.load_params(args.params, args.mechanism)
+  impls = IMPLS if args.impl == "both" else (args.impl,)
+  rows, finals = {}, {}
+  for impl in impls:
+    physics = lean.step if impl == "lean" else mjx.step
+    step, d0 = benchmark.stepper(p, physics)
+    finals[impl], rows[impl] = bench.step_rate(step, d0, args.worlds, args.steps, args.seed)
+    bare, d0 = benchmark.stepper(p, physics, forces=False)
+    _, rigid = bench.step_rate(bare, d0, args.worlds, args.steps, args.seed)
+    rows[impl]["rigid_body_steps_per_s"] = rigid["steps_per_s"]
+    rows[impl]["forces_share"] = 1.0 - rigid["seconds"] / rows[impl]["seconds"]
+    print(f"{impl:5s} {rows[impl]['steps_per_s']:.4g} world-steps/s (compile {rows[impl]['compile_s']:.1f} s), "
+          f"custom forces {100 * rows[impl]['forces_share']:.0f} % of the step")
+  doc = {"mechanism": args.mechanism, "params": name, "batch": args.worlds, "steps": args.steps, "dtype": args.dtype,
+         "device": str(jax.devices()[0].device_kind), "host_cores": os.cpu_count(), "seed": args.seed,
+         "commit": frontend.git_commit(), "date": datetime.date.today().isoformat(), "impls": rows}
+  if len(impls) == 2:
+    doc["speedup_lean_over_mjx"] = rows["lean"]["steps_per_s"] / rows["mjx"]["steps_per_s"]
+    doc["max_state_diff"] = bench.state_difference(finals["lean"], finals["mjx"])
+    print(f"lean / mjx: {doc['speedup_lean_over_mjx']:.2f}x, largest state difference {doc['max_state_diff']:.3g}")
+  if args.baseline == "rollout":
+    doc["rollout"] = benchmark.rollout_baseline(p, args.worlds, args.steps, os.cpu_count())
+    print(f"mujoco.rollout ({os.cpu_count()} threads): {doc['rollout']['world_steps_per_s']:.4g} world-steps/s")
+  tmp = f"{args.out}.tmp"
+  with open(tmp, "w") as fh:
+    json.dump(doc, fh, indent=1, allow_nan=False)
+  os.replace(tmp, args.out)
+  return 0
