@@ -8,8 +8,10 @@ included; `<package>.benchmark.stepper`) for `--steps` steps in one vmapped,
 jitted scan, compiled ahead of time without the persistent compilation cache
 (compile_s is a cold compile), timed on its second call. forces_share: the
 share of the step's time the custom forces take, 1 - t(step without them) /
-t(step). With --impl both: max_state_diff, the largest qpos/qvel/act
-difference between the two after the run. --baseline rollout adds MuJoCo's C
+t(step). With --impl both: one_step_state_diff and max_state_diff, the
+largest qpos/qvel/act difference between the two after one step from the
+same worlds and after the run (a state that amplifies rounding, as the
+joint's stick-slip does, grows the second from the first). --baseline rollout adds MuJoCo's C
 engine (`mujoco.rollout`, every host core) on the mechanism's MJCF with native
 stand-ins for the custom forces.
 """
@@ -58,10 +60,11 @@ def run(args) -> int:
   benchmark = importlib.import_module(f"{mech.package}.benchmark")
   p, name = frontend.load_params(args.params, args.mechanism)
   impls = IMPLS if args.impl == "both" else (args.impl,)
-  rows, finals = {}, {}
+  rows, finals, steps = {}, {}, {}
   for impl in impls:
     physics = lean.step if impl == "lean" else mjx.step
     step, d0 = benchmark.stepper(p, physics)
+    steps[impl] = step
     finals[impl], rows[impl] = bench.step_rate(step, d0, args.worlds, args.steps, args.seed)
     bare, d0 = benchmark.stepper(p, physics, forces=False)
     _, rigid = bench.step_rate(bare, d0, args.worlds, args.steps, args.seed)
@@ -75,7 +78,9 @@ def run(args) -> int:
   if len(impls) == 2:
     doc["speedup_lean_over_mjx"] = rows["lean"]["steps_per_s"] / rows["mjx"]["steps_per_s"]
     doc["max_state_diff"] = bench.state_difference(finals["lean"], finals["mjx"])
-    print(f"lean / mjx: {doc['speedup_lean_over_mjx']:.2f}x, largest state difference {doc['max_state_diff']:.3g}")
+    doc["one_step_state_diff"] = bench.one_step_difference(steps["lean"], steps["mjx"], d0, args.worlds, args.seed)
+    print(f"lean / mjx: {doc['speedup_lean_over_mjx']:.2f}x, largest state difference after one step "
+          f"{doc['one_step_state_diff']:.3g}, after {args.steps} {doc['max_state_diff']:.3g}")
   if args.baseline == "rollout":
     doc["rollout"] = benchmark.rollout_baseline(p, args.worlds, args.steps, os.cpu_count())
     print(f"mujoco.rollout ({os.cpu_count()} threads): {doc['rollout']['world_steps_per_s']:.4g} world-steps/s")

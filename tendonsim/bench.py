@@ -68,19 +68,30 @@ def rollout_rate(mj, n_batch: int, n_steps: int, threads: int, ctrl=None) -> dic
           "world_steps_per_s": n_batch * n_steps / dt, "finite": bool(np.all(np.isfinite(st)))}
 
 
-def step_rate(step, d0, batch: int, steps: int, seed: int = 0):
-  """(final data, row) of `batch` worlds (d0 with velocities spread by 1e-3 of a unit, seeded) stepped `steps`
-  times by one vmapped step in a jitted scan: compiled ahead of time (compile_s), then timed on its second call
-  (seconds, world_steps_per_s)."""
+def worlds(d0, batch: int, seed: int = 0):
+  """`batch` copies of d0 with velocities spread by 1e-3 of a unit (seeded)."""
   keys = jax.random.split(jax.random.PRNGKey(seed), batch)
-  worlds = jax.vmap(lambda k: d0.replace(qvel=d0.qvel + 1e-3 * jax.random.normal(k, d0.qvel.shape, d0.qvel.dtype)))(keys)
+  return jax.vmap(lambda k: d0.replace(qvel=d0.qvel + 1e-3 * jax.random.normal(k, d0.qvel.shape, d0.qvel.dtype)))(keys)
+
+
+def one_step_difference(step_a, step_b, d0, batch: int, seed: int = 0) -> float:
+  """Largest state difference after one step of each from the same `worlds` (the steps' own disagreement,
+  before a sensitive state amplifies it over many steps)."""
+  ws = worlds(d0, batch, seed)
+  return state_difference(jax.jit(jax.vmap(step_a))(ws), jax.jit(jax.vmap(step_b))(ws))
+
+
+def step_rate(step, d0, batch: int, steps: int, seed: int = 0):
+  """(final data, row) of `batch` worlds (`worlds`) stepped `steps` times by one vmapped step in a jitted scan:
+  compiled ahead of time (compile_s), then timed on its second call (seconds, steps_per_s)."""
+  worlds_ = worlds(d0, batch, seed)
   run = jax.jit(lambda ds: jax.lax.scan(lambda dd, _: (jax.vmap(step)(dd), None), ds, None, length=steps)[0])
   t0 = time.perf_counter()
-  compiled = run.lower(worlds).compile()
+  compiled = run.lower(worlds_).compile()
   compile_s = time.perf_counter() - t0
-  jax.block_until_ready(compiled(worlds))
+  jax.block_until_ready(compiled(worlds_))
   t0 = time.perf_counter()
-  out = jax.block_until_ready(compiled(worlds))
+  out = jax.block_until_ready(compiled(worlds_))
   dt = time.perf_counter() - t0
   return out, {"batch": batch, "steps": steps, "compile_s": compile_s, "seconds": dt,
                "steps_per_s": batch * steps / dt}

@@ -79,3 +79,21 @@ def test_lean_step_refuses_a_model_with_constraint_rows():
   d = mjx.make_data(m)
   with pytest.raises(ValueError, match="constraint rows"):
     lean.step(m, d)
+
+
+@pytest.mark.slow
+def test_bench_step_writes_both_impls(tmp_path):
+  """`tendonsim bench step --impl both` (4 joint worlds, 5 steps, float64): a rate, compile time and forces
+  share per impl, their speed ratio, and no state difference between them (one step, and after the run)."""
+  import json
+  from tendonsim.scripts import cli
+  out = tmp_path / "step.json"
+  assert cli.main(["bench", "step", "--mechanism", "tensegrity", "--params", "design", "--batch", "4", "--steps", "5",
+                   "--out", str(out)]) == 0
+  doc = json.loads(out.read_text())
+  for impl in ("lean", "mjx"):
+    row = doc["impls"][impl]
+    assert row["steps_per_s"] > 0 and row["compile_s"] > 0 and -1.0 < row["forces_share"] < 1.0, row
+  assert doc["one_step_state_diff"] == 0.0 and doc["max_state_diff"] <= TOL, doc
+  assert doc["batch"] == 4 and doc["steps"] == 5 and doc["dtype"] == "float64" and doc["commit"]
+  assert cli.main(["bench", "step", "--mechanism", "tensegrity", "--batch", "4", "--out", str(out)]) == 2  # exists
