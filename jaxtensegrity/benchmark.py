@@ -11,13 +11,16 @@ from jaxtensegrity import control, model, tune
 from tendonsim import bench
 
 
-def gradient_cost(setup: control.ControlSetup, scen, horizon: float) -> dict:
-  """Seconds of the summed tuning loss over scen (`tune.scenario_loss`, the plant itself) and of its reverse-mode
-  gradient w.r.t. the log-gains, each compiled ahead of time (compile_*_s) and then timed on one call, and their
-  ratio."""
+def gradient_cost(setup: control.ControlSetup, scen, horizon: float, remat: str = "period",
+                  mode: str = "reverse") -> dict:
+  """Seconds of the summed tuning loss over scen (`tune.scenario_loss`, the plant itself) and of its gradient
+  w.r.t. the log-gains, each compiled ahead of time (compile_*_s) and then timed on one call, and their ratio.
+  remat: the closed loop's checkpointing in reverse mode (`control.REMAT`); mode: "reverse" (`jax.grad`) or
+  "forward" (`jax.jacfwd`: one tangent per gain, nothing stored)."""
   z = tune.to_log(control.default_gains())
-  fwd = jax.jit(lambda z, s: jnp.sum(jax.vmap(lambda q: tune.scenario_loss(z, setup, q, horizon)[0])(s)))
-  grad = jax.jit(jax.grad(fwd))
+  loss = lambda pol: lambda z, s: jnp.sum(jax.vmap(lambda q: tune.scenario_loss(z, setup, q, horizon, remat=pol)[0])(s))
+  fwd = jax.jit(loss("none"))
+  grad = jax.jit(jax.grad(loss(remat)) if mode == "reverse" else jax.jacfwd(loss("none")))
   times = {}
   for name, f in (("forward", fwd), ("gradient", grad)):
     t0 = time.perf_counter()
@@ -27,7 +30,8 @@ def gradient_cost(setup: control.ControlSetup, scen, horizon: float) -> dict:
     jax.block_until_ready(compiled(z, scen))
     times[name] = time.perf_counter() - t0
   return {"batch": int(scen.amplitude.shape[0]), "horizon_s": horizon, **times,
-          "ratio": times["gradient"] / times["forward"], "remat": "jax.checkpoint per 50 ms control period"}
+          "ratio": times["gradient"] / times["forward"], "mode": mode, "remat": remat if mode == "reverse" else "none",
+          "gains": int(z.shape[0])}
 
 
 def rollout_baseline(p, n_batch: int, n_steps: int, threads: int):

@@ -240,12 +240,21 @@ def hold_periods(cfg: LoopConfig, segment: float) -> int:
   return min(cfg.window, n // 2)
 
 
+REMAT = ("none", "period", "step", "period+step", "period-dots")  # `closed_loop`'s checkpointing policies
+
+
 def closed_loop(setup: ControlSetup, dist: Disturbance, targets, key, *, segment: float, n_periods: int,
-                remat: bool = True, truncate: bool = False):
+                remat: bool | str = True, truncate: bool = False):
   """Runs the stiffness controller of `setup` against the disturbance for n_periods control periods.
 
   targets (n,) N/m switch every `segment` s; key seeds the sensor noise.
-  remat: `jax.checkpoint` each control period (memory ~ periods, not steps).
+  remat: what reverse mode stores (one of REMAT; True is "period", False
+  "none"): "period" checkpoints each control period (memory ~ periods, each
+  period's steps recomputed on the way back); "step" each physics step;
+  "period+step" both (a period's recomputation keeps only step inputs);
+  "period-dots" a period, saving its matrix products
+  (`jax.checkpoint_policies.dots_with_no_batch_dims_saveable`); "none" keeps
+  every intermediate.
   truncate: stop gradients through the plant's state at each period boundary
   (truncated backpropagation: the controller's states keep theirs). The exact
   gradient through many periods of the stiff, frictional plant grows without
@@ -253,6 +262,9 @@ def closed_loop(setup: ControlSetup, dist: Disturbance, targets, key, *, segment
   force within each period.
   Returns (final data, Record).
   """
+  policy = {True: "period", False: "none"}.get(remat, remat)
+  if policy not in REMAT:
+    raise ValueError(f"remat: {remat!r} is not one of {REMAT}")
   p, p_ctrl, sm, gains, cfg, nets, d0 = setup.plant, setup.ctrl, setup.sm, setup.gains, setup.cfg, setup.nets, setup.d0
   m = model.apply_params(setup.m, p)
   dt = p.timestep
@@ -287,6 +299,8 @@ def closed_loop(setup: ControlSetup, dist: Disturbance, targets, key, *, segment
     d, ts = model.step(p, m, d, d.ctrl, f, D_h)
     return (d, ts, i), (ts.tension, ts.rate, jnp.dot(dirn, f))
 
+  step_fn = jax.checkpoint(physics) if policy in ("step", "period+step") else physics
+
   def period(c: LoopState, i):
     d, ts, F_buf, z_buf, Fa_buf, za_buf, integ, s_f, key = (c.d, c.ts, c.F_buf, c.z_buf, c.Fa_buf, c.za_buf,
                                                            c.integ, c.s_f, c.key)
@@ -314,7 +328,7 @@ def closed_loop(setup: ControlSetup, dist: Disturbance, targets, key, *, segment
     t_cmd = soft_clip(sm.a + sm.b * k_star + integ + gains.kp * w * err, sm.t_min, sm.t_max, SATURATION_WIDTH)
     s_f = s_f + alpha * ((t_cmd - sm.tension0) / sm.k_modulator - s_f)
     d = d.replace(ctrl=(sm.slider0 + s_f).astype(d.ctrl.dtype))
-    (d, ts, _), per_step = jax.lax.scan(physics, (d, ts, i), jnp.arange(sub), unroll=cfg.unroll)
+    (d, ts, _), per_step = jax.lax.scan(step_fn, (d, ts, i), jnp.arange(sub), unroll=cfg.unroll)
     t_end = ts.tension  # the last step's, for the record
     if cfg.average_tensions:  # what the next period's sensing reads (ts is used for nothing else)
       ts = ts.replace(tension=jnp.mean(per_step[0], axis=0), rate=jnp.mean(per_step[1], axis=0))
@@ -327,7 +341,8 @@ def closed_loop(setup: ControlSetup, dist: Disturbance, targets, key, *, segment
     return LoopState(d=d, ts=ts, T_prev=T_sensed, F_buf=F_buf, z_buf=z_buf, Fa_buf=Fa_buf, za_buf=za_buf,
                      integ=integ, s_f=s_f, key=key, since=since, k_prev=k_star), rec
 
-  body = jax.checkpoint(period) if remat else period
+  body = period if policy in ("none", "step") else jax.checkpoint(
+      period, policy=jax.checkpoint_policies.dots_with_no_batch_dims_saveable if policy == "period-dots" else None)
   zero = jnp.zeros(3, d0.qpos.dtype)
   d_init, ts0 = model.step(p, m, d0, d0.ctrl, zero, D_h)  # one step to have a tendon state to sense
   est0 = sense(d_init, ts0, ts0.tension, jax.random.fold_in(key, 1 << 20))

@@ -88,7 +88,7 @@ def disturbance(s: Scenario) -> control.Disturbance:
 
 
 def run(setup: control.ControlSetup, s: Scenario, horizon: float, *, perturb_names=(), max_cycles: int = 8,
-        remat: bool = False, truncate: bool = False):
+        remat: bool | str = False, truncate: bool = False):
   """One scenario's closed loop and its metrics (scalars). The plant is setup.plant with the scenario's
   probe mass and perturbations (`plant`), started at rest at the T3 preload; the controller keeps its own
   model. The stiffness error uses every excited loading half cycle (`control.cycle_stiffness`); targets

@@ -90,11 +90,11 @@ def smoothed_setup(setup: control.ControlSetup, friction_velocity: float = GRADI
   return setup.replace(plant=smoothed(setup.plant, friction_velocity), ctrl=smoothed(setup.ctrl, friction_velocity))
 
 
-def scenario_loss(z, setup: control.ControlSetup, s, horizon, *, truncate=False, perturb_names=()):
+def scenario_loss(z, setup: control.ControlSetup, s, horizon, *, truncate=False, perturb_names=(), remat="period"):
   """Squared relative stiffness RMSE of one scenario under the log-gains z (0 if unexcited or flagged), and the
   ok flag. perturb_names: the plant parameters the scenario's `perturb` factors scale (the controller keeps its
-  model)."""
-  met = scenarios.run(setup.replace(gains=from_log(z)), s, horizon, remat=True, truncate=truncate,
+  model); remat: the closed loop's checkpointing (`control.REMAT`)."""
+  met = scenarios.run(setup.replace(gains=from_log(z)), s, horizon, remat=remat, truncate=truncate,
                       perturb_names=perturb_names)
   ok = jnp.isfinite(met["stiffness_rel_rmse"]) & ~met["diverged"] & ~met["slack_or_collapse"]
   return jnp.where(ok, met["stiffness_rel_rmse"], 0.0) ** 2, ok

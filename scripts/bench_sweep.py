@@ -92,6 +92,9 @@ def main(argv=None) -> int:
   ap.add_argument("--unroll", type=int, default=1, help="physics steps per iteration of the compiled inner loop")
   ap.add_argument("--grad-batch", default="4", help="comma-separated scenario counts of the gradient-cost "
                                                     "measurement, tensegrity only (0: skip)")
+  ap.add_argument("--remat", default="period",
+                  help="comma-separated checkpointing policies of the reverse-mode gradient (jaxtensegrity.control.REMAT; "
+                       "'forward' for forward mode), each measured (default: period)")
   ap.add_argument("--rollout-batch", type=int, default=256)
   ap.add_argument("--rollout-steps", type=int, default=2000)
   ap.add_argument("--threads", type=int, default=os.cpu_count())
@@ -158,11 +161,14 @@ def main(argv=None) -> int:
     from jaxtensegrity import benchmark, scenarios
     res["gradient"] = []
     for g in grad_batches:
-      row = benchmark.gradient_cost(setup, scenarios.draw(jax.random.PRNGKey(args.seed + 1), g, H), H)
-      row.update(bench.peak_memory())
-      res["gradient"].append(row)
-      print(json.dumps({"gradient": row}), flush=True)
-      dump()
+      for pol in args.remat.split(","):
+        row = benchmark.gradient_cost(setup, scenarios.draw(jax.random.PRNGKey(args.seed + 1), g, H), H,
+                                      remat="none" if pol == "forward" else pol,
+                                      mode="forward" if pol == "forward" else "reverse")
+        row.update(bench.peak_memory())
+        res["gradient"].append(row)
+        print(json.dumps({"gradient": row}), flush=True)
+        dump()
 
   if args.rollout_batch > 0:
     from jaxgripper import benchmark as gbench
