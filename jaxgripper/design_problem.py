@@ -39,8 +39,8 @@ from tendonsim.errors import InputError
 
 NAMES = ("spring_a", "spring_b", "spring_c", "cam_k", "cam_x0", "cam_F_p", "cam_R", "r_a", "r1", "r2")
 UNITS = ("N/m^2", "N/m", "N", "N/m", "m", "N", "m", "m", "m", "m")
-# Bounds: a >= 0.1 N/cm^2 (a twentieth of the thesis's 2 N/cm^2; a = 0 with b = 0 is a constant-force spring with
-# no stiffness, unphysical for a stiffness modulator); b >= 0 (b = 0 is the thesis's cam, Eq. 23); c >= 0.5 N (the
+# Bounds: a >= 0.1 N/cm^2 (a twentieth of the thesis's 2 N/cm^2; with a = 0 at b's bound 0 the law is a
+# constant force with no stiffness, where k1/k2 is 0/0); b >= 0 (b = 0 is the thesis's cam, Eq. 23); c >= 0.5 N (the
 # thesis: offsets near zero are hard to make); rollers 3-20 mm radius (thesis: 10 and 19 mm OD bearings); pulleys
 # 4-15 mm radius (the 10 mm phalanx carries joint pulleys of 4-10 mm).
 LO = np.array([1e3, 0.0, 0.5, 300.0, 0.02, 2.0, 0.003, 0.004, 0.004, 0.004])
@@ -59,9 +59,10 @@ PRESSURE_ANGLE_MAX = np.deg2rad(60.0)  # rad
 CAM_POINTS = 400  # RK4 steps of the contour inside the optimisation
 CSV_POINTS = 3600  # RK4 steps of the contour written for CAD
 # b = 0 (the thesis's cam) is a stationary point of every stiffness target: Eq. (7) gives k^2 = b^2 + 4 a (F - c)
-# on the rising branch, so dk/db = b / k = 0 there, and a gradient method started at b = 0 cannot see that b
-# changes the stiffness range (with b = 0 the ratio k(110 N) / k(10 N) is at least sqrt(11) = 3.3, above the
-# target's 2.9). The start is moved to b = B_START, a tenth of b's range, where dk/db is finite.
+# on the rising branch, so dk/db = b / k = 0 there, and the misfit and the target band give b no gradient (only
+# the stiffening and travel rows do), though b is what the stiffness range needs (with b = 0 the ratio
+# k(110 N) / k(10 N) is at least sqrt(11) = 3.3, above the target's 2.9). From b = 0 SLSQP reached the target on
+# one thread count and not the other (docs/results.md). The start is moved to b = B_START, a tenth of b's range.
 B_START = 0.1 * 5e3  # N/m
 K2_FLOOR = 1e-6  # N m/rad, denominator floor of the reported stiffening factor (a slack spring gives k2 = 0)
 REGULARISATION = 1e-4  # weight of the pull towards the start, per unit of the [0, 1]-scaled variables
@@ -88,9 +89,10 @@ def load_target(path: str) -> Target:
                              positive=("contact_force", "stiffening", "tolerance"))
 
 
-def start_vector(p: GripperParams, cam_design: springs.CamDesign) -> np.ndarray:
-  """The design vector of a parameter set and cam, with b moved to at least B_START (see there)."""
-  b = max(float(p.spring_b), B_START)
+def start_vector(p: GripperParams, cam_design: springs.CamDesign, raise_b: bool = True) -> np.ndarray:
+  """The design vector of a parameter set and cam; raise_b: with b moved to at least B_START (see there), as the
+  optimiser starts (the report names both)."""
+  b = max(float(p.spring_b), B_START) if raise_b else float(p.spring_b)
   return np.array([float(p.spring_a), b, float(p.spring_c), cam_design.k, cam_design.x0,
                    cam_design.F_p, cam_design.R, float(p.r_a), float(p.r1), float(p.r2)])
 
@@ -150,15 +152,13 @@ def k2_built(base: GripperParams, target: Target, z, law_scale):
 
 
 def constraints(base: GripperParams, target: Target, m):
-  """g (10,) <= 0 met, each relative to its limit (order of CONSTRAINTS).
-
-  The ratio and stiffening rows are cross-multiplied, (lo k2 - k1) / (lo k2_ref) instead of (lo - k1/k2) / lo:
-  the same sign and, at k2 = k2_ref, the same value, but finite where a spring is slack (k2 = 0)."""
+  """g (10,) <= 0 met, each relative to its limit (order of CONSTRAINTS). The ratio and the stiffening factor
+  divide by a k2 floored at K2_FLOOR (`evaluate`), never reached inside the bounds (k2 >= 6e-3 N m/rad there):
+  finite where a spring would be slack."""
   lo, hi = target.ratio
-  k_ref = jnp.asarray(target.k2_range)
   return jnp.stack([
-      jnp.max((lo * m["k2"] - m["k1"]) / (lo * k_ref)), jnp.max((m["k1"] - hi * m["k2"]) / (hi * k_ref)),
-      (target.stiffening * m["stiffening_k2"][0] - m["stiffening_k2"][1]) / (target.stiffening * k_ref[0]),
+      (lo - jnp.min(m["ratio"])) / lo, (jnp.max(m["ratio"]) - hi) / hi,
+      (target.stiffening - m["stiffening"]) / target.stiffening,
       (m["x_top"] - base.spring_travel) / base.spring_travel,
       (m["torque"] - MOTOR_TORQUE) / MOTOR_TORQUE,
       (m["cam_length"] - BUILD_X) / BUILD_X, (m["cam_width"] - BUILD_Y) / BUILD_Y,
@@ -209,7 +209,9 @@ def problem(base: GripperParams, target: Target, start=None, law_draws=None) -> 
 
   return tdesign.Problem(names=NAMES, units=UNITS, start=z0, lo=lo, hi=hi, constraint_names=CONSTRAINTS + TARGET_ROWS,
                          value=value, value_and_grad=value_and_grad, reached=reached,
-                         # the cam's four variables move only the pull towards the start (curvature 2 REGULARISATION)
+                         # measured (docs/results.md): unscaled, SLSQP stalled from the design set (KKT residual
+                         # 0.15; the cam's four variables move only the pull towards the start); scaled, it
+                         # converged from every one of 10 starts on one and two threads
                          objective_scale=1.0 / REGULARISATION)
 
 
@@ -273,7 +275,8 @@ def study(base: GripperParams, target: Target, budget: int = 200, robust_draws=N
        "series": {n: (cams[n]["x_mm"].tolist(), cams[n]["y_mm"].tolist()) for n in cams}, "target": None},
       {"title": "spring law, Eq. (7)", "xlabel": "deflection x_r (mm)", "ylabel": "force (N)",
        "series": {n: ((1e3 * cams[n]["x_r"]).tolist(), cams[n]["force"].tolist()) for n in cams}, "target": None}]
-  return {"problem": pr, "run": run, "curves": curves, "before": _numbers(before), "after": _numbers(after),
+  set_vector = start_vector(base, springs.thesis_cam(float(base.spring_a) / 1e4), raise_b=False)
+  return {"set_vector": set_vector, "problem": pr, "run": run, "curves": curves, "before": _numbers(before), "after": _numbers(after),
           "constraints_after": dict(zip(CONSTRAINTS, np.asarray(constraints(base, target, after)).tolist())),
           "active": tdesign.active_set(pr, run, tdesign.MARGIN), "reached_at": tdesign.first_reached(pr, run),
           "reached": bool(pr.reached(run.z)), "starts": start_rows,

@@ -197,14 +197,18 @@ def problem(base: JointParams, target: Target, start=None, draws=None) -> tdesig
 
   return tdesign.Problem(names=NAMES, units=UNITS, start=z0, lo=LO, hi=HI, constraint_names=CONSTRAINTS + TARGET_ROWS,
                          value=value, value_and_grad=value_and_grad, reached=reached,
-                         objective_scale=1.0)  # every variable moves the misfit: its curvature is O(1) unscaled
+                         # measured (docs/results.md): unscaled, SLSQP converges from every one of 10 starts; scaled
+                         # by 1e4 as the gripper's, 6 of 10 ended in line-search failures
+                         objective_scale=1.0)
 
 
 def stiffness_floor(base: JointParams, target: Target, budget: int = 150) -> dict:
-  """The lowest holder stiffness at the target's low tension that any design inside the bounds reaches with
-  every constraint met (the target band left out): where it lies above the target's soft end plus its
-  tolerance, no design reaches the target. SLSQP with recovery (`tdesign.solve`) from the start; returns the
-  floor (N/m), its stationarity (KKT residual) and the binding constraints with their multipliers."""
+  """The lowest holder stiffness at the target's low tension that a design inside the bounds reaches with every
+  constraint met (the target band left out): where it lies above the target's soft end plus its tolerance,
+  the target is out of reach. A local optimum (SLSQP with recovery, `tdesign.solve`, from the start, at most
+  `budget` evaluations), not a global bound. Returns the floor (N/m), its stationarity (KKT residual), the
+  binding constraints with their multipliers, and `reachable` (False only where a feasible floor lies above
+  the soft end's tolerance)."""
   lo = target.stiffness_range[0]
 
   def fg(z):
@@ -222,7 +226,7 @@ def stiffness_floor(base: JointParams, target: Target, budget: int = 150) -> dic
   kkt = tdesign.stationarity(pr, run.z)
   return {"floor": float(run.f * lo), "max_g": float(np.max(run.g)), "kkt_residual": kkt["residual"],
           "binding": {k: v for k, v in kkt["multipliers"].items() if v > 1e-9},
-          "reachable": bool(run.f * lo <= lo * (1 + target.tolerance))}
+          "reachable": bool(run.f * lo <= lo * (1 + target.tolerance) or np.max(run.g) > tdesign.FEASIBLE_TOL)}
 
 
 def draws_from_sysid(fit: dict, n: int, seed: int) -> np.ndarray:
@@ -256,7 +260,7 @@ def study(base: JointParams, target: Target, budget: int = 200, robust_draws=Non
   active = tdesign.active_set(pr, run, tdesign.MARGIN)
   reached = bool(pr.reached(run.z))
   floor = None if reached else stiffness_floor(base, target)
-  return {"stiffness_floor": floor, "problem": pr, "run": run, "curves": curves, "before": num(before), "after": num(after),
+  return {"set_vector": start_vector(base), "stiffness_floor": floor, "problem": pr, "run": run, "curves": curves, "before": num(before), "after": num(after),
           "constraints_after": dict(zip(CONSTRAINTS, g_after.tolist())), "active": active,
           "reached_at": tdesign.first_reached(pr, run), "reached": bool(pr.reached(run.z)), "starts": start_rows,
           "stationarity": tdesign.stationarity(pr, run.z), "params": p_after}

@@ -13,11 +13,16 @@ def summary(args, params_name, target, res, seconds) -> dict:
       "message": run.message, "evaluations": run.evaluations, "stages": list(run.stages), "reached": res["reached"],
       "stationarity": res["stationarity"], "starts": res["starts"], "stiffness_floor": res.get("stiffness_floor"),
       "reached_at_evaluation": res["reached_at"], "seconds": seconds,
-      "variables": {n: {"units": u, "before": float(a), "after": float(b), "lo": float(lo), "hi": float(hi)}
-                    for n, u, a, b, lo, hi in zip(pr.names, pr.units, pr.start, run.z, pr.lo, pr.hi)},
+      "variables": {n: {"units": u, "params": float(v), "before": float(a), "after": float(b), "lo": float(lo),
+                        "hi": float(hi)}
+                    for n, u, v, a, b, lo, hi in zip(pr.names, pr.units, res["set_vector"], pr.start, run.z, pr.lo,
+                                                     pr.hi)},
+      "before_is": "the optimiser's default start: the parameter set's values ('params'), moved where the problem says "
+                   "(the gripper's b to at least B_START)",
       "metrics_before": res["before"], "metrics_after": res["after"],
       "constraints_after": res["constraints_after"], "active_set": res["active"],
-      "objective_before": float(run.history_f[0]), "objective_after": run.f,
+      "objective_before": float(pr.value(pr.start)[0]), "objective_after": run.f,
+      "chosen_start": next((r["start"] for r in res["starts"] if r.get("chosen")), "default"),
       "cam_round_trip_max_rel_err": {k: v["round_trip_max_rel_err"] for k, v in res.get("cams", {}).items()},
   }
 
@@ -39,7 +44,7 @@ def markdown(s: dict) -> str:
            "## Starts", "", "| start | reached | objective | largest g | evaluations | finished by |", "|---|---|---|---|---|---|"]
   lines += [f"| {r['start']} | {'yes' if r['reached'] else 'no'} | {r['objective']:.4g} | {r['max_constraint']:.2g} | "
             f"{r['evaluations']} | {r['method']} |" for r in s["starts"]]
-  if s.get("stiffness_floor"):
+  if s.get("stiffness_floor") and not s["stiffness_floor"]["reachable"]:
     fl = s["stiffness_floor"]
     lines += ["", f"**Target unreachable** where the floor lies above its soft end: the lowest stiffness at the low "
               f"tension that any design in the bounds reaches with every constraint met is {fl['floor']:.1f} N/m "
@@ -47,9 +52,10 @@ def markdown(s: dict) -> str:
               + ", ".join(f"{k} ({v:.3g})" for k, v in fl["binding"].items()) + ")."]
   lines += ["",
            "## Target", "", "```", str(s["target"]), "```", "",
-           "## Design variables", "", "| variable | units | before | after | bounds |", "|---|---|---|---|---|"]
-  lines += [f"| {n} | {v['units']} | {v['before']:.5g} | {v['after']:.5g} | {v['lo']:.3g} - {v['hi']:.3g} |"
-            for n, v in s["variables"].items()]
+           "## Design variables", "", f"The result comes from the {s['chosen_start']} start.", "",
+           "| variable | units | parameter set | start | after | bounds |", "|---|---|---|---|---|---|"]
+  lines += [f"| {n} | {v['units']} | {v['params']:.5g} | {v['before']:.5g} | {v['after']:.5g} | "
+            f"{v['lo']:.3g} - {v['hi']:.3g} |" for n, v in s["variables"].items()]
   lines += ["", "## Metrics", "", "| metric | before | after |", "|---|---|---|"]
   lines += [f"| {k} | {_fmt(s['metrics_before'][k])} | {_fmt(v)} |" for k, v in s["metrics_after"].items()]
   lines += ["", "## Constraints at the optimum (g <= 0 met, relative to the limit)", "", "| constraint | g |", "|---|---|"]

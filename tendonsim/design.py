@@ -33,6 +33,7 @@ FEASIBLE_TOL = 1e-6  # largest constraint value that still counts as met
 # The optimiser keeps each constraint, a target band's included, this far (relative) inside its limit: a design
 # margin, so the optimum sits 1 % inside a binding limit and iterates converging onto a limit count as meeting it.
 MARGIN = 0.01
+TIE = 1e-6  # relative objective difference under which `multi_start` counts two results as one optimum
 RESTORE_ITERATIONS = 30  # most L-BFGS-B iterations of a feasibility restoration inside `solve`
 
 
@@ -59,9 +60,8 @@ class Problem:
   value: Callable  # z -> (f, g (m,)), jitted
   value_and_grad: Callable  # z -> (f, g, df/dz (n,), dg/dz (m, n)), jitted
   reached: Callable  # z -> bool: target met and every constraint met
-  # The solvers minimise f * objective_scale. SLSQP's quasi-Newton model starts from the identity in u: a scale
-  # that makes the objective's curvature O(1) in every direction lets it converge instead of stalling (for a
-  # problem with variables that only its pull towards the start moves, 1 / that pull's weight).
+  # The solvers minimise f * objective_scale: a setting of each problem, measured (SLSQP's quasi-Newton model
+  # starts from the identity in u and its ftol is absolute, so the objective's size decides whether it stalls).
   objective_scale: float = 1.0
 
   def to_unit(self, z):
@@ -102,7 +102,8 @@ class _Counter:
 
   def __init__(self, problem: Problem, with_grad: bool, budget: int | None = None):
     self.problem, self.with_grad, self.budget = problem, with_grad, budget
-    self.cache, self.zs, self.fs, self.gmax = {}, [], [], []
+    self.cache, self.zs, self.fs, self.gmax, self.stage = {}, [], [], [], []
+    self.method = ""  # the solver stage asking, recorded with each point
 
   def __call__(self, u):
     key = np.asarray(u, dtype=np.float64).tobytes()
@@ -118,6 +119,7 @@ class _Counter:
       self.zs.append(z)
       self.fs.append(float(out[0]))
       self.gmax.append(float(np.max(out[1])))
+      self.stage.append(self.method)
     return self.cache[key]
 
   def best(self) -> int:
@@ -184,6 +186,7 @@ class _Result:
 
 def _stage(problem, c, method, u0):
   """One solver from u0 on the shared counter; a spent budget ends it at the best point seen."""
+  c.method = method
   try:
     res = {"SLSQP": _slsqp, "restore": _restore, "trust-constr": _trust_constr}[method](problem, c, u0,
                                                                                        max(c.budget, 2))
@@ -232,10 +235,14 @@ def solve(problem: Problem, budget: int = 200, start=None, restarts: int = 1) ->
     if res.success and reached:
       break
     u = problem.to_unit(c.zs[c.best()]) if c.zs else u
-  last = stages[-1]["method"] if stages else "none"
+  if not c.zs:
+    raise InputError(f"design: no finite model answer at the start {dict(zip(problem.names, problem.from_unit(u).tolist()))}"
+                     f" ({res.message if res is not None else 'no evaluation'})")
+  last = stages[-1]["method"]
   if not (res is not None and res.success and stages[-1]["reached"]):
     best = c.best()
-    res = _Result(x=problem.to_unit(c.zs[best]), message=f"best point seen (evaluation {best + 1}); "
+    last = c.stage[best]  # the stage that evaluated the point returned
+    res = _Result(x=problem.to_unit(c.zs[best]), message=f"best point seen (evaluation {best + 1}, by {last}); "
                   + (res.message if res is not None else ""), success=False)
   name = {"SLSQP": "SLSQP (JAX gradients)", "trust-constr": "trust-constr (JAX gradients)",
           "restore": "feasibility restoration (L-BFGS-B)"}.get(last, last)
@@ -282,8 +289,8 @@ def multi_start(problem: Problem, budget: int, starts: int = 0, seed: int = 0, s
   """`solve` from the problem's start and from `starts` perturbed starts (`perturbed_starts`).
 
   Returns (best run, rows): the best run meets the target where any does,
-  with the lowest objective among those, else has the least largest
-  constraint value; rows: one dict per start (start
+  with the lowest objective among those (within TIE, the earliest start),
+  else has the least largest constraint value; rows: one dict per start (start
   designs by name, reached, objective, largest constraint value, evaluations,
   the solver that finished, its stages)."""
   zs = [problem.start] + list(perturbed_starts(problem, starts, seed, spread)) if starts else [problem.start]
@@ -296,7 +303,14 @@ def multi_start(problem: Problem, budget: int, starts: int = 0, seed: int = 0, s
     rows.append({"start": "default" if i == 0 else f"perturbed {i}", "z0": dict(zip(problem.names, np.asarray(z0).tolist())),
                  "reached": reached, "objective": run.f, "max_constraint": float(np.max(run.g)),
                  "evaluations": run.evaluations, "method": run.method, "stages": list(run.stages)})
-  return min(runs, key=lambda r: r[:4])[4], rows
+  # objectives within TIE (relative) of the best are one optimum reached along other rounding: the earliest start
+  # (the default first) wins, so that the answer does not hang on the last bits
+  top = min(runs, key=lambda r: r[:3])
+  tied = [r for r in runs if r[:2] == top[:2] and r[2] <= top[2] + TIE * abs(top[2])]
+  chosen = min(tied, key=lambda r: r[3])
+  for i, row in enumerate(rows):
+    row["chosen"] = i == chosen[3]
+  return chosen[4], rows
 
 
 def first_reached(problem: Problem, run: Run):

@@ -13,8 +13,9 @@ FD_TOL = 1e-4  # relative agreement of autodiff and central differences at the s
 FD_ABS = 1e-6  # absolute floor, per unit range (f and g are O(1-10); their rounding over a 1e-6 step is ~1e-9)
 KKT_TOL = 1e-2  # stationarity residual |grad f + J_A^T lambda| / |grad f| of a converged design
 GRIPPER_BUDGET = 200
-# Fixed points of the gradient checks, as fractions of each variable's range (documented, not an optimiser's
-# path): interior, off the kinks of the max() rows (no two ends of a row tie there).
+# Fixed points of the gradient checks, as fractions of each variable's range, written here once (the gripper's
+# is the rounded optimum of a 2026-12-22 run, the joint's the box's middle): interior, off the kinks of the
+# max() rows; the checks never take a point from a run.
 GRIPPER_U = np.array([0.17, 0.2, 0.05, 0.34, 0.3, 0.14, 0.27, 0.32, 0.7, 0.76])
 TENSEGRITY_U = np.array([0.45, 0.55, 0.5, 0.5, 0.5])
 
@@ -26,12 +27,33 @@ def gripper_problem():
 
 
 @pytest.fixture(scope="module")
-def gripper_runs(gripper_problem):
-  """The default start, three perturbed starts (seed 0) and the default start moved by 1e-9 (relative)."""
+def gripper_multi(gripper_problem):
+  """`multi_start`: the default start and three perturbed ones (seed 0)."""
+  from tendonsim import design as tdesign
+  return tdesign.multi_start(gripper_problem, GRIPPER_BUDGET, starts=3, seed=0)
+
+
+@pytest.fixture(scope="module")
+def gripper_runs(gripper_problem, gripper_multi):
+  """Each start's run (the default one and three perturbed), then the default start moved by 1e-9 (relative)."""
   from tendonsim import design as tdesign
   pr = gripper_problem
   starts = [pr.start] + list(tdesign.perturbed_starts(pr, 3, seed=0)) + [pr.start * (1 + 1e-9)]
   return [tdesign.solve(pr, GRIPPER_BUDGET, z0) for z0 in starts]
+
+
+def test_gripper_multi_start_rows_and_choice(gripper_problem, gripper_multi):
+  """One row per start, each reached; the chosen run is one of them, the default where the objectives tie."""
+  from tendonsim import design as tdesign
+  best, rows = gripper_multi
+  assert [r["start"] for r in rows] == ["default", "perturbed 1", "perturbed 2", "perturbed 3"]
+  assert all(r["reached"] for r in rows), rows
+  assert sum(r["chosen"] for r in rows) == 1
+  f = np.array([r["objective"] for r in rows])
+  chosen = [r["chosen"] for r in rows].index(True)
+  assert abs(best.f - f[chosen]) <= 1e-15 * max(abs(f[chosen]), 1.0)
+  tied = np.flatnonzero(f <= f.min() * (1 + tdesign.TIE))
+  assert chosen == tied[0], f"objectives {f.tolist()}: the earliest tied start is {tied[0]}, chosen {chosen}"
 
 
 @pytest.fixture(scope="module")
@@ -75,7 +97,7 @@ def _check_outcome(pr, run, constraints_at):
   g = constraints_at(run.z)
   assert np.max(g) <= tdesign.FEASIBLE_TOL, f"a constraint is violated: largest g {np.max(g):.3g}"
   assert np.all(np.isfinite(run.z)) and np.isfinite(run.f), "the design holds a non-finite number"
-  assert run.f < run.history_f[0], f"objective not lowered: {run.history_f[0]:.4g} -> {run.f:.4g}"
+  assert run.f < 0.01 * run.history_f[0], f"objective not lowered 100-fold: {run.history_f[0]:.4g} -> {run.f:.4g}"
   if run.stages[-1]["method"] == "SLSQP" and "successfully" in run.stages[-1]["message"]:
     kkt = tdesign.stationarity(pr, run.z)
     assert kkt["residual"] <= KKT_TOL, f"not stationary: KKT residual {kkt['residual']:.3g} > {KKT_TOL}"
@@ -197,15 +219,29 @@ def test_solve_falls_back_where_slsqp_fails(monkeypatch):
 
 
 def test_solve_keeps_the_best_point_when_the_budget_ends():
-  """With a budget too small to converge, solve returns the best point seen (feasible, lowest objective),
-  within the budget, never a non-finite number."""
+  """With a budget too small to converge (from the feasible x = 0.95), solve returns the best point seen
+  (feasible, lowest objective), within the budget, never a non-finite number."""
+  import dataclasses
   from tendonsim import design as tdesign
-  pr = _toy_problem()
+  pr = dataclasses.replace(_toy_problem(), start=np.array([0.95]))
   run = tdesign.solve(pr, 3)
   assert run.evaluations <= 3 and np.all(np.isfinite(run.z))
   feasible = run.history_gmax <= tdesign.FEASIBLE_TOL
-  if feasible.any():
-    assert run.f <= np.min(run.history_f[feasible]) + 1e-15
+  assert feasible[0], "the start is feasible"
+  assert run.f <= np.min(run.history_f[feasible]) + 1e-15 and run.g[0] <= tdesign.FEASIBLE_TOL
+
+
+def test_solve_says_so_where_the_start_is_not_finite():
+  """A problem whose answer at the start is NaN gives a one-line InputError naming the start, not a traceback."""
+  import dataclasses
+  import jax.numpy as jnp
+  from tendonsim import design as tdesign
+  from tendonsim.errors import InputError
+  pr = _toy_problem()
+  nan = lambda z: (jnp.nan * z[0], jnp.stack([z[0]]), jnp.stack([jnp.nan]), jnp.ones((1, 1)))
+  pr = dataclasses.replace(pr, value_and_grad=nan)
+  with pytest.raises(InputError, match="no finite model answer"):
+    tdesign.solve(pr, 10)
 
 
 @pytest.fixture(scope="module")
