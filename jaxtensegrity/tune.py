@@ -108,15 +108,35 @@ def _mean_ok(loss, ok) -> float:
   return float(jnp.sum(jnp.where(ok, loss, 0.0)) / jnp.maximum(jnp.sum(ok), 1))
 
 
+GRADIENT_MODES = ("forward", "reverse")
+
+
+def value_and_grad(f, mode: str = "forward"):
+  """(z, s) -> ((loss, aux), d loss / dz) of f(z, s) -> (loss, aux). "forward": `jax.jacfwd`, one tangent per
+  log-gain, nothing stored (measured on the 12 s loop at 16 scenarios: 6.4 s against 12.7-18.9 s for reverse mode
+  on an H100, 15.0 s against 23.7 s on the 2-core CPU; docs/results.md); "reverse": `jax.value_and_grad` through
+  f as it checkpoints itself."""
+  if mode == "reverse":
+    return jax.value_and_grad(f, has_aux=True)
+  if mode != "forward":
+    raise ValueError(f"gradient mode: {mode!r} is not one of {GRADIENT_MODES}")
+
+  def vg(z, s):
+    g, out = jax.jacfwd(lambda zz: (lambda o: (o[0], o))(f(zz, s)), has_aux=True)(z)
+    return out, g
+  return vg
+
+
 def tune_gradient(setup: control.ControlSetup, train, gains0, *, steps, batch, lr, seed, horizon,
                   clip: float = 1e3, friction_velocity: float = GRADIENT_FRICTION_VELOCITY, perturb_names=(),
-                  progress=None):
+                  progress=None, mode: str = "forward"):
   """Adam on the log-gains over `steps` random minibatches of `batch` training scenarios (`tendonsim.tuning.descend`,
   per-scenario gradients of norm >= clip dropped), the gradient taken through `smoothed_setup(setup,
-  friction_velocity)` (0: through the plant itself). Returns (gains, history)."""
+  friction_velocity)` (0: through the plant itself), by `mode` (`value_and_grad`). Returns (gains, history)."""
   sg = smoothed_setup(setup, friction_velocity)
-  per = jax.jit(jax.vmap(jax.value_and_grad(lambda z, s: scenario_loss(z, sg, s, horizon, perturb_names=perturb_names),
-                                            has_aux=True), in_axes=(None, 0)))
+  remat = "period" if mode == "reverse" else "none"  # forward mode stores nothing to recompute
+  per = jax.jit(jax.vmap(value_and_grad(lambda z, s: scenario_loss(z, sg, s, horizon, perturb_names=perturb_names,
+                                                                   remat=remat), mode), in_axes=(None, 0)))
 
   def value_and_grads(z, idx):
     (loss, ok), g = per(z, _batch(train, idx))
