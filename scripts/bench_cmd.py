@@ -8,7 +8,7 @@ included; `<package>.benchmark.stepper`) for `--steps` steps in one vmapped,
 jitted scan, compiled ahead of time without the persistent compilation cache
 (compile_s is a cold compile), timed on its second call. forces_share: the
 share of the step's time the custom forces take, 1 - t(step without them) /
-t(step). With --impl both: one_step_state_diff and max_state_diff, the
+t(step) (forces_share_cpu: the same from the process's CPU time). With --impl both: one_step_state_diff and max_state_diff, the
 largest qpos/qvel/act difference between the two after one step from the
 same worlds and after the run (a state that amplifies rounding, as the
 joint's stick-slip does, grows the second from the first). --baseline rollout adds MuJoCo's C
@@ -70,6 +70,7 @@ def run(args) -> int:
     _, rigid = bench.step_rate(bare, d0, args.worlds, args.steps, args.seed)
     rows[impl]["rigid_body_steps_per_s"] = rigid["steps_per_s"]
     rows[impl]["forces_share"] = 1.0 - rigid["seconds"] / rows[impl]["seconds"]
+    rows[impl]["forces_share_cpu"] = 1.0 - rigid["cpu_seconds"] / rows[impl]["cpu_seconds"]
     print(f"{impl:5s} {rows[impl]['steps_per_s']:.4g} world-steps/s (compile {rows[impl]['compile_s']:.1f} s), "
           f"custom forces {100 * rows[impl]['forces_share']:.0f} % of the step")
   doc = {"mechanism": args.mechanism, "params": name, "batch": args.worlds, "steps": args.steps, "dtype": args.dtype,
@@ -77,6 +78,7 @@ def run(args) -> int:
          "commit": frontend.git_commit(), "date": datetime.date.today().isoformat(), "impls": rows}
   if len(impls) == 2:
     doc["speedup_lean_over_mjx"] = rows["lean"]["steps_per_s"] / rows["mjx"]["steps_per_s"]
+    doc["speedup_lean_over_mjx_cpu_time"] = rows["mjx"]["cpu_seconds"] / rows["lean"]["cpu_seconds"]
     doc["max_state_diff"] = bench.state_difference(finals["lean"], finals["mjx"])
     doc["one_step_state_diff"] = bench.one_step_difference(steps["lean"], steps["mjx"], d0, args.worlds, args.seed)
     print(f"lean / mjx: {doc['speedup_lean_over_mjx']:.2f}x, largest state difference after one step "

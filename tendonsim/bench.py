@@ -83,17 +83,18 @@ def one_step_difference(step_a, step_b, d0, batch: int, seed: int = 0) -> float:
 
 def step_rate(step, d0, batch: int, steps: int, seed: int = 0):
   """(final data, row) of `batch` worlds (`worlds`) stepped `steps` times by one vmapped step in a jitted scan:
-  compiled ahead of time (compile_s), then timed on its second call (seconds, steps_per_s)."""
+  compiled ahead of time (compile_s), then timed on its second call (seconds, steps_per_s; cpu_seconds, this
+  process's CPU time over all its threads, which other jobs on a shared machine disturb less than the wall time)."""
   worlds_ = worlds(d0, batch, seed)
   run = jax.jit(lambda ds: jax.lax.scan(lambda dd, _: (jax.vmap(step)(dd), None), ds, None, length=steps)[0])
   t0 = time.perf_counter()
   compiled = run.lower(worlds_).compile()
   compile_s = time.perf_counter() - t0
   jax.block_until_ready(compiled(worlds_))
-  t0 = time.perf_counter()
+  t0, c0 = time.perf_counter(), time.process_time()
   out = jax.block_until_ready(compiled(worlds_))
-  dt = time.perf_counter() - t0
-  return out, {"batch": batch, "steps": steps, "compile_s": compile_s, "seconds": dt,
+  dt, cpu = time.perf_counter() - t0, time.process_time() - c0
+  return out, {"batch": batch, "steps": steps, "compile_s": compile_s, "seconds": dt, "cpu_seconds": cpu,
                "steps_per_s": batch * steps / dt}
 
 
