@@ -15,7 +15,8 @@ from tendonsim.errors import InputError
 CFG = nets.NetConfig(in_dim=3, out_dim=3, hidden=32, layers=3, activation="tanh", name="smooth")
 FIT = dict(epochs=40, batch_size=32, lr=1e-2, seed=3)
 HELD_OUT_RMSE = 0.08  # physical units; outputs span about [-3, 3] and the mean predictor scores 0.8 here
-FD_RTOL = 1e-7  # central difference, h = 1e-6, float64 (observed 2e-9)
+FD_RTOL = 1e-7  # central differences in float64 at FD_STEPS agree with each other and with autodiff to this
+FD_STEPS = (1e-6, 2e-6)  # step study: truncation ~h^2 and rounding ~1e-16/h both far below FD_RTOL at either step
 
 
 def _data(n=400, seed=0):
@@ -39,8 +40,13 @@ def trained():
 def test_fit_reduces_loss_and_generalises(trained):
   model, h, x, y = trained
   assert len(h["train_loss"]) == FIT["epochs"] and h["n_val"] == 40
-  assert h["train_loss"][-1] < 0.05 * h["train_loss"][0], f"train loss {h['train_loss'][0]} -> {h['train_loss'][-1]}"
+  # judged by the trained weights, not by the epoch losses on the way: the training rows' error below the held-out
+  # bound, and below the same network's error at its initial weights (seed 0)
   val = np.asarray(h["val_indices"])
+  tr = np.setdiff1d(np.arange(len(x)), val)
+  fit_err, start_err = (train.evaluate(m, x[tr], y[tr])["rmse"] for m in (model, nets.make(CFG, x, y, seed=0)))
+  assert fit_err < HELD_OUT_RMSE and fit_err < start_err, \
+      f"training-row RMSE {fit_err:.4f} after {FIT['epochs']} epochs, {start_err:.4f} at the initial weights"
   err = train.evaluate(model, x[val], y[val])
   baseline = float(np.sqrt(np.mean((y[val] - y.mean(0)) ** 2)))
   assert err["rmse"] < HELD_OUT_RMSE, f"held-out RMSE {err['rmse']:.4f} (mean predictor {baseline:.3f})"
@@ -177,7 +183,10 @@ def test_constant_feature_gives_finite_output():
 
 
 def test_split_apply_matches_model_and_fd_gradient(trained):
-  model, _, x, _ = trained
+  """The functional view equals the module; its gradient is checked at a fixed point, the initial weights of seed 0
+  (not at the trained ones, which move with the training's rounding)."""
+  _, _, x, y = trained
+  model = nets.make(CFG, x, y, seed=0)
   apply, params, rest = nets.split(model)
   xb = x[:10].reshape(2, 5, 3)
   np.testing.assert_array_equal(np.asarray(apply(params, rest, xb)), np.asarray(model(xb)))
@@ -189,7 +198,7 @@ def test_split_apply_matches_model_and_fd_gradient(trained):
   w = jnp.asarray(np.random.default_rng(2).normal(size=(10, 3)))
   loss = lambda p: jnp.sum(w * apply(p, rest, x[:10]) ** 2)
   g = jax.grad(loss)(params)
-  h, (i, j) = 1e-6, (3, 4)
+  i, j = 3, 4
   kernel = params["hidden"][1]["kernel"][...]
 
   def at(delta):
@@ -197,9 +206,10 @@ def test_split_apply_matches_model_and_fd_gradient(trained):
     p["hidden"][1]["kernel"][...] = kernel.at[i, j].add(delta)
     return float(loss(p))
 
-  fd = (at(h) - at(-h)) / (2 * h)
-  np.testing.assert_allclose(float(g["hidden"][1]["kernel"][...][i, j]), fd, rtol=FD_RTOL,
-                             err_msg="d loss / d hidden[1].kernel[3, 4]")
+  fd = [(at(h) - at(-h)) / (2 * h) for h in FD_STEPS]
+  np.testing.assert_allclose(fd[0], fd[1], rtol=FD_RTOL, err_msg=f"central differences at steps {FD_STEPS} disagree")
+  np.testing.assert_allclose(float(g["hidden"][1]["kernel"][...][i, j]), fd[0], rtol=FD_RTOL,
+                             err_msg=f"d loss / d hidden[1].kernel[3, 4]: autodiff vs central FD, step {FD_STEPS[0]}")
 
 
 def test_config_round_trip_and_validation():

@@ -75,9 +75,15 @@ def test_lm_compiled_loop_and_stepped_fit_agree():
   z_loop, h_loop = fit.levenberg_marquardt(_loop_residual, z0, iterations=40)
   seen = []
   z_step, h_step = fit.levenberg_marquardt(_loop_residual, z0, iterations=40, callback=lambda k, z, c: seen.append(c))
-  np.testing.assert_allclose(np.asarray(z_step), np.asarray(z_loop), rtol=1e-12, err_msg="the same iterates")
-  np.testing.assert_allclose(h_step, h_loop, rtol=1e-12, err_msg="the same cost history")
-  assert all(b < a for a, b in zip(h_loop, h_loop[1:])), "the cost falls at every accepted step"
+  # Both are judged by where they end, not by the way there: near the optimum a step's acceptance and the tol stop
+  # turn on cost changes at the rounding level, which two compiled programs may round apart (another CPU, another
+  # thread count), so the number of accepted steps is no property of the method.
+  np.testing.assert_allclose(np.asarray(z_step), np.asarray(z_loop), rtol=1e-12, err_msg="the same optimum")
+  np.testing.assert_allclose(h_step[-1], h_loop[-1], rtol=1e-12, atol=1e-24, err_msg="the same cost at the optimum")
+  np.testing.assert_allclose(h_step[:2], h_loop[:2], rtol=1e-10,
+                             err_msg="the start's cost and the first accepted step's: the same arithmetic")
+  for h in (h_loop, h_step):
+    assert all(b < a for a, b in zip(h, h[1:])), f"the cost falls at every accepted step: {h}"
   ref = scipy.optimize.least_squares(lambda z: np.asarray(_loop_residual(jnp.asarray(z))), np.ones(3),
                                      xtol=1e-15, ftol=1e-15, gtol=1e-15)
   np.testing.assert_allclose(np.asarray(z_loop), ref.x, rtol=1e-7, err_msg="LM vs SciPy's least-squares optimum")
