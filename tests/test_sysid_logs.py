@@ -129,9 +129,16 @@ def test_interrupted_fit_keeps_last_good_file_and_resumes(tmp_path, monkeypatch,
   monkeypatch.setattr(fit, "levenberg_marquardt", interrupted)
   args = ["sysid", "--mechanism", "gripper", *paths, "--fit", "spring_a,spring_b", "--out", out, "--no-progress"]
   assert cli.main(args) == 130, "Ctrl-C ends with 130"
-  p_mid = gparams.load(out)  # the last good parameters, complete and valid
+  gparams.load(out)  # the last good parameters, complete and valid (load validates)
   monkeypatch.setattr(fit, "levenberg_marquardt", real)
   assert cli.main(args[:-3] + ["--init", out, "--out", out, "--no-progress"]) == 0, "resume from the saved file"
   p_end = gparams.load(out)
-  assert float(p_end.spring_a) != float(p_mid.spring_a), "the resumed fit moved on"
   assert abs(float(p_end.spring_a) - 2e4) / 2e4 < 0.02, "design a recovered from design-set logs"
+  # the resumed fit ends where an uninterrupted one does (not judged by how far it got before the interrupt, a point
+  # on the way): the same values to a thousandth of their 95 % intervals
+  ref = str(tmp_path / "straight.json")
+  assert cli.main(args[:-3] + ["--out", ref, "--no-progress"]) == 0
+  p_ref, ci = gparams.load(ref), json.load(open(ref + ".fit.json"))["ci95"]
+  for name, half in zip(("spring_a", "spring_b"), ci):
+    a, b = float(getattr(p_end, name)), float(getattr(p_ref, name))
+    assert abs(a - b) <= 1e-3 * half, f"{name}: resumed {a:.9g}, uninterrupted {b:.9g} (95 % interval +- {half:.3g})"
