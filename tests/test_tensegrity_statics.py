@@ -85,12 +85,20 @@ def implicit_gradients(design):
     eq = statics.equilibrium(p, motor, f_ext=load, slide=slide)
     return statics.holder_position(p, eq)[0] * 1e3 + eq.tension[0]  # mm + N: pose and tension both checked
 
-  one = jnp.ones(len(GRAD_FIELDS))
+  one, n = jnp.ones(len(GRAD_FIELDS)), len(GRAD_FIELDS)
   g = np.asarray(jax.jit(jax.grad(out))(one))
-  h = 1e-4
-  steps = jnp.concatenate([one + h * jnp.eye(len(GRAD_FIELDS)), one - h * jnp.eye(len(GRAD_FIELDS))])
-  f = np.asarray(jax.jit(jax.vmap(out))(steps))
-  return g, (f[:len(GRAD_FIELDS)] - f[len(GRAD_FIELDS):]) / (2 * h)
+  eye = jnp.eye(n)
+  steps = jnp.concatenate([one + h * eye for h in FD_STEPS] + [one - h * eye for h in FD_STEPS])
+  f = np.asarray(jax.jit(jax.vmap(out))(steps)).reshape(2, len(FD_STEPS), n)  # one compile for every step
+  return g, (f[0] - f[1]) / (2 * np.asarray(FD_STEPS)[:, None])  # (steps, fields)
+
+
+# Central differences in the fields' scales at the point above (the design set, 3 N pretension, that load and
+# slide). Step study: the statics are Newton-converged to 1e-13 N, so truncation ~h^2 dominates down to ~1e-6;
+# FD at both steps must agree to FD_RTOL before either is compared with the implicit gradient (measured 2026-12-22:
+# the two steps agree to 6e-8, the implicit gradient and FD at 1e-4 to 2e-8, relative).
+FD_STEPS = (1e-4, 2e-4)
+FD_RTOL = 1e-5
 
 
 @pytest.mark.parametrize("field", GRAD_FIELDS)
@@ -98,8 +106,10 @@ def test_implicit_gradient_matches_central_differences(implicit_gradients, field
   """d(holder x under load)/d(scale of field) by custom_root vs central finite differences."""
   grad, fd = implicit_gradients
   i = GRAD_FIELDS.index(field)
-  g, d = float(grad[i]), float(fd[i])
-  assert abs(g - d) <= 1e-5 * max(abs(d), 1e-3), f"d/d{field}: implicit {g:.10g} vs central FD {d:.10g}"
+  g, (d, d2) = float(grad[i]), (float(v) for v in fd[:, i])
+  assert abs(d - d2) <= FD_RTOL * max(abs(d), 1e-3), f"d/d{field}: central FD at steps {FD_STEPS}: {d:.10g} vs {d2:.10g}"
+  assert abs(g - d) <= FD_RTOL * max(abs(d), 1e-3), \
+      f"d/d{field}: implicit {g:.10g} vs central FD {d:.10g} (step {FD_STEPS[0]})"
 
 
 @pytest.mark.slow
