@@ -213,10 +213,15 @@ def short_g4(gp):
 
   f = jax.jit(final_force)
   grad = np.asarray(jax.jit(jax.grad(final_force))(jnp.zeros(5)))
-  h = 1e-5  # the bristle frictions' stick-slip corners make 1e-4 truncate at 4e-5 (spring_c); 1e-5 agrees to 1e-8
   eye = np.eye(5)
-  fd = np.array([(float(f(h * eye[i])) - float(f(-h * eye[i]))) / (2 * h) for i in range(5)])
-  return dict(zip(names, zip(grad, fd))), float(f(jnp.zeros(5)))
+  fd = np.array([[(float(f(h * eye[i])) - float(f(-h * eye[i]))) / (2 * h) for i in range(5)] for h in G4_FD_STEPS])
+  return dict(zip(names, zip(grad, fd.T))), float(f(jnp.zeros(5)))
+
+
+# Step study of the central differences at t = 0 (the point above): the bristle frictions' stick-slip corners make
+# 1e-4 truncate at 4e-5 (spring_c); at 1e-5 and 2e-5 FD agree with each other and with reverse mode to ~1e-8.
+G4_FD_STEPS = (1e-5, 2e-5)
+G4_RTOL = 1e-5
 
 
 @pytest.mark.slow
@@ -224,9 +229,12 @@ def short_g4(gp):
 def test_g4_gradient_matches_central_differences(short_g4, name):
   """Reverse-mode gradient of G4's contact force through the scanned closed loop vs central FD (float64)."""
   results, f0 = short_g4
-  g, fd = results[name]
+  g, (fd, fd2) = results[name]
   assert f0 > 0.1, "the short G4 run must be in contact"
-  assert abs(g - fd) <= 1e-5 * max(abs(fd), 1e-6) + 1e-9, f"d(contact force)/d{name}: reverse mode {g:.10g} vs FD {fd:.10g}"
+  tol = lambda d: G4_RTOL * max(abs(d), 1e-6) + 1e-9
+  assert abs(fd - fd2) <= tol(fd), f"d(contact force)/d{name}: central FD at steps {G4_FD_STEPS}: {fd:.10g} vs {fd2:.10g}"
+  assert abs(g - fd) <= tol(fd), \
+      f"d(contact force)/d{name}: reverse mode {g:.10g} vs FD {fd:.10g} (step {G4_FD_STEPS[0]})"
 
 
 def _cases():

@@ -91,10 +91,17 @@ def test_friction_and_contact_gradients_match_central_differences(cal):
     return jnp.sum(d.qpos[4:] * jnp.array([3.0, 1.0, 0.05])) * 1e3 + jnp.sum(d.act[3:] * 1e3)
 
   grad = np.asarray(jax.jit(jax.grad(loss))(jnp.zeros(len(names))))
-  f = jax.jit(loss)
-  h = 1e-6
+  f = jax.jit(jax.vmap(loss))  # every FD point in one call: one compile
   eye = np.eye(len(names))
-  fd = np.array([(float(f(h * eye[i])) - float(f(-h * eye[i]))) / (2 * h) for i in range(len(names))])
+  pts = np.concatenate([s * h * eye for h in FD_STEPS for s in (1.0, -1.0)])
+  v = np.asarray(f(jnp.asarray(pts))).reshape(len(FD_STEPS), 2, len(names))
+  fd = (v[:, 0] - v[:, 1]) / (2 * np.asarray(FD_STEPS)[:, None])  # (steps, names)
   assert np.all(scale > 0)
-  np.testing.assert_allclose(grad, fd, rtol=2e-5, atol=1e-7 * np.max(np.abs(fd)),
-                             err_msg=f"reverse mode vs FD for {names}")
+  tol = dict(rtol=2e-5, atol=1e-7 * np.max(np.abs(fd[0])))
+  np.testing.assert_allclose(fd[1], fd[0], **tol, err_msg=f"central FD at steps {FD_STEPS} disagree for {names}")
+  np.testing.assert_allclose(grad, fd[0], **tol, err_msg=f"reverse mode vs FD (step {FD_STEPS[0]}) for {names}")
+
+
+# Central differences in the relative parameter changes t at t = 0 (the state above). Step study: FD at both steps
+# must agree before either is compared with reverse mode.
+FD_STEPS = (1e-6, 2e-6)

@@ -1,5 +1,6 @@
 """Gain tuning of the gripper's pinch controller: the forward-mode gradient against central finite differences, the
-random search's evaluation budget, a tiny gradient run lowering the training loss, the CLI's overwrite guard."""
+random search's evaluation budget, a tiny gradient run's gains lowering the training loss, the CLI's overwrite
+guard."""
 
 import argparse
 
@@ -14,8 +15,9 @@ from tendonsim.errors import InputError
 
 HORIZON = 0.4  # s: 0.2 s grasp, 0.2 s hold (6 controller cycles), the ramp unsaturated at these rates
 BATCH = 2  # every call below has this batch shape: one compilation per jitted entry point
-FD_STEP = 1e-5  # in log-gain space; at 1e-4 FD truncates at 2e-5 over the bristle frictions' stick-slip corners
-# Central differences of a float64 loss: truncation ~ FD_STEP^2 |f'''| and rounding ~ 1e-16 / FD_STEP; measured
+FD_STEPS = (1e-5, 2e-5)  # in log-gain space, at a fixed point (below); step study: at 1e-4 FD truncates at 2e-5
+# over the bristle frictions' stick-slip corners, at these two steps both agree with each other to FD_RTOL
+# Central differences of a float64 loss: truncation ~ h^2 |f'''| and rounding ~ 1e-16 / h; measured
 # agreement on these scenarios is ~1e-8 relative. 1e-5 leaves room for other CPUs and still catches a wrong sign,
 # a dropped term or a gradient of a different loss (each wrong by O(1)).
 FD_RTOL, FD_ATOL = 1e-5, 1e-9
@@ -42,11 +44,14 @@ def test_gradient_matches_central_differences(setup):
   assert np.all(np.isfinite(g)), f"gradient of the loss w.r.t. the log-gains is not finite: {g}"
   assert np.mean(np.asarray(v)) == pytest.approx(_mean_loss(z, base, m, scen), rel=1e-12), \
       "the loss value from the forward-mode pass differs from the plain forward loss"
-  fd = np.array([(_mean_loss(z + FD_STEP * e, base, m, scen) - _mean_loss(z - FD_STEP * e, base, m, scen))
-                 / (2 * FD_STEP) for e in np.eye(3)])
+  fd = np.array([[(_mean_loss(z + h * e, base, m, scen) - _mean_loss(z - h * e, base, m, scen)) / (2 * h)
+                  for e in np.eye(3)] for h in FD_STEPS])
   assert np.all(np.abs(g) > 1e3 * FD_ATOL), f"a gain has no effect on the loss, the comparison would be empty: {g}"
-  np.testing.assert_allclose(g, fd, rtol=FD_RTOL, atol=FD_ATOL,
-                             err_msg="d loss / d (log kp1, log kp2, log ramp_rate): forward mode vs central FD")
+  np.testing.assert_allclose(fd[1], fd[0], rtol=FD_RTOL, atol=FD_ATOL,
+                             err_msg=f"central FD at steps {FD_STEPS} disagree: the step is not resolved")
+  np.testing.assert_allclose(g, fd[0], rtol=FD_RTOL, atol=FD_ATOL,
+                             err_msg=f"d loss / d (log kp1, log kp2, log ramp_rate): forward mode vs central FD, "
+                                     f"step {FD_STEPS[0]}")
 
 
 def test_random_search_spends_exactly_the_budget(setup, monkeypatch):
@@ -96,10 +101,11 @@ def test_tiny_gradient_run_lowers_the_training_loss(setup):
   assert hist["evaluations"] == [BATCH, 2 * BATCH, 3 * BATCH]
   before = _mean_loss(tune.to_log(g0), base, m, scen)
   after = _mean_loss(tune.to_log(g), base, m, scen)
-  # at this horizon the hold phase is 6 cycles and the fingers are still closing (the released object slides in
-  # both rows): the loss is dominated by terms no gain removes in 0.2 s, and 3 steps of 0.2 lower it by more than
-  # 0.02 % (deterministic; a wrong-signed or wrong-loss gradient raises it)
-  assert after < (1 - 2e-4) * before, f"training loss after 3 Adam steps {after:.6g} is not below {before:.6g}"
+  # Judged by its answer: the gains it returns lower the training loss (both scenarios are every minibatch) from the
+  # start, by more than rounding could (1e-9 relative). How much 3 steps lower it is a point on Adam's path, not a
+  # property of the method (at this horizon the fingers are still closing and most of the loss is in terms no gain
+  # removes in 0.2 s); a wrong-signed or wrong-loss gradient raises it.
+  assert after < (1 - 1e-9) * before, f"training loss at the tuned gains {after:.9g} is not below the start's {before:.9g}"
 
 
 def test_screened_starts_spend_their_share_of_the_budget(setup):

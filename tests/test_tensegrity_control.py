@@ -142,33 +142,39 @@ def at_preload(setup, tension0=4.0):
   return setup.replace(d0=d0, sm=setup.sm.replace(tension0=jnp.asarray(tension0), slider0=d0.act))
 
 
+def _stiffness_loss(setup, eps, gains):
+  """A 1 s closed loop of `setup` under a 2 Hz, 4 mm disturbance with `gains`, the compensator's output kernel
+  scaled by (1 + eps) (a constant force offset, the bias, cancels in Eq. (1)'s deltas): the relative error of the
+  two loading half cycles' stiffness against the target, and the record."""
+  prm, rest = setup.nets["comp"]
+  is_out_kernel = lambda path: "'out'" in str(path) and "kernel" in str(path)
+  prm = jax.tree_util.tree_map_with_path(lambda path, x: x * (1.0 + eps) if is_out_kernel(path) else x, prm)
+  s = setup.replace(nets={"pose": setup.nets["pose"], "comp": (prm, rest)}, gains=gains)
+  _, rec = control.closed_loop(s, control.t3_disturbance(0.004, 2.0), jnp.array([300.0]), jax.random.PRNGKey(0),
+                               segment=1.0, n_periods=20)
+  k, kt, valid = control.cycle_stiffness(rec, 2.0, 2)
+  return jnp.sum(jnp.where(valid, ((k - kt) / kt) ** 2, 0.0)), rec
+
+
 @pytest.fixture(scope="module")
 def short_loop(base_setup):
-  """A 1 s closed loop under a 2 Hz, 4 mm disturbance, with a 10-sample window; the loss is the relative
-  error of the two loading half cycles' stiffness against the target."""
-  cfg = control.LoopConfig(window=10, quantize=False)  # ADC rounding has no derivative; FD would see its steps
-  setup = at_preload(base_setup.replace(cfg=cfg))
-  setup = setup.replace(gains=setup.gains.replace(ki=jnp.asarray(0.3)))
-  nets = setup.nets
-  dist = control.t3_disturbance(0.004, 2.0)
-
-  def loss(eps):
-    prm, rest = nets["comp"]
-    # scale the output layer's kernel by (1 + eps): a constant force offset (the bias) cancels in Eq. (1)'s deltas
-    is_out_kernel = lambda path: "'out'" in str(path) and "kernel" in str(path)
-    prm = jax.tree_util.tree_map_with_path(lambda path, x: x * (1.0 + eps) if is_out_kernel(path) else x, prm)
-    n2 = {"pose": nets["pose"], "comp": (prm, rest)}
-    _, rec = control.closed_loop(setup.replace(nets=n2), dist, jnp.array([300.0]), jax.random.PRNGKey(0),
-                                 segment=1.0, n_periods=20)
-    k, kt, valid = control.cycle_stiffness(rec, 2.0, 2)
-    return jnp.sum(jnp.where(valid, ((k - kt) / kt) ** 2, 0.0)), rec
-  return jax.jit(loss), nets
+  """`_stiffness_loss` compiled once with the set-up, eps and the gains as arguments (value, and the gradient with
+  respect to eps and the gains), for two set-ups that differ only in array values: the plant itself and
+  `tune.smoothed_setup`'s. A 10-sample window; no ADC rounding (it has no derivative; FD would see its steps)."""
+  from jaxtensegrity import tune
+  setup = base_setup.replace(cfg=control.LoopConfig(window=10, quantize=False))
+  plain = at_preload(setup)
+  plain = plain.replace(gains=plain.gains.replace(ki=jnp.asarray(0.3)))
+  smooth = at_preload(tune.smoothed_setup(setup))
+  value = jax.jit(_stiffness_loss)
+  grad = jax.jit(jax.grad(lambda s, e, g: _stiffness_loss(s, e, g)[0], argnums=(1, 2)))
+  return value, grad, plain, smooth
 
 
 @pytest.mark.slow
 def test_closed_loop_runs_finite_and_excites_the_estimator(short_loop):
-  loss, nets = short_loop
-  val, rec = loss(jnp.zeros(()))
+  value, _, plain, _ = short_loop
+  val, rec = value(plain, jnp.zeros(()), plain.gains)
   assert np.isfinite(float(val))
   assert np.all(np.isfinite(np.asarray(rec.force)))
   assert float(np.max(rec.trust)) > 0.5, "the 4 mm disturbance must excite the K_hat window"
@@ -203,16 +209,20 @@ def test_period_averaged_tensions_track_the_arm_force_better(base_setup):
 
 @pytest.mark.slow
 def test_closed_loop_gradient_matches_central_differences(short_loop):
-  loss, _ = short_loop
+  value, grad, plain, _ = short_loop
   e0 = jnp.zeros(())
-  g = float(jax.jit(jax.grad(lambda e: loss(e)[0]))(e0))
+  loss = lambda e: value(plain, e, plain.gains)
+  g = float(grad(plain, e0, plain.gains)[0])
   assert np.isfinite(g), "closed-loop gradient is not finite"
-  # relative change of the compensator's output kernel. On the calibrated plant FD's truncation is 3.7e-3 of the
-  # gradient at 1e-4 and 3.8e-4 at 1e-5; below 3e-6 the loop's stick-slip rounding takes over (1e-2 at 3e-6)
-  h = 1e-5
-  fd = (float(loss(e0 + h)[0]) - float(loss(e0 - h)[0])) / (2 * h)
+  # eps: relative change of the compensator's output kernel, at the fixed point eps = 0. Step study (calibrated plant):
+  # FD's truncation is 3.7e-3 of the gradient at 1e-4 and 3.8e-4 at 1e-5; below 3e-6 the loop's stick-slip rounding
+  # takes over (1e-2 at 3e-6). FD at both steps must agree before either is compared with the gradient.
+  steps = (1e-5, 2e-5)
+  fd, fd2 = ((float(loss(e0 + h)[0]) - float(loss(e0 - h)[0])) / (2 * h) for h in steps)
   assert abs(fd) > 1e-6, f"the loss must respond to the compensator (central FD {fd:.3e})"
-  assert abs(g - fd) <= 1e-3 * abs(fd) + 1e-8, f"d loss / d eps {g:.6e} vs central FD {fd:.6e}"
+  tol = 1e-3 * abs(fd) + 1e-8
+  assert abs(fd - fd2) <= tol, f"central FD at steps {steps}: {fd:.6e} vs {fd2:.6e}"
+  assert abs(g - fd) <= tol, f"d loss / d eps {g:.6e} vs central FD {fd:.6e} (step {steps[0]})"
 
 
 @pytest.mark.slow
@@ -244,28 +254,24 @@ def test_tension_quantisation_passes_gradients_straight_through(calibrated):
 
 
 @pytest.mark.slow
-def test_gain_gradient_through_the_smoothed_plant_matches_central_differences(base_setup):
+def test_gain_gradient_through_the_smoothed_plant_matches_central_differences(short_loop):
   """`tune.smoothed`: the exact gradient of a 1 s closed-loop stiffness loss w.r.t. the log-gains, through the
   whole loop (no truncation), against central differences on the same smoothed plant."""
   from jaxtensegrity import tune
-  setup = base_setup.replace(cfg=control.LoopConfig(window=10, quantize=False))
-  setup = at_preload(tune.smoothed_setup(setup))
-  dist = control.t3_disturbance(0.004, 2.0)
+  value, grad, _, smooth = short_loop
   z0 = tune.to_log(control.default_gains().replace(ki=jnp.asarray(0.3)))
-
-  def loss(z):
-    _, rec = control.closed_loop(setup.replace(gains=tune.from_log(z)), dist, jnp.array([300.0]),
-                                 jax.random.PRNGKey(0), segment=1.0, n_periods=20)
-    k, kt, valid = control.cycle_stiffness(rec, 2.0, 2)
-    return jnp.sum(jnp.where(valid, ((k - kt) / kt) ** 2, 0.0))
-  f = jax.jit(loss)
-  g = np.asarray(jax.jit(jax.grad(loss))(z0))
+  f = lambda z: float(value(smooth, jnp.zeros(()), tune.from_log(z))[0])
+  dg = grad(smooth, jnp.zeros(()), tune.from_log(z0))[1]  # d loss / d gains; the log-gains' by the chain rule
+  g = np.array([float(getattr(dg, n)) for n in tune.NAMES]) * np.exp(np.asarray(z0))
   assert np.all(np.isfinite(g)), g
-  h = 1e-4
-  fd = np.array([(float(f(z0.at[i].add(h))) - float(f(z0.at[i].add(-h)))) / (2 * h) for i in (0, 2)])
-  assert np.max(np.abs(fd)) > 1e-6, f"the loss must respond to ki and the bandwidth (FD {fd})"
-  np.testing.assert_allclose(g[[0, 2]], fd, rtol=1e-3, atol=1e-7,
-                             err_msg="d loss / d (log ki, log bandwidth): exact gradient vs central FD")
+  # at the fixed point z0 (the default gains, ki 0.3, kp at its floor); step study: FD at both steps must agree
+  # before either is compared with the gradient
+  steps = (1e-4, 2e-4)
+  fd = np.array([[(f(z0.at[i].add(h)) - f(z0.at[i].add(-h))) / (2 * h) for i in (0, 2)] for h in steps])
+  assert np.max(np.abs(fd[0])) > 1e-6, f"the loss must respond to ki and the bandwidth (FD {fd[0]})"
+  np.testing.assert_allclose(fd[1], fd[0], rtol=1e-3, atol=1e-7, err_msg=f"central FD at steps {steps} disagree")
+  np.testing.assert_allclose(g[[0, 2]], fd[0], rtol=1e-3, atol=1e-7,
+                             err_msg=f"d loss / d (log ki, log bandwidth): exact gradient vs central FD, step {steps[0]}")
 
 
 def test_train_cli_refuses_pose_inputs_for_the_compensator(tmp_path):
