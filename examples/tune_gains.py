@@ -4,7 +4,7 @@ from jaxgripper import model, params, scenarios as gsweep, tune
 
 jax.config.update("jax_enable_x64", True)
 base = gsweep.base_params(params.design())
-m, horizon = model.put_model(base), 1.0  # s
+m, horizon = model.put_model(base), 0.4  # s: a 0.2 s grasp, then 0.2 s held (`tendonsim tune` runs 2.5 s)
 train = gsweep.scenarios(jax.random.PRNGKey(0), 4, base, horizon)
 g0 = tune.design_gains(base)
 gains, history = tune.tune_gradient(base, m, train, g0, steps=3, batch=2, lr=0.25, seed=0, horizon_s=horizon)
