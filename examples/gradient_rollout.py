@@ -10,5 +10,6 @@ ctrls = eq.motor_pos + jnp.tile(jnp.array([0.002, -0.002, 0.0]), (100, 1))  # mo
 def sway(scale):  # x of the distal frame (m) after 100 steps of 0.5 ms, the modulator springs scaled by `scale`
   q = p.replace(spring_k=scale * p.spring_k)
   return model.rollout(q, m, model.make_data(q, m, eq.B_o, eq.rotvec, eq.motor_pos), ctrls)[0].qpos[0]
-(x, g), fd = jax.jit(jax.value_and_grad(sway))(1.0), (jax.jit(sway)(1.0001) - jax.jit(sway)(0.9999)) / 2e-4
+vg = jax.jit(jax.value_and_grad(sway))  # one compiled program for the gradient and the central difference
+(x, g), fd = vg(1.0), (vg(1.0001)[0] - vg(0.9999)[0]) / 2e-4
 print(f"sway {1e3 * x:.4f} mm; d sway / d scale: autodiff {g:.6e} m, central difference {fd:.6e} m")
