@@ -67,6 +67,7 @@ def test_stiff_forces_are_stable_at_rest(cal):
   assert ev.max() < 1.0 + 1e-6, f"largest |eigenvalue| of the step map {ev.max():.4f}"
 
 
+@pytest.mark.slow
 def test_friction_and_contact_gradients_match_central_differences(cal):
   """d(object position and rotation, bristles after 40 steps)/d(friction, contact and object parameters), reverse
   mode vs central FD."""
@@ -91,11 +92,10 @@ def test_friction_and_contact_gradients_match_central_differences(cal):
     return jnp.sum(d.qpos[4:] * jnp.array([3.0, 1.0, 0.05])) * 1e3 + jnp.sum(d.act[3:] * 1e3)
 
   grad = np.asarray(jax.jit(jax.grad(loss))(jnp.zeros(len(names))))
-  f = jax.jit(jax.vmap(loss))  # every FD point in one call: one compile
+  f = jax.jit(loss)
   eye = np.eye(len(names))
-  pts = np.concatenate([s * h * eye for h in FD_STEPS for s in (1.0, -1.0)])
-  v = np.asarray(f(jnp.asarray(pts))).reshape(len(FD_STEPS), 2, len(names))
-  fd = (v[:, 0] - v[:, 1]) / (2 * np.asarray(FD_STEPS)[:, None])  # (steps, names)
+  fd = np.array([[(float(f(h * eye[i])) - float(f(-h * eye[i]))) / (2 * h) for i in range(len(names))]
+                 for h in FD_STEPS])  # (steps, names)
   assert np.all(scale > 0)
   tol = dict(rtol=2e-5, atol=1e-7 * np.max(np.abs(fd[0])))
   np.testing.assert_allclose(fd[1], fd[0], **tol, err_msg=f"central FD at steps {FD_STEPS} disagree for {names}")

@@ -92,6 +92,7 @@ def test_tuning_sees_a_free_object_by_default(setup):
   assert float(rows["loss_slip"][1]) > 0.9, f"the slide term saturates for an object pushed out: {rows['loss_slip']}"
 
 
+@pytest.mark.slow
 def test_tiny_gradient_run_lowers_the_training_loss(setup):
   base, m, scen = setup
   # from half the design's Kp1 three steps of 0.2 end at Kp1 ~610, below `kp1_max` (1029): the bound does not

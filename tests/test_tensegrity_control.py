@@ -376,6 +376,7 @@ def test_tune_cli_refuses_bad_options_before_writing(tmp_path, argv, msg):
   assert not (tmp_path / "t").exists(), "a refused command must not create its output"
 
 
+@pytest.mark.slow
 def test_integral_removes_a_stiffness_model_error_that_feed_forward_keeps(calibrated, loaded_pose_map):
   """20 s of closed loop (mode 2) under T3's push (8 mm, 0.25 Hz, the one-breath K_hat window), at a 0.31 N/mm
   target, with the controller's stiffness model (tension = a + b K) offset by MODEL_ERROR N: the feed-forward
