@@ -21,17 +21,17 @@ def design():
 
 
 # The test files by their cold time on the 2-core CPU (an empty compilation cache, each file alone; docs/results.md,
-# "Test suite (2026-12-22, ...)"), slowest first. `-n 2 --dist loadfile` hands whole files to the two workers in
+# "Test suite (2026-12-22, ...)": the per-file sums of the -n 2 run), slowest first. `-n 2 --dist loadfile` hands whole files to the two workers in
 # collection order, so the longest files start first and the short ones fill in at the end (longest processing
 # time first). xdist's own order, by number of tests per file, would start the 231-case bad-input corpus first and
 # the 6 examples (minutes each) last. A file not listed runs after these.
 COLD_ORDER = (
-    "test_tensegrity_control.py", "test_gripper.py", "test_examples.py", "test_gripper_tune.py",
-    "test_tensegrity_statics.py", "test_sysid_logs.py", "test_tensegrity_protocols.py", "test_gripper_grasp.py",
-    "test_tensegrity_model.py", "test_design.py", "test_bad_inputs.py", "test_sweep.py", "test_learn_core.py",
-    "test_sysid.py", "test_sysid_honesty.py", "test_replay.py", "test_sysid_plots.py", "test_bench.py",
-    "test_tensegrity_params.py", "test_report.py", "test_param_files.py", "test_layout.py", "test_library.py",
-    "test_tensegrity_contact.py", "test_tuning.py")
+    "test_tensegrity_control.py", "test_gripper.py", "test_examples.py", "test_tensegrity_protocols.py",
+    "test_gripper_tune.py", "test_sysid_logs.py", "test_gripper_grasp.py", "test_design.py", "test_sweep.py",
+    "test_tensegrity_statics.py", "test_tensegrity_model.py", "test_sysid.py", "test_replay.py", "test_learn_core.py",
+    "test_sysid_honesty.py", "test_sysid_plots.py", "test_bad_inputs.py", "test_bench.py", "test_tensegrity_params.py",
+    "test_report.py", "test_param_files.py", "test_layout.py", "test_library.py", "test_tensegrity_contact.py",
+    "test_tuning.py")
 
 
 def pytest_configure(config):
