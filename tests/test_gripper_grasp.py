@@ -67,6 +67,7 @@ def test_stiff_forces_are_stable_at_rest(cal):
   assert ev.max() < 1.0 + 1e-6, f"largest |eigenvalue| of the step map {ev.max():.4f}"
 
 
+@pytest.mark.slow
 def test_friction_and_contact_gradients_match_central_differences(cal):
   """d(object position and rotation, bristles after 40 steps)/d(friction, contact and object parameters), reverse
   mode vs central FD."""
@@ -92,9 +93,15 @@ def test_friction_and_contact_gradients_match_central_differences(cal):
 
   grad = np.asarray(jax.jit(jax.grad(loss))(jnp.zeros(len(names))))
   f = jax.jit(loss)
-  h = 1e-6
   eye = np.eye(len(names))
-  fd = np.array([(float(f(h * eye[i])) - float(f(-h * eye[i]))) / (2 * h) for i in range(len(names))])
+  fd = np.array([[(float(f(h * eye[i])) - float(f(-h * eye[i]))) / (2 * h) for i in range(len(names))]
+                 for h in FD_STEPS])  # (steps, names)
   assert np.all(scale > 0)
-  np.testing.assert_allclose(grad, fd, rtol=2e-5, atol=1e-7 * np.max(np.abs(fd)),
-                             err_msg=f"reverse mode vs FD for {names}")
+  tol = dict(rtol=2e-5, atol=1e-7 * np.max(np.abs(fd[0])))
+  np.testing.assert_allclose(fd[1], fd[0], **tol, err_msg=f"central FD at steps {FD_STEPS} disagree for {names}")
+  np.testing.assert_allclose(grad, fd[0], **tol, err_msg=f"reverse mode vs FD (step {FD_STEPS[0]}) for {names}")
+
+
+# Central differences in the relative parameter changes t at t = 0 (the state above). Step study: FD at both steps
+# must agree before either is compared with reverse mode.
+FD_STEPS = (1e-6, 2e-6)
