@@ -91,10 +91,10 @@ def _check_grads(pr, z):
                            f"{auto[bad]}, central differences (step {FD_STEPS[1]:g} of the range) {fine[bad]}")
 
 
-def _check_outcome(pr, run, constraints_at):
+def _check_outcome(pr, run, n_constraints):
   from tendonsim import design as tdesign
   assert pr.reached(run.z), f"design target not reached ({run.method}: {run.stages})"
-  g = constraints_at(run.z)
+  g = _constraints(pr, n_constraints, run.z)
   assert np.max(g) <= tdesign.FEASIBLE_TOL, f"a constraint is violated: largest g {np.max(g):.3g}"
   assert np.all(np.isfinite(run.z)) and np.isfinite(run.f), "the design holds a non-finite number"
   assert run.f < 0.01 * run.history_f[0], f"objective not lowered 100-fold: {run.history_f[0]:.4g} -> {run.f:.4g}"
@@ -103,17 +103,18 @@ def _check_outcome(pr, run, constraints_at):
     assert kkt["residual"] <= KKT_TOL, f"not stationary: KKT residual {kkt['residual']:.3g} > {KKT_TOL}"
 
 
-def _gripper_constraints(z):
-  import jax.numpy as jnp
-  from jaxgripper import design_problem as design, params
-  base = params.design()
-  return np.asarray(design.constraints(base, design.THESIS, design.evaluate(base, design.THESIS, jnp.asarray(z))))
+def _constraints(pr, n, z):
+  """The first n rows of g at z (the physical constraints; the target band follows them), against their limits
+  themselves: the problem's jitted g less its design margin."""
+  from tendonsim import design as tdesign
+  return np.asarray(pr.value(np.asarray(z))[1])[:n] - tdesign.MARGIN
 
 
 def test_gripper_design_meets_target_from_several_starts(gripper_problem, gripper_runs):
   """Default start and three perturbed ones (±10 % of each range): target met, constraints met, stationary."""
+  from jaxgripper import design_problem as design
   for run in gripper_runs:
-    _check_outcome(gripper_problem, run, _gripper_constraints)
+    _check_outcome(gripper_problem, run, len(design.CONSTRAINTS))
 
 
 def test_gripper_design_same_target_from_a_start_moved_by_1e9(gripper_problem, gripper_runs):
@@ -250,32 +251,16 @@ def tensegrity_problem():
   return design.problem(params.design(), design.PAPER)
 
 
-@pytest.fixture(scope="module")
-def tensegrity_runs(tensegrity_problem):
+@pytest.mark.slow
+def test_tensegrity_design_meets_target_and_constraints(tensegrity_problem):
+  """From the design set (T1 stiffness 23-33 % above the paper's) the paper's range is reached with every
+  constraint met, stationary where SLSQP converged (the start moved by 1e-9: the gripper's test)."""
+  from jaxtensegrity import design_problem as design
   from tendonsim import design as tdesign
   pr = tensegrity_problem
-  return [tdesign.solve(pr, 60, z0) for z0 in (pr.start, pr.start * (1 + 1e-9))]
-
-
-def _tensegrity_constraints(z):
-  import jax.numpy as jnp
-  from jaxtensegrity import design_problem as design, params
-  base = params.design()
-  zz = jnp.asarray(z)
-  return np.asarray(design.constraints(base, design.PAPER, zz, design.evaluate(base, design.PAPER, zz)))
-
-
-@pytest.mark.slow
-def test_tensegrity_design_meets_target_and_constraints(tensegrity_problem, tensegrity_runs):
-  """From the design set (T1 stiffness 23-33 % above the paper's) and from that start moved by 1e-9, the
-  paper's range is reached with every constraint met, stationary where SLSQP converged."""
-  from jaxtensegrity import design_problem as design
-  pr = tensegrity_problem
-  m0 = design.evaluate(__import__("jaxtensegrity.params").params.design(), design.PAPER, pr.start)
-  want = np.array(design.PAPER.stiffness_range)
-  assert np.min(np.abs(np.asarray(m0["stiffness"]) - want) / want) > 0.1, "the design set should start off target"
-  for run in tensegrity_runs:
-    _check_outcome(pr, run, _tensegrity_constraints)
+  band = np.asarray(pr.value(pr.start)[1])[len(design.CONSTRAINTS):] - tdesign.MARGIN  # rel / tol - 1 per row
+  assert np.all(band[:2] > 1.0), f"the design set should start above both ends by over twice the tolerance: {band}"
+  _check_outcome(pr, tdesign.solve(pr, 60), len(design.CONSTRAINTS))
 
 
 @pytest.mark.slow

@@ -38,6 +38,8 @@ def test_lean_step_equals_mjx_step_on_the_joint():
   def stepper(physics):
     return lambda d: model.step(p, m, d, ctrl, push, physics=physics)[0]
   _assert_same(_rollout(stepper(mjx.step), d0), _rollout(stepper(lean.step), d0), "joint")
+  from tendonsim import bench  # `bench step`'s one-step difference, on these steps: 0 where they agree
+  assert bench.one_step_difference(stepper(mjx.step), stepper(lean.step), d0, 4) == 0.0
 
 
 def test_lean_step_equals_mjx_step_on_the_gripper():
@@ -82,18 +84,17 @@ def test_lean_step_refuses_a_model_with_constraint_rows():
 
 
 @pytest.mark.slow
-def test_bench_step_writes_both_impls(tmp_path):
-  """`tendonsim bench step --impl both` (4 joint worlds, 5 steps, float64): a rate, compile time and forces
-  share per impl, their speed ratio, and no state difference between them (one step, and after the run)."""
+def test_bench_step_writes_its_file(tmp_path):
+  """`tendonsim bench step --impl lean` (4 joint worlds, 5 steps, float64): a rate, compile time and forces
+  share, and the run's settings (`--impl both`'s comparison is the equivalence tests' `one_step_difference`)."""
   import json
   from tendonsim.scripts import cli
   out = tmp_path / "step.json"
   assert cli.main(["bench", "step", "--mechanism", "tensegrity", "--params", "design", "--batch", "4", "--steps", "5",
-                   "--out", str(out)]) == 0
+                   "--impl", "lean", "--out", str(out)]) == 0
   doc = json.loads(out.read_text())
-  for impl in ("lean", "mjx"):
-    row = doc["impls"][impl]
-    assert row["steps_per_s"] > 0 and row["compile_s"] > 0 and -1.0 < row["forces_share"] < 1.0, row
-  assert doc["one_step_state_diff"] == 0.0 and doc["max_state_diff"] <= TOL, doc
+  row = doc["impls"]["lean"]
+  assert row["steps_per_s"] > 0 and row["compile_s"] > 0 and -1.0 < row["forces_share"] < 1.0, row
+  assert list(doc["impls"]) == ["lean"] and "max_state_diff" not in doc
   assert doc["batch"] == 4 and doc["steps"] == 5 and doc["dtype"] == "float64" and doc["commit"]
   assert cli.main(["bench", "step", "--mechanism", "tensegrity", "--batch", "4", "--out", str(out)]) == 2  # exists
