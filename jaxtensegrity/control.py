@@ -203,6 +203,7 @@ class ControlSetup:
   pose_fn: Callable = struct.field(pytree_node=False)  # pose_fn(nets["pose"], euler, F_t) -> z (3,)
   comp_fn: Callable = struct.field(pytree_node=False)  # comp_fn(nets["comp"], features (19,)) -> F_tilde (3,)
   cfg: LoopConfig = struct.field(pytree_node=False, default=LoopConfig())
+  delay: Any = 0.0  # s, actuation delay: a period's slider command acts this long after the period starts (< period)
 
   def with_mode(self, mode: str) -> "ControlSetup":
     return self.replace(compensation=compensation(mode))
@@ -293,11 +294,12 @@ def closed_loop(setup: ControlSetup, dist: Disturbance, targets, key, *, segment
     return coupling_force(dist, gap, rate) * dirn
 
   def physics(carry, j):
-    d, _, i = carry
+    d, _, i, u_prev, u_new = carry
     t = (i * sub + j) * dt
     f = push_force(d, t)
-    d, ts = model.step(p, m, d, d.ctrl, f, D_h)
-    return (d, ts, i), (ts.tension, ts.rate, jnp.dot(dirn, f))
+    u = jnp.where(j * dt < setup.delay, u_prev, u_new)  # the command acts `delay` s into the period
+    d, ts = model.step(p, m, d, u, f, D_h)
+    return (d, ts, i, u_prev, u_new), (ts.tension, ts.rate, jnp.dot(dirn, f))
 
   step_fn = jax.checkpoint(physics) if policy in ("step", "period+step") else physics
 
@@ -327,8 +329,10 @@ def closed_loop(setup: ControlSetup, dist: Disturbance, targets, key, *, segment
     integ = soft_clip(integ + gains.ki * w * err * Tc, -span, span, SATURATION_WIDTH)
     t_cmd = soft_clip(sm.a + sm.b * k_star + integ + gains.kp * w * err, sm.t_min, sm.t_max, SATURATION_WIDTH)
     s_f = s_f + alpha * ((t_cmd - sm.tension0) / sm.k_modulator - s_f)
+    u_prev = d.ctrl
     d = d.replace(ctrl=(sm.slider0 + s_f).astype(d.ctrl.dtype))
-    (d, ts, _), per_step = jax.lax.scan(step_fn, (d, ts, i), jnp.arange(sub), unroll=cfg.unroll)
+    (d, ts, _, _, _), per_step = jax.lax.scan(step_fn, (d, ts, i, u_prev, d.ctrl), jnp.arange(sub),
+                                              unroll=cfg.unroll)
     t_end = ts.tension  # the last step's, for the record
     if cfg.average_tensions:  # what the next period's sensing reads (ts is used for nothing else)
       ts = ts.replace(tension=jnp.mean(per_step[0], axis=0), rate=jnp.mean(per_step[1], axis=0))

@@ -94,11 +94,24 @@ def run(setup: control.ControlSetup, s: Scenario, horizon: float, *, perturb_nam
   model. The stiffness error uses every excited loading half cycle (`control.cycle_stiffness`); targets
   switch every horizon / n_targets s."""
   q = plant(setup.plant, s, perturb_names)
+  return run_on(setup.replace(plant=q), s, disturbance(s), horizon, max_cycles=max_cycles, remat=remat,
+                truncate=truncate)
+
+
+def run_on(setup: control.ControlSetup, s: Scenario, dist: control.Disturbance, horizon: float, *,
+           max_cycles: int = 8, remat: bool | str = False, truncate: bool = False):
+  """`run` on setup.plant as it is (the scenario's plant already in it) against the disturbance dist."""
+  q = setup.plant
   d0 = experiments.start_state(q, setup.m)
   n_periods = int(round(horizon / setup.cfg.control_period))
   segment = horizon / s.targets.shape[0]
-  _, rec = control.closed_loop(setup.replace(plant=q, d0=d0), disturbance(s), s.targets, s.noise_key,
+  _, rec = control.closed_loop(setup.replace(d0=d0), dist, s.targets, s.noise_key,
                                segment=segment, n_periods=n_periods, remat=remat, truncate=truncate)
+  return metrics(rec, s, q, max_cycles)
+
+
+def metrics(rec: control.Record, s: Scenario, q: JointParams, max_cycles: int = 8) -> dict:
+  """The per-scenario metrics of one run's record on plant q (see `run`)."""
   t0 = jnp.mod(-s.phase / (2.0 * jnp.pi), 1.0) / s.frequency  # displacement minima: loading halves start there
   k, kt, valid = control.cycle_stiffness(rec, s.frequency, max_cycles, t0)
   n_valid = jnp.sum(valid)

@@ -1,0 +1,150 @@
+"""The joint's controllers on held-out scenarios of the uncertain plant (`tendonsim evaluate --mechanism tensegrity`).
+
+Every controller runs on the same N scenarios (`scenarios`), each on its own plant drawn by `uncertainty.draw`
+(or the nominal set), and keeps the nominal model: the geometry of Eq. (3), the T1 stiffness model of the
+feed-forward, the gains and the networks all come from the nominal parameters. The protocol is T3's (paper §3.2):
+respiratory displacements of the holder by the arm, a step between two stiffness targets half way, the achieved
+stiffness measured per loading half cycle from the arm's force over the deflection (`control.cycle_stiffness`).
+
+Controllers: `feedforward` (the T1 model's tension for the target, no stiffness feedback: ki = kp = 0), `mode1`
+(paper ①: feedback on K^ from the model-based estimator, Eq. 1 and 3), `mode2` (paper ②: with the compensator,
+Eq. 4), each with `control.default_gains`; and any gain set of a `tendonsim tune` run (`load_controller`).
+"""
+
+import dataclasses
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxtensegrity import control, scenarios, uncertainty
+from jaxtensegrity.params import JointParams
+from tendonsim import evaluation, pytree_io, sweep
+from tendonsim.errors import InputError
+
+BUILTIN = ("feedforward", "mode1", "mode2")
+HORIZON = 16.0  # s: two targets of 8 s, two to three breaths each
+AMPLITUDE = (0.003, 0.008)  # m: T3's 8 mm at most; from 3 mm every loading half spans the 1 mm cycle_stiffness needs
+TARGETS = (280.0, 340.0)  # N/m, the paper's T3 range (0.28-0.34 N/mm)
+TENSION_MARGIN = 1.0  # N: a target's feed-forward tension lies this far inside the commanded limits
+METRICS = (
+    evaluation.Metric("stiffness_rel_rmse", "1", "lower",
+                      "RMS of (K - K*) / K* over the measured loading half cycles, K from the arm's force"),
+    evaluation.Metric("measurable", "1", "higher", "1 when at least one loading half cycle was measured"),
+    evaluation.Metric("estimate_rel_error", "1", "lower", "RMS of (K^ - K_window) / K* over the trusted periods"),
+)
+FLAGS = ("diverged", "slack_or_collapse", "no_cycle")
+
+
+@dataclasses.dataclass(frozen=True)
+class Controller:
+  """A controller of the comparison: gains, the compensator's weight in Eq. (4), its networks, where it came from."""
+
+  gains: control.Gains
+  compensation: float
+  nets: object
+  origin: str
+
+
+def builtin(name: str, nets) -> Controller:
+  g = control.default_gains()
+  if name == "feedforward":
+    return Controller(g.replace(ki=0.0 * g.ki, kp=0.0 * g.kp), 0.0, nets, "T1 stiffness model alone (ki = kp = 0)")
+  mode = {"mode1": "model", "mode2": "compensated"}[name]
+  return Controller(g, control.compensation(mode), nets, f"paper {name}: control.default_gains, {mode} estimate")
+
+
+def load_controller(path: str, nets) -> Controller:
+  """A gain set from a `tendonsim tune` result: PATH (its gradient-tuned set) or PATH#SET (e.g. #random_search).
+  It runs with the compensator (mode 2). InputError names a file of another mechanism or without the set."""
+  file, _, key = path.partition("#")
+  doc = pytree_io.read_json(file, "--controller")
+  mech = (doc.get("meta") or {}).get("mechanism") if isinstance(doc, dict) else None
+  if mech != "tensegrity":
+    raise InputError(f"--controller {file}: a tune result of mechanism {mech!r}, not 'tensegrity'")
+  key = key or "gradient"
+  sets = doc.get("held_out") or {}
+  if key not in sets or "gains" not in sets[key]:
+    raise InputError(f"--controller {file}: no gain set {key!r} (it has {', '.join(sets) or 'none'})")
+  g = sets[key]["gains"]
+  base = control.default_gains()
+  try:
+    gains = base.replace(**{n: jnp.asarray(float(g[n])) for n in ("ki", "kp", "bandwidth", "excitation")})
+  except (KeyError, TypeError, ValueError) as e:
+    raise InputError(f"--controller {file}: gain set {key!r}: {e}") from None
+  return Controller(gains, control.compensation("compensated"), nets, f"{key} gains of {file}, mode 2")
+
+
+def reach(sm: control.StiffnessModel) -> tuple[float, float]:
+  """N/m: the stiffness range whose feed-forward tension (a + b K) lies TENSION_MARGIN inside [t_min, t_max]."""
+  lo = (float(sm.t_min) + TENSION_MARGIN - float(sm.a)) / float(sm.b)
+  hi = (float(sm.t_max) - TENSION_MARGIN - float(sm.a)) / float(sm.b)
+  return lo, hi
+
+
+def scenarios_for(key, n: int, sm: control.StiffnessModel, horizon: float = HORIZON) -> scenarios.Scenario:
+  """n held-out T3 scenarios: amplitude AMPLITUDE, 0.15-0.4 Hz, any phase, two targets drawn in TARGETS, which the
+  nominal model must reach (`reach`: InputError otherwise), no bump or drift; the probe's mass is the plant
+  draw's (`uncertainty`)."""
+  lo, hi = reach(sm)
+  if not (lo <= TARGETS[0] and TARGETS[1] <= hi):
+    raise InputError(f"targets {TARGETS} N/m: the nominal joint reaches {lo:.1f}-{hi:.1f} N/m within its tension "
+                     "limits; this parameter set cannot run the T3 protocol")
+  s = scenarios.held_out_batch(key, n, horizon)
+  ft = s.amplitude.dtype
+  k1, k2 = jax.random.split(jax.random.fold_in(key, 7))
+  amp = AMPLITUDE[0] + (AMPLITUDE[1] - AMPLITUDE[0]) * jax.random.uniform(k1, (n,), jnp.float32).astype(ft)
+  tg = TARGETS[0] + (TARGETS[1] - TARGETS[0]) * jax.random.uniform(k2, s.targets.shape, jnp.float32).astype(ft)
+  return s.replace(amplitude=amp, targets=tg, probe_mass_scale=jnp.ones(n, ft))  # the mass: the plant's draw
+
+
+def runner(setup: control.ControlSetup, horizon: float):
+  """run(controller fields, scenario batch, draw batch) -> metrics: one compilation for every controller."""
+  def one(nets, gains, comp, s, q, delay, coupling):
+    st = setup.replace(plant=scenarios.plant(q, s), nets=nets, gains=gains, compensation=comp, delay=delay)
+    dist = scenarios.disturbance(s)
+    dist = dist.replace(coupling_k=dist.coupling_k * coupling, coupling_c=dist.coupling_c * coupling)
+    m = scenarios.run_on(st, s, dist, horizon)
+    m["measurable"] = (m["cycles"] > 0).astype(m["stiffness_rel_rmse"].dtype)
+    return m
+  return jax.jit(jax.vmap(one, in_axes=(None, None, None, 0, 0, 0, 0)))
+
+
+def evaluate(setup: control.ControlSetup, controllers: dict, *, plant: str = "uncertain", n: int = 256,
+             seed: int = 0, u: uncertainty.Uncertainty = uncertainty.Uncertainty(), horizon: float = HORIZON,
+             chunk: int = 64, progress=None) -> evaluation.Outcome:
+  """Every controller ({name: Controller}) on the same n scenarios of seed's draws. setup: the nominal joint's
+  closed loop (`learn.setup.control_setup`), whose plant, stiffness model and networks are the nominal ones."""
+  n = evaluation.check_n(n)
+  evaluation.check_plant(plant)
+  key = jax.random.PRNGKey(seed)
+  scen = scenarios_for(jax.random.fold_in(key, 1), n, setup.sm, horizon)
+  draw = uncertainty.draw(jax.random.fold_in(key, 2), setup.plant, n, u if plant == "uncertain" else uncertainty.NOMINAL)
+  run = runner(setup, horizon)
+  values, flags, seconds = {}, {}, {}
+  for name, c in controllers.items():
+    t0 = time.perf_counter()
+    batch = (scen, draw.plant, draw.delay, draw.coupling)
+    rows = sweep.chunked(lambda b: run(c.nets, c.gains, jnp.asarray(c.compensation), *b), batch, min(chunk, n),
+                         pad=True)
+    seconds[name] = time.perf_counter() - t0
+    values[name] = {m.name: np.asarray(rows[m.name], float) for m in METRICS}
+    flags[name] = {f: np.asarray(rows[f], bool) for f in FLAGS}
+    if progress is not None:
+      progress(name, seconds[name])
+  cols = {**scenarios.columns(scen), **uncertainty.columns(draw)}
+  config = {"mechanism": "tensegrity", "plant": plant, "seed": seed, "horizon_s": horizon,
+            "protocol": f"T3: amplitude {AMPLITUDE[0] * 1e3:g}-{AMPLITUDE[1] * 1e3:g} mm, 0.15-0.4 Hz, two targets "
+                        f"in {TARGETS[0]:g}-{TARGETS[1]:g} N/m", "nominal_params": pytree_io.content_hash(setup.plant),
+            "uncertainty": uncertainty.ranges(u) if plant == "uncertain" else "none",
+            "controllers": {k: c.origin for k, c in controllers.items()},
+            "controller_gains": {k: {g: float(getattr(c.gains, g)) for g in ("ki", "kp", "bandwidth", "excitation")}
+                                 for k, c in controllers.items()}}
+  return evaluation.Outcome(metrics=METRICS, values=values, flags=flags, scenarios=cols, config=config,
+                            seconds=seconds)
+
+
+def controllers_from(specs: dict, nets) -> dict:
+  """{name: Controller} from `tendonsim.evaluation.parse_controllers`'s {name: path or None}."""
+  return {k: builtin(k, nets) if v is None else load_controller(v, nets) for k, v in specs.items()}
