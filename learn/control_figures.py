@@ -73,7 +73,15 @@ def run(p: JointParams, seed: int, out_dir: str | None = None, settings: lt.Trai
                   "params": raw["T5"]["setup"],
                   "note": f"peaks at the physics rate: joint {joint:.2f} N, rigid {rigid:.2f} N (paper: joint 7.24 N, "
                           "rigid 10.39 N, with a scanning preload the paper does not give; here the pulse force alone); "
-                          "the free-drive arm's apparent mass fitted (2 kg, no damping)"})
+                          f"the free-drive arm's apparent mass fitted ({raw['T5']['setup']['arm_mass']:g} kg, damping "
+                          f"{raw['T5']['setup']['arm_damping']:g} N s/m)"})
+  rigid_paper = PAPER["T5.joint"] * (1.0 + PAPER["T5.rigid_over_joint"])  # paper §3.3: 43.5 % above 7.24 N
+  for fid, what, sim, paper in (("T5.joint_peak", "through the joint (closed loop at 0.30 N/mm)", joint, PAPER["T5.joint"]),
+                                ("T5.rigid_peak", "rigid probe on the free-drive arm", rigid, rigid_paper)):
+    figures.append({"id": fid, "quantity": f"peak contact force of the balloon pulse, {what}", "units": "N",
+                    "paper": paper, "sim": sim, "rel_diff": targets.rel_diff(sim, paper), "params": {},
+                    "note": "read at the physics rate; the paper's peaks include a scanning preload it does not give, "
+                            "here the pulse force alone"})
   timings["T5"] = time.perf_counter() - t0
 
   t0 = time.perf_counter()

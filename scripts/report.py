@@ -1,11 +1,10 @@
 """figures.json and report.md from the reproduced figures: each figure beside the document's, its tolerance and
 verdict."""
 
-import dataclasses
-
 import numpy as np
 
-from tendonsim import targets
+from tendonsim import criteria, targets
+from tendonsim.errors import InputError
 
 T = targets.TENSEGRITY
 K3, K12 = T["T1"][3.0], T["T1"][12.0]  # N/mm, the paper's T1 end points
@@ -29,61 +28,12 @@ def _pct(v):
   return f"{100 * v:+.1f} %"
 
 
-@dataclasses.dataclass(frozen=True)
-class Criterion:
-  """What a figure is held to.
-
-  kind: "rel" (|sim - doc| <= value |doc| for every element the document gives), "abs" (|sim - doc| <= value),
-  "max" (sim < value: a bound the document states), "min" (sim >= value) or "factor" (doc / value <= sim <=
-  doc x value).
-  """
-  kind: str
-  value: float
-  why: str
-
-
-# The documents' own words where they state a bound; elsewhere a tolerance on the document's value, wider
-# where the document's number is read off a plot or is a prototype's.
-CRITERIA = {
-    "T1": Criterion("rel", 0.10, "measured stiffness at 3 and 12 N"),
-    "T1.gain": Criterion("rel", 0.25, "slope from the paper's two end points"),
-    "T2": Criterion("rel", 0.20, "'about 11 Hz', read off paper Fig. 5"),
-    "T3.mode1": Criterion("rel", 0.35, "RMSE of 12 measured cycles; 35 %: the acceptance bound of issue 18"),
-    "T3.mode2": Criterion("rel", 0.35, "RMSE of 12 measured cycles; 35 %: the acceptance bound of issue 18"),
-    "T3.reduction": Criterion("min", 0.5, "the compensator halves mode 1's RMSE (paper 53.7 %)"),
-    **{f"T3.limit.mode{i}": Criterion("max", 0.20, "a loop at its limit is not controlling; 20 %: issue 18")
-       for i in (1, 2)},
-    **{f"T3.rise.mode{i}": Criterion("min", 0.5, "the achieved stiffness rises with the target, at least half as "
-                                     "fast (the prototype's mode 1: 0.85)") for i in (1, 2)},
-    **{f"T3.estimate.mode{i}": Criterion("max", 0.30, "K^ within 30 % of the window's true stiffness: issue 18")
-       for i in (1, 2)},
-    "T4": Criterion("max", 6.0, "paper: contact force stays below 6 N"),
-    "T5": Criterion("rel", 0.30, "one measured pulse; the free-drive arm fitted, the tissue assumed"),
-    "Fig9.rc": Criterion("rel", 0.02, "the surface rise is fitted to this peak"),
-    "Fig9.ol": Criterion("max", 3.20, "paper: OL and CL peaks below 3.20 N"),
-    "Fig9.cl": Criterion("max", 3.20, "paper: OL and CL peaks below 3.20 N"),
-    "CAM": Criterion("max", 0.01, "Eq. (23) is built to give a x^2 + c; 1 % for integration and roller geometry"),
-    "G1.k1": Criterion("rel", 0.10, "thesis simulation, both ends of the range"),
-    "G1.k2": Criterion("rel", 0.10, "thesis simulation, both ends of the range"),
-    "G1.ratio": Criterion("rel", 0.05, "thesis simulation, both ends of the range"),
-    "G3.20N": Criterion("abs", 0.05, "measured efficiencies (thesis Exp. 2)"),
-    "G3.90N": Criterion("abs", 0.05, "measured efficiencies (thesis Exp. 2)"),
-    "G4.force": Criterion("rel", 0.05, "the thesis's simulation holds 10 N"),
-    "G4.change": Criterion("max", 0.10, "thesis: < 10 % force change while stiffening"),
-    "G4.k2_factor": Criterion("rel", 0.01, "thesis: stiffness x3, the operator's target (the ramp is solved for x3 "
-                              "of Eq. 11; a '>= 3' bound on a value built to equal 3 fails on rounding); 1 %"),
-    "G4.q2_dev": Criterion("max", 0.025, "thesis: < 0.025 rad joint deviation"),
-    "G5.mass": Criterion("min", 0.4, "thesis: every object tried was held, the heaviest 400 g"),
-    "G5.drop_400g": Criterion("max", 0.01, "held: displaced less than 10 mm in the 5 s after release"),
-    "G5.offcentre_drop": Criterion("max", 0.01, "thesis Fig. 21: objects placed off centre were held"),
-    "G5.envelope_drop": Criterion("max", 0.01, "thesis Fig. 21: envelope grasps held"),
-    "G5.envelope_contact": Criterion("min", 0.05, "envelope: both phalanges of both fingers in contact"),
-    "G5.envelope_gap": Criterion("min", 0.0, "the fingers cannot pass through each other"),
-    # not judged: G5.offcentre_q, G5.envelope_q (the thesis shows Fig. 21's grasps as photographs, no angles)
-    "G6.slow": Criterion("factor", 2.0, "the prototype's +-5 deg, within a factor 2 (the model's error sources)"),
-    "G6.fast": Criterion("factor", 2.0, "the prototype's +-10 deg, within a factor 2"),
-    "G6.mean": Criterion("factor", 2.0, "the prototype's mean of about 3 deg, within a factor 2"),
-}
+# The criteria, read only from the criteria files (`tendonsim.criteria`): a tolerance, its source and the
+# calibration each row rests on, one file per mechanism.
+Criterion = criteria.Criterion
+_FILES = criteria.load_all()
+CRITERIA = {rid: c for f in _FILES.values() for rid, c in f.judged.items()}
+_OWNER = {rid: f for f in _FILES.values() for rid in f.rows}
 
 
 def _pairs(f):
@@ -114,24 +64,73 @@ def verdict(f, c: Criterion):
   return "met" if ok else "missed"
 
 
+def _same_target(c: Criterion, paper) -> bool:
+  """Whether the figure's document value is the criteria file's target (bounds: the bound is the target)."""
+  if c.kind in ("max", "min"):
+    return True
+  a = c.target if isinstance(c.target, list) else [c.target]
+  b = list(paper) if isinstance(paper, (list, tuple)) else [paper]
+  return len(a) == len(b) and all((x is None and y is None) or (x is not None and y is not None and
+                                                                abs(x - y) <= 1e-9 * max(abs(x), 1.0))
+                                  for x, y in zip(a, b))
+
+
 def judged(f) -> dict:
-  """The figure with `document` (its value as the document states it), `tolerance` and `verdict` added.
+  """The figure with `document` (its value as the document states it), `tolerance`, `verdict`, `basis` and
+  `fitted_on` added (`tendonsim.criteria`).
 
   A bound ("< 6 N") is shown as the bound and gets no relative difference; a figure without a criterion gets
-  verdict None.
+  verdict None. A document value other than the criteria file's target is a one-line InputError.
   """
   c = CRITERIA.get(f["id"])
   g = dict(f)
+  if c is not None and not _same_target(c, f["paper"]):
+    raise InputError(f"figure {f['id']}: document value {f['paper']!r:.60} is not the criteria file's target "
+                     f"{c.target!r:.60}")
   if c is None:
     g.update(document=_fmt(f["paper"]), tolerance=None, verdict=None)
   elif c.kind in ("max", "min"):
     g.update(document=f"{'<' if c.kind == 'max' else '>='} {c.value:g}", rel_diff=None,
-             tolerance={"kind": c.kind, "value": c.value, "text": "bound", "why": c.why}, verdict=verdict(f, c))
+             tolerance={"kind": c.kind, "value": c.value, "text": "bound", "why": c.why, "source": c.source},
+             verdict=verdict(f, c))
   else:
     text = {"rel": f"+-{100 * c.value:g} %", "factor": f"within x{c.value:g}"}.get(c.kind, f"+-{c.value:g}")
-    g.update(document=_fmt(f["paper"]), tolerance={"kind": c.kind, "value": c.value, "text": text, "why": c.why},
+    g.update(document=_fmt(f["paper"]),
+             tolerance={"kind": c.kind, "value": c.value, "text": text, "why": c.why, "source": c.source},
              verdict=verdict(f, c))
+  owner = _OWNER.get(f["id"])
+  g.update(criteria.basis(owner, f["id"]) if owner is not None else {"basis": None, "fitted_on": []})
   return g
+
+
+def basis_counts(figures) -> dict:
+  """{basis: {"rows", "met", "missed", "not_judged"}} over the figures (the judged form, `judged`)."""
+  out = {}
+  for f in figures:
+    if f["id"].endswith(".bode"):
+      continue
+    g = f if "verdict" in f else judged(f)
+    n = out.setdefault(g.get("basis") or "undeclared", {"rows": 0, "met": 0, "missed": 0, "not_judged": 0})
+    n["rows"] += 1
+    n[g["verdict"] or "not_judged"] += 1
+  return out
+
+
+def basis_line(figures) -> str:
+  """"predicted 12 (9 met, 3 missed), fitted 20 (19 met, 1 missed), construction 3 (3 met); not judged: ..." over
+  the judged rows of figures."""
+  counts = basis_counts(figures)
+  parts, unjudged = [], []
+  for b in ("predicted", "fitted", "construction", "undeclared"):
+    n = counts.get(b)
+    if n is None:
+      continue
+    judged_n = n["met"] + n["missed"]
+    if judged_n:
+      parts.append(f"{b} {judged_n} ({n['met']} met" + (f", {n['missed']} missed)" if n["missed"] else ")"))
+    if n["not_judged"]:
+      unjudged.append(f"{b} {n['not_judged']}")
+  return ", ".join(parts) + ("; not judged: " + ", ".join(unjudged) if unjudged else "") + "."
 
 
 def _diff(g):
@@ -141,9 +140,16 @@ def _diff(g):
   return _pct(g["rel_diff"])
 
 
+def _basis_cell(g) -> str:
+  """predicted, construction, or fitted with the parameters fitted on the row's data."""
+  if g.get("basis") == "fitted":
+    return "fitted: " + "; ".join(", ".join(e["parameters"]) for e in g["fitted_on"])
+  return g.get("basis") or "-"
+
+
 def figure_table(figures) -> str:
-  lines = ["| id | quantity | units | document | sim | difference | tolerance | verdict | basis of the tolerance |",
-           "|---|---|---|---|---|---|---|---|---|"]
+  lines = ["| id | quantity | units | document | sim | difference | tolerance | verdict | basis | basis of the tolerance |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
   counts = {"met": 0, "missed": 0}
   for f in figures:
     if f["id"].endswith(".bode"):
@@ -153,8 +159,9 @@ def figure_table(figures) -> str:
     if g["verdict"]:
       counts[g["verdict"]] += 1
     lines.append(f"| {g['id']} | {g['quantity']} | {g['units']} | {g['document']} | {_fmt(g['sim'])} | {_diff(g)} "
-                 f"| {tol} | {g['verdict'] or 'not judged'} | {g['tolerance']['why'] if g['tolerance'] else '-'} |")
-  lines += ["", f"{counts['met']} met, {counts['missed']} missed."]
+                 f"| {tol} | {g['verdict'] or 'not judged'} | {_basis_cell(g)} "
+                 f"| {g['tolerance']['why'] if g['tolerance'] else '-'} |")
+  lines += ["", f"{counts['met']} met, {counts['missed']} missed. By basis: {basis_line(figures)}"]
   return "\n".join(lines)
 
 
@@ -216,8 +223,11 @@ def report(meta, sections) -> str:
           "- parameter sets: " + ", ".join(f"{m} `{v['name']}` (hash {v['hash']})" for m, v in meta["params"]["by_mechanism"].items())
           + f", seed {meta['seed']}",
           f"- JAX {meta['jax']} on {meta['device']}, float64: {meta['x64']}",
-          "- wall time: " + ", ".join(f"{k} {v:.1f} s" for k, v in meta["wall_time_s"].items()),
-          ""]
+          "- wall time: " + ", ".join(f"{k} {v:.1f} s" for k, v in meta["wall_time_s"].items())]
+  if "basis_line" in meta:
+    head.append("- judged rows by basis (predicted: no parameter fitted on the figure's data; fitted: see the "
+                "table's basis column; construction: true for any parameters): " + meta["basis_line"])
+  head.append("")
   return "\n".join(head + sections) + "\n"
 
 

@@ -103,7 +103,11 @@ def run(args) -> int:
             "params": dict(next(iter(param_meta.values())), by_mechanism=param_meta), "seed": args.seed,
             "mechanisms": list(mechanisms), "wall_time_s": timings, "jax": jax.__version__,
             "device": str(jax.devices()[0].device_kind), "x64": bool(jax.config.jax_enable_x64)}
-    figures = [report.judged(f) for f in figures]  # each with its tolerance and verdict
+    figures = [report.judged(f) for f in figures]  # each with its tolerance, verdict and basis
+    undeclared = [f["id"] for f in figures if f["basis"] is None]
+    if undeclared:
+      raise RuntimeError(f"figures without a row in the criteria files (tendonsim/data): {', '.join(undeclared)}")
+    meta.update(basis=report.basis_counts(figures), basis_line=report.basis_line(figures))
     pytree_io.write_atomic(os.path.join(work, "figures.json"), pytree_io.dumps({"meta": meta, "figures": figures}))
     pytree_io.write_atomic(os.path.join(work, "report.md"), report.report(meta, sections))
     if os.path.exists(out):
