@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from tendonsim import criteria, targets
+from tendonsim import criteria, targets, verdicts
 from tendonsim.errors import InputError
 
 # The tolerances on main at b1d61c7 (scripts/report.py's CRITERIA then): (kind, value).
@@ -145,8 +145,7 @@ def test_no_predicted_row_rests_on_a_fit_of_its_data(shipped):
 def test_basis_counts_and_the_judged_rows(shipped):
   """At least 10 judged rows are predictions; T5's arm (fitted to the ratio) makes the ratio fitted, the joint's own
   peak not; the fitted rows name what was fitted on them."""
-  from tendonsim.scripts import report
-  assert report.CRITERIA == {rid: c for c in shipped.values() for rid, c in c.judged.items()}, \
+  assert verdicts.CRITERIA == {rid: c for c in shipped.values() for rid, c in c.judged.items()}, \
       "the report reads its criteria from the files alone"
   kinds = {rid: criteria.basis(c, rid)["basis"] for c in shipped.values() for rid in c.judged}
   predicted = sorted(r for r, k in kinds.items() if k == "predicted")
@@ -155,12 +154,12 @@ def test_basis_counts_and_the_judged_rows(shipped):
   assert kinds["T5"] == "fitted" and kinds["T5.rigid_peak"] == "fitted" and kinds["T5.joint_peak"] == "predicted"
   assert kinds["Fig9.rc"] == "construction" and kinds["CAM"] == "construction" and kinds["G1.ratio"] == "fitted"
   assert "r_distal" in criteria.basis(t, "T3.mode1")["fitted_on"][0]["parameters"]
-  g = report.judged({"id": "G4.force_relaxed", "quantity": "q", "units": "N", "paper": 7.08, "sim": 9.45,
+  g = verdicts.judged({"id": "G4.force_relaxed", "quantity": "q", "units": "N", "paper": 7.08, "sim": 9.45,
                      "rel_diff": None, "params": {}, "note": ""})
   assert g["verdict"] == "missed" and g["basis"] == "predicted" and g["tolerance"]["value"] == 0.65, \
       f"9.45 N is 2.37 N from the prototype's 7.08, beyond its +-0.65 N: {g['verdict']}"
   with pytest.raises(InputError, match="G4.force_relaxed: document value 7.5 is not the criteria file's target 7.08"):
-    report.judged(dict(g, paper=7.5))
-  figs = [dict(g), report.judged({"id": "T2", "quantity": "q", "units": "Hz", "paper": 11.0, "sim": 12.0,
+    verdicts.judged(dict(g, paper=7.5))
+  figs = [dict(g), verdicts.judged({"id": "T2", "quantity": "q", "units": "Hz", "paper": 11.0, "sim": 12.0,
                                   "rel_diff": None, "params": {}, "note": ""})]
-  assert report.basis_line(figs) == "predicted 2 (1 met, 1 missed).", report.basis_line(figs)
+  assert verdicts.basis_line(figs) == "predicted 2 (1 met, 1 missed).", verdicts.basis_line(figs)
