@@ -42,7 +42,7 @@ def _basis_cell(g) -> str:
 
 
 def figure_table(figures) -> str:
-  lines = ["| id | quantity | units | document | sim | difference | tolerance | verdict | basis | basis of the tolerance |",
+  lines = ["| id | quantity | units | document | sim | difference | tolerance | verdict | basis | why this tolerance |",
            "|---|---|---|---|---|---|---|---|---|---|"]
   counts = {"met": 0, "missed": 0}
   for f in figures:
