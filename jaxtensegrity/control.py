@@ -204,6 +204,10 @@ class ControlSetup:
   comp_fn: Callable = struct.field(pytree_node=False)  # comp_fn(nets["comp"], features (19,)) -> F_tilde (3,)
   cfg: LoopConfig = struct.field(pytree_node=False, default=LoopConfig())
   delay: Any = 0.0  # s, actuation delay: a period's slider command acts this long after the period starts (< period)
+  # (3,) rad, the IMU angles the controller's model expects at the start pose, or None. Given, the loop tares the
+  # IMU at the start: the offset of its first reading from these angles is subtracted from every later reading
+  # (a mounting bias, and the start pose's own difference from the model's). None: no tare (the paper's loop)
+  imu_zero: Any = None
 
   def with_mode(self, mode: str) -> "ControlSetup":
     return self.replace(compensation=compensation(mode))
@@ -279,12 +283,12 @@ def closed_loop(setup: ControlSetup, dist: Disturbance, targets, key, *, segment
   comp = lambda x: setup.comp_fn(nets["comp"], x)
   hold = hold_periods(cfg, segment)
 
-  def sense(d, ts, T_prev, k):
+  def sense(d, ts, T_prev, k, tare):
     k1, k2 = jax.random.split(k)
     _, _, R = _holder(p, d)
     rate = (ts.tension - T_prev) / Tc  # N/s, the tension's rate over the last period: the hinge's friction direction
     F_t = sensors.tensions(p, ts.tension, rate, k1, quantize=cfg.quantize)
-    euler = sensors.imu(p, R, k2)
+    euler = sensors.imu(p, R, k2) - tare
     return estimator.estimate(p_ctrl, euler, F_t, pose_map, comp, setup.compensation)
 
   def push_force(d, t):
@@ -310,7 +314,7 @@ def closed_loop(setup: ControlSetup, dist: Disturbance, targets, key, *, segment
     if truncate:
       d, ts, T_prev = jax.lax.stop_gradient((d, ts, T_prev))
     key, k = jax.random.split(key)
-    est = sense(d, ts, T_prev, k)
+    est = sense(d, ts, T_prev, k, tare)
     T_sensed = ts.tension
     F_buf = jnp.concatenate([F_buf[1:], est.F_e[None]])
     z_buf = jnp.concatenate([z_buf[1:], est.z[None]])
@@ -349,7 +353,12 @@ def closed_loop(setup: ControlSetup, dist: Disturbance, targets, key, *, segment
       period, policy=jax.checkpoint_policies.dots_with_no_batch_dims_saveable if policy == "period-dots" else None)
   zero = jnp.zeros(3, d0.qpos.dtype)
   d_init, ts0 = model.step(p, m, d0, d0.ctrl, zero, D_h)  # one step to have a tendon state to sense
-  est0 = sense(d_init, ts0, ts0.tension, jax.random.fold_in(key, 1 << 20))
+  zero3 = jnp.zeros(3, d0.qpos.dtype)
+  tare = zero3
+  if setup.imu_zero is not None:  # the first reading's offset from the expected start angles
+    _, _, R0 = _holder(p, d_init)
+    tare = sensors.imu(p, R0, jax.random.fold_in(key, (1 << 20) + 1)) - setup.imu_zero
+  est0 = sense(d_init, ts0, ts0.tension, jax.random.fold_in(key, 1 << 20), tare)
   zf = jnp.zeros((), d0.qpos.dtype)
   h_init, _, _ = _holder(p, d_init)
   carry = LoopState(d=d_init, ts=ts0, T_prev=ts0.tension, F_buf=jnp.broadcast_to(est0.F_e, (cfg.window, 3)),

@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxtensegrity import control, scenarios, uncertainty
+from jaxtensegrity import control, experiments, geometry, model, scenarios, uncertainty
 from jaxtensegrity.params import JointParams
 from tendonsim import evaluation, pytree_io, sweep
 from tendonsim.errors import InputError
@@ -99,10 +99,20 @@ def scenarios_for(key, n: int, sm: control.StiffnessModel, horizon: float = HORI
   return s.replace(amplitude=amp, targets=tg, probe_mass_scale=jnp.ones(n, ft))  # the mass: the plant's draw
 
 
-def runner(setup: control.ControlSetup, horizon: float):
-  """run(controller fields, scenario batch, draw batch) -> metrics: one compilation for every controller."""
+def start_angles(p: JointParams) -> jax.Array:
+  """(3,) rad: the IMU's reading, noise-free, at the start pose of the nominal joint p (what a tare expects)."""
+  d0 = experiments.start_state(p, model.put_model(p))
+  return geometry.matrix_to_euler_zyx(control._holder(p, d0)[2]) + p.imu_bias
+
+
+def runner(setup: control.ControlSetup, horizon: float, tare: bool = True):
+  """run(controller fields, scenario batch, draw batch) -> metrics: one compilation for every controller.
+  tare: the loop tares the IMU at the start pose against the nominal joint's angles (`control.ControlSetup`)."""
+  zero = start_angles(setup.ctrl) if tare else None
+
   def one(nets, gains, comp, s, q, delay, coupling):
-    st = setup.replace(plant=scenarios.plant(q, s), nets=nets, gains=gains, compensation=comp, delay=delay)
+    st = setup.replace(plant=scenarios.plant(q, s), nets=nets, gains=gains, compensation=comp, delay=delay,
+                       imu_zero=zero)
     dist = scenarios.disturbance(s)
     dist = dist.replace(coupling_k=dist.coupling_k * coupling, coupling_c=dist.coupling_c * coupling)
     m = scenarios.run_on(st, s, dist, horizon)
@@ -113,15 +123,16 @@ def runner(setup: control.ControlSetup, horizon: float):
 
 def evaluate(setup: control.ControlSetup, controllers: dict, *, plant: str = "uncertain", n: int = 256,
              seed: int = 0, u: uncertainty.Uncertainty = uncertainty.Uncertainty(), horizon: float = HORIZON,
-             chunk: int = 64, progress=None) -> evaluation.Outcome:
+             chunk: int = 64, tare: bool = True, progress=None) -> evaluation.Outcome:
   """Every controller ({name: Controller}) on the same n scenarios of seed's draws. setup: the nominal joint's
-  closed loop (`learn.setup.control_setup`), whose plant, stiffness model and networks are the nominal ones."""
+  closed loop (`learn.setup.control_setup`), whose plant, stiffness model and networks are the nominal ones.
+  tare: the feedback loops tare the IMU at the start (`runner`)."""
   n = evaluation.check_n(n)
   evaluation.check_plant(plant)
   key = jax.random.PRNGKey(seed)
   scen = scenarios_for(jax.random.fold_in(key, 1), n, setup.sm, horizon)
   draw = uncertainty.draw(jax.random.fold_in(key, 2), setup.plant, n, u if plant == "uncertain" else uncertainty.NOMINAL)
-  run = runner(setup, horizon)
+  run = runner(setup, horizon, tare)
   values, flags, seconds = {}, {}, {}
   for name, c in controllers.items():
     t0 = time.perf_counter()
@@ -138,7 +149,7 @@ def evaluate(setup: control.ControlSetup, controllers: dict, *, plant: str = "un
             "protocol": f"T3: amplitude {AMPLITUDE[0] * 1e3:g}-{AMPLITUDE[1] * 1e3:g} mm, 0.15-0.4 Hz, two targets "
                         f"in {TARGETS[0]:g}-{TARGETS[1]:g} N/m", "nominal_params": pytree_io.content_hash(setup.plant),
             "uncertainty": uncertainty.ranges(u) if plant == "uncertain" else "none",
-            "controllers": {k: c.origin for k, c in controllers.items()},
+            "controllers": {k: c.origin for k, c in controllers.items()}, "imu_tare": tare,
             "controller_gains": {k: {g: float(getattr(c.gains, g)) for g in ("ki", "kp", "bandwidth", "excitation")}
                                  for k, c in controllers.items()}}
   return evaluation.Outcome(metrics=METRICS, values=values, flags=flags, scenarios=cols, config=config,
@@ -148,3 +159,32 @@ def evaluate(setup: control.ControlSetup, controllers: dict, *, plant: str = "un
 def controllers_from(specs: dict, nets) -> dict:
   """{name: Controller} from `tendonsim.evaluation.parse_controllers`'s {name: path or None}."""
   return {k: builtin(k, nets) if v is None else load_controller(v, nets) for k, v in specs.items()}
+
+
+def networks(p: JointParams, opts: evaluation.Options, progress=None):
+  """(pose, comp, origin): restored from opts.models, or trained here: the pose map on the nominal joint (it is the
+  estimator's), the compensator on static loads of 16 drawn plants for the uncertain plant (paper §2.3: trained on
+  the joint it will control; draws of train_seed, apart from the evaluation's) or of the nominal joint."""
+  from tendonsim.learn import setup as learn_setup, tensegrity as learn_tensegrity
+  if opts.models:
+    return learn_setup.restore_maps(opts.models, None, p)
+  pose, pose_rep = learn_tensegrity.train_pose_map(p, opts.train_seed)
+  data = None
+  if opts.plant == "uncertain":
+    draws = uncertainty.draw(jax.random.fold_in(jax.random.PRNGKey(opts.train_seed), 1000), p, 16)
+    data = learn_tensegrity.uncertain_load_dataset(p, pose, draws.plant, opts.train_seed)
+  comp, _ = learn_tensegrity.train_compensator(p, p, pose, opts.train_seed, data=data)
+  return pose, comp, (f"trained here (seed {opts.train_seed}): pose map on the nominal joint, compensator on "
+                      f"{'16 drawn plants' if data is not None else 'the nominal joint'}")
+
+
+def study(p: JointParams, opts: evaluation.Options, progress=None) -> evaluation.Outcome:
+  """`evaluate` for the command line: the networks (`networks`), the nominal closed loop, the controllers."""
+  from tendonsim.learn import setup as learn_setup
+  specs = evaluation.parse_controllers(opts.controllers, BUILTIN)
+  pose, comp, origin = networks(p, opts, progress)
+  setup = learn_setup.control_setup(p, pose, comp, mode="model")
+  ctrl = controllers_from(specs, setup.nets)
+  out = evaluate(setup, ctrl, plant=opts.plant, n=opts.n, seed=opts.seed,
+                 horizon=HORIZON if opts.horizon is None else opts.horizon, progress=progress)
+  return dataclasses.replace(out, config={**out.config, "networks": origin})

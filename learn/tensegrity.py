@@ -166,3 +166,18 @@ def estimator_fns(pose_model, comp_model):
   pose_fn, pp = pose_fn_of(pose_model)
   comp_fn, cp = comp_fn_of(comp_model)
   return {"pose": pp, "comp": cp}, pose_fn, comp_fn
+
+
+def uncertain_load_dataset(p: JointParams, pose_model, plants: JointParams, seed: int,
+                           tensions=datasets.LOAD_TENSIONS) -> datasets.LoadData:
+  """The compensator's static loads (`load_dataset`, one grid repeat) on each of a batch of drawn plants
+  (`jaxtensegrity.uncertainty.draw`, leading axis on every leaf), the estimator's geometry the nominal p:
+  the data of a compensator trained on the joints it will control. One compilation serves every plant."""
+  pose_fn, pose_params = pose_fn_of(pose_model)
+  T, F = datasets.load_grid(tensions, repeats=1)
+  one = jax.jit(lambda q, k, prm: datasets.load_samples(q, p, k, lambda e, f: pose_fn(prm, e, f), T, F))
+  n = jax.tree.leaves(plants)[0].shape[0]
+  keys = jax.random.split(jax.random.PRNGKey(seed + 7919), n)
+  parts = [jax.tree.map(np.asarray, one(jax.tree.map(lambda x: x[i], plants), keys[i], pose_params))
+           for i in range(n)]
+  return jax.tree.map(lambda *xs: np.concatenate(xs), *parts)

@@ -3,7 +3,7 @@
   tendonsim reproduce [--mechanism tensegrity] [--params design|calibrated|PATH] [--out DIR] [--seed S]
   tendonsim export-mjcf [--params ...] [--out FILE]
   tendonsim replay [--mechanism tensegrity|gripper] [--seconds S] [--out FILE.gif] [--viewer]
-  tendonsim sysid | simulate | params | train | sweep | tune | design | bench ...   (tendonsim COMMAND --help)
+  tendonsim sysid | simulate | params | train | sweep | tune | evaluate | design | bench ...   (tendonsim COMMAND --help)
 
 Bad input ends with a one-line `error: ...` and exit status 2.
 """
@@ -12,7 +12,7 @@ import argparse
 import sys
 import warnings
 
-from tendonsim.scripts import bench_cmd, design_cmd, frontend, params_cmd, replay_cmd, reproduce_cmd, sweep_cmd, sysid_cmd, train_cmd, tune_cmd
+from tendonsim.scripts import bench_cmd, design_cmd, evaluate_cmd, frontend, params_cmd, replay_cmd, reproduce_cmd, sweep_cmd, sysid_cmd, train_cmd, tune_cmd
 from tendonsim import cliargs
 from tendonsim.errors import InputError, OutputExists
 
@@ -20,7 +20,8 @@ HANDLERS = {"reproduce": reproduce_cmd.run, "export-mjcf": params_cmd.run_export
             "params": params_cmd.run_params, "simulate": params_cmd.run_simulate, "train": train_cmd.run,
             "sweep": sweep_cmd.run, "tune": tune_cmd.run,
             "replay": lambda args: replay_cmd.run(args, frontend.load_params),
-            "design": lambda args: design_cmd.run(args, frontend.load_params), "bench": bench_cmd.run}
+            "design": lambda args: design_cmd.run(args, frontend.load_params), "bench": bench_cmd.run,
+            "evaluate": evaluate_cmd.run}
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -43,6 +44,7 @@ def _parser() -> argparse.ArgumentParser:
                       description="SLSQP on JAX gradients of the design targets through the statics and the cam ODE.")
   design_cmd.add_arguments(de)
   bench_cmd.add_arguments(sub)
+  evaluate_cmd.add_arguments(sub)
   return cliargs.harden(ap)  # finite floats, bounded seeds, positive counts; one-line argparse errors
 
 

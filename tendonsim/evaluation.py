@@ -210,3 +210,36 @@ def check_plant(plant: str) -> str:
   if plant not in ("nominal", "uncertain"):
     raise InputError(f"plant: expected 'nominal' or 'uncertain', got {plant!r}")
   return plant
+
+
+@dataclasses.dataclass(frozen=True)
+class Options:
+  """One evaluation's options: the same for both mechanisms (models: the joint's networks only)."""
+
+  plant: str = "uncertain"  # "uncertain": each scenario on its own drawn plant; "nominal": the parameter set
+  n: int = 256  # held-out scenarios
+  seed: int = 1  # of the scenario and plant draws: never a seed used to tune or train
+  controllers: tuple = ()  # NAME=PATH specs beyond the built-in controllers
+  horizon: float | None = None  # s per scenario; None: the mechanism's default
+  models: str | None = None  # tensegrity: trained networks (a directory or .npz); None: trained here
+  train_seed: int = 0  # tensegrity, networks trained here: their seed (their data come from other draws)
+
+
+MODULES = {"tensegrity": "jaxtensegrity.evaluation", "gripper": "jaxgripper.evaluation"}  # name -> module
+
+
+def module(mechanism: str):
+  """The mechanism's evaluation module (each has BUILTIN and study(p, Options, progress) -> Outcome)."""
+  import importlib
+  if mechanism not in MODULES:
+    raise InputError(f"mechanism: expected one of {', '.join(MODULES)}, got {mechanism!r}")
+  return importlib.import_module(MODULES[mechanism])
+
+
+def run(mechanism: str, p, opts: Options, progress=None) -> Outcome:
+  """The mechanism's `study` after the checks common to both (n, plant, controller specs)."""
+  check_n(opts.n)
+  check_plant(opts.plant)
+  mod = module(mechanism)
+  parse_controllers(opts.controllers, mod.BUILTIN)
+  return mod.study(p, opts, progress)

@@ -432,3 +432,43 @@ def test_feedback_waits_one_window_after_a_target_step(base_setup):
   assert np.ptp(held) < 1e-9, f"command while held: {held.min():.6f}-{held.max():.6f} N"
   assert abs(held[0] - cmd[i - 1]) > 0.1 * float(setup.sm.b) * 30.0, "the feed-forward carries the step"
   assert np.ptp(cmd[i + cfg.window:]) > 1e-6, "the feedback resumes once the window is refilled"
+
+
+# --- evaluation on the uncertain plant (`jaxtensegrity.evaluation`) ---
+
+def test_uncertain_plant_draws_have_the_stated_spreads(calibrated):
+  """uncertainty.draw: the nominal config reproduces the parameter set exactly; the default one spreads each
+  spring's rate by its 5 % (fit covariance off) and the IMU bias by 0.5 deg, within 10 % of the sigma over 4000
+  draws (the standard error of a sample sigma is sigma / sqrt(2 n) = 1.1 %); the delay stays in [0, delay_max]."""
+  from jaxtensegrity import uncertainty
+  p = calibrated
+  d0 = uncertainty.draw(jax.random.PRNGKey(3), p, 8, uncertainty.NOMINAL)
+  for name in ("spring_k", "d_fix", "mu_hole", "imu_bias", "tension_cal_error", "probe_mass"):
+    assert np.array_equal(np.asarray(getattr(d0.plant, name))[0], np.asarray(getattr(p, name))), name
+  assert float(jnp.max(d0.delay)) == 0.0 and np.all(np.asarray(d0.coupling) == 1.0)
+  u = uncertainty.Uncertainty(fit_scale=0.0)
+  d = uncertainty.draw(jax.random.PRNGKey(4), p, 4000, u)
+  rel = np.asarray(d.plant.spring_k) / np.asarray(p.spring_k) - 1.0
+  assert abs(rel.std() / u.spring_k - 1.0) < 0.10, f"spring_k relative sigma {rel.std():.4f} vs {u.spring_k}"
+  bias = np.asarray(d.plant.imu_bias) - np.asarray(p.imu_bias)
+  assert abs(bias.std() / u.imu_bias - 1.0) < 0.10, f"imu_bias sigma {bias.std():.5f} rad vs {u.imu_bias}"
+  assert 0.0 <= float(d.delay.min()) and float(d.delay.max()) <= u.delay_max
+  assert np.all(np.asarray(d.plant.mu_sheath) >= 0.0), "sheath friction is never negative"
+
+
+def test_evaluation_is_paired_and_repeatable(base_setup):
+  """Two controllers on the same 3 scenarios: paired n = 3 for each metric; the same seed twice gives identical
+  numbers; the controllers' model stays nominal (the runner never writes a drawn plant into ctrl or sm)."""
+  from jaxtensegrity import evaluation as te
+  from tendonsim import evaluation
+  setup = base_setup.with_mode("model")
+  ctrl = te.controllers_from({"feedforward": None, "mode1": None}, setup.nets)
+  run = lambda: te.evaluate(setup, ctrl, plant="uncertain", n=3, seed=5, horizon=6.0)
+  a, b = run(), run()
+  sa, sb = evaluation.summarise(a), evaluation.summarise(b)
+  assert sa["paired"] == sb["paired"] and sa["controllers"] == sb["controllers"], "same seed, same numbers"
+  pair = sa["paired"]["mode1_vs_feedforward"]
+  assert pair["measurable"]["n"] == 3, f"paired n {pair['measurable']['n']} != N = 3"
+  assert np.all(np.isfinite(a.values["mode1"]["stiffness_rel_rmse"])), "every 6 s scenario has a measured cycle"
+  assert not np.array_equal(a.values["mode1"]["stiffness_rel_rmse"], a.values["feedforward"]["stiffness_rel_rmse"])
+  assert len(set(np.round(a.scenarios["spring_k_0"], 12))) == 3, "each scenario has its own plant"
