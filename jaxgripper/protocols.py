@@ -89,42 +89,82 @@ class Trace:
   k: jax.Array  # (n, 2) Eq. (11) stiffness at the measured state
 
 
-def closed_loop(p: GripperParams, m, d0, setpoints, anchor=None, f_object=None, unroll: int = 1):
+@struct.dataclass
+class Sensing:
+  """What the controller reads beyond the exact, one-cycle-old state: sensor bias and noise, a longer delay, and
+  for a feed-forward controller the joint angles its model assumes in place of the encoders'.
+
+  Readings r = (x1, x2, x3, q1, q2): the spring deflections (m; the motor encoders and the line's encoder
+  pulley) and the joint angles (rad; the mean of the fingers: the differential's carrier and the remote q2 of
+  Eq. 13). x is formed by the controller's model from theta and the joint angles used, then biased.
+  """
+
+  bias: jax.Array  # (5,) m, m, m, rad, rad: constant offset of each reading
+  noise: jax.Array  # (cycles, 5) same units: each cycle's reading error on top of the bias
+  delay: jax.Array  # () cycles in [0, 1] beyond the one-cycle delay: the reading used is (1 - delay) x last
+  # cycle's + delay x the one before
+  joints: jax.Array  # (cycles, 2) rad: the joint angles a feed-forward controller assumes at each cycle's reading
+  feedforward: jax.Array  # () bool: the joint angles come from `joints` (its model), not from the encoders
+
+
+def read(ctrl: GripperParams, sensing: Sensing, d, k):
+  """The controller's reading (x (3,) m, q (2,) rad) of state d at cycle k under `sensing` (ctrl: its model)."""
+  err = sensing.bias + sensing.noise[k]
+  q = 0.5 * (d.qpos[model.QA] + d.qpos[model.QB]) + err[3:]
+  q = jnp.where(sensing.feedforward, sensing.joints[k], q)
+  x = ctrl.r_a * d.act[:model.N_MOTORS] + kinematics.tendon_jacobian(ctrl) @ q + err[:3]  # thesis Eq. (8)
+  return x, q
+
+
+def closed_loop(p: GripperParams, m, d0, setpoints, anchor=None, f_object=None, unroll: int = 1,
+                ctrl: GripperParams | None = None, sensing: Sensing | None = None):
   """Runs the controller (period control_period, one-cycle sensing delay) for len(setpoints) cycles.
 
   setpoints: a Setpoint pytree with a leading axis (one per cycle). anchor:
   see `model.generalized_forces`. f_object:
   optional (cycles, 2) external force on the object's centre, or (cycles, 3) with a moment (N m). unroll: physics
   steps per iteration of the compiled loop within a cycle (`jax.lax.scan`'s unroll; the same arithmetic, fewer loop
-  iterations). Returns (final data, Trace per cycle).
+  iterations). p is the plant; ctrl the controller's model (its setpoint map Eq. 20, the springs' inverse Eq. 7,
+  its gains; None: p itself). sensing: the readings' errors and delay (`Sensing`; None: exact readings of the
+  state one cycle old). Returns (final data, Trace per cycle).
   """
   m = model.apply_params(m, p)
+  ctrl = p if ctrl is None else ctrl
   sub = int(round(p.control_period / p.timestep))
   n = setpoints.f_st.shape[0]
   f_object = jnp.zeros((n, 3), d0.qpos.dtype) if f_object is None else f_object
 
-  def measure(d):
+  def measure(d, k):
+    if sensing is not None:
+      return read(ctrl, sensing, d, k)
     qA, qB = d.qpos[model.QA], d.qpos[model.QB]
-    x, _ = model.spring_state(p, d.act[:model.N_MOTORS], qA, qB, jnp.zeros(2), jnp.zeros(2))
+    x, _ = model.spring_state(ctrl, d.act[:model.N_MOTORS], qA, qB, jnp.zeros(2), jnp.zeros(2))
     return x, 0.5 * (qA + qB)
 
+  def used(meas, older):
+    if sensing is None:
+      return meas
+    return jax.tree_util.tree_map(lambda a, b: (1.0 - sensing.delay) * a + sensing.delay * b, meas, older)
+
   def cycle(carry, inp):
-    d, meas = carry
-    sp, fo = inp
-    ctrl = control.velocity_command(p, meas[0], meas[1], sp)  # uses last cycle's measurement
-    new_meas = measure(d)
+    d, meas, older = carry
+    sp, fo, k = inp
+    x, q = used(meas, older)
+    ctrl_v = control.velocity_command(ctrl, x, q, sp)  # uses last cycle's measurement
+    new_meas = measure(d, k)
 
     def phys(d, _):
-      d, info = model.step(p, m, d, ctrl, anchor, fo)
+      d, info = model.step(p, m, d, ctrl_v, anchor, fo)
       return d, info
     d, info = jax.lax.scan(phys, d, None, length=sub, unroll=unroll)
     theta = d.act[:model.N_MOTORS]
-    k = kinematics.stiffness_closed_form(p, theta, 0.5 * (d.qpos[model.QA] + d.qpos[model.QB]))
+    k2 = kinematics.stiffness_closed_form(p, theta, 0.5 * (d.qpos[model.QA] + d.qpos[model.QB]))
     rec = (d.qpos[model.QA], d.qpos[model.QB], d.qpos[model.QOBJ], d.qpos[model.QROT], info["F"][-1],
-           jnp.stack([info["contact_A"][-1], info["contact_B"][-1]]), k)
-    return (d, new_meas), rec
+           jnp.stack([info["contact_A"][-1], info["contact_B"][-1]]), k2)
+    return (d, new_meas, meas), rec
 
-  (dN, _), (qA, qB, obj, rot, F, con, k) = jax.lax.scan(cycle, (d0, measure(d0)), (setpoints, f_object))
+  m0 = measure(d0, 0)
+  (dN, _, _), (qA, qB, obj, rot, F, con, k) = jax.lax.scan(cycle, (d0, m0, m0), (setpoints, f_object, jnp.arange(n)))
   t = p.control_period * jnp.arange(1, n + 1)
   return dN, Trace(t=t, qA=qA, qB=qB, obj=obj, rot=rot, F=F, contact=con, k=k)
 
