@@ -180,7 +180,7 @@ def evaluate(p: GripperParams, *, plant: str = "uncertain", n: int = 256, seed: 
     else:
       gains[c], origin[c] = load_gains(c, path)
   t0 = time.perf_counter()
-  scen, drawn, u = draws(p, n, seed, plant, horizon)
+  scen, drawn, u = draws(p, n, seed, plant, horizon, uncertainty_config)
   m = model.put_model(base)
   cyc, _ = gscen.cycles(base, horizon)
   zeros = jnp.zeros((n, cyc, 2))
