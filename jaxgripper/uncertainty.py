@@ -194,7 +194,7 @@ def sensing(d: Draw, cycles: int, joints=None, feedforward=False) -> protocols.S
 
 def take(d: Draw, rows) -> Draw:
   """The rows (an index array or slice) of a batched draw."""
-  return jax.tree_util.tree_map(lambda x: x[sl], d)
+  return jax.tree_util.tree_map(lambda x: x[rows], d)
 
 
 def slice_sensing(s: protocols.Sensing, sl: slice) -> protocols.Sensing:
