@@ -37,7 +37,7 @@ import numpy as np
 from jaxgripper import kinematics, model, protocols, tune, uncertainty
 from jaxgripper import scenarios as gscen
 from jaxgripper.params import GripperParams
-from tendonsim import evaluation, progress as progress_
+from tendonsim import provenance, evaluation, progress as progress_
 from tendonsim.errors import InputError
 from tendonsim.sweep import chunked, flag_bad, labelled_ranges
 
@@ -129,17 +129,6 @@ def load_gains(name: str, spec: str) -> tuple[tune.Gains, dict]:
   return tune.Gains(**{k: jnp.asarray(v) for k, v in vals.items()}), origin
 
 
-def _commit() -> str:
-  """The checkout's short commit, or "unknown" (the evaluation's provenance)."""
-  here = os.path.dirname(os.path.abspath(__file__))
-  try:
-    out = subprocess.run(["git", "-C", here, "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                         timeout=5)
-    return out.stdout.strip() or "unknown"
-  except (OSError, subprocess.SubprocessError):
-    return "unknown"
-
-
 def draws(p: GripperParams, n: int, seed: int, plant: str, horizon_s: float, u=None):
   """(scenarios, plant draws) of an evaluation: the same (seed, n, plant, horizon) give the same numbers."""
   base = gscen.base_params(p)
@@ -220,8 +209,14 @@ def evaluate(p: GripperParams, *, plant: str = "uncertain", n: int = 256, seed: 
   columns.update(uncertainty.columns(drawn))
   config = {"mechanism": "gripper", "plant": plant, "seed": int(seed), "horizon_s": horizon,
             "grasp_s": gscen.grasp_time(horizon), "release": True, "dtype": str(jnp.dtype(jnp.result_type(float))),
-            "commit": _commit(), "scenario_ranges": labelled_ranges(gscen.RANGES, gscen.RANGE_UNITS),
+            "commit": provenance.git_commit(), "scenario_ranges": labelled_ranges(gscen.RANGES, gscen.RANGE_UNITS),
             "uncertainty": uncertainty.ranges(u), "redrawn_unholdable": drawn.redrawn,
             "controllers": origin, "stream": f"fold_in(PRNGKey(seed), {EVAL_STREAM:#x}), then 0: scenarios, 1: plants"}
   return evaluation.Outcome(metrics=METRICS, values=values, flags=flags, scenarios=columns, config=config,
                             seconds=seconds)
+
+
+def study(p: GripperParams, opts: evaluation.Options, progress=None) -> evaluation.Outcome:
+  """`evaluate` for the command line (`tendonsim.evaluation.run`)."""
+  return evaluate(p, plant=opts.plant, n=opts.n, seed=opts.seed, horizon=opts.horizon, progress=progress,
+                  controllers=evaluation.parse_controllers(opts.controllers, BUILTIN))

@@ -20,7 +20,7 @@ import numpy as np
 
 from jaxtensegrity import control, experiments, geometry, model, scenarios, uncertainty
 from jaxtensegrity.params import JointParams
-from tendonsim import evaluation, pytree_io, sweep
+from tendonsim import evaluation, progress as progress_, provenance, pytree_io, sweep
 from tendonsim.errors import InputError
 
 BUILTIN = ("feedforward", "mode1", "mode2")
@@ -133,19 +133,25 @@ def evaluate(setup: control.ControlSetup, controllers: dict, *, plant: str = "un
   scen = scenarios_for(jax.random.fold_in(key, 1), n, setup.sm, horizon)
   draw = uncertainty.draw(jax.random.fold_in(key, 2), setup.plant, n, u if plant == "uncertain" else uncertainty.NOMINAL)
   run = runner(setup, horizon, tare)
+  chunk = min(chunk, n)
+  bar = progress_.bar(progress, total=len(controllers) * -(-n // chunk), desc="evaluate tensegrity", unit="chunk")
   values, flags, seconds = {}, {}, {}
   for name, c in controllers.items():
     t0 = time.perf_counter()
     batch = (scen, draw.plant, draw.delay, draw.coupling)
-    rows = sweep.chunked(lambda b: run(c.nets, c.gains, jnp.asarray(c.compensation), *b), batch, min(chunk, n),
-                         pad=True)
-    seconds[name] = time.perf_counter() - t0
+
+    def chunk_run(b, c=c):
+      out = run(c.nets, c.gains, jnp.asarray(c.compensation), *b)
+      bar.update(1)
+      return out
+    rows = sweep.chunked(chunk_run, batch, chunk, pad=True)
+    seconds[f"{name}_s"] = time.perf_counter() - t0
     values[name] = {m.name: np.asarray(rows[m.name], float) for m in METRICS}
     flags[name] = {f: np.asarray(rows[f], bool) for f in FLAGS}
-    if progress is not None:
-      progress(name, seconds[name])
+  bar.close()
   cols = {**scenarios.columns(scen), **uncertainty.columns(draw)}
   config = {"mechanism": "tensegrity", "plant": plant, "seed": seed, "horizon_s": horizon,
+            "commit": provenance.git_commit(), "dtype": str(jnp.dtype(jnp.result_type(float))),
             "protocol": f"T3: amplitude {AMPLITUDE[0] * 1e3:g}-{AMPLITUDE[1] * 1e3:g} mm, 0.15-0.4 Hz, two targets "
                         f"in {TARGETS[0]:g}-{TARGETS[1]:g} N/m", "nominal_params": pytree_io.content_hash(setup.plant),
             "uncertainty": uncertainty.ranges(u) if plant == "uncertain" else "none",

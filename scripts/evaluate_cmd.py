@@ -7,10 +7,11 @@ DIR gets evaluation.json (per controller the mean and s.e. of each metric, flag 
 A_vs_B with mean, s.e. and n), evaluation.md, paired.png and scenarios.csv (one row per scenario).
 """
 
+import dataclasses
 import os
 import sys
 
-from tendonsim import cliargs, evaluation, outputs
+from tendonsim import cliargs, evaluation, outputs, provenance, pytree_io
 from tendonsim.scripts import frontend
 
 
@@ -51,9 +52,13 @@ def run(args) -> int:
   with runtime.quiet_stdout():
     evaluation.parse_controllers(opts.controllers, evaluation.module(args.mechanism).BUILTIN)
   p, name = frontend.load_params(args.params, args.mechanism)
-  say = None if args.no_progress else (lambda c, s: print(f"{c}: {s:.1f} s", file=sys.stderr))
-  out = evaluation.run(args.mechanism, p, opts, say)
-  out = out.__class__(**{**out.__dict__, "config": {**out.config, "params": name, "commit": frontend.git_commit()}})
+  out = evaluation.run(args.mechanism, p, opts, frontend.progress(args.no_progress))
+  package = evaluation.MODULES[args.mechanism].split(".")[0]
+  record = provenance.produced_by(
+      "tendonsim evaluate " + " ".join(sys.argv[2:] if len(sys.argv) > 2 else [f"--mechanism {args.mechanism}"]),
+      ["scripts/evaluate_cmd.py", "tendonsim/evaluation.py", f"{package}/evaluation.py", f"{package}/uncertainty.py"],
+      {"params": name, "params_hash": pytree_io.content_hash(p), **dataclasses.asdict(opts)})
+  out = dataclasses.replace(out, config={**out.config, "params": name, "produced_by": record})
   s = evaluation.write(args.out, out)
   print(f"wrote {args.out}/evaluation.json: " + "; ".join(
       f"{k} {m}: {v[m]['mean']:+.4g} ± {v[m]['se'] or float('nan'):.2g}" for k, v in s["paired"].items()

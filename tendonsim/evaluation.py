@@ -101,8 +101,9 @@ def verdict(p: dict, better: str) -> str:
   """'A better', 'B better' (|mean| > 2 s.e.) or 'no difference' for one paired entry."""
   if p["mean"] is None or p["se"] is None:
     return "not measured"
-  sign = -1.0 if better == "lower" else 1.0
-  z = sign * p["mean"] / p["se"] if p["se"] > 0 else sign * np.inf * np.sign(p["mean"])
+  if p["se"] == 0.0:
+    return "no difference" if p["mean"] == 0.0 else "not measured"  # identical pairs, or one constant offset
+  z = (-1.0 if better == "lower" else 1.0) * p["mean"] / p["se"]
   return "A better" if z > 2 else "B better" if z < -2 else "within 2 s.e."
 
 
