@@ -126,7 +126,7 @@ def load_gains(name: str, spec: str) -> tuple[tune.Gains, dict]:
     vals[k] = float(v)
   origin = {"kind": "tuned gains", "path": os.path.abspath(path), "gain_set": which, "gains": vals,
             "tune_seed": meta.get("seed"), "tune_commit": meta.get("git_commit")}
-  return tune.Gains(**{k: jnp.asarray(v) for k, v in vals.items()}), origin
+  return tune.Gains(**{k: jnp.asarray(v, dtype=jnp.result_type(float)) for k, v in vals.items()}), origin  # not weak-typed: the built-ins' compilation serves it
 
 
 def draws(p: GripperParams, n: int, seed: int, plant: str, horizon_s: float, u=None):

@@ -188,6 +188,7 @@ def study(p: JointParams, opts: evaluation.Options, progress=None) -> evaluation
   """`evaluate` for the command line: the networks (`networks`), the nominal closed loop, the controllers."""
   from tendonsim.learn import setup as learn_setup
   specs = evaluation.parse_controllers(opts.controllers, BUILTIN)
+  controllers_from(specs, None)  # a bad gain file is an error before the networks are trained
   pose, comp, origin = networks(p, opts, progress)
   setup = learn_setup.control_setup(p, pose, comp, mode="model")
   ctrl = controllers_from(specs, setup.nets)

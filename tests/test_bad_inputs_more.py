@@ -131,3 +131,29 @@ def test_an_output_that_is_an_input_is_refused_by_any_name(tmp_path):
   with pytest.raises(InputError, match="holds the input --params"):
     outputs.check_inputs({"--params": str(src)}, dirs=[str(tmp_path)])
   outputs.check_inputs({"--params": str(src), "--models": None}, [str(tmp_path / "other.json")], [str(tmp_path / "d")])
+
+
+@pytest.mark.parametrize("mechanism", ["tensegrity", "gripper"])
+@pytest.mark.parametrize("argv, needle", [
+    (["--n", "0"], "--n"),
+    (["--controller", "tuned"], "NAME=PATH"),
+    (["--controller", "mode1=t.json"], "is taken"),
+    (["--controller", "other=OTHER"], "mechanism"),
+])
+def test_evaluate_refuses_bad_controllers_and_counts_before_any_work(tmp_path, capsys, mechanism, argv, needle):
+  """`tendonsim evaluate`: an unknown controller name (no gain file), a built-in's name, a tune result of the other
+  mechanism, N <= 0: one line naming it, exit 2, nothing written."""
+  other = {"tensegrity": "gripper", "gripper": "tensegrity"}[mechanism]
+  tune = tmp_path / "tune.json"
+  tune.write_text('{"meta": {"mechanism": "%s"}, "held_out": {"gradient": {"gains": {}}}}' % other)
+  argv = [a.replace("OTHER", str(tune)) for a in argv]
+  if mechanism == "gripper" and argv[-1] == "mode1=t.json":
+    argv = ["--controller", "force_loop=t.json"]
+  out = tmp_path / "out"
+  try:
+    rc = cli.main(["evaluate", "--mechanism", mechanism, "--out", str(out), "--no-progress", *argv])
+  except SystemExit as e:  # argparse's own checks exit from the parser
+    rc = e.code
+  err = _one_line(capsys, rc)
+  assert needle in err, f"the error names the problem ({needle!r}): {err}"
+  assert not out.exists(), "nothing written"

@@ -8,7 +8,7 @@ import sys
 import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-EXAMPLES = ("fit_log", "sweep", "tune_gains", "train_networks", "gradient_rollout")
+EXAMPLES = ("fit_log", "sweep", "tune_gains", "train_networks", "gradient_rollout", "evaluate")
 
 
 def _run(name, cwd):
@@ -63,6 +63,16 @@ def test_train_networks(tmp_path):
   assert eq4 < eq3, f"the compensator reduces Eq. (3)'s force error: {eq3} -> {eq4} N"
   for name in ("pose_map", "compensator"):
     assert any(d.startswith("step_") for d in os.listdir(tmp_path / "models" / name)), f"{name} checkpoint"
+
+
+@pytest.mark.slow
+def test_evaluate(tmp_path):
+  out = _run("evaluate", tmp_path)
+  rows = dict(re.findall(r"^(\w+) contact-force RMSE \(N\): (.*?) held:", out, flags=re.M))
+  assert set(rows) == {"feedforward", "force_loop"}, out
+  for c, v in rows.items():
+    rmse = _numbers(v)
+    assert len(rmse) == 4 and all(0.0 <= x < 10.0 for x in rmse), f"{c}: 4 finite RMSEs in newtons: {v}"
 
 
 def _readme_blocks():
