@@ -24,6 +24,7 @@ tension that reaches the fingers. The encoders, and so the controller, see
 the spring's deflection, not this loss.
 """
 
+import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
@@ -176,6 +177,7 @@ def finger_torques(p: GripperParams, F, q, qd, direction, z_joint, dt):
   return tau + stop + stick
 
 
+SIDES = jnp.array([-1.0, 1.0])  # finger A (left), finger B: `contact.finger_frame`'s side
 ANCHOR_K, ANCHOR_C = 1e4, 20.0  # N/m, N s/m: the fixture that holds a supported object (Exp. 4)
 
 
@@ -186,7 +188,8 @@ def object_load(f_object, dtype):
 
 
 def generalized_forces(p: GripperParams, d: mjx.Data, anchor=None, f_object=None):
-  """qfrc_applied (NQ,) from the current state, and a dict of what the protocols read.
+  """qfrc_applied (NQ,) from the current state, and a dict of what the protocols read. Both fingers' actuation,
+  bushing and contact forces in one batched op each (`jax.vmap` over the fingers).
 
   anchor: (2,) position at which a fixture holds the object (Exp. 4's object
   rests in the set-up), at rotation 0 (the fixture grips it at its rim: the
@@ -200,12 +203,11 @@ def generalized_forces(p: GripperParams, d: mjx.Data, anchor=None, f_object=None
   F_spring = springs.force(p, x)
   F = F_spring - d.act[Z_RELAX]  # line tension at the fingers: the spring's less the relaxed part (Exp. 2)
   direction = line_direction(p, d.act[Z_LINE])
-  zj = d.act[Z_JOINT]
-  tA = finger_torques(p, F, qA, vA, direction, zj[:2], dt)
-  tB = finger_torques(p, F, qB, vB, direction, zj[2:], dt)
-  zc = d.act[Z_CONTACT]
-  cA, fA, mA, sqA = contact.finger_object(p, qA, -1, c, vA, vc, zc[:2], dt, omega)
-  cB, fB, mB, sqB = contact.finger_object(p, qB, 1, c, vB, vc, zc[2:], dt, omega)
+  q, v = jnp.stack([qA, qB]), jnp.stack([vA, vB])  # both fingers at once: one batched op where there were two
+  t = jax.vmap(lambda qi, vi, zi: finger_torques(p, F, qi, vi, direction, zi, dt))(q, v, d.act[Z_JOINT].reshape(2, 2))
+  cf, f, mo, sq = jax.vmap(lambda qi, side, vi, zi: contact.finger_object(p, qi, side, c, vi, vc, zi, dt, omega))(
+      q, SIDES.astype(q.dtype), v, d.act[Z_CONTACT].reshape(2, 2))
+  (tA, tB), (cA, cB), (fA, fB), (mA, mB), (sqA, sqB) = t, cf, f, mo, sq
   f_obj = fA + fB + contact.palm_force(p, c)  # the palm is frictionless: its force points through the centre
   moment = mA + mB
   if anchor is not None:  # a stiff fixture carries the object's weight and holds it in place
@@ -222,25 +224,26 @@ def generalized_forces(p: GripperParams, d: mjx.Data, anchor=None, f_object=None
 
 def bristles_next(p: GripperParams, d: mjx.Data, qvel_new):
   """Bristle and relaxation states (N_ACT - N_MOTORS,) after a step: positions and capacities of its start,
-  velocities of its end."""
+  velocities of its end. Both fingers in one batched op (`jax.vmap` over the fingers)."""
   dt = p.timestep
   qA, qB, c = d.qpos[QA], d.qpos[QB], d.qpos[QOBJ]
   vA, vB, vc, omega = qvel_new[QA], qvel_new[QB], qvel_new[QOBJ], qvel_new[QROT]
   x, xdot = spring_state(p, d.act[:N_MOTORS], qA, qB, vA, vB)
   F_spring = springs.force(p, x)
   F = F_spring - d.act[Z_RELAX]
-  zc = d.act[Z_CONTACT]
-  zs = []
-  for q, v, side, z in ((qA, vA, -1, zc[:2]), (qB, vB, 1, zc[2:])):
-    pts, rel = contact.relative_velocity(p, q, side, c, v, vc, omega)
-    zs.append(contact.bristles_next(p, pts, c, rel, z, dt))
+  q, v = jnp.stack([qA, qB]), jnp.stack([vA, vB])
+
+  def finger(qi, side, vi, zi):  # contact bristles of one finger
+    pts, rel = contact.relative_velocity(p, qi, side, c, vi, vc, omega)
+    return contact.bristles_next(p, pts, c, rel, zi, dt)
+  z_contact = jax.vmap(finger)(q, SIDES.astype(q.dtype), v, d.act[Z_CONTACT].reshape(2, 2)).reshape(-1)
   z_line = _line_bristle(p, d.act[Z_LINE], -dt * xdot)  # hauling in: the line moves towards its spring
   cap = bushing_capacity(p, F)
-  zj = d.act[Z_JOINT]
-  z_joint = [friction.bristle(friction.bristle(zj[i:i + 2], 0.0, cap, p.joint_stick_k, p.stick_width), dt * v,
-                              cap, p.joint_stick_k, p.stick_width) for i, v in ((0, vA), (2, vB))]
+  joint = lambda zi, vi: friction.bristle(friction.bristle(zi, 0.0, cap, p.joint_stick_k, p.stick_width), dt * vi,
+                                          cap, p.joint_stick_k, p.stick_width)
+  z_joint = jax.vmap(joint)(d.act[Z_JOINT].reshape(2, 2), v).reshape(-1)
   z_relax, _ = friction.relax(d.act[Z_RELAX], F_spring, p, dt)
-  return jnp.concatenate(zs + [z_line] + z_joint + [z_relax])
+  return jnp.concatenate([z_contact, z_line, z_joint, z_relax])
 
 
 def step(p: GripperParams, m: mjx.Model, d: mjx.Data, ctrl, anchor=None, f_object=None, qfrc_extra=None,
