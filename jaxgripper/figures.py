@@ -52,6 +52,31 @@ def _outline(p: GripperParams, q, side: int):
   return np.asarray(jnp.stack([joints[0], joints[1], joints[1] + (p.L2 + p.width) * d2])).tolist()
 
 
+g1_run = jax.jit(protocols.g1)  # G1's torque-deflection, compiled once per process (reproduce, `sysid.crossval`)
+
+
+def g1_rows(g1) -> list[dict]:
+  """The figures G1.k1, G1.k2 (stiffness ranges over `protocols.G1_FORCES`) and G1.ratio from `protocols.g1`'s
+  result."""
+  k1, k2 = np.asarray(g1["k1"]), np.asarray(g1["k2"])
+  x = {"name": "co-contraction tendon force", "units": "N", "values": list(protocols.G1_FORCES)}
+  ratio = k1 / k2
+  return [_fig("G1.k1", "joint 1 stiffness range (min, max)", "N m/rad", list(PAPER["G1.k1"]),
+               [float(k1.min()), float(k1.max())], "least-squares slope over +-0.2 rad, joint friction off", x=x),
+          _fig("G1.k2", "joint 2 stiffness range (min, max)", "N m/rad", list(PAPER["G1.k2"]),
+               [float(k2.min()), float(k2.max())], "", x=x),
+          _fig("G1.ratio", "stiffness ratio k1/k2 (min, max)", "1", list(PAPER["G1.ratio"]),
+               [float(ratio.min()), float(ratio.max())], "Eq. (11) gives exactly 2 at q1 = 0")]
+
+
+def g3_rows(g3) -> list[dict]:
+  """The figures G3.20N and G3.90N from `protocols.g3`'s efficiencies ((2, 3): 20 and 90 N by positions 2-4)."""
+  g3 = np.asarray(g3)
+  return [_fig(f"G3.{int(t)}N", f"tension efficiency at positions 2, 3, 4, spring at {t:g} N", "1",
+               list(PAPER["G3"][t]), g3[i].tolist(), "positions: after 2 wrist pulleys, after 2 double-wound "
+               "pulleys, at joint 2 (thesis Exp. 2)") for i, t in enumerate((20.0, 90.0))]
+
+
 def run(p: GripperParams, seed: int, progress=None):
   del seed  # the gripper protocols draw no noise: the same parameters give the same numbers
   timings, raw, figs = {}, {}, []
@@ -85,20 +110,10 @@ def run(p: GripperParams, seed: int, progress=None):
   bar.update(1)
 
   t0 = time.perf_counter()
-  g1 = jax.jit(protocols.g1)(p)
-  k1, k2 = np.asarray(g1["k1"]), np.asarray(g1["k2"])
-  raw["G1"] = {"forces": list(protocols.G1_FORCES), "k1": k1.tolist(), "k2": k2.tolist(), "dq": np.asarray(g1["dq"]).tolist(),
-               "tau1": np.asarray(g1["tau1"]).tolist(), "tau2": np.asarray(g1["tau2"]).tolist(),
-               "eq11": np.asarray(g1["eq11"]).tolist(), "autodiff": np.asarray(g1["autodiff"]).tolist()}
-  x = {"name": "co-contraction tendon force", "units": "N", "values": list(protocols.G1_FORCES)}
-  figs.append(_fig("G1.k1", "joint 1 stiffness range (min, max)", "N m/rad", list(PAPER["G1.k1"]),
-                   [float(k1.min()), float(k1.max())], "least-squares slope over +-0.2 rad, joint friction off",
-                   x=x))
-  figs.append(_fig("G1.k2", "joint 2 stiffness range (min, max)", "N m/rad", list(PAPER["G1.k2"]),
-                   [float(k2.min()), float(k2.max())], "", x=x))
-  ratio = k1 / k2
-  figs.append(_fig("G1.ratio", "stiffness ratio k1/k2 (min, max)", "1", list(PAPER["G1.ratio"]),
-                   [float(ratio.min()), float(ratio.max())], "Eq. (11) gives exactly 2 at q1 = 0"))
+  g1 = g1_run(p)
+  raw["G1"] = {"forces": list(protocols.G1_FORCES), **{k: np.asarray(g1[k]).tolist() for k in
+                                                       ("k1", "k2", "dq", "tau1", "tau2", "eq11", "autodiff")}}
+  figs += g1_rows(g1)
   timings["G1"] = time.perf_counter() - t0
   bar.update(1)
 
@@ -106,10 +121,7 @@ def run(p: GripperParams, seed: int, progress=None):
   g3 = np.asarray(protocols.g3(p))
   along = {t: np.asarray(friction.along_route(p, t, 0.0)).tolist() for t in (20.0, 90.0)}
   raw["G3"] = {"eta": g3.tolist(), "along": along}
-  for i, t in enumerate((20.0, 90.0)):
-    figs.append(_fig(f"G3.{int(t)}N", f"tension efficiency at positions 2, 3, 4, spring at {t:g} N", "1",
-                     list(PAPER["G3"][t]), g3[i].tolist(), "positions: after 2 wrist pulleys, after 2 double-wound "
-                     "pulleys, at joint 2 (thesis Exp. 2)"))
+  figs += g3_rows(g3)
   m3 = model.put_model(p)
   t3, f_spring, f_line = (np.asarray(v) for v in jax.jit(lambda q: protocols.g3_pause(q, m3))(p))
   i_stop = int(np.searchsorted(t3, 2.0))  # the ramp's 2 s end, where the motor stops

@@ -24,13 +24,41 @@ def run(p: JointParams, seed: int, progress=None) -> tuple[list[dict], dict, dic
   return figures, raw, timings
 
 
+# T1's push, compiled once per process (reproduce and `sysid.crossval` share it): the slope of one 5 mm push
+_DEFLECTIONS = np.linspace(0.0, protocols.T1_DEFLECTION, 21)
+push = jax.jit(lambda p, t: protocols.t1_push(p, t, jnp.array([1.0, 0.0, 0.0]), jnp.asarray(_DEFLECTIONS)))
+
+
+def t1_stiffness(p: JointParams) -> np.ndarray:
+  """T1's stiffness (N/m) at each of `protocols.T1_TENSIONS`, from `push`."""
+  return np.array([float(push(p, t)[1]) for t in protocols.T1_TENSIONS])
+
+
+def t1_rows(k) -> list[dict]:
+  """The figures T1 (stiffness over tension) and T1.gain (the slope of K = c + d T) from the stiffness k (N/m) at
+  each of `protocols.T1_TENSIONS`."""
+  tm = protocols.tension_model(jnp.asarray(np.asarray(k) / 1e3), jnp.asarray(protocols.T1_TENSIONS))
+  gain = float(tm["K_of_tension"][1])
+  paper = [PAPER["T1"].get(t) for t in protocols.T1_TENSIONS]
+  sim = (np.asarray(k) / 1e3).tolist()
+  gain_paper = (PAPER["T1"][12.0] - PAPER["T1"][3.0]) / 9.0
+  return [{
+      "id": "T1", "quantity": "joint stiffness (least-squares slope of force over a 5 mm push)", "units": "N/mm",
+      "x": {"name": "tendon tension", "units": "N", "values": list(protocols.T1_TENSIONS)},
+      "paper": paper, "sim": sim, "rel_diff": [targets.rel_diff(s, q) for s, q in zip(sim, paper)],
+      "params": {"push_direction_base": [1.0, 0.0, 0.0], "deflection_m": protocols.T1_DEFLECTION,
+                 "points": 21, "fit_range_m": [protocols.T1_FIT_FROM, protocols.T1_DEFLECTION], "friction": "quasi-static, mobilised by sliding since the push began"},
+      "note": f"paper gives the end points only ({PAPER['T1'][3.0]} at 3 N, {PAPER['T1'][12.0]} at 12 N)"}, {
+      "id": "T1.gain", "quantity": "stiffness gain dK/dT (regression K = c + d T)", "units": "N/mm per N",
+      "paper": gain_paper, "sim": gain, "rel_diff": targets.rel_diff(gain, gain_paper),
+      "params": {}, "note": "paper value from its two end points"}]
+
+
 def t1(p: JointParams, progress, timings: dict, raw: dict, figures: list) -> None:
   """T1's stiffness over tension, its gain, the sensitivities to six parameters (+10 %) and the frictionless
   stiffness, into raw["T1"], figures and timings["T1"]."""
   t0 = time.perf_counter()
-  direction = jnp.array([1.0, 0.0, 0.0])
-  deflections = jnp.linspace(0.0, protocols.T1_DEFLECTION, 21)
-  push = jax.jit(lambda p, t: protocols.t1_push(p, t, direction, deflections))
+  deflections = jnp.asarray(_DEFLECTIONS)
   rows = []
   bar = progress_.bar(progress, total=len(protocols.T1_TENSIONS), desc="T1 load-deflection", unit="tension")
   for tension in protocols.T1_TENSIONS:
@@ -50,20 +78,7 @@ def t1(p: JointParams, progress, timings: dict, raw: dict, figures: list) -> Non
   t1["tension_of_K"] = [float(v) for v in tm["tension_of_K"]]
   t1["K_of_tension"] = [float(v) for v in tm["K_of_tension"]]
   raw["T1"] = t1
-  paper = [PAPER["T1"].get(t) for t in protocols.T1_TENSIONS]
-  sim = (k / 1e3).tolist()
-  figures.append({
-      "id": "T1", "quantity": "joint stiffness (least-squares slope of force over a 5 mm push)", "units": "N/mm",
-      "x": {"name": "tendon tension", "units": "N", "values": list(protocols.T1_TENSIONS)},
-      "paper": paper, "sim": sim, "rel_diff": [targets.rel_diff(s, q) for s, q in zip(sim, paper)],
-      "params": {"push_direction_base": [1.0, 0.0, 0.0], "deflection_m": protocols.T1_DEFLECTION,
-                 "points": 21, "fit_range_m": [protocols.T1_FIT_FROM, protocols.T1_DEFLECTION], "friction": "quasi-static, mobilised by sliding since the push began"},
-      "note": f"paper gives the end points only ({PAPER['T1'][3.0]} at 3 N, {PAPER['T1'][12.0]} at 12 N)"})
-  gain_paper = (PAPER["T1"][12.0] - PAPER["T1"][3.0]) / 9.0
-  figures.append({
-      "id": "T1.gain", "quantity": "stiffness gain dK/dT (regression K = c + d T)", "units": "N/mm per N",
-      "paper": gain_paper, "sim": t1["K_of_tension"][1], "rel_diff": targets.rel_diff(t1["K_of_tension"][1], gain_paper),
-      "params": {}, "note": "paper value from its two end points"})
+  figures += t1_rows(k)
 
   # sensitivities: the same compiled push, parameters moved by +10 %
   bar = progress_.bar(progress, total=len(SENSITIVITY), desc="T1 sensitivities", unit="param")

@@ -38,36 +38,81 @@ GRIPPER_BOUNDS = {"spring_a": (1e3, 2e5), "spring_b": (0.0, 5e3), "constant_loss
                   "pin_mu": (0.0, 0.5)}
 
 
+# The calibration data, declared once: per mechanism, each document figure a bench would give (its bench curve)
+# and the figures.json rows whose document values are its data points. `fit_documents` fits on these alone;
+# `sysid.crossval` holds each out in turn. The criteria files' calibration entry for this fit names the same rows.
+BENCH = {"tensegrity": {"T1": ("T1",)},
+         "gripper": {"G1": ("G1.k1", "G1.k2"), "G3": ("G3.20N", "G3.90N")}}
+G1_FIT_FORCES = (10.0, 110.0)  # N, the co-contractions of G1's two ends
+
+
 def t1_targets():
   lo, hi = T1_PAPER
   return jnp.array([lo + (t - 3.0) * (hi - lo) / 9.0 for t in tprot.T1_TENSIONS])
 
 
-def tensegrity_residual(p, items):
-  """theta -> T1 residuals (4,), in units of T1_SIGMA."""
+def _t1_block(q, target):
+  """T1's stiffness at T1_TENSIONS against target (N/mm, (4,)), in units of T1_SIGMA."""
   deflections = jnp.linspace(0.0, tprot.T1_DEFLECTION, 21)
-  target = t1_targets()
   d = jnp.array([1.0, 0.0, 0.0])
+  k = jax.vmap(lambda t: tprot.t1_push(q, t, d, deflections)[1])(jnp.asarray(tprot.T1_TENSIONS))
+  return (k / 1e3 - jnp.asarray(target)) / T1_SIGMA
+
+
+def _g1_block(joint):
+  def block(q, target):
+    """G1's stiffness of one joint at G1_FIT_FORCES against target (N m/rad, (2,)), relative, in G1_SIGMA."""
+    k = gprot.g1(q, forces=G1_FIT_FORCES)[joint]
+    return (k - jnp.asarray(target)) / jnp.asarray(target) / G1_SIGMA
+  return block
+
+
+def _g3_block(tension):
+  def block(q, target):
+    """G3's efficiencies at positions 2-4 with the spring at `tension` against target ((3,)), in G3_SIGMA."""
+    return (gprot.g3(q, tensions=(tension,))[0] - jnp.asarray(target)) / G3_SIGMA
+  return block
+
+
+# figures.json row -> (its document values as the fit uses them, the residual block (q, target) -> r)
+BLOCKS = {
+    "tensegrity": {"T1": (lambda: t1_targets(), _t1_block)},
+    "gripper": {"G1.k1": (lambda: G1_PAPER["k1"], _g1_block("k1")), "G1.k2": (lambda: G1_PAPER["k2"], _g1_block("k2")),
+                "G3.20N": (lambda: G3_PAPER[0], _g3_block(20.0)), "G3.90N": (lambda: G3_PAPER[1], _g3_block(90.0))},
+}
+
+
+def bench_rows(mechanism: str) -> tuple:
+  """The figures.json rows the calibration of `mechanism` fits on, in the order of its residual."""
+  return tuple(r for rows in BENCH[mechanism].values() for r in rows)
+
+
+def bench_data(mechanism: str, leave_out=()) -> dict:
+  """{row: its document values (a tuple of floats)} for the bench rows of `mechanism` not in leave_out: the data
+  a fit of `residual` sees."""
+  return {r: tuple(float(v) for v in np.ravel(np.asarray(BLOCKS[mechanism][r][0]())))
+          for r in bench_rows(mechanism) if r not in leave_out}
+
+
+def residual(mechanism: str, p, items, data: dict):
+  """theta -> the residuals of `data` ({row: document values}, `bench_data`) in their noise units, stacked in
+  the order of `bench_rows`. A row not in data contributes nothing."""
+  blocks = [(BLOCKS[mechanism][r][1], jnp.asarray(data[r])) for r in bench_rows(mechanism) if r in data]
 
   def res(theta):
     q = fit.apply(p, items, theta)
-    k = jax.vmap(lambda t: tprot.t1_push(q, t, d, deflections)[1])(jnp.asarray(tprot.T1_TENSIONS))
-    return (k / 1e3 - target) / T1_SIGMA
+    return jnp.concatenate([block(q, target) for block, target in blocks])
   return res
+
+
+def tensegrity_residual(p, items):
+  """theta -> T1 residuals (4,), in units of T1_SIGMA."""
+  return residual("tensegrity", p, items, bench_data("tensegrity"))
 
 
 def gripper_residual(p, items):
   """theta -> G1 (4) and G3 (6) residuals."""
-  forces = (10.0, 110.0)
-
-  def res(theta):
-    q = fit.apply(p, items, theta)
-    g1 = gprot.g1(q, forces=forces)
-    r1 = jnp.concatenate([(g1["k1"] - jnp.array(G1_PAPER["k1"])) / jnp.array(G1_PAPER["k1"]),
-                          (g1["k2"] - jnp.array(G1_PAPER["k2"])) / jnp.array(G1_PAPER["k2"])]) / G1_SIGMA
-    r3 = (gprot.g3(q) - jnp.array(G3_PAPER)).ravel() / G3_SIGMA
-    return jnp.concatenate([r1, r3])
-  return res
+  return residual("gripper", p, items, bench_data("gripper"))
 
 
 def perturbation_sigmas(names=TENSEGRITY_FIT):
@@ -117,17 +162,37 @@ def fit_target(mechanism: str, p, names, bounds, make_residual, *, iterations: i
           "bounds": [[it.lo, it.hi] for it in items]}, fitted
 
 
-def fit_documents(on_step=None) -> dict:
-  """Both mechanisms' design sets fitted to the documents' figures (`fit_target`): {mechanism: (summary, fitted
-  parameters)}. on_step(mechanism, step, parameters, cost) after each accepted step."""
+FITS = {"tensegrity": (TENSEGRITY_FIT, TENSEGRITY_BOUNDS), "gripper": (GRIPPER_FIT, GRIPPER_BOUNDS)}  # names, bounds
+
+
+OPEN = {"tensegrity": TENSEGRITY_OPEN, "gripper": {}}  # set before the fit, not by its bench data
+
+
+def design(mechanism: str):
+  """The design set of `mechanism` (`jaxtensegrity.params.design`, `jaxgripper.params.design`)."""
   from jaxgripper import params as gparams
   from jaxtensegrity import params as tparams
+  return {"tensegrity": tparams.design, "gripper": gparams.design}[mechanism]()
+
+
+def start(mechanism: str, p):
+  """The set a fit of `mechanism` starts from: p with its open parameters (OPEN) set, which no bench figure of
+  this fit determines."""
+  return p.replace(**{k: np.full_like(getattr(p, k), v) for k, v in OPEN[mechanism].items()})
+
+
+def fit_documents(on_step=None) -> dict:
+  """Both mechanisms' design sets fitted to the documents' figures (`fit_target` on `bench_data`): {mechanism:
+  (summary, fitted parameters)}. on_step(mechanism, step, parameters, cost) after each accepted step."""
   cb = lambda mech: None if on_step is None else (lambda k, q, cost: on_step(mech, k, q, cost))
-  design = tparams.design()
-  start = design.replace(**{k: np.full_like(getattr(design, k), v) for k, v in TENSEGRITY_OPEN.items()})
-  summary, fitted = fit_target("tensegrity", start, TENSEGRITY_FIT, TENSEGRITY_BOUNDS, tensegrity_residual,
-                               on_step=cb("tensegrity"))
-  summary["fixed"] = {k: {"design": float(getattr(design, k)), "value": v} for k, v in TENSEGRITY_OPEN.items()}
-  return {"tensegrity": (summary, fitted),
-          "gripper": fit_target("gripper", gparams.design(), GRIPPER_FIT, GRIPPER_BOUNDS, gripper_residual,
-                                on_step=cb("gripper"))}
+  out = {}
+  for mech, (names, bounds) in FITS.items():
+    p0 = design(mech)
+    data = bench_data(mech)
+    summary, fitted = fit_target(mech, start(mech, p0), names, bounds,
+                                 lambda p, items, m=mech, d=data: residual(m, p, items, d), on_step=cb(mech))
+    summary["data"] = {r: list(v) for r, v in data.items()}
+    if OPEN[mech]:
+      summary["fixed"] = {k: {"design": float(getattr(p0, k)), "value": v} for k, v in OPEN[mech].items()}
+    out[mech] = (summary, fitted)
+  return out
