@@ -121,8 +121,58 @@ def report(meta, sections) -> str:
   if "basis_line" in meta:
     head.append("- judged rows by basis (predicted: no parameter fitted on the figure's data; fitted: see the "
                 "table's basis column; construction: true for any parameters): " + meta["basis_line"])
+  head += meta.get("calibration_lines", [])
   head.append("")
   return "\n".join(head + sections) + "\n"
+
+
+def _err(v, kind) -> str:
+  return "-" if v is None else (f"{100 * v:.1f} %" if kind == "rel" else f"{v:.3f}")
+
+
+def calibration_lines(crossval: dict) -> list[str]:
+  """The summary's lines on each calibration: its chi^2 test (a rejection stated as one) and the held-out rows
+  its hold-out run misses."""
+  out = []
+  for mech, cv in crossval.items():
+    f = cv["full_fit"]
+    test = (f"chi^2/dof {f['chi2'] / f['dof']:.2f} on {f['dof']} dof, p = {f['p_value']:.3g}"
+            if f["dof"] else "no chi^2 test")
+    rejected = f["p_value"] is not None and f["p_value"] < 0.05
+    missed = sorted({r["row"] for r in cv["table"] if r["held_out_verdict"] == "missed"})
+    out.append(f"- {mech} calibration on {', '.join(cv['bench'])}: {test}"
+               + (" (the fit's own statistics reject its model at 5 %; chi^2 by bench row: "
+                  + ", ".join(f"{r} {m['chi2']:.1f}" for r, m in f["misfit"].items()) + ")" if rejected else "")
+               + f"; held out, {len(missed)} of {len({r['row'] for r in cv['table']})} rows missed"
+               + (f" ({', '.join(missed)})" if missed else "") + " (crossval.json)")
+  return out
+
+
+def crossval_section(crossval: dict) -> str:
+  """The hold-out table: per fold and held-out row, the error at the full calibration and at the refit without
+  the fold's figure."""
+  out = ["## Calibration hold-out (crossval.json)", "",
+         "Each bench figure of a calibration held out in turn: the calibration refitted from the design set on the "
+         "remaining bench data alone, and the held-out rows predicted. A parameter the remaining data do not "
+         "determine keeps its design value (\"design\" column). Error: the row's criterion's quantity (relative "
+         "rows: max |sim - doc| / |doc|; absolute rows: max |sim - doc|).", "",
+         "| mechanism | held out | row | tolerance | fitted error | held-out error | at design values |",
+         "|---|---|---|---|---|---|---|"]
+  for mech, cv in crossval.items():
+    for r in cv["table"]:
+      kind = "rel" if "/ |doc|" in r["quantity"] else "abs"
+      tol = f"+-{100 * r['tolerance']:g} %" if kind == "rel" else f"+-{r['tolerance']:g}"
+      out.append(f"| {mech} | {r['held_out']} ({r['level']}) | {r['row']} | {tol} | "
+                 f"{_err(r['fitted_error'], kind)} ({r['fitted_verdict']}) | "
+                 f"{_err(r['held_out_error'], kind)} ({r['held_out_verdict']}) | "
+                 f"{', '.join(r['undetermined']) or '-'} |")
+  for mech, cv in crossval.items():
+    if cv["open"]:
+      out.append("")
+      out.append(f"{mech}: " + ", ".join(f"{k} = {v:g}" for k, v in cv["open"].items())
+                 + " is set before every fit (not from the bench data) and is not cross-validated.")
+    out.append(f"{mech}: {cv['not_in_crossval']}.")
+  return "\n".join(out + [""])
 
 
 def gripper_section(figures, raw, set_name) -> str:

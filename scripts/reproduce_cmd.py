@@ -74,7 +74,8 @@ def run(args) -> int:
   out = os.path.abspath(args.out)
   from tendonsim import outputs
   outputs.check_inputs({"--params": frontend.params_path(args.params)}, dirs=[args.out])
-  outputs.check_dir(args.out, args.force, owned=("figures.json", "report.md", "*.png", "models"))
+  outputs.check_dir(args.out, args.force, owned=("figures.json", "crossval.json", "report.md", "*.png",
+                                                             "models"))
   mechanisms = frontend.MECHANISMS if args.mechanism == "all" else (args.mechanism,)
   if args.params not in ("design", "calibrated") and len(mechanisms) > 1:
     raise InputError("--params PATH holds one mechanism's parameters: pass --mechanism tensegrity or gripper with it")
@@ -84,6 +85,7 @@ def run(args) -> int:
 
     from tendonsim.learn import mechanisms as registry
     from tendonsim.scripts import plots, report
+    from tendonsim.sysid import crossval
     from tendonsim import __version__, pytree_io
   sets = {m: frontend.load_params(args.params, m) for m in mechanisms}  # validate every input before any work
   os.makedirs(os.path.dirname(out), exist_ok=True)
@@ -108,6 +110,13 @@ def run(args) -> int:
     if undeclared:
       raise RuntimeError(f"figures without a row in the criteria files (tendonsim/data): {', '.join(undeclared)}")
     meta.update(basis=report.basis_counts(figures), basis_line=report.basis_line(figures))
+    cv = {m: crossval.run(m, frontend.load_params("calibrated", m)[0], progress) for m in mechanisms}
+    meta["calibration_lines"] = report.calibration_lines(cv)
+    sections.append(report.crossval_section(cv))
+    cv_meta = {k: meta[k] for k in ("version", "git_commit", "jax", "device", "x64")}
+    cv_meta["note"] = ("in-sample errors at the shipped calibrated sets; figures.json's rows are at "
+                       + ", ".join(f"{m} `{v['name']}`" for m, v in param_meta.items()))
+    pytree_io.write_atomic(os.path.join(work, "crossval.json"), pytree_io.dumps({"meta": cv_meta, **cv}))
     pytree_io.write_atomic(os.path.join(work, "figures.json"), pytree_io.dumps({"meta": meta, "figures": figures}))
     pytree_io.write_atomic(os.path.join(work, "report.md"), report.report(meta, sections))
     if os.path.exists(out):
@@ -120,5 +129,5 @@ def run(args) -> int:
   except BaseException:
     shutil.rmtree(work, ignore_errors=True)
     raise
-  print(f"wrote {out}/figures.json, report.md and plots", file=sys.stderr)
+  print(f"wrote {out}/figures.json, crossval.json, report.md and plots", file=sys.stderr)
   return 0

@@ -107,7 +107,11 @@ def shipped_fit(mechanism: str) -> dict:
   with open(os.path.join(os.path.dirname(__file__), "data", "paper_fit.json"), encoding="utf-8") as f:
     s = json.load(f)[mechanism]
   at_bound = [n for n, v, (lo, hi) in zip(s["names"], s["fitted"], s["bounds"]) if v <= lo or v >= hi]
-  return {"parameters": dict(zip(s["names"], s["fitted"])),
+  r, k, by_row = np.asarray(s["residuals_sigma"]), 0, {}
+  for row, values in paper.bench_data(mechanism).items():  # the residual's order (`paper.residual`)
+    by_row[row] = {"residuals_sigma": r[k:k + len(values)].tolist(), "chi2": float(r[k:k + len(values)] @ r[k:k + len(values)])}
+    k += len(values)
+  return {"parameters": dict(zip(s["names"], s["fitted"])), "misfit": by_row,
           "not_identified": [n for n, h in zip(s["names"], s["ci95"]) if h is None or h != h],
           "at_bound": at_bound, "chi2": s["chi2"], "dof": s["dof"], "p_value": s["p_value"]}
 
