@@ -63,3 +63,34 @@ def test_reproduce_writes_figures(reproduced):
     assert (reproduced / png).stat().st_size > 10_000, png
   report = (reproduced / "report.md").read_text()
   assert "0.2873" in report and "11 Hz" in report and "Why the gap" in report
+
+
+@pytest.mark.slow
+def test_reproduce_writes_crossval(reproduced):
+  """crossval.json (sysid.crossval) beside figures.json: the T1 fold with its held-out rows, both errors, the
+  parameters the remaining data leave at design values; the in-sample error is the one figures.json gives for the
+  calibrated set (the row built by jaxtensegrity.figures.t1, as reproduce builds it), to 1e-12."""
+  from jaxtensegrity import figures as tfigures
+  from tendonsim.scripts import frontend
+  from tendonsim.sysid import crossval
+  cv = json.loads((reproduced / "crossval.json").read_text())["tensegrity"]
+  (fold,) = cv["folds"]
+  assert fold["held_out"] == "T1" and fold["refit"]["data"] == {}, "T1 is the joint's only bench figure"
+  assert fold["refit"]["undetermined"] == ["spring_k", "d_fix", "mu_sheath"] and fold["refit"]["fitted"] == []
+  assert {r["row"] for r in cv["table"]} == {"T1", "T1.gain"}, "T1.gain rests on T1's data alone: held out with it"
+  calibrated = frontend.load_params("calibrated", "tensegrity")[0]
+  held_set = crossval.paper.start("tensegrity", crossval.paper.design("tensegrity"))  # design, r_distal 17.4 mm
+  for k in ("spring_k", "d_fix"):
+    assert fold["refit"]["parameters"][k] == float(getattr(held_set, k)), f"T1 held out: {k} at its design value"
+  for where, p, got in (("in-sample", calibrated, cv["fitted_rows"]), ("held-out", held_set, fold["errors"])):
+    rows = []
+    tfigures.t1(p, None, {}, {}, rows)  # the T1 and T1.gain rows of figures.json at p
+    for f in rows:
+      want = max(abs(d) for d in np.ravel(np.asarray(f["rel_diff"], dtype=float)) if np.isfinite(d))
+      assert abs(got[f["id"]]["value"] - want) <= 1e-12, f"{where} {f['id']}: max |rel_diff| {want} vs crossval"
+  doc = {f["id"]: f for f in json.loads((reproduced / "figures.json").read_text())["figures"]}
+  mine = {f["id"]: f for f in crossval.statics_rows("tensegrity", frontend.load_params("design", "tensegrity")[0])}
+  for rid in ("T1", "T1.gain"):  # the fixture runs the design set: crossval's rows are figures.json's
+    assert np.allclose(mine[rid]["sim"], doc[rid]["sim"], rtol=1e-12, atol=0), f"{rid}: crossval's row != figures.json's"
+  report = (reproduced / "report.md").read_text()
+  assert "## Calibration hold-out" in report and "| tensegrity | T1 (figure) | T1 |" in report

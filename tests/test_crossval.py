@@ -1,0 +1,71 @@
+"""The calibration's hold-out (sysid.crossval): a held-out figure never enters its refit, a parameter its remaining
+data cannot determine keeps its design value, and the in-sample error is the one figures.json judges. That
+reproduce writes crossval.json is checked beside the reproduce fixture (test_tensegrity_protocols.py)."""
+
+import jax
+import numpy as np
+import pytest
+
+from tendonsim import criteria, verdicts
+from tendonsim.sysid import crossval, fit, paper
+
+
+def _numbers(v):
+  return [x for x in np.ravel(np.asarray(v, dtype=float)) if np.isfinite(x)]
+
+
+@pytest.mark.parametrize("mechanism", ["tensegrity", "gripper"])
+def test_no_held_out_row_enters_its_refit(mechanism):
+  """Walks each fold's refit inputs: the data dict the residual is built from, and the residual's length (its
+  blocks, by jax.eval_shape: nothing is compiled)."""
+  c = criteria.load(criteria.path(mechanism))
+  names, bounds = paper.FITS[mechanism]
+  p0 = paper.start(mechanism, paper.design(mechanism))
+  items = fit.parse(type(p0), list(names), bounds)
+  full = paper.bench_data(mechanism)
+  declared = next(e for e in c.calibration if e["where"].startswith("sysid/paper.py"))
+  assert set(full) == set(declared["figures"]), \
+      f"{mechanism}: sysid.paper BENCH rows {sorted(full)} != the criteria file's calibration {declared['figures']}"
+  for row, values in full.items():  # each bench row's data are its document values
+    target = [v for v in np.ravel(np.asarray(c.rows[row]["target"], dtype=float)) if np.isfinite(v)]
+    assert set(target) <= set(values), f"{row}: fitted values {values} do not hold the document's {target}"
+  for name, level, held in crossval.folds(mechanism):
+    data = paper.bench_data(mechanism, leave_out=held)
+    assert not set(held) & set(data), f"fold {name}: held-out rows {held} in the refit's data {sorted(data)}"
+    assert set(data) == set(full) - set(held), f"fold {name}: the refit's data are the other bench rows"
+    if data:
+      n = jax.eval_shape(paper.residual(mechanism, p0, items, data), jax.numpy.zeros(len(items))).shape[0]
+      assert n == sum(len(v) for v in data.values()) == sum(len(full[r]) for r in full if r not in held), \
+          f"fold {name}: residual length {n} is not that of the remaining rows' data alone"
+
+
+def test_a_held_out_figure_s_values_never_reach_its_refit(monkeypatch):
+  """Gripper, G1 held out: the refit is the same (1e-12 relative, each parameter) when G1's document values are
+  NaN, and the spring, which only G1 determines, keeps its design value exactly."""
+  held = paper.BENCH["gripper"]["G1"]
+  clean = crossval.refit("gripper", paper.bench_data("gripper", leave_out=held))
+  for row in held:
+    value, block = paper.BLOCKS["gripper"][row]
+    monkeypatch.setitem(paper.BLOCKS["gripper"], row, (lambda: (float("nan"), float("nan")), block))
+  poisoned = crossval.refit("gripper", paper.bench_data("gripper", leave_out=held))
+  for k, v in clean["parameters"].items():
+    assert np.isfinite(poisoned["parameters"][k]), f"{k}: a NaN in the held-out G1 reached the refit"
+    assert poisoned["parameters"][k] == pytest.approx(v, rel=1e-12, abs=1e-15), f"refit {k} moved with G1's values"
+  assert set(clean["data"]) == set(paper.BENCH["gripper"]["G3"]), f"the refit's data: {sorted(clean['data'])}"
+  assert clean["undetermined"] == ["spring_a", "spring_b"], f"only G1 determines the spring: {clean['undetermined']}"
+  for k in clean["undetermined"]:
+    assert clean["parameters"][k] == clean["design"][k], f"{k} undetermined, so at its design value"
+  assert not set(clean["undetermined"]) & set(clean["fitted"]), "an undetermined parameter is not fitted"
+  assert clean["chi2"] is not None and clean["chi2"] >= 0.0
+
+
+def test_error_is_the_criterion_s_quantity():
+  """crossval.error: the max relative difference for a relative row, the max absolute one for an absolute row,
+  over the document's elements only (T1's 6 and 9 N are not given), and the verdict figures.json gives."""
+  t1 = {"id": "T1", "paper": [0.2873, None, None, 0.3554], "sim": [0.30, 9.9, 9.9, 0.3554]}
+  e = crossval.error(t1)
+  assert e["value"] == pytest.approx((0.30 - 0.2873) / 0.2873, rel=1e-12), "T1: max |sim - doc| / |doc|"
+  assert e["verdict"] == verdicts.verdict(t1, verdicts.CRITERIA["T1"]) == "met"
+  g3 = {"id": "G3.20N", "paper": [0.72, 0.61, 0.54], "sim": [0.70, 0.67, 0.54]}
+  assert crossval.error(g3)["value"] == pytest.approx(0.06, abs=1e-12), "G3: max |sim - doc| (abs tolerance)"
+  assert crossval.error(g3)["verdict"] == "missed", "0.06 beyond G3's +-0.05"
