@@ -141,9 +141,10 @@ def calibration_lines(crossval: dict) -> list[str]:
     rejected = f["p_value"] is not None and f["p_value"] < 0.05
     missed = sorted({r["row"] for r in cv["table"] if r["held_out_verdict"] == "missed"})
     out.append(f"- {mech} calibration on {', '.join(cv['bench'])}: {test}"
-               + (" (the fit's own statistics reject its model at 5 %; chi^2 by bench row: "
-                  + ", ".join(f"{r} {m['chi2']:.1f}" for r, m in f["misfit"].items()) + ")" if rejected else "")
-               + f"; held out, {len(missed)} of {len({r['row'] for r in cv['table']})} rows missed"
+               + (" (the fit's own statistics reject its model at 5 %; chi^2 by bench figure: "
+                  + ", ".join(f"{fig} {sum(f['misfit'][r]['chi2'] for r in rows):.1f}"
+                              for fig, rows in cv["bench"].items()) + ")" if rejected else "")
+               + f"; leave-one-figure-out, {len(missed)} of {len({r['row'] for r in cv['table']})} rows missed when held out"
                + (f" ({', '.join(missed)})" if missed else "") + " (crossval.json)")
   return out
 
@@ -154,7 +155,7 @@ def crossval_section(crossval: dict) -> str:
   out = ["## Calibration hold-out (crossval.json)", "",
          "Each bench figure of a calibration held out in turn: the calibration refitted from the design set on the "
          "remaining bench data alone, and the held-out rows predicted. A parameter the remaining data do not "
-         "determine keeps its design value (\"design\" column). Error: the row's criterion's quantity (relative "
+         "determine keeps its design value (last column). Error: the row's criterion's quantity (relative "
          "rows: max |sim - doc| / |doc|; absolute rows: max |sim - doc|).", "",
          "| mechanism | held out | row | tolerance | fitted error | held-out error | at design values |",
          "|---|---|---|---|---|---|---|"]

@@ -4,6 +4,7 @@ import os
 import shutil
 import sys
 import tempfile
+import time
 
 from tendonsim import cliargs
 from tendonsim.scripts import frontend
@@ -110,10 +111,15 @@ def run(args) -> int:
     if undeclared:
       raise RuntimeError(f"figures without a row in the criteria files (tendonsim/data): {', '.join(undeclared)}")
     meta.update(basis=report.basis_counts(figures), basis_line=report.basis_line(figures))
-    cv = {m: crossval.run(m, frontend.load_params("calibrated", m)[0], progress) for m in mechanisms}
+    cv = {}
+    for m in mechanisms:
+      t0 = time.perf_counter()
+      cv[m] = crossval.run(m, frontend.load_params("calibrated", m)[0], progress)
+      timings[f"crossval.{m}"] = time.perf_counter() - t0
     meta["calibration_lines"] = report.calibration_lines(cv)
     sections.append(report.crossval_section(cv))
     cv_meta = {k: meta[k] for k in ("version", "git_commit", "jax", "device", "x64")}
+    cv_meta["wall_time_s"] = {k: v for k, v in timings.items() if k.startswith("crossval.")}
     cv_meta["note"] = ("in-sample errors at the shipped calibrated sets; figures.json's rows are at "
                        + ", ".join(f"{m} `{v['name']}`" for m, v in param_meta.items()))
     pytree_io.write_atomic(os.path.join(work, "crossval.json"), pytree_io.dumps({"meta": cv_meta, **cv}))
