@@ -45,7 +45,7 @@ def test_a_held_out_figure_s_values_never_reach_its_refit(monkeypatch):
   held = paper.BENCH["gripper"]["G1"]
   clean = crossval.refit("gripper", paper.bench_data("gripper", leave_out=held))
   for row in held:
-    value, block = paper.BLOCKS["gripper"][row]
+    block = paper.BLOCKS["gripper"][row][1]
     monkeypatch.setitem(paper.BLOCKS["gripper"], row, (lambda: (float("nan"), float("nan")), block))
   poisoned = crossval.refit("gripper", paper.bench_data("gripper", leave_out=held))
   for k, v in clean["parameters"].items():
