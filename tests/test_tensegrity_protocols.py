@@ -81,7 +81,7 @@ def test_reproduce_writes_crossval(reproduced):
   calibrated = frontend.load_params("calibrated", "tensegrity")[0]
   held_set = crossval.paper.start("tensegrity", crossval.paper.design("tensegrity"))  # design, r_distal 17.4 mm
   for k in ("spring_k", "d_fix"):
-    assert fold["refit"]["parameters"][k] == float(getattr(held_set, k)), f"T1 held out: {k} at its design value"
+    assert fold["refit"]["parameters"][k] == float(np.mean(getattr(held_set, k))), f"T1 held out: {k} at its design value"
   for where, p, got in (("in-sample", calibrated, cv["fitted_rows"]), ("held-out", held_set, fold["errors"])):
     rows = []
     tfigures.t1(p, None, {}, {}, rows)  # the T1 and T1.gain rows of figures.json at p
