@@ -20,6 +20,7 @@ from jaxgripper import figures as gfigures
 from jaxgripper import protocols as gprot
 from jaxtensegrity import figures as tfigures
 from tendonsim import criteria, verdicts
+from tendonsim import progress as progress_
 from tendonsim.sysid import fit, paper
 
 NULL_COLUMN = 1e-9  # a parameter's scaled Jacobian column below this fraction of the largest: not determined
@@ -124,7 +125,6 @@ def run(mechanism: str, calibrated, progress=None) -> dict:
   Returns {"bench": {figure: rows}, "fitted_rows": {row: in-sample error}, "folds": [{"held_out", "level",
   "rows" (held-out rows), "refit" (`refit`, without its set), "errors" {row: held-out error}}], "table": one line
   per (fold, held-out row) with both errors, "not_in_crossval"}."""
-  from tendonsim import progress as progress_
   c = criteria.load(criteria.path(mechanism))
   inside = {f["id"]: f for f in statics_rows(mechanism, calibrated)}
   fitted_rows = {rid: {**error(f), "sim": f["sim"], "basis": criteria.basis(c, rid)["basis"]}

@@ -5,6 +5,9 @@ regresses stiffness on tension linearly, so its line gives the targets at 6 and
 9 N. Gripper: G1's stiffness ranges (joints 1 and 2 at 10 and 110 N) and G3's
 efficiencies (positions 2-4 at 20 and 90 N). Residuals are divided by a
 tolerance that plays the role of the measurement noise.
+
+The bench data are declared once, in BENCH (document figure -> figures.json rows), with one residual block per row
+(BLOCKS); a fit sees only the rows it is given (`residual`), which `sysid.crossval` uses to hold each out.
 """
 
 import jax

@@ -27,10 +27,9 @@ def design():
 # the 6 examples (minutes each) last. A file not listed runs after these.
 COLD_ORDER = (
     "test_tensegrity_control.py", "test_gripper.py", "test_examples.py", "test_tensegrity_protocols.py",
-    "test_crossval.py",
     "test_gripper_tune.py", "test_sysid_logs.py", "test_gripper_grasp.py", "test_design.py", "test_lean.py", "test_sweep.py", "test_gripper_evaluation.py",
     "test_tensegrity_statics.py", "test_tensegrity_model.py", "test_sysid.py", "test_replay.py", "test_learn_core.py",
-    "test_sysid_honesty.py", "test_sysid_plots.py", "test_bad_inputs.py", "test_bad_inputs_more.py", "test_bench.py", "test_tensegrity_params.py",
+    "test_sysid_honesty.py", "test_sysid_plots.py", "test_crossval.py", "test_bad_inputs.py", "test_bad_inputs_more.py", "test_bench.py", "test_tensegrity_params.py",
     "test_report.py", "test_criteria.py", "test_docs_data.py", "test_param_files.py", "test_layout.py", "test_library.py", "test_tensegrity_contact.py",
     "test_tuning.py", "test_gradient_modes.py")
 
