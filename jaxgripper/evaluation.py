@@ -42,6 +42,7 @@ from tendonsim.errors import InputError
 from tendonsim.sweep import chunked, flag_bad, labelled_ranges
 
 BUILTIN = ("feedforward", "force_loop")
+SOURCES = ("jaxgripper/evaluation.py", "jaxgripper/uncertainty.py")  # what makes its results (provenance)
 HORIZON_S = gscen.HORIZON_S  # s: 1.5 s grasp, 2 s hold with the push and the co-contraction ramp
 EVAL_STREAM = 0x6576616C  # fold_in tag of the evaluation's draws ("eval"): tune draws fold_in(seed) 0 and 1
 CHUNK = 64  # scenarios per compiled call (the last padded): one shape, one compilation

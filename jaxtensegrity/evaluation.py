@@ -166,32 +166,3 @@ def controllers_from(specs: dict, nets) -> dict:
   """{name: Controller} from `tendonsim.evaluation.parse_controllers`'s {name: path or None}."""
   return {k: builtin(k, nets) if v is None else load_controller(v, nets) for k, v in specs.items()}
 
-
-def networks(p: JointParams, opts: evaluation.Options, progress=None):
-  """(pose, comp, origin): restored from opts.models, or trained here: the pose map on the nominal joint (it is the
-  estimator's), the compensator on static loads of 16 drawn plants for the uncertain plant (paper §2.3: trained on
-  the joint it will control; draws of train_seed, apart from the evaluation's) or of the nominal joint."""
-  from tendonsim.learn import setup as learn_setup, tensegrity as learn_tensegrity
-  if opts.models:
-    return learn_setup.restore_maps(opts.models, None, p)
-  pose, pose_rep = learn_tensegrity.train_pose_map(p, opts.train_seed)
-  data = None
-  if opts.plant == "uncertain":
-    draws = uncertainty.draw(jax.random.fold_in(jax.random.PRNGKey(opts.train_seed), 1000), p, 16)
-    data = learn_tensegrity.uncertain_load_dataset(p, pose, draws.plant, opts.train_seed)
-  comp, _ = learn_tensegrity.train_compensator(p, p, pose, opts.train_seed, data=data)
-  return pose, comp, (f"trained here (seed {opts.train_seed}): pose map on the nominal joint, compensator on "
-                      f"{'16 drawn plants' if data is not None else 'the nominal joint'}")
-
-
-def study(p: JointParams, opts: evaluation.Options, progress=None) -> evaluation.Outcome:
-  """`evaluate` for the command line: the networks (`networks`), the nominal closed loop, the controllers."""
-  from tendonsim.learn import setup as learn_setup
-  specs = evaluation.parse_controllers(opts.controllers, BUILTIN)
-  controllers_from(specs, None)  # a bad gain file is an error before the networks are trained
-  pose, comp, origin = networks(p, opts, progress)
-  setup = learn_setup.control_setup(p, pose, comp, mode="model")
-  ctrl = controllers_from(specs, setup.nets)
-  out = evaluate(setup, ctrl, plant=opts.plant, n=opts.n, seed=opts.seed,
-                 horizon=HORIZON if opts.horizon is None else opts.horizon, progress=progress)
-  return dataclasses.replace(out, config={**out.config, "networks": origin})

@@ -53,10 +53,9 @@ def run(args) -> int:
     evaluation.parse_controllers(opts.controllers, evaluation.module(args.mechanism).BUILTIN)
   p, name = frontend.load_params(args.params, args.mechanism)
   out = evaluation.run(args.mechanism, p, opts, frontend.progress(args.no_progress))
-  package = evaluation.MODULES[args.mechanism].split(".")[0]
   record = provenance.produced_by(
       "tendonsim evaluate " + " ".join(sys.argv[2:] if len(sys.argv) > 2 else [f"--mechanism {args.mechanism}"]),
-      ["scripts/evaluate_cmd.py", "tendonsim/evaluation.py", f"{package}/evaluation.py", f"{package}/uncertainty.py"],
+      ["scripts/evaluate_cmd.py", "tendonsim/evaluation.py", *evaluation.module(args.mechanism).SOURCES],
       {"params": name, "params_hash": pytree_io.content_hash(p), **dataclasses.asdict(opts)})
   out = dataclasses.replace(out, config={**out.config, "params": name, "produced_by": record})
   s = evaluation.write(args.out, out)

@@ -226,11 +226,12 @@ class Options:
   train_seed: int = 0  # tensegrity, networks trained here: their seed (their data come from other draws)
 
 
-MODULES = {"tensegrity": "jaxtensegrity.evaluation", "gripper": "jaxgripper.evaluation"}  # name -> module
+MODULES = {"tensegrity": "tendonsim.learn.evaluation", "gripper": "jaxgripper.evaluation"}  # name -> module (the
+# joint's study trains its networks, so it sits with the training code)
 
 
 def module(mechanism: str):
-  """The mechanism's evaluation module (each has BUILTIN and study(p, Options, progress) -> Outcome)."""
+  """The mechanism's evaluation module (each has BUILTIN, SOURCES and study(p, Options, progress) -> Outcome)."""
   import importlib
   if mechanism not in MODULES:
     raise InputError(f"mechanism: expected one of {', '.join(MODULES)}, got {mechanism!r}")
