@@ -208,6 +208,9 @@ class ControlSetup:
   # IMU at the start: the offset of its first reading from these angles is subtracted from every later reading
   # (a mounting bias, and the start pose's own difference from the model's). None: no tare (the paper's loop)
   imu_zero: Any = None
+  # > 0: feed back the window's true stiffness (Eq. 1 from the arm's force and the true holder position) instead of
+  # K^: an oracle estimator, for diagnosis only (what the loop achieves when its estimate is right)
+  oracle: Any = 0.0
 
   def with_mode(self, mode: str) -> "ControlSetup":
     return self.replace(compensation=compensation(mode))
@@ -328,7 +331,9 @@ def closed_loop(setup: ControlSetup, dist: Disturbance, targets, key, *, segment
     k_star = targets_at(targets, segment, t)
     since = jnp.where(k_star != c.k_prev, 0, c.since + 1)
     w = trust * (since >= hold).astype(trust.dtype) if hold > 0 else trust
-    err = k_star - k_hat
+    # the stiffness fed back: K^, or for a diagnosis (`ControlSetup.oracle`) the window's true slope
+    k_fb = jnp.where(setup.oracle > 0, k_true, k_hat)
+    err = k_star - k_fb
     span = sm.t_max - sm.t_min
     integ = soft_clip(integ + gains.ki * w * err * Tc, -span, span, SATURATION_WIDTH)
     t_cmd = soft_clip(sm.a + sm.b * k_star + integ + gains.kp * w * err, sm.t_min, sm.t_max, SATURATION_WIDTH)

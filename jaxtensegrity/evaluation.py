@@ -8,7 +8,8 @@ stiffness measured per loading half cycle from the arm's force over the deflecti
 
 Controllers: `feedforward` (the T1 model's tension for the target, no stiffness feedback: ki = kp = 0), `mode1`
 (paper ①: feedback on K^ from the model-based estimator, Eq. 1 and 3), `mode2` (paper ②: with the compensator,
-Eq. 4), each with `control.default_gains`; and any gain set of a `tendonsim tune` run (`load_controller`).
+Eq. 4), each with `control.default_gains`; `oracle` (a diagnosis: the same loop fed the window's true stiffness);
+and any gain set of a `tendonsim tune` run (`load_controller`).
 """
 
 import dataclasses
@@ -23,7 +24,7 @@ from jaxtensegrity.params import JointParams
 from tendonsim import evaluation, progress as progress_, provenance, pytree_io, sweep
 from tendonsim.errors import InputError
 
-BUILTIN = ("feedforward", "mode1", "mode2")
+BUILTIN = ("feedforward", "mode1", "mode2", "oracle")
 HORIZON = 16.0  # s: two targets of 8 s, two to three breaths each
 AMPLITUDE = (0.003, 0.008)  # m: T3's 8 mm at most; from 3 mm every loading half spans the 1 mm cycle_stiffness needs
 TARGETS = (280.0, 340.0)  # N/m, the paper's T3 range (0.28-0.34 N/mm)
@@ -45,12 +46,16 @@ class Controller:
   compensation: float
   nets: object
   origin: str
+  oracle: float = 0.0  # 1: feedback on the window's true stiffness (`control.ControlSetup.oracle`), a diagnosis
 
 
 def builtin(name: str, nets) -> Controller:
   g = control.default_gains()
   if name == "feedforward":
     return Controller(g.replace(ki=0.0 * g.ki, kp=0.0 * g.kp), 0.0, nets, "T1 stiffness model alone (ki = kp = 0)")
+  if name == "oracle":
+    return Controller(g, 0.0, nets, "diagnosis: the paper's loop fed the window's true stiffness (arm force over "
+                      "true deflection) instead of K^: what feedback achieves with a right estimate", oracle=1.0)
   mode = {"mode1": "model", "mode2": "compensated"}[name]
   return Controller(g, control.compensation(mode), nets, f"paper {name}: control.default_gains, {mode} estimate")
 
@@ -110,15 +115,15 @@ def runner(setup: control.ControlSetup, horizon: float, tare: bool = True):
   tare: the loop tares the IMU at the start pose against the nominal joint's angles (`control.ControlSetup`)."""
   zero = start_angles(setup.ctrl) if tare else None
 
-  def one(nets, gains, comp, s, q, delay, coupling):
+  def one(nets, gains, comp, oracle, s, q, delay, coupling):
     st = setup.replace(plant=scenarios.plant(q, s), nets=nets, gains=gains, compensation=comp, delay=delay,
-                       imu_zero=zero)
+                       imu_zero=zero, oracle=oracle)
     dist = scenarios.disturbance(s)
     dist = dist.replace(coupling_k=dist.coupling_k * coupling, coupling_c=dist.coupling_c * coupling)
     m = scenarios.run_on(st, s, dist, horizon)
     m["measurable"] = (m["cycles"] > 0).astype(m["stiffness_rel_rmse"].dtype)
     return m
-  return jax.jit(jax.vmap(one, in_axes=(None, None, None, 0, 0, 0, 0)))
+  return jax.jit(jax.vmap(one, in_axes=(None, None, None, None, 0, 0, 0, 0)))
 
 
 def evaluate(setup: control.ControlSetup, controllers: dict, *, plant: str = "uncertain", n: int = 256,
@@ -141,7 +146,7 @@ def evaluate(setup: control.ControlSetup, controllers: dict, *, plant: str = "un
     batch = (scen, draw.plant, draw.delay, draw.coupling)
 
     def chunk_run(b, c=c):
-      out = run(c.nets, c.gains, jnp.asarray(c.compensation), *b)
+      out = run(c.nets, c.gains, jnp.asarray(c.compensation), jnp.asarray(c.oracle), *b)
       bar.update(1)
       return out
     rows = sweep.chunked(chunk_run, batch, chunk, pad=True)

@@ -114,6 +114,10 @@ def metrics(rec: control.Record, s: Scenario, q: JointParams, max_cycles: int = 
   """The per-scenario metrics of one run's record on plant q (see `run`)."""
   t0 = jnp.mod(-s.phase / (2.0 * jnp.pi), 1.0) / s.frequency  # displacement minima: loading halves start there
   k, kt, valid = control.cycle_stiffness(rec, s.frequency, max_cycles, t0)
+  # a loading half that straddles a target step measures two operating points and is graded against neither
+  segment = rec.t[-1] / s.targets.shape[0]
+  starts = t0 + jnp.arange(max_cycles) / s.frequency
+  valid = valid & (jnp.floor(starts / segment) == jnp.floor((starts + 0.5 / s.frequency - 1e-9) / segment))
   n_valid = jnp.sum(valid)
   sq = jnp.where(valid, ((k - kt) / kt) ** 2, 0.0)
   rel_rmse = jnp.sqrt(jnp.sum(sq) / jnp.maximum(n_valid, 1))
