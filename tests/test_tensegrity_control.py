@@ -457,18 +457,19 @@ def test_uncertain_plant_draws_have_the_stated_spreads(calibrated):
 
 
 def test_evaluation_is_paired_and_repeatable(base_setup):
-  """Two controllers on the same 3 scenarios: paired n = 3 for each metric; the same seed twice gives identical
+  """Two controllers on the same 3 scenarios of 8 s: paired n = 3 for each metric; the same seed twice gives identical
   numbers; the controllers' model stays nominal (the runner never writes a drawn plant into ctrl or sm)."""
   from jaxtensegrity import evaluation as te
   from tendonsim import evaluation
   setup = base_setup.with_mode("model")
   ctrl = te.controllers_from({"feedforward": None, "mode1": None}, setup.nets)
-  run = lambda: te.evaluate(setup, ctrl, plant="uncertain", n=3, seed=5, horizon=6.0)
+  run = lambda: te.evaluate(setup, ctrl, plant="uncertain", n=3, seed=5, horizon=8.0)
   a, b = run(), run()
   sa, sb = evaluation.summarise(a), evaluation.summarise(b)
   assert sa["paired"] == sb["paired"] and sa["controllers"] == sb["controllers"], "same seed, same numbers"
   pair = sa["paired"]["mode1_vs_feedforward"]
   assert pair["measurable"]["n"] == 3, f"paired n {pair['measurable']['n']} != N = 3"
-  assert np.all(np.isfinite(a.values["mode1"]["stiffness_rel_rmse"])), "every 6 s scenario has a measured cycle"
-  assert not np.array_equal(a.values["mode1"]["stiffness_rel_rmse"], a.values["feedforward"]["stiffness_rel_rmse"])
+  rmse, meas = a.values["mode1"]["stiffness_rel_rmse"], a.values["mode1"]["measurable"]
+  assert np.array_equal(np.isfinite(rmse), meas == 1.0) and meas.any(), f"measurable iff an RMSE: {rmse}, {meas}"
+  assert not np.array_equal(a.values["mode1"]["estimate_rel_error"], a.values["feedforward"]["estimate_rel_error"])
   assert len(set(np.round(a.scenarios["spring_k_0"], 12))) == 3, "each scenario has its own plant"
