@@ -45,7 +45,7 @@ BUILTIN = ("feedforward", "force_loop")
 HORIZON_S = gscen.HORIZON_S  # s: 1.5 s grasp, 2 s hold with the push and the co-contraction ramp
 EVAL_STREAM = 0x6576616C  # fold_in tag of the evaluation's draws ("eval"): tune draws fold_in(seed) 0 and 1
 CHUNK = 64  # scenarios per compiled call (the last padded): one shape, one compilation
-GAIN_SETS = ("gradient", "random", "initial")  # what a tune.json holds; the first is the default
+GAIN_SETS = ("gradient", "random", "cmaes", "initial")  # what a tune.json holds; the first is the default
 
 METRICS = (
     evaluation.Metric("contact_force_rmse", "N", "lower",

@@ -57,7 +57,7 @@ import numpy as np
 import optax
 from flax import struct
 
-from jaxgripper import control, kinematics, model, protocols
+from jaxgripper import control, kinematics, model, protocols, uncertainty
 from jaxgripper import scenarios as gscen
 from jaxgripper.params import GripperParams
 from tendonsim import smooth, tuning
@@ -135,22 +135,28 @@ def apply(p: GripperParams, s: gscen.Scenario, gains: Gains, horizon_s: float):
 
 
 def run_setpoints(p: GripperParams, m, s: gscen.Scenario, sp: control.Setpoint, horizon_s: float,
-                  release: bool = True):
+                  release: bool = True, draw: uncertainty.Draw | None = None):
   """`sweep.simulate`'s two phases with the given setpoints: (Trace, n1).
 
   p: the scenario's parameters (`sweep.scenario_params`) with the gains; release: the set-up lets the object go
-  after the grasp (else it keeps holding it).
+  after the grasp (else it keeps holding it); draw: the scenario's plant (unbatched, `uncertainty.draw`), which the
+  loop runs on while the controller keeps p, read through the draw's sensing (None: the plant is p, read exactly).
   """
-  _, n1 = gscen.cycles(p, horizon_s)
+  n, n1 = gscen.cycles(p, horizon_s)
+  plant, sense = p, None
+  if draw is not None:
+    plant, sense = uncertainty.plant(p, draw), uncertainty.sensing(draw, n)
+  part = lambda sl: ({} if sense is None else {"ctrl": p, "sensing": uncertainty.slice_sensing(sense, sl)})
   c0 = jnp.stack([s.offset, jnp.asarray(protocols.g4_object_y(p), s.offset.dtype)])
-  d0 = model.make_data(p, m, gscen.start_pose(p), None, c0,
+  d0 = model.make_data(plant, m, gscen.start_pose(p), None, c0,
                        kinematics.theta_for_cocontraction(p, gscen.START_COCONTRACTION))
   fo = gscen.pulse(p, s, horizon_s)
   head = lambda x: x[:n1]
   tail = lambda x: x[n1:]
-  d1, tr1 = protocols.closed_loop(p, m, d0, jax.tree_util.tree_map(head, sp), anchor=c0, f_object=fo[:n1])
-  _, tr2 = protocols.closed_loop(p, m, d1, jax.tree_util.tree_map(tail, sp), anchor=None if release else c0,
-                                 f_object=fo[n1:])
+  d1, tr1 = protocols.closed_loop(plant, m, d0, jax.tree_util.tree_map(head, sp), anchor=c0, f_object=fo[:n1],
+                                  **part(slice(0, n1)))
+  _, tr2 = protocols.closed_loop(plant, m, d1, jax.tree_util.tree_map(tail, sp), anchor=None if release else c0,
+                                 f_object=fo[n1:], **part(slice(n1, n)))
   tr2 = tr2.replace(t=tr2.t + p.control_period * n1)
   return jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b]), tr1, tr2), n1
 
@@ -189,19 +195,20 @@ def total(terms: dict) -> jax.Array:
 
 
 def scenario_loss(z: jax.Array, p_base: GripperParams, m, s: gscen.Scenario, horizon_s: float,
-                  release: bool = True) -> jax.Array:
-  """The loss of one scenario at log-gains z (3,)."""
+                  release: bool = True, draw: uncertainty.Draw | None = None) -> jax.Array:
+  """The loss of one scenario at log-gains z (3,); draw: its plant (`run_setpoints`)."""
   gains = from_log(z)
   p, sp = apply(gscen.scenario_params(p_base, s), s, gains, horizon_s)
-  tr, n1 = run_setpoints(p, m, s, sp, horizon_s, release)
+  tr, n1 = run_setpoints(p, m, s, sp, horizon_s, release, draw)
   return total(loss_terms(p, s, tr, n1))
 
 
 def scenario_rows(z: jax.Array, p_base: GripperParams, m, s: gscen.Scenario, horizon_s: float,
-                  release: bool = True) -> dict:
-  """One scenario at log-gains z: the loss, its terms and the sweep's metrics (`sweep.metrics`, `diverged`)."""
+                  release: bool = True, draw: uncertainty.Draw | None = None) -> dict:
+  """One scenario at log-gains z: the loss, its terms and the sweep's metrics (`sweep.metrics`, `diverged`);
+  draw: its plant (`run_setpoints`)."""
   p, sp = apply(gscen.scenario_params(p_base, s), s, from_log(z), horizon_s)
-  tr, n1 = run_setpoints(p, m, s, sp, horizon_s, release)
+  tr, n1 = run_setpoints(p, m, s, sp, horizon_s, release, draw)
   terms = loss_terms(p, s, tr, n1)
   out = {"loss": total(terms), **{"loss_" + k: v for k, v in terms.items()},
          **gscen.metrics(s, tr, n1, gscen.pinch_setpoint(p, s))}
@@ -210,18 +217,35 @@ def scenario_rows(z: jax.Array, p_base: GripperParams, m, s: gscen.Scenario, hor
   return out
 
 
-def _value_and_grad(z, p_base, m, s, horizon_s, release=True):
+def _value_and_grad(z, p_base, m, s, horizon_s, release=True, draw=None):
   """Loss and its gradient (3,) by forward mode: one jvp per log-gain, vmapped."""
-  f = lambda z: scenario_loss(z, p_base, m, s, horizon_s, release)
+  f = lambda z: scenario_loss(z, p_base, m, s, horizon_s, release, draw)
   g, v = jax.jacfwd(lambda z: (lambda v: (v, v))(f(z)), has_aux=True)(z)
   return v, g
 
 
+def _over_scenarios(f):
+  """f(z, p_base, m, s, horizon_s, release, draw) vmapped over the scenarios s and their plant draws (None: the
+  nominal plant for all)."""
+  return lambda z, p_base, m, s, horizon_s, release=True, draws=None: jax.vmap(
+      lambda ss, dd: f(z, p_base, m, ss, horizon_s, release, dd))(s, draws)
+
+
 # Entry points: jitted once per process, so that the tuners and `evaluate` share compiled code for equal
 # batch sizes (p_base and m are traced arguments, the horizon and release fix the scan lengths and the fixture).
-batch_rows = jax.jit(jax.vmap(scenario_rows, in_axes=(None, None, None, 0, None, None)), static_argnums=(4, 5))
-batch_value_and_grad = jax.jit(jax.vmap(_value_and_grad, in_axes=(None, None, None, 0, None, None)),
-                               static_argnums=(4, 5))
+# (z, p_base, m, scenarios, horizon_s, release, draws=None): draws a batched `uncertainty.Draw` or None.
+batch_rows = jax.jit(_over_scenarios(scenario_rows), static_argnums=(4, 5))
+batch_value_and_grad = jax.jit(_over_scenarios(_value_and_grad), static_argnums=(4, 5))
+
+
+def training_draws(key, p_base: GripperParams, n: int, plant: str) -> uncertainty.Draw | None:
+  """The training scenarios' plants: n draws of the uncertain plant (`uncertainty.draw` with its defaults) for
+  plant "uncertain", None (the parameter set itself) for "nominal"."""
+  if plant == "nominal":
+    return None
+  if plant != "uncertain":
+    raise ValueError(f"plant: must be 'nominal' or 'uncertain', got {plant!r}")
+  return uncertainty.draw(key, p_base, n, uncertainty.Uncertainty()).replace(redrawn=0)  # static: one compilation
 
 
 minibatches = tuning.minibatches
@@ -235,15 +259,16 @@ START_BOX = float(np.log(10.0))  # half-width of the starts' box in log-gain spa
 
 
 def screen(p_base: GripperParams, m, b: gscen.Scenario, z0: jax.Array, starts: int, seed: int,
-           horizon_s: float, half_width: float = START_BOX, release: bool = True) -> tuple[jax.Array, dict]:
+           horizon_s: float, half_width: float = START_BOX, release: bool = True, draws=None
+           ) -> tuple[jax.Array, dict]:
   """The start of the descent: z0 and `starts` Latin-hypercube points around it (`tendonsim.starts`), each
-  evaluated on the minibatch b; the lowest mean loss wins. Costs (starts + 1) x batch evaluations.
+  evaluated on the minibatch b (on its plants `draws`); the lowest mean loss wins. Costs (starts + 1) x batch evaluations.
   Returns (log-gains, {"log_gains": candidates, "loss": their minibatch losses, "evaluations": cumulative
   evaluations after each, "best": index})."""
   cands = np.concatenate([np.asarray(z0)[None], latin_hypercube(np.random.default_rng(seed + 2), starts,
                                                                 np.asarray(z0), half_width)])
   cands = np.stack([project(c, p_base) for c in cands])
-  losses = [_batch_loss(batch_rows(jnp.asarray(c), p_base, m, b, horizon_s, release)) for c in cands]
+  losses = [_batch_loss(batch_rows(jnp.asarray(c), p_base, m, b, horizon_s, release, draws)) for c in cands]
   best = int(np.argmin(losses))
   evals = [(i + 1) * b.force.shape[0] for i in range(len(cands))]
   return jnp.asarray(cands[best]), {"log_gains": cands.tolist(), "loss": losses, "evaluations": evals, "best": best}
@@ -251,8 +276,11 @@ def screen(p_base: GripperParams, m, b: gscen.Scenario, z0: jax.Array, starts: i
 
 def tune_gradient(p_base: GripperParams, m, train: gscen.Scenario, gains0: Gains, *, steps: int, batch: int,
                   lr: float, seed: int, horizon_s: float, outlier: float = 10.0, starts: int = 0, progress=None,
-                  release: bool = True):
+                  release: bool = True, draws: uncertainty.Draw | None = None):
   """Adam on the log-gains, minibatches of `batch` training scenarios: (gains, history).
+
+  draws: the training scenarios' plants (`training_draws`, row i the plant of scenario i; None: the parameter
+  set), the controller keeping p_base.
 
   `steps` minibatch evaluations in all: with starts > 0 the first (starts + 1)
   of them screen the initial gains and `starts` Latin-hypercube points (a
@@ -274,11 +302,12 @@ def tune_gradient(p_base: GripperParams, m, train: gscen.Scenario, gains0: Gains
   batches = minibatches(n, batch, steps - starts if starts else steps, seed)
   z, spent, screened = project(to_log(gains0), p_base), 0, None
   if starts:
-    z, screened = screen(p_base, m, _take(train, batches[0]), z, starts, seed, horizon_s, release=release)
+    z, screened = screen(p_base, m, _take(train, batches[0]), z, starts, seed, horizon_s, release=release,
+                         draws=_take(draws, batches[0]))
     batches, spent = batches[1:], (starts + 1) * batch
 
   def value_and_grads(z, idx):
-    v, g = batch_value_and_grad(z, p_base, m, _take(train, idx), horizon_s, release)
+    v, g = batch_value_and_grad(z, p_base, m, _take(train, idx), horizon_s, release, _take(draws, idx))
     return v, jnp.isfinite(v), g
   tx = optax.chain(tuning.robust_mean(median_factor=outlier), optax.adam(lr))
   z, hist = tuning.descend(value_and_grads, z, batches, tx, project=lambda z: project(z, p_base), spent=spent,
@@ -300,7 +329,7 @@ generations = tuning.generations
 
 def tune_random(p_base: GripperParams, m, train: gscen.Scenario, gains0: Gains, *, budget: int, batch: int,
                 seed: int, horizon_s: float, population: int = 4, sigma: float = 0.5, progress=None,
-                release: bool = True):
+                release: bool = True, draws: uncertainty.Draw | None = None):
   """Derivative-free baseline: a (1+lambda) evolution strategy on the log-gains: (gains, history).
 
   Each generation draws a fresh minibatch of `batch` training scenarios and
@@ -310,22 +339,49 @@ def tune_random(p_base: GripperParams, m, train: gscen.Scenario, gains0: Gains, 
   candidate won and shrinks by 0.7 otherwise (a 1/5-success-style rule).
   Every candidate costs `batch` evaluations; `budget` (a multiple of `batch`)
   is spent exactly. history: cumulative evaluations and the loss of each
-  candidate, and the incumbent after each generation.
+  candidate, and the incumbent after each generation. draws: as `tune_gradient`'s.
   """
   sizes = generations(budget, batch, population)
   rng = np.random.default_rng(seed + 1)
   batches = minibatches(train.force.shape[0], batch, len(sizes), seed)
-  loss = lambda c, idx: _batch_loss(batch_rows(jnp.asarray(c), p_base, m, _take(train, idx), horizon_s, release))
+  loss = lambda c, idx: _batch_loss(batch_rows(jnp.asarray(c), p_base, m, _take(train, idx), horizon_s, release,
+                                               _take(draws, idx)))
   z, hist = tuning.evolve(loss, to_log(gains0), sizes, batches, rng, sigma=sigma,
                           project=lambda z: project(z, p_base), progress=progress)
   return from_log(jnp.asarray(z)), hist
 
 
+def tune_cmaes(p_base: GripperParams, m, train: gscen.Scenario, gains0: Gains, *, budget: int, batch: int,
+               seed: int, horizon_s: float, popsize: int | None = None, sigma: float = 0.5, progress=None,
+               release: bool = True, draws: uncertainty.Draw | None = None):
+  """CMA-ES on the log-gains (`tendonsim.tuning.cmaes`, pycma): (gains, history).
+
+  Each generation draws a fresh minibatch of `batch` training scenarios and evaluates on it popsize candidates
+  (pycma's 7 for three gains unless given; the last generation takes the rest of the budget); log Kp1 is bounded
+  at log `kp1_max` by pycma's boundary handling. `budget` (a multiple of `batch`, >= 3 candidates) is spent
+  exactly. The gains returned are the distribution's final mean. draws: as `tune_gradient`'s.
+  """
+  popsize = tuning.cma_popsize(len(NAMES)) if popsize is None else popsize
+  sizes = tuning.cma_generations(budget, batch, popsize)
+  batches = minibatches(train.force.shape[0], batch, len(sizes), seed + 3)
+  loss = lambda c, idx: _batch_loss(batch_rows(jnp.asarray(c), p_base, m, _take(train, idx), horizon_s, release,
+                                               _take(draws, idx)))
+  upper = [float(np.log(kp1_max(p_base))), np.inf, np.inf]
+  z0 = np.asarray(project(to_log(gains0), p_base))
+  z0 = np.minimum(z0, np.asarray(upper) - 1e-9)  # pycma asks for a start inside its bounds
+  z, hist = tuning.cmaes(loss, z0, sizes, batches, sigma=sigma, seed=seed, bounds=([-np.inf] * 3, upper),
+                         progress=progress)
+  return from_log(jnp.asarray(project(np.asarray(z), p_base))), hist
+
+
 def evaluate_rows(p_base: GripperParams, m, scen: gscen.Scenario, gains: Gains, horizon_s: float,
-                  chunk: int, release: bool = True) -> dict:
-  """Per-scenario rows (NumPy) of `scenario_rows` under the gains, in chunks of `chunk` (the last one padded)."""
+                  chunk: int, release: bool = True, draws: uncertainty.Draw | None = None) -> dict:
+  """Per-scenario rows (NumPy) of `scenario_rows` under the gains, in chunks of `chunk` (the last one padded);
+  draws: the scenarios' plants (None: the parameter set)."""
   z = to_log(gains)
-  return chunked(lambda b: batch_rows(z, p_base, m, b, horizon_s, release), scen, chunk, pad=True)
+  if draws is None:
+    return chunked(lambda b: batch_rows(z, p_base, m, b, horizon_s, release), scen, chunk, pad=True)
+  return chunked(lambda b: batch_rows(z, p_base, m, b[0], horizon_s, release, b[1]), (scen, draws), chunk, pad=True)
 
 
 SPREAD = ("loss", "loss_force", "loss_q2", "loss_stiffen", "loss_lost", "loss_slip", "final_force_error",
@@ -348,17 +404,17 @@ def spread(rows: dict) -> dict:
 
 
 def evaluate(p_base: GripperParams, m, held_out: gscen.Scenario, gains: Gains, horizon_s: float,
-             chunk: int = 8, release: bool = True) -> dict:
+             chunk: int = 8, release: bool = True, draws: uncertainty.Draw | None = None) -> dict:
   """Held-out spreads (`spread`) under the gains; chunk: scenarios per compiled call (use the tuners' batch
-  to reuse their compilation)."""
-  return spread(evaluate_rows(p_base, m, held_out, gains, horizon_s, chunk, release))
+  to reuse their compilation); draws: the held-out scenarios' plants (None: the parameter set)."""
+  return spread(evaluate_rows(p_base, m, held_out, gains, horizon_s, chunk, release, draws))
 
 
 HORIZON_S = 2.5  # s: 1.25 s grasp, 1.25 s hold
 LR = 0.25
 POPULATION = 4
 STARTS = 4
-GAIN_SETS = ("initial", "gradient", "random")
+GAIN_SETS = ("initial", "gradient", "random", "cmaes")
 
 
 def _bar(progress, total, desc):
@@ -369,9 +425,11 @@ def _bar(progress, total, desc):
 
 def study(p: GripperParams, opts: tuning.TuneOptions, progress=None) -> dict:
   """Gradient tuning (`tune_gradient`, `opts.starts` screened starts) against the (1+lambda) search
-  (`tune_random`, the same budget) from the design gains, then both and the initial set on held-out scenarios
-  (another draw of the sweep's generator), the object let go after the grasp (`opts.supported`: held by the set-up
-  throughout). Returns the tune.json document less the front end's meta (parameter set, version, device)."""
+  (`tune_random`) and CMA-ES (`tune_cmaes`), each with the same budget, from the design gains, then the three and
+  the initial set on held-out scenarios (another draw of the sweep's generator), the object let go after the grasp
+  (`opts.supported`: held by the set-up throughout). opts.plant "uncertain": every training and held-out scenario
+  runs on its own plant draw (`training_draws`), the controller keeping the nominal model. Returns the tune.json
+  document less the front end's meta (parameter set, version, device)."""
   horizon = HORIZON_S if opts.horizon is None else opts.horizon
   lr, starts = (LR if opts.lr is None else opts.lr), (STARTS if opts.starts is None else opts.starts)
   population = POPULATION if opts.population is None else opts.population
@@ -381,38 +439,107 @@ def study(p: GripperParams, opts: tuning.TuneOptions, progress=None) -> dict:
   key = jax.random.PRNGKey(opts.seed)
   train = gscen.scenarios(jax.random.fold_in(key, 0), opts.train, base, horizon)
   held = gscen.scenarios(jax.random.fold_in(key, 1), opts.held_out, base, horizon)
+  train_draws = training_draws(jax.random.fold_in(key, 2), base, opts.train, opts.plant)
+  held_draws = training_draws(jax.random.fold_in(key, 3), base, opts.held_out, opts.plant)
   m = model.put_model(base)
   g0 = design_gains(base)
   budget = opts.steps * opts.batch
   wall, t0 = {}, time.perf_counter()
   bar, cb = _bar(progress, opts.steps - (starts + 1 if starts else 0), "gradient tuning")
   g_grad, h_grad = tune_gradient(base, m, train, g0, steps=opts.steps, batch=opts.batch, lr=lr, seed=opts.seed,
-                                 horizon_s=horizon, starts=starts, progress=cb, release=release)
+                                 horizon_s=horizon, starts=starts, progress=cb, release=release,
+                                 draws=train_draws)
   bar.close()
   wall["gradient_s"], t0 = time.perf_counter() - t0, time.perf_counter()
   bar, cb = _bar(progress, len(generations(budget, opts.batch, population)), "random search")
   g_rand, h_rand = tune_random(base, m, train, g0, budget=budget, batch=opts.batch, seed=opts.seed,
                                horizon_s=horizon, population=population, sigma=opts.sigma, progress=cb,
-                               release=release)
+                               release=release, draws=train_draws)
   bar.close()
   wall["random_s"], t0 = time.perf_counter() - t0, time.perf_counter()
-  gains = {"initial": g0, "gradient": g_grad, "random": g_rand}
-  held_out = {n: evaluate(base, m, held, gains[n], horizon, chunk=opts.batch, release=release) for n in GAIN_SETS}
+  popsize = tuning.cma_popsize(len(NAMES)) if opts.popsize is None else opts.popsize
+  bar, cb = _bar(progress, len(tuning.cma_generations(budget, opts.batch, popsize)), "CMA-ES")
+  g_cma, h_cma = tune_cmaes(base, m, train, g0, budget=budget, batch=opts.batch, seed=opts.seed, horizon_s=horizon,
+                            popsize=popsize, sigma=opts.sigma, progress=cb, release=release, draws=train_draws)
+  bar.close()
+  wall["cmaes_s"], t0 = time.perf_counter() - t0, time.perf_counter()
+  gains = {"initial": g0, "gradient": g_grad, "random": g_rand, "cmaes": g_cma}
+  held_out = {n: evaluate(base, m, held, gains[n], horizon, chunk=opts.batch, release=release, draws=held_draws)
+              for n in GAIN_SETS}
   wall["held_out_s"] = time.perf_counter() - t0
   steady = lambda s: float(np.mean(np.diff(s))) if len(s) > 1 else None  # the first step includes compilation
   wall["gradient_step_s_steady"] = steady(h_grad["seconds"])
   wall["random_generation_s_steady"] = steady(h_rand["seconds"])
+  wall["cmaes_generation_s_steady"] = steady(h_cma["seconds"])
   meta = {"seed": opts.seed, "horizon_s": horizon, "grasp_s": gscen.grasp_time(horizon), "release": release,
           "train": opts.train, "held_out": opts.held_out, "steps": opts.steps, "batch": opts.batch, "lr": lr,
-          "starts": starts, "population": population, "sigma0": opts.sigma, "wall_time_s": wall,
+          "starts": starts, "population": population, "sigma0": opts.sigma, "cmaes_popsize": popsize,
+          "plant": opts.plant, "wall_time_s": wall,
           "loss": {"Q2_SCALE_rad": Q2_SCALE, "Q2_CAP": Q2_CAP, "F_ST_SCALE_N": F_ST_SCALE, "W_Q2": W_Q2, "W_ST": W_ST,
                    "W_LOST": W_LOST, "CONTACT_HOLD_N": CONTACT_HOLD, "W_SLIP": W_SLIP,
                    "DISPLACEMENT_MAX_m": gscen.DISPLACEMENT_MAX}}
-  evals = {"gradient": h_grad["evaluations"][-1], "random": h_rand["evaluations"][-1], "budget": budget,
+  evals = {"gradient": h_grad["evaluations"][-1], "random": h_rand["evaluations"][-1],
+           "cmaes": h_cma["evaluations"][-1], "budget": budget,
            "held_out_per_gain_set": opts.held_out}
   return {"meta": meta, "evaluations": evals, "gains": {n: as_dict(g) for n, g in gains.items()},
           "gain_units": {"kp1": "rad/(m s)", "kp2": "1/s", "ramp_rate": "N/s"}, "held_out": held_out,
-          "history": {"gradient": h_grad, "random": h_rand}}
+          "history": {"gradient": h_grad, "random": h_rand, "cmaes": h_cma}}
+
+
+def compare(p: GripperParams, opts: tuning.TuneOptions, *, wall: bool = True, progress=None) -> dict:
+  """One seed of the tuner comparison (`scripts/bench_tuners.py`): the three tuners of `study` from the design
+  gains at the same budget (steps x batch evaluations), and, with `wall`, random search and CMA-ES again with the
+  evaluations that fit the gradient tuner's wall time (the budget in whole minibatches: the gradient tuner's
+  seconds over the seconds per candidate of the equal-budget CMA-ES run). Compilation is excluded from every
+  time: each batch function runs once on a minibatch before the tuners start. No held-out evaluation: that is
+  `jaxgripper.evaluation`'s. Returns {"equal_evaluations": tune.json-like document, "equal_wall": the same or
+  None, "cost": seconds and evaluations of each run}."""
+  horizon = HORIZON_S if opts.horizon is None else opts.horizon
+  lr, starts = (LR if opts.lr is None else opts.lr), (STARTS if opts.starts is None else opts.starts)
+  population = POPULATION if opts.population is None else opts.population
+  popsize = tuning.cma_popsize(len(NAMES)) if opts.popsize is None else opts.popsize
+  release = not opts.supported
+  base = gscen.base_params(p)
+  key = jax.random.PRNGKey(opts.seed)
+  train = gscen.scenarios(jax.random.fold_in(key, 0), opts.train, base, horizon)
+  draws = training_draws(jax.random.fold_in(key, 2), base, opts.train, opts.plant)
+  m = model.put_model(base)
+  g0 = design_gains(base)
+  budget = opts.steps * opts.batch
+  first = np.arange(opts.batch)
+  jax.block_until_ready(batch_rows(to_log(g0), base, m, _take(train, first), horizon, release, _take(draws, first)))
+  jax.block_until_ready(batch_value_and_grad(to_log(g0), base, m, _take(train, first), horizon, release,
+                                             _take(draws, first)))
+  common = dict(batch=opts.batch, seed=opts.seed, horizon_s=horizon, release=release, draws=draws)
+  cost, t0 = {}, time.perf_counter()
+  g_grad, h_grad = tune_gradient(base, m, train, g0, steps=opts.steps, lr=lr, starts=starts, **common)
+  cost["gradient"] = {"seconds": time.perf_counter() - t0, "evaluations": h_grad["evaluations"][-1]}
+  t0 = time.perf_counter()
+  g_rand, h_rand = tune_random(base, m, train, g0, budget=budget, population=population, sigma=opts.sigma, **common)
+  cost["random"] = {"seconds": time.perf_counter() - t0, "evaluations": h_rand["evaluations"][-1]}
+  t0 = time.perf_counter()
+  g_cma, h_cma = tune_cmaes(base, m, train, g0, budget=budget, popsize=popsize, sigma=opts.sigma, **common)
+  cost["cmaes"] = {"seconds": time.perf_counter() - t0, "evaluations": h_cma["evaluations"][-1]}
+  meta = {"mechanism": "gripper", "seed": opts.seed, "horizon_s": horizon, "release": release, "plant": opts.plant,
+          "train": opts.train, "batch": opts.batch, "steps": opts.steps, "lr": lr, "starts": starts,
+          "population": population, "cmaes_popsize": popsize, "sigma0": opts.sigma}
+  doc = lambda gains, budgets: {"meta": {**meta, "budget_evaluations": budgets},
+                                "gains": {n: as_dict(g) for n, g in gains.items()}}
+  out = {"equal_evaluations": doc({"initial": g0, "gradient": g_grad, "random": g_rand, "cmaes": g_cma},
+                                  {"gradient": budget, "random": budget, "cmaes": budget}),
+         "equal_wall": None, "cost": cost}
+  if wall:
+    per_candidate = cost["cmaes"]["seconds"] / (budget // opts.batch)
+    b_wall = opts.batch * max(3, int(round(cost["gradient"]["seconds"] / per_candidate)))
+    t0 = time.perf_counter()
+    g_rw, h_rw = tune_random(base, m, train, g0, budget=b_wall, population=population, sigma=opts.sigma, **common)
+    cost["random_wall"] = {"seconds": time.perf_counter() - t0, "evaluations": h_rw["evaluations"][-1]}
+    t0 = time.perf_counter()
+    g_cw, h_cw = tune_cmaes(base, m, train, g0, budget=b_wall, popsize=popsize, sigma=opts.sigma, **common)
+    cost["cmaes_wall"] = {"seconds": time.perf_counter() - t0, "evaluations": h_cw["evaluations"][-1]}
+    out["equal_wall"] = doc({"initial": g0, "gradient": g_grad, "random": g_rw, "cmaes": g_cw},
+                            {"gradient": budget, "random": b_wall, "cmaes": b_wall})
+  return out
 
 
 def check(opts: tuning.TuneOptions) -> None:
@@ -425,6 +552,12 @@ def check(opts: tuning.TuneOptions) -> None:
     raise ValueError(f"steps: the random search needs >= 2 minibatch evaluations, got {opts.steps}")
   if opts.population is not None and opts.population < 2:
     raise ValueError(f"population: must be >= 2, got {opts.population}")
+  if opts.popsize is not None and opts.popsize < 3:
+    raise ValueError(f"popsize: CMA-ES ranks >= 3 candidates a generation, got {opts.popsize}")
+  if opts.steps < 3:
+    raise ValueError(f"steps: CMA-ES needs >= 3 minibatch evaluations (one generation of three), got {opts.steps}")
+  if opts.plant not in ("nominal", "uncertain"):
+    raise ValueError(f"plant: must be 'nominal' or 'uncertain', got {opts.plant!r}")
   if starts < 0 or (starts and opts.steps < starts + 2):
     raise ValueError(f"starts: {starts} starts need steps >= {starts + 2} (one Adam step after the screening), "
                      f"got {opts.steps}")

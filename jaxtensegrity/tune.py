@@ -17,6 +17,7 @@ gains, which sit in a flat landscape (`jaxtensegrity.landscape`; the measured
 landscape is in docs/results.md).
 """
 
+import dataclasses
 import time
 
 import jax
@@ -24,7 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from jaxtensegrity import control, scenarios
+from jaxtensegrity import control, scenarios, uncertainty
 from tendonsim import tuning
 
 Gains = control.Gains  # the tuned gains (both mechanisms' tune modules name them Gains, NAMES, to_log, from_log)
@@ -90,18 +91,28 @@ def smoothed_setup(setup: control.ControlSetup, friction_velocity: float = GRADI
   return setup.replace(plant=smoothed(setup.plant, friction_velocity), ctrl=smoothed(setup.ctrl, friction_velocity))
 
 
-def scenario_loss(z, setup: control.ControlSetup, s, horizon, *, truncate=False, perturb_names=(), remat="period"):
+def scenario_loss(z, setup: control.ControlSetup, s, horizon, *, truncate=False, perturb_names=(), remat="period",
+                  draw: uncertainty.Draw | None = None):
   """Squared relative stiffness RMSE of one scenario under the log-gains z (0 if unexcited or flagged), and the
   ok flag. perturb_names: the plant parameters the scenario's `perturb` factors scale (the controller keeps its
-  model); remat: the closed loop's checkpointing (`control.REMAT`)."""
-  met = scenarios.run(setup.replace(gains=from_log(z)), s, horizon, remat=remat, truncate=truncate,
-                      perturb_names=perturb_names)
+  model); remat: the closed loop's checkpointing (`control.REMAT`); draw: the scenario's plant (unbatched,
+  `uncertainty.draw`: its parameters, actuation delay and coupling factor, as `jaxtensegrity.evaluation` runs
+  it; the probe's mass is the draw's), None: setup.plant with the scenario's probe-mass factor."""
+  if draw is None:
+    met = scenarios.run(setup.replace(gains=from_log(z)), s, horizon, remat=remat, truncate=truncate,
+                        perturb_names=perturb_names)
+  else:
+    s = s.replace(probe_mass_scale=jnp.ones_like(s.probe_mass_scale))
+    st = setup.replace(plant=scenarios.plant(draw.plant, s, perturb_names), gains=from_log(z), delay=draw.delay)
+    dist = scenarios.disturbance(s)
+    dist = dist.replace(coupling_k=dist.coupling_k * draw.coupling, coupling_c=dist.coupling_c * draw.coupling)
+    met = scenarios.run_on(st, s, dist, horizon, remat=remat, truncate=truncate)
   ok = jnp.isfinite(met["stiffness_rel_rmse"]) & ~met["diverged"] & ~met["slack_or_collapse"]
   return jnp.where(ok, met["stiffness_rel_rmse"], 0.0) ** 2, ok
 
 
 def _batch(scen, idx):
-  return jax.tree.map(lambda x: x[idx], scen)
+  return None if scen is None else jax.tree.map(lambda x: x[idx], scen)
 
 
 def _mean_ok(loss, ok) -> float:
@@ -127,19 +138,39 @@ def value_and_grad(f, mode: str = "forward"):
   return vg
 
 
-def tune_gradient(setup: control.ControlSetup, train, gains0, *, steps, batch, lr, seed, horizon,
-                  clip: float = 1e3, friction_velocity: float = GRADIENT_FRICTION_VELOCITY, perturb_names=(),
-                  progress=None, mode: str = "forward"):
-  """Adam on the log-gains over `steps` random minibatches of `batch` training scenarios (`tendonsim.tuning.descend`,
-  per-scenario gradients of norm >= clip dropped), the gradient taken through `smoothed_setup(setup,
-  friction_velocity)` (0: through the plant itself), by `mode` (`value_and_grad`). Returns (gains, history)."""
+def gradient_fn(setup: control.ControlSetup, horizon, *, friction_velocity: float = GRADIENT_FRICTION_VELOCITY,
+                perturb_names=(), mode: str = "forward"):
+  """Jitted (z, scenarios, draws) -> ((loss, ok), d loss / dz), one row per scenario, through `smoothed_setup(setup,
+  friction_velocity)` and each draw's plant smoothed alike (draws None: setup's plant). Build it once per loop: each
+  build compiles anew."""
   sg = smoothed_setup(setup, friction_velocity)
   remat = "period" if mode == "reverse" else "none"  # forward mode stores nothing to recompute
-  per = jax.jit(jax.vmap(value_and_grad(lambda z, s: scenario_loss(z, sg, s, horizon, perturb_names=perturb_names,
-                                                                   remat=remat), mode), in_axes=(None, 0)))
+
+  def one(z, s, d):
+    if d is not None and friction_velocity > 0:
+      d = dataclasses.replace(d, plant=smoothed(d.plant, friction_velocity))
+    return scenario_loss(z, sg, s, horizon, perturb_names=perturb_names, remat=remat, draw=d)
+  return jax.jit(jax.vmap(value_and_grad(lambda z, sd: one(z, *sd), mode), in_axes=(None, 0)))
+
+
+def loss_fn(setup: control.ControlSetup, horizon, *, perturb_names=()):
+  """Jitted (z, (scenarios, draws)) -> (loss, ok), one row per scenario, on setup's plant itself or the draws'."""
+  return jax.jit(jax.vmap(lambda z, sd: scenario_loss(z, setup, sd[0], horizon, perturb_names=perturb_names,
+                                                      draw=sd[1]), in_axes=(None, 0)))
+
+
+def tune_gradient(setup: control.ControlSetup, train, gains0, *, steps, batch, lr, seed, horizon,
+                  clip: float = 1e3, friction_velocity: float = GRADIENT_FRICTION_VELOCITY, perturb_names=(),
+                  progress=None, mode: str = "forward", draws: uncertainty.Draw | None = None, fn=None):
+  """Adam on the log-gains over `steps` random minibatches of `batch` training scenarios (`tendonsim.tuning.descend`,
+  per-scenario gradients of norm >= clip dropped), the gradient taken through `smoothed_setup(setup,
+  friction_velocity)` (0: through the plant itself), by `mode` (`value_and_grad`). draws: the training scenarios'
+  plants (row i: scenario i's; None: setup.plant), the controller keeping setup's model. fn: `gradient_fn` of the
+  same arguments, built once for several runs. Returns (gains, history)."""
+  per = fn or gradient_fn(setup, horizon, friction_velocity=friction_velocity, perturb_names=perturb_names, mode=mode)
 
   def value_and_grads(z, idx):
-    (loss, ok), g = per(z, _batch(train, idx))
+    (loss, ok), g = per(z, (_batch(train, idx), _batch(draws, idx)))
     return loss, ok, g
   rng = np.random.default_rng(seed)
   n = train.amplitude.shape[0]
@@ -150,18 +181,38 @@ def tune_gradient(setup: control.ControlSetup, train, gains0, *, steps, batch, l
 
 
 def tune_random(setup: control.ControlSetup, train, gains0, *, budget, batch, seed, horizon,
-                sigma: float = 0.5, perturb_names=(), progress=None):
+                sigma: float = 0.5, perturb_names=(), progress=None, draws: uncertainty.Draw | None = None,
+                fn=None):
   """(1+1) evolution strategy in log-gain space on the plant itself (`tendonsim.tuning.evolve` with generations
   of two): each generation evaluates the incumbent and one candidate on the same fresh random minibatch (2 x
-  `batch` evaluations; `budget` is spent in whole minibatches). Returns (gains, history)."""
-  run = jax.jit(jax.vmap(lambda z, s: scenario_loss(z, setup, s, horizon, perturb_names=perturb_names),
-                         in_axes=(None, 0)))
+  `batch` evaluations; `budget` is spent in whole minibatches). draws, fn (`loss_fn`): as `tune_gradient`'s.
+  Returns (gains, history)."""
+  run = fn or loss_fn(setup, horizon, perturb_names=perturb_names)
   rng = np.random.default_rng(seed + 1)  # draws the minibatches and the candidates, in turn
   n = train.amplitude.shape[0]
   sizes = tuning.generations(budget - budget % batch, batch, 2)
   batches = (rng.choice(n, batch, replace=False) for _ in sizes)  # lazily: each before its candidates
-  z, hist = tuning.evolve(lambda z, idx: _mean_ok(*run(jnp.asarray(z), _batch(train, idx))), to_log(gains0),
-                          sizes, batches, rng, sigma=sigma, progress=progress)
+  z, hist = tuning.evolve(lambda z, idx: _mean_ok(*run(jnp.asarray(z), (_batch(train, idx), _batch(draws, idx)))),
+                          to_log(gains0), sizes, batches, rng, sigma=sigma, progress=progress)
+  return from_log(jnp.asarray(z)), hist
+
+
+def tune_cmaes(setup: control.ControlSetup, train, gains0, *, budget, batch, seed, horizon, sigma: float = 0.5,
+               popsize: int | None = None, perturb_names=(), progress=None, draws: uncertainty.Draw | None = None,
+               fn=None):
+  """CMA-ES in log-gain space on the plant itself (`tendonsim.tuning.cmaes`, pycma; popsize candidates a
+  generation, pycma's 8 for four gains unless given), every candidate of a generation on the same fresh random
+  minibatch of `batch` scenarios, its loss the mean over the minibatch's ok rows; `budget` (whole minibatches, >= 3
+  candidates) spent exactly. draws, fn (`loss_fn`): as `tune_gradient`'s. Returns (the final mean as gains,
+  history)."""
+  run = fn or loss_fn(setup, horizon, perturb_names=perturb_names)
+  popsize = tuning.cma_popsize(len(NAMES)) if popsize is None else popsize
+  sizes = tuning.cma_generations(budget - budget % batch, batch, popsize)
+  rng = np.random.default_rng(seed + 3)
+  n = train.amplitude.shape[0]
+  batches = (rng.choice(n, batch, replace=False) for _ in sizes)
+  z, hist = tuning.cmaes(lambda z, idx: _mean_ok(*run(jnp.asarray(z), (_batch(train, idx), _batch(draws, idx)))),
+                         np.asarray(to_log(gains0)), sizes, batches, sigma=sigma, seed=seed, progress=progress)
   return from_log(jnp.asarray(z)), hist
 
 
@@ -176,10 +227,11 @@ def start_gains(text: str, default: control.Gains, seed: int) -> control.Gains:
   return with_values(default, text)
 
 
-def held_out_sets(g0, g_grad, g_rand, g_default) -> list:
-  """(name, gains) evaluated on the held-out scenarios. "initial" is where both tuners began, g0 with a kp below its
+def held_out_sets(g0, g_grad, g_rand, g_default, g_cma=None) -> list:
+  """(name, gains) evaluated on the held-out scenarios. "initial" is where the tuners began, g0 with a kp below its
   floor (the default's 0 included) raised to it (`as_tuned`); the tuners are handed g0 itself."""
   return [("initial", as_tuned(g0)), ("gradient", g_grad), ("random_search", g_rand),
+          *([("cmaes", g_cma)] if g_cma is not None else []),
           # the reference no gain set should lose to: no feedback, the tension held at the feed-forward a + b K*
           ("feedforward_only", g0.replace(ki=0.0 * g0.ki, kp=0.0 * g0.kp)),
           ("default", g_default)]  # for a default start too: it differs from the start by kp's floor
@@ -187,6 +239,35 @@ def held_out_sets(g0, g_grad, g_rand, g_default) -> list:
 
 HORIZON = 8.0  # s per tuning scenario: two targets of 4 s
 LR = 0.1
+
+
+def uncertain_loop(setup: control.ControlSetup, plant: str) -> control.ControlSetup:
+  """The loop the tuners run on drawn plants as `jaxtensegrity.evaluation` does: the IMU tared at the start pose
+  against the nominal joint's angles ("uncertain"); setup itself for "nominal"."""
+  if plant == "nominal":
+    return setup
+  if plant != "uncertain":
+    raise ValueError(f"plant: must be 'nominal' or 'uncertain', got {plant!r}")
+  from jaxtensegrity import evaluation
+  return setup.replace(imu_zero=evaluation.start_angles(setup.ctrl))
+
+
+def plant_draws(key, setup: control.ControlSetup, n: int, plant: str) -> uncertainty.Draw | None:
+  """n plants of the uncertain joint around setup's nominal plant (`uncertainty.draw`), None for "nominal"."""
+  return None if plant == "nominal" else uncertainty.draw(key, setup.plant, n)
+
+
+def _draws_evaluator(setup: control.ControlSetup, horizon, perturb_names=(), chunk: int = 64):
+  """evaluate(nets, scen, gains, draws) -> per-scenario metrics (NumPy) of `scenario_loss`'s loop on the draws."""
+  def one(nets, g, s, d):
+    s = s.replace(probe_mass_scale=jnp.ones_like(s.probe_mass_scale))
+    st = setup.replace(plant=scenarios.plant(d.plant, s, perturb_names), nets=nets, gains=g, delay=d.delay)
+    dist = scenarios.disturbance(s)
+    dist = dist.replace(coupling_k=dist.coupling_k * d.coupling, coupling_c=dist.coupling_c * d.coupling)
+    return scenarios.run_on(st, s, dist, horizon)
+  run1 = jax.jit(jax.vmap(one, in_axes=(None, None, 0, 0)))
+  from tendonsim import sweep
+  return lambda nets, scen, gains, draws: sweep.chunked(lambda b: run1(nets, gains, *b), (scen, draws), chunk)
 
 
 def _bar(progress, total, desc, unit):
@@ -197,10 +278,12 @@ def _bar(progress, total, desc, unit):
 
 def study(setup: control.ControlSetup, opts: tuning.TuneOptions, *, perturb_names=(), perturb_sigma=(),
           progress=None) -> dict:
-  """Gradient tuning (`tune_gradient`, through the smoothed plant) against the random search (`tune_random`, same
-  budget) from `start_gains(opts.start)`, then every gain set of `held_out_sets` on held-out scenarios (the same
-  for all: paired differences). Training and held-out scenarios: `scenarios.training_batch` (the plant perturbed
-  on perturb_names by perturb_sigma when opts.perturbed). Returns the tune.json document less the front end's
+  """Gradient tuning (`tune_gradient`, through the smoothed plant) against the random search (`tune_random`) and
+  CMA-ES (`tune_cmaes`), each with the same budget, from `start_gains(opts.start)`, then every gain set of
+  `held_out_sets` on held-out scenarios (the same for all: paired differences). Training and held-out scenarios:
+  `scenarios.training_batch`, each on its own plant of the uncertain joint (`plant_draws`, the loop of
+  `uncertain_loop`) when opts.plant is "uncertain" (the controller keeps setup's model), and the plant perturbed
+  on perturb_names by perturb_sigma when opts.perturbed. Returns the tune.json document less the front end's
   meta (mechanism, parameter set, networks, device)."""
   from tendonsim import stats
   horizon = HORIZON if opts.horizon is None else opts.horizon
@@ -216,20 +299,37 @@ def study(setup: control.ControlSetup, opts: tuning.TuneOptions, *, perturb_name
     draw = lambda k, s: s.replace(perturb=scenarios.draw(k, s.amplitude.shape[0], horizon, perturb_sigma=sig).perturb)
     train = draw(jax.random.PRNGKey(70_000 + opts.seed), train)
     held = draw(jax.random.PRNGKey(90_000 + opts.seed), held)
+  setup = uncertain_loop(setup, opts.plant)
+  train_draws = plant_draws(jax.random.PRNGKey(80_000 + opts.seed), setup, train.amplitude.shape[0], opts.plant)
+  held_draws = plant_draws(jax.random.PRNGKey(85_000 + opts.seed), setup, opts.held_out, opts.plant)
   t0 = time.perf_counter()
   bar, cb = _bar(progress, opts.steps, "gradient tuning", "step")
   g_grad, h_grad = tune_gradient(setup, train, g0, steps=opts.steps, batch=opts.batch, lr=lr, seed=opts.seed,
-                                 horizon=horizon, friction_velocity=fw, perturb_names=names, progress=cb)
+                                 horizon=horizon, friction_velocity=fw, perturb_names=names, progress=cb,
+                                 draws=train_draws)
   bar.close()
   t_grad, t0 = time.perf_counter() - t0, time.perf_counter()
   budget = opts.steps * opts.batch
   bar, cb = _bar(progress, budget // (2 * opts.batch), "random search", "candidate")
+  fn = loss_fn(setup, horizon, perturb_names=names)
   g_rand, h_rand = tune_random(setup, train, g0, budget=budget, batch=opts.batch, seed=opts.seed, horizon=horizon,
-                               sigma=opts.sigma, perturb_names=names, progress=cb)
+                               sigma=opts.sigma, perturb_names=names, progress=cb, draws=train_draws, fn=fn)
   bar.close()
-  t_rand = time.perf_counter() - t0
-  sets = held_out_sets(g0, g_grad, g_rand, g_default)
-  evaluate = scenarios.evaluator(setup, horizon, perturb_names=names)
+  t_rand, t0 = time.perf_counter() - t0, time.perf_counter()
+  popsize = tuning.cma_popsize(len(NAMES)) if opts.popsize is None else opts.popsize
+  bar, cb = _bar(progress, len(tuning.cma_generations(budget, opts.batch, popsize)), "CMA-ES", "generation")
+  g_cma, h_cma = tune_cmaes(setup, train, g0, budget=budget, batch=opts.batch, seed=opts.seed, horizon=horizon,
+                            sigma=opts.sigma, popsize=popsize, perturb_names=names, progress=cb, draws=train_draws,
+                            fn=fn)
+  bar.close()
+  t_cma = time.perf_counter() - t0
+  sets = held_out_sets(g0, g_grad, g_rand, g_default, g_cma)
+  if held_draws is None:
+    on_plant = scenarios.evaluator(setup, horizon, perturb_names=names)
+    evaluate = lambda nets, scen, g: on_plant(nets, scen, g)
+  else:
+    on_draws = _draws_evaluator(setup, horizon, names)
+    evaluate = lambda nets, scen, g: on_draws(nets, scen, g, held_draws)
   results, per = {}, {}
   for key, g in sets:
     met = evaluate(setup.nets, held, g)
@@ -244,20 +344,83 @@ def study(setup: control.ControlSetup, opts: tuning.TuneOptions, *, perturb_name
   pg = smoothed(setup.plant, fw)
   meta = {"seed": opts.seed, "horizon_s": horizon, "train_scenarios": int(train.amplitude.shape[0]),
           "held_out": opts.held_out, "start": opts.start, "budget_evaluations": budget, "sigma": opts.sigma,
-          "perturbed": dict(zip(names, sig)), "batch": opts.batch, "lr": lr,
+          "perturbed": dict(zip(names, sig)), "batch": opts.batch, "lr": lr, "plant": opts.plant,
+          "cmaes_popsize": popsize,
           "gradient_plant": {"stiction_ratio": float(pg.stiction_ratio),
                              "friction_velocity_m_per_s": float(pg.friction_velocity)} if fw > 0 else "the plant itself",
-          "wall_time_s": {"gradient": t_grad, "random": t_rand},
+          "wall_time_s": {"gradient": t_grad, "random": t_rand, "cmaes": t_cma},
           "evaluations_used": {"gradient": h_grad["evaluations"][-1],
-                               "random": h_rand["evaluations"][-1] if h_rand["evaluations"] else 0}}
-  return {"meta": meta, "held_out": results, "history": {"gradient": h_grad, "random_search": h_rand}}
+                               "random": h_rand["evaluations"][-1] if h_rand["evaluations"] else 0,
+                               "cmaes": h_cma["evaluations"][-1]}}
+  return {"meta": meta, "held_out": results,
+          "history": {"gradient": h_grad, "random_search": h_rand, "cmaes": h_cma}}
+
+
+def compare(setup: control.ControlSetup, opts: tuning.TuneOptions, *, wall: bool = True, progress=None) -> dict:
+  """One seed of the tuner comparison (`scripts/bench_tuners.py`), as `jaxgripper.tune.compare`: the three tuners
+  from `start_gains(opts.start)` at steps x batch evaluations on the training scenarios of `study` (their plants
+  drawn for opts.plant "uncertain"), and with `wall` random search and CMA-ES again with the evaluations that fit
+  the gradient tuner's wall time (its seconds over the seconds per candidate of the equal-budget CMA-ES run, in
+  whole minibatches). Compilation is excluded: each function runs once on a minibatch first. setup: the loop the
+  gains will be evaluated in (`jaxtensegrity.evaluation.load_controller` runs a tuned set with the compensator).
+  Returns {"equal_evaluations": tune.json-like document, "equal_wall": the same or None, "cost": seconds and
+  evaluations of each run}."""
+  horizon = HORIZON if opts.horizon is None else opts.horizon
+  fw = GRADIENT_FRICTION_VELOCITY if opts.friction_width is None else opts.friction_width
+  lr = LR if opts.lr is None else opts.lr
+  popsize = tuning.cma_popsize(len(NAMES)) if opts.popsize is None else opts.popsize
+  g0 = start_gains(opts.start, control.default_gains(), opts.seed)
+  train = scenarios.training_batch(jax.random.PRNGKey(opts.seed), max(opts.train, 4 * opts.batch), horizon)
+  setup = uncertain_loop(setup, opts.plant)
+  draws = plant_draws(jax.random.PRNGKey(80_000 + opts.seed), setup, train.amplitude.shape[0], opts.plant)
+  grad = gradient_fn(setup, horizon, friction_velocity=fw)
+  value = loss_fn(setup, horizon)
+  first = np.arange(opts.batch)
+  jax.block_until_ready(grad(to_log(g0), (_batch(train, first), _batch(draws, first))))
+  jax.block_until_ready(value(to_log(g0), (_batch(train, first), _batch(draws, first))))
+  budget = opts.steps * opts.batch
+  common = dict(batch=opts.batch, seed=opts.seed, horizon=horizon, draws=draws)
+  cost, t0 = {}, time.perf_counter()
+  g_grad, h_grad = tune_gradient(setup, train, g0, steps=opts.steps, lr=lr, friction_velocity=fw, fn=grad, **common)
+  cost["gradient"] = {"seconds": time.perf_counter() - t0, "evaluations": h_grad["evaluations"][-1]}
+  t0 = time.perf_counter()
+  g_rand, h_rand = tune_random(setup, train, g0, budget=budget, sigma=opts.sigma, fn=value, **common)
+  cost["random"] = {"seconds": time.perf_counter() - t0, "evaluations": h_rand["evaluations"][-1]}
+  t0 = time.perf_counter()
+  g_cma, h_cma = tune_cmaes(setup, train, g0, budget=budget, sigma=opts.sigma, popsize=popsize, fn=value, **common)
+  cost["cmaes"] = {"seconds": time.perf_counter() - t0, "evaluations": h_cma["evaluations"][-1]}
+  meta = {"mechanism": "tensegrity", "seed": opts.seed, "horizon_s": horizon, "plant": opts.plant,
+          "start": opts.start, "train_scenarios": int(train.amplitude.shape[0]), "batch": opts.batch, "lr": lr,
+          "steps": opts.steps, "cmaes_popsize": popsize, "sigma": opts.sigma, "friction_width_m_per_s": fw}
+  doc = lambda sets, budgets: {"meta": {**meta, "budget_evaluations": budgets},
+                               "held_out": {k: {"gains": {n: float(getattr(g, n)) for n in NAMES}}
+                                            for k, g in sets.items()}}
+  out = {"equal_evaluations": doc({"initial": as_tuned(g0), "gradient": g_grad, "random": g_rand, "cmaes": g_cma},
+                                  {"gradient": budget, "random": budget, "cmaes": budget}),
+         "equal_wall": None, "cost": cost}
+  if wall:
+    per_candidate = cost["cmaes"]["seconds"] / (budget // opts.batch)
+    b_wall = opts.batch * max(3, int(round(cost["gradient"]["seconds"] / per_candidate)))
+    t0 = time.perf_counter()
+    g_rw, h_rw = tune_random(setup, train, g0, budget=b_wall, sigma=opts.sigma, fn=value, **common)
+    cost["random_wall"] = {"seconds": time.perf_counter() - t0, "evaluations": h_rw["evaluations"][-1]}
+    t0 = time.perf_counter()
+    g_cw, h_cw = tune_cmaes(setup, train, g0, budget=b_wall, sigma=opts.sigma, popsize=popsize, fn=value, **common)
+    cost["cmaes_wall"] = {"seconds": time.perf_counter() - t0, "evaluations": h_cw["evaluations"][-1]}
+    out["equal_wall"] = doc({"initial": as_tuned(g0), "gradient": g_grad, "random": g_rw, "cmaes": g_cw},
+                            {"gradient": budget, "random": b_wall, "cmaes": b_wall})
+  return out
 
 
 def check(opts: tuning.TuneOptions) -> None:
   """ValueError "field: why" for options `study` cannot run: a start `start_gains` cannot read, a budget of one
   minibatch (the random search needs the incumbent and a candidate)."""
-  if opts.steps < 2:
-    raise ValueError(f"steps: the random search needs >= 2 minibatch evaluations, got {opts.steps}")
+  if opts.steps < 3:
+    raise ValueError(f"steps: CMA-ES needs >= 3 minibatch evaluations (one generation of three), got {opts.steps}")
+  if opts.popsize is not None and opts.popsize < 3:
+    raise ValueError(f"popsize: CMA-ES ranks >= 3 candidates a generation, got {opts.popsize}")
+  if opts.plant not in ("nominal", "uncertain"):
+    raise ValueError(f"plant: must be 'nominal' or 'uncertain', got {opts.plant!r}")
   try:
     start_gains(opts.start, control.default_gains(), opts.seed)
   except ValueError as e:

@@ -1,12 +1,16 @@
-"""`tendonsim tune`: gradient tuning of a controller's gains through the closed loop against random search.
+"""`tendonsim tune`: gradient tuning of a controller's gains through the closed loop against random search and CMA-ES.
 
   tendonsim tune --mechanism gripper|tensegrity [--steps 15] [--batch 8] [--lr ...] [--horizon ...] [--train 64]
-                 [--held-out 64] [--seed 0] [--params design|calibrated|PATH] [--out DIR] [--force] [--no-progress]
+                 [--held-out 64] [--seed 0] [--plant uncertain|nominal] [--popsize N]
+                 [--params design|calibrated|PATH] [--out DIR] [--force] [--no-progress]
 
 The study is the mechanism's (`jaxgripper.tune.study`: Kp1, Kp2 and the co-contraction ramp rate, the object let
 go after the grasp, or held by the set-up with --supported; `jaxtensegrity.tune.study`: ki, kp, bandwidth and excitation gate through the smoothed plant): Adam
-on the loss gradient over minibatches of training scenarios, an evolution strategy with the same number of
-closed-loop scenario evaluations, then the gain sets on held-out scenarios. DIR gets tune.json (gains, held-out
+on the loss gradient over minibatches of training scenarios, an evolution strategy and CMA-ES (pycma) with the same
+number of closed-loop scenario evaluations, then the gain sets on held-out scenarios; with --plant uncertain (the
+default) every training and held-out scenario runs on its own draw of the uncertain plant while the controller
+keeps the nominal model. Each set is `tendonsim evaluate --controller NAME=DIR/tune.json#SET` (SET: gradient,
+cmaes, random (gripper) or random_search (tensegrity), initial). DIR gets tune.json (gains, held-out
 spreads, evaluation counts, histories, wall times, device) and tune.png.
 """
 
@@ -50,7 +54,14 @@ def add_arguments(parser) -> None:
                       help="gripper random search: incumbent + candidates per generation (default: 4; the "
                            "tensegrity's is a (1+1) strategy)")
   parser.add_argument("--sigma", type=float, default=0.5,
-                      help="random search: initial step in log-gain space (default: 0.5)")
+                      help="random search and CMA-ES: initial step in log-gain space (default: 0.5)")
+  parser.add_argument("--popsize", type=int, default=None,
+                      help="CMA-ES: candidates per generation, >= 3 (default: pycma's 4 + 3 ln(gains): gripper 7, "
+                           "tensegrity 8)")
+  parser.add_argument("--plant", choices=("uncertain", "nominal"), default="uncertain",
+                      help="the plant the training and held-out scenarios run on: uncertain (each scenario its own "
+                           "draw of the mechanism's uncertainty.Uncertainty; the controller keeps the nominal "
+                           "model) or nominal (the parameter set) (default: uncertain)")
   parser.add_argument("--starts", type=int, default=None,
                       help="gripper: Latin-hypercube starts (a factor 10 either way per gain) screened with the "
                            "initial gains on one minibatch before the descent, one minibatch evaluation each, out of "

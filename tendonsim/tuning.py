@@ -1,9 +1,10 @@
 """The tuner core both mechanisms use: a robust mean of per-scenario gradients (an optax transform), descent on
-log-gains over minibatches, and a (1+lambda) evolution strategy spending the same closed-loop evaluations.
+log-gains over minibatches, a (1+lambda) evolution strategy and CMA-ES (pycma, `cmaes`) spending the same
+closed-loop evaluations (one evaluation: one scenario's closed-loop run, with or without its gradient).
 
 A mechanism supplies the closed loop: `value_and_grads(z, idx) -> (loss (b,), ok (b,), grads (b, k))` for the
-descent and `loss(z, idx) -> float` for the evolution strategy, z the log-gains and idx the minibatch's scenario
-indices. Neither core knows the mechanism.
+descent and `loss(z, idx) -> float` for the evolution strategies, z the log-gains and idx the minibatch's scenario
+indices. No core knows the mechanism.
 """
 
 import dataclasses
@@ -154,6 +155,70 @@ def evolve(loss: Callable, z0, sizes: list[int], batches: Iterable, rng: np.rand
   return z, hist
 
 
+def cma_popsize(k: int) -> int:
+  """pycma's default population for k parameters: 4 + floor(3 ln k)."""
+  return 4 + int(3 * np.log(k))
+
+
+def cma_generations(budget: int, batch: int, popsize: int) -> list[int]:
+  """Candidates per generation of `cmaes`: budget // batch candidates of `batch` evaluations each, in generations
+  of `popsize`, the last one smaller where popsize does not divide them (a rest of one or two joins the one
+  before: pycma ranks at least three)."""
+  if budget < batch or budget % batch:
+    raise ValueError(f"budget: must be a positive multiple of batch = {batch}, got {budget}")
+  if popsize < 3:
+    raise ValueError(f"popsize: must be >= 3 (pycma ranks at least three candidates), got {popsize}")
+  if budget // batch < 3:
+    raise ValueError(f"budget: {budget} evaluations are {budget // batch} candidates; need >= {3 * batch}")
+  q, r = divmod(budget // batch, popsize)
+  gens = [popsize] * q + ([r] if r else [])
+  if len(gens) > 1 and gens[-1] < 3:
+    rest = gens.pop()
+    gens[-1] += rest
+  return gens
+
+
+def cmaes(loss: Callable, z0, sizes: list[int], batches: Iterable, *, sigma: float, seed: int,
+          bounds: tuple | None = None, progress=None):
+  """CMA-ES on the log-gains (`cma.CMAEvolutionStrategy`, pycma: cumulative step-size adaptation, rank-mu and
+  rank-one covariance updates), generation k asking sizes[k] candidates and evaluating all of them on the next
+  minibatch of `batches` (common random numbers within a generation: the ranking compares gains, not scenarios).
+  sigma: initial step in log-gain space; bounds: (lower, upper) per log-gain (None or +-inf: unbounded), pycma's
+  own boundary handling. A non-finite loss ranks last. No stopping rule but the budget: every candidate of sizes
+  is evaluated. Returns (z: the distribution's final mean (within the bounds), history: cumulative evaluations and loss of each
+  candidate, per generation the mean's log-gains, sigma and seconds)."""
+  import cma  # pycma, the reference implementation (N. Hansen)
+
+  z0 = np.asarray(z0, float)
+  opts = {"seed": int(seed) + 1, "verbose": -9, "verb_log": 0, "verb_disp": 0, "popsize": max(sizes), "CMA_mirrors": 0,
+          # the budget ends the run, never a tolerance: no stopping on small steps, flat or stagnant fitness
+          "tolx": 0.0, "tolfun": 0.0, "tolfunhist": 0.0, "tolstagnation": 10**9, "tolflatfitness": 10**9}
+  if bounds is not None:
+    opts["bounds"] = [list(bounds[0]), list(bounds[1])]
+  es = cma.CMAEvolutionStrategy(z0.tolist(), float(sigma), opts)
+  hist = {"evaluations": [], "loss": [], "mean_evaluations": [], "seconds": [], "sigma": [],
+          "log_gains": [z0.tolist()]}
+  used, t0 = 0, time.perf_counter()
+  for k, (size, idx) in enumerate(zip(sizes, batches)):
+    cands = es.ask(size)
+    losses = []
+    for c in cands:
+      losses.append(float(loss(np.asarray(c), idx)))
+      used += len(idx)
+      hist["evaluations"].append(used)
+      hist["loss"].append(losses[-1])
+    finite = [v for v in losses if np.isfinite(v)]
+    worst = (max(finite) + 1.0) * 10.0 if finite else 1.0
+    es.tell(cands, [v if np.isfinite(v) else worst for v in losses])
+    hist["mean_evaluations"].append(used)
+    hist["seconds"].append(time.perf_counter() - t0)
+    hist["sigma"].append(float(es.sigma))
+    hist["log_gains"].append(np.asarray(es.result.xfavorite).tolist())
+    if progress is not None:
+      progress(k, min(losses))
+  return np.asarray(es.result.xfavorite, float), hist
+
+
 @dataclasses.dataclass(frozen=True)
 class TuneOptions:
   """A tuning study's options common to both mechanisms, and those only one reads (marked); None takes the
@@ -165,7 +230,9 @@ class TuneOptions:
   held_out: int = 64  # held-out scenarios
   horizon: float | None = None  # s per scenario
   lr: float | None = None  # Adam's learning rate on the log-gains
-  sigma: float = 0.5  # random search: initial step in log-gain space
+  sigma: float = 0.5  # random search and CMA-ES: initial step in log-gain space
+  popsize: int | None = None  # CMA-ES candidates per generation (None: pycma's 4 + 3 ln(gains))
+  plant: str = "uncertain"  # training scenarios' plants: "uncertain" (each its own draw) or "nominal"
   seed: int = 0  # scenarios, minibatches, candidates
   population: int | None = None  # gripper: incumbent + candidates per generation
   starts: int | None = None  # gripper: Latin-hypercube starts screened before the descent

@@ -31,7 +31,7 @@ COLD_ORDER = (
     "test_tensegrity_statics.py", "test_tensegrity_model.py", "test_sysid.py", "test_replay.py", "test_learn_core.py",
     "test_sysid_honesty.py", "test_sysid_plots.py", "test_bad_inputs.py", "test_bad_inputs_more.py", "test_bench.py", "test_tensegrity_params.py",
     "test_report.py", "test_criteria.py", "test_docs_data.py", "test_param_files.py", "test_layout.py", "test_library.py", "test_tensegrity_contact.py",
-    "test_tuning.py", "test_gradient_modes.py")
+    "test_tuning.py", "test_tuners.py", "test_gradient_modes.py")
 
 
 def pytest_configure(config):
