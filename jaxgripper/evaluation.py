@@ -97,11 +97,11 @@ batch_run = jax.jit(jax.vmap(run, in_axes=(None, None, None, None, 0, 0, 0, None
 
 def load_gains(name: str, spec: str) -> tuple[tune.Gains, dict]:
   """(gains, origin) of a controller given as NAME=PATH[#SET]: a tune.json of `tendonsim tune --mechanism
-  gripper`, its gain set SET (default "gradient"). InputError, one line naming the file and field, otherwise."""
+  gripper`, its gain set SET (default: the file's meta.default_set, the tuner `tendonsim tune` recommends, else
+  "gradient"). InputError, one line naming the file and field, otherwise."""
   path, _, which = spec.partition("#")
-  which = which or GAIN_SETS[0]
   where = f"--controller {name}: {path}"
-  if which not in GAIN_SETS:
+  if which and which not in GAIN_SETS:
     raise InputError(f"{where}: gain set '#{which}' is not one of {', '.join(GAIN_SETS)}")
   try:
     with open(path) as f:
@@ -115,6 +115,7 @@ def load_gains(name: str, spec: str) -> tuple[tune.Gains, dict]:
   if mech != "gripper":
     raise InputError(f"{where}: field 'meta.mechanism' is {mech!r}, expected 'gripper' (a gain file of "
                      "`tendonsim tune --mechanism gripper`)")
+  which = which or (meta.get("default_set") if meta.get("default_set") in GAIN_SETS else GAIN_SETS[0])
   gains = doc.get("gains", {}).get(which) if isinstance(doc.get("gains"), dict) else None
   if not isinstance(gains, dict):
     raise InputError(f"{where}: field 'gains.{which}' is missing")

@@ -300,7 +300,8 @@ def tune_gradient(p_base: GripperParams, m, train: gscen.Scenario, gains0: Gains
     raise ValueError(f"starts: {starts} screened starts need steps >= starts + 2 (one Adam step), got {steps}")
   n = train.force.shape[0]
   batches = minibatches(n, batch, steps - starts if starts else steps, seed)
-  z, spent, screened = project(to_log(gains0), p_base), 0, None
+  z, spent, screened = jnp.asarray(np.asarray(project(to_log(gains0), p_base))), 0, None  # not weak-typed: the
+  # steps after the first (strong) reuse the first step's compilation
   if starts:
     z, screened = screen(p_base, m, _take(train, batches[0]), z, starts, seed, horizon_s, release=release,
                          draws=_take(draws, batches[0]))
@@ -415,6 +416,7 @@ LR = 0.25
 POPULATION = 4
 STARTS = 4
 GAIN_SETS = ("initial", "gradient", "random", "cmaes")
+DEFAULT_SET = "gradient"  # the tuner whose set `tendonsim evaluate --controller NAME=tune.json` takes (meta.default_set)
 
 
 def _bar(progress, total, desc):
@@ -474,7 +476,7 @@ def study(p: GripperParams, opts: tuning.TuneOptions, progress=None) -> dict:
   meta = {"seed": opts.seed, "horizon_s": horizon, "grasp_s": gscen.grasp_time(horizon), "release": release,
           "train": opts.train, "held_out": opts.held_out, "steps": opts.steps, "batch": opts.batch, "lr": lr,
           "starts": starts, "population": population, "sigma0": opts.sigma, "cmaes_popsize": popsize,
-          "plant": opts.plant, "wall_time_s": wall,
+          "default_set": DEFAULT_SET, "plant": opts.plant, "wall_time_s": wall,
           "loss": {"Q2_SCALE_rad": Q2_SCALE, "Q2_CAP": Q2_CAP, "F_ST_SCALE_N": F_ST_SCALE, "W_Q2": W_Q2, "W_ST": W_ST,
                    "W_LOST": W_LOST, "CONTACT_HOLD_N": CONTACT_HOLD, "W_SLIP": W_SLIP,
                    "DISPLACEMENT_MAX_m": gscen.DISPLACEMENT_MAX}}
@@ -506,9 +508,9 @@ def compare(p: GripperParams, opts: tuning.TuneOptions, *, wall: bool = True, pr
   m = model.put_model(base)
   g0 = design_gains(base)
   budget = opts.steps * opts.batch
-  first = np.arange(opts.batch)
-  jax.block_until_ready(batch_rows(to_log(g0), base, m, _take(train, first), horizon, release, _take(draws, first)))
-  jax.block_until_ready(batch_value_and_grad(to_log(g0), base, m, _take(train, first), horizon, release,
+  first, z0 = np.arange(opts.batch), jnp.asarray(np.asarray(to_log(g0)))  # the tuners' types: float64, not weak
+  jax.block_until_ready(batch_rows(z0, base, m, _take(train, first), horizon, release, _take(draws, first)))
+  jax.block_until_ready(batch_value_and_grad(z0, base, m, _take(train, first), horizon, release,
                                              _take(draws, first)))
   common = dict(batch=opts.batch, seed=opts.seed, horizon_s=horizon, release=release, draws=draws)
   cost, t0 = {}, time.perf_counter()

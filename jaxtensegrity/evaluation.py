@@ -56,14 +56,15 @@ def builtin(name: str, nets) -> Controller:
 
 
 def load_controller(path: str, nets) -> Controller:
-  """A gain set from a `tendonsim tune` result: PATH (its gradient-tuned set) or PATH#SET (e.g. #random_search).
+  """A gain set from a `tendonsim tune` result: PATH (its meta.default_set, the tuner `tendonsim tune` recommends,
+  else the gradient-tuned set) or PATH#SET (e.g. #random_search, #cmaes).
   It runs with the compensator (mode 2). InputError names a file of another mechanism or without the set."""
   file, _, key = path.partition("#")
   doc = pytree_io.read_json(file, "--controller")
   mech = (doc.get("meta") or {}).get("mechanism") if isinstance(doc, dict) else None
   if mech != "tensegrity":
     raise InputError(f"--controller {file}: a tune result of mechanism {mech!r}, not 'tensegrity'")
-  key = key or "gradient"
+  key = key or (doc.get("meta") or {}).get("default_set") or "gradient"
   sets = doc.get("held_out") or {}
   if key not in sets or "gains" not in sets[key]:
     raise InputError(f"--controller {file}: no gain set {key!r} (it has {', '.join(sets) or 'none'})")

@@ -176,7 +176,8 @@ def tune_gradient(setup: control.ControlSetup, train, gains0, *, steps, batch, l
   n = train.amplitude.shape[0]
   batches = [rng.choice(n, batch, replace=False) for _ in range(steps)]
   tx = optax.chain(tuning.robust_mean(max_norm=clip), optax.adam(lr))
-  z, hist = tuning.descend(value_and_grads, to_log(gains0), batches, tx, progress=progress)
+  z0 = jnp.asarray(np.asarray(to_log(gains0)))  # not weak-typed: every step reuses the first step's compilation
+  z, hist = tuning.descend(value_and_grads, z0, batches, tx, progress=progress)
   return from_log(z), hist
 
 
@@ -238,6 +239,7 @@ def held_out_sets(g0, g_grad, g_rand, g_default, g_cma=None) -> list:
 
 
 HORIZON = 8.0  # s per tuning scenario: two targets of 4 s
+DEFAULT_SET = "gradient"  # the tuner whose set `tendonsim evaluate --controller NAME=tune.json` takes (meta.default_set)
 LR = 0.1
 
 
@@ -345,7 +347,7 @@ def study(setup: control.ControlSetup, opts: tuning.TuneOptions, *, perturb_name
   meta = {"seed": opts.seed, "horizon_s": horizon, "train_scenarios": int(train.amplitude.shape[0]),
           "held_out": opts.held_out, "start": opts.start, "budget_evaluations": budget, "sigma": opts.sigma,
           "perturbed": dict(zip(names, sig)), "batch": opts.batch, "lr": lr, "plant": opts.plant,
-          "cmaes_popsize": popsize,
+          "default_set": DEFAULT_SET, "cmaes_popsize": popsize,
           "gradient_plant": {"stiction_ratio": float(pg.stiction_ratio),
                              "friction_velocity_m_per_s": float(pg.friction_velocity)} if fw > 0 else "the plant itself",
           "wall_time_s": {"gradient": t_grad, "random": t_rand, "cmaes": t_cma},
@@ -375,9 +377,9 @@ def compare(setup: control.ControlSetup, opts: tuning.TuneOptions, *, wall: bool
   draws = plant_draws(jax.random.PRNGKey(80_000 + opts.seed), setup, train.amplitude.shape[0], opts.plant)
   grad = gradient_fn(setup, horizon, friction_velocity=fw)
   value = loss_fn(setup, horizon)
-  first = np.arange(opts.batch)
-  jax.block_until_ready(grad(to_log(g0), (_batch(train, first), _batch(draws, first))))
-  jax.block_until_ready(value(to_log(g0), (_batch(train, first), _batch(draws, first))))
+  first, z0 = np.arange(opts.batch), jnp.asarray(np.asarray(to_log(g0)))  # the tuners' types: float64, not weak
+  jax.block_until_ready(grad(z0, (_batch(train, first), _batch(draws, first))))
+  jax.block_until_ready(value(z0, (_batch(train, first), _batch(draws, first))))
   budget = opts.steps * opts.batch
   common = dict(batch=opts.batch, seed=opts.seed, horizon=horizon, draws=draws)
   cost, t0 = {}, time.perf_counter()

@@ -49,6 +49,27 @@ def _over_seeds(per_seed: list, budget: str, metric: str) -> dict:
   return out
 
 
+def merge(paths: list, out: str) -> int:
+  """The runs' per-seed rows in one file (later files replace earlier seeds), their summary recomputed."""
+  docs = [json.load(open(f)) for f in paths]
+  keep = ("mechanism", "params", "budget_evaluations", "batch", "train", "held_out_n", "eval_seed", "plant")
+  for d in docs[1:]:
+    if any(d["config"][k] != docs[0]["config"][k] for k in keep):
+      print(f"--merge: the runs differ in their configuration ({', '.join(keep)})", file=sys.stderr)
+      return 2
+  rows = {}
+  for d in docs:
+    rows.update({r["seed"]: r for r in d["per_seed"]})
+  doc = {"produced_by": [d["produced_by"] for d in docs], "config": {**docs[0]["config"], "seeds": sorted(rows)},
+         "merged_from": [os.path.basename(f) for f in paths], "per_seed": [rows[k] for k in sorted(rows)],
+         "wall_s": [d.get("wall_s") for d in docs]}
+  metric = doc["config"]["metric"]
+  doc["summary"] = {b: _over_seeds(doc["per_seed"], b, metric) for b in ("equal_evaluations", "equal_wall")}
+  with open(out, "w") as f:
+    json.dump(doc, f, indent=1)
+  return 0
+
+
 def _gripper(args, p):
   from jaxgripper import evaluation, tune
   from tendonsim import tuning
@@ -74,12 +95,14 @@ def _tensegrity(args, p):
   eopts = Options(plant=args.plant, n=args.n, seed=args.eval_seed, models=args.models, train_seed=0)
   pose, comp, origin = evaluation.networks(p, eopts)
   setup = learn_setup.control_setup(p, pose, comp, mode="model")
+  from jaxtensegrity import control
+  tuned_loop = setup.replace(compensation=control.compensation("compensated"))  # as load_controller runs a set
 
   def tune_seed(seed):
     opts = tuning.TuneOptions(steps=args.budget // args.batch, batch=args.batch, train=args.train, seed=seed,
                               plant=args.plant, horizon=args.horizon)
     tune.check(opts)
-    return tune.compare(setup, opts, wall=not args.no_wall)
+    return tune.compare(tuned_loop, opts, wall=not args.no_wall)
 
   def evaluate(controllers):
     ctrl = {k: evaluation.load_controller(v, setup.nets) for k, v in controllers.items()}
@@ -89,9 +112,13 @@ def _tensegrity(args, p):
 
 def main(argv=None) -> int:
   ap = argparse.ArgumentParser(prog="python -m tendonsim.scripts.bench_tuners", description=__doc__.split("\n")[0])
-  ap.add_argument("--mechanism", choices=("gripper", "tensegrity"), required=True)
+  ap.add_argument("--mechanism", choices=("gripper", "tensegrity"), default=None, help="required unless --merge")
   ap.add_argument("--seeds", type=int, default=12)
   ap.add_argument("--seed0", type=int, default=0, help="first tuning seed (seeds seed0 .. seed0 + seeds - 1)")
+  ap.add_argument("--seed-list", default=None, help="comma-separated tuning seeds instead of --seed0/--seeds")
+  ap.add_argument("--merge", nargs="+", default=None,
+                  help="F1.json F2.json ...: merge runs of one configuration into --out (a later file's seed "
+                       "replaces an earlier one's), the summary recomputed; no simulation")
   ap.add_argument("--budget", type=int, default=64, help="evaluations per tuner (a multiple of --batch)")
   ap.add_argument("--batch", type=int, default=8)
   ap.add_argument("--train", type=int, default=64)
@@ -104,7 +131,12 @@ def main(argv=None) -> int:
   ap.add_argument("--no-wall", action="store_true", help="equal evaluations only")
   ap.add_argument("--out", required=True)
   args = ap.parse_args(argv)
-  seeds = list(range(args.seed0, args.seed0 + args.seeds))
+  if args.merge:
+    return merge(args.merge, args.out)
+  if args.mechanism is None:
+    ap.error("--mechanism is required (unless --merge)")
+  seeds = ([int(x) for x in args.seed_list.split(",")] if args.seed_list else
+           list(range(args.seed0, args.seed0 + args.seeds)))
   if args.eval_seed in seeds:
     print(f"--eval-seed {args.eval_seed} is a tuning seed; the held-out scenarios must be apart", file=sys.stderr)
     return 2
@@ -166,7 +198,8 @@ def main(argv=None) -> int:
       vals = {t: o.values[n] for t, n in names.items()}
       from tendonsim import evaluation as tev
       row[budget] = {
-          "budgets": res[budget]["meta"]["budget_evaluations"], "gains": res[budget]["gains"],
+          "budgets": res[budget]["meta"]["budget_evaluations"],
+          "gains": res[budget].get("gains") or {k: v["gains"] for k, v in res[budget]["held_out"].items()},
           "held_out_mean": {t: {metric: float(np.nanmean(v[metric])), count: float(np.nanmean(v[count])),
                                 "finite": int(np.isfinite(v[metric]).sum())} for t, v in vals.items()},
           "paired_over_scenarios": {f"gradient_vs_{t}": tev.paired(vals["gradient"][metric], vals[t][metric])

@@ -273,7 +273,10 @@ def fig9_scan(path, f9, paper_rc=None, paper_joint=None):
 def tune_curves(path, doc):
   """Minibatch loss over closed-loop evaluations for both tuners, and the held-out result per gain set."""
   fig, axes = plt.subplots(1, 2, figsize=(11, 3.8), layout="constrained")
-  for key, label in (("gradient", "gradient (Adam, log-gains)"), ("random_search", "random search")):
+  for key, label in (("gradient", "gradient (Adam, log-gains)"), ("random_search", "random search"),
+                     ("cmaes", "CMA-ES: each candidate")):
+    if key not in doc["history"]:
+      continue
     h = doc["history"][key]
     axes[0].plot(h["evaluations"], h["loss"], "o-", ms=3, label=label)
   axes[0].set_xlabel("closed-loop scenario evaluations")

@@ -5,11 +5,11 @@ import numpy as np
 
 from tendonsim.scripts.plots import _save, tune_curves  # sets the headless backend
 
-NAMES = ("initial", "gradient", "random")  # the gripper's gain sets, jaxgripper.tune.GAIN_SETS
+NAMES = ("initial", "gradient", "random", "cmaes")  # the gripper's gain sets, jaxgripper.tune.GAIN_SETS
 
 
-def gripper_curves(path, hist_grad, hist_rand, held, title) -> None:
-  """Minibatch loss over closed-loop evaluations for both tuners; held-out loss terms per gain set."""
+def gripper_curves(path, hist_grad, hist_rand, held, title, hist_cma=None) -> None:
+  """Minibatch loss over closed-loop evaluations for the tuners; held-out loss terms per gain set."""
   import matplotlib.pyplot as plt
 
   from jaxgripper import tune
@@ -24,22 +24,27 @@ def gripper_curves(path, hist_grad, hist_rand, held, title) -> None:
          label="random search: each candidate")
   a.step(hist_rand["incumbent_evaluations"], hist_rand["incumbent_loss"], where="post", color="C1",
          label="random search: incumbent")
+  if hist_cma is not None:
+    cl = np.asarray(hist_cma["loss"], float)
+    a.plot(hist_cma["evaluations"], np.where(np.isfinite(cl), cl, np.nan), "+", color="C2", ms=5,
+           label="CMA-ES: each candidate")
   a.set_xlabel("closed-loop scenario evaluations")
   a.set_ylabel("training loss (minibatch mean)")
   a.grid(alpha=0.3)
   a.legend(fontsize=7)
   terms = (("loss_force", 1.0, "force"), ("loss_q2", tune.W_Q2, "q2 drift"), ("loss_stiffen", tune.W_ST, "stiffening"),
            ("loss_lost", tune.W_LOST, "letting go"), ("loss_slip", tune.W_SLIP, "sliding out"))
-  x = np.arange(len(NAMES))
-  bottom = np.zeros(len(NAMES))
+  names = [n for n in NAMES if n in held]
+  x = np.arange(len(names))
+  bottom = np.zeros(len(names))
   for k, w, label in terms:
-    v = np.array([w * held[n][k]["mean"] for n in NAMES])
+    v = np.array([w * held[n][k]["mean"] for n in names])
     b.bar(x, v, bottom=bottom, label=label)
     bottom += v
-  b.errorbar(x, [held[n]["loss"]["mean"] for n in NAMES],
-             yerr=[held[n]["loss"]["std"] / np.sqrt(held[n]["n"] - held[n]["diverged"]) for n in NAMES],
+  b.errorbar(x, [held[n]["loss"]["mean"] for n in names],
+             yerr=[held[n]["loss"]["std"] / np.sqrt(held[n]["n"] - held[n]["diverged"]) for n in names],
              fmt="none", color="k", capsize=4, label="mean +- s.e.")
-  b.set_xticks(x, NAMES)
+  b.set_xticks(x, names)
   b.set_ylabel("held-out loss (mean, by term)")
   b.legend(fontsize=7)
   b.grid(alpha=0.3, axis="y")
@@ -55,12 +60,13 @@ def gripper(path, doc) -> str:
   gripper_curves(path, doc["history"]["gradient"], doc["history"]["random"], held,
                  f"gripper gain tuning: {budget} training evaluations each, {m['held_out']} held-out scenarios, "
                  f"{m['horizon_s']:g} s, object " + ("let go after the grasp" if m.get("release") else
-                                                     "held by the set-up"))
-  L = {n: held[n]["loss"]["mean"] for n in NAMES}
+                                                     "held by the set-up"), doc["history"].get("cmaes"))
+  L = {n: held[n]["loss"]["mean"] for n in NAMES if n in held}
   w = m["wall_time_s"]
   return (f"held-out loss (mean over {m['held_out']}) initial {L['initial']:.4g}, gradient {L['gradient']:.4g}, "
-          f"random search {L['random']:.4g}; {budget} evaluations each; {w['gradient_s']:.0f} s gradient, "
-          f"{w['random_s']:.0f} s random search, {w['held_out_s']:.0f} s held-out")
+          f"random search {L['random']:.4g}" + (f", CMA-ES {L['cmaes']:.4g}" if "cmaes" in L else "") +
+          f"; {budget} evaluations each; {w['gradient_s']:.0f} s gradient, {w['random_s']:.0f} s random search, "
+          + (f"{w['cmaes_s']:.0f} s CMA-ES, " if "cmaes_s" in w else "") + f"{w['held_out_s']:.0f} s held-out")
 
 
 def tensegrity(path, doc) -> str:
