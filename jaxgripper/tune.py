@@ -33,10 +33,13 @@ rate (its derivative steps where a cycle's ramp value reaches f_st_end).
 
 Gradient: `jax.jacfwd` (forward mode) through the MJX loop: with three
 parameters forward mode is cheaper than reverse mode and stores no trajectory.
-Gradient-free baseline: a (1+lambda) evolution strategy in log-gain space with
-the same number of closed-loop scenario evaluations (one scenario's loss and
-gradient count as one evaluation, as for the tensegrity's tuner). Both run on
-`tendonsim.tuning`'s cores; `study` is the protocol of `tendonsim tune
+Gradient-free baselines: a (1+lambda) evolution strategy and CMA-ES (pycma) in
+log-gain space with the same number of closed-loop scenario evaluations (one
+scenario's loss and gradient count as one evaluation, as for the tensegrity's
+tuner). With a draw (`training_draws`: the uncertain plant, the default of
+`study`) each scenario runs on its own plant, read through its sensing, while
+the controller keeps the nominal model, as `jaxgripper.evaluation` runs it. All
+run on `tendonsim.tuning`'s cores; `study` is the protocol of `tendonsim tune
 --mechanism gripper`.
 
 Limits: each scenario's pinch settles into one of two equilibria, which one

@@ -8,9 +8,12 @@ widened). Through the plant itself the exact gradient is unusable: stick-slip
 makes the loop chaotic (a perturbation grows by about e per 50 ms period), and
 truncating the gradient at each period cuts the feedback path plant -> sensors
 -> K_hat. Gains tuned on the smoothed plant are evaluated on the plant.
-Baseline: a (1+1) evolution strategy in log space on the plant itself with the
-same number of closed-loop scenario evaluations (a gradient evaluation of one
-scenario counts as one). Both run on `tendonsim.tuning`'s cores; `study` is the
+Baselines: a (1+1) evolution strategy and CMA-ES (pycma) in log space on the
+plant itself with the same number of closed-loop scenario evaluations (a
+gradient evaluation of one scenario counts as one). With `plant` "uncertain"
+every training scenario runs on its own draw of `uncertainty.draw` (the
+controller keeps the nominal model, the IMU tared as `jaxtensegrity.evaluation`
+tares it). All run on `tendonsim.tuning`'s cores; `study` is the
 whole protocol of `tendonsim tune --mechanism tensegrity`. `detuned` starts (a
 factor up to 10 per gain) leave the tuners something to find from the default
 gains, which sit in a flat landscape (`jaxtensegrity.landscape`; the measured

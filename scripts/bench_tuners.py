@@ -60,9 +60,19 @@ def merge(paths: list, out: str) -> int:
   rows = {}
   for d in docs:
     rows.update({r["seed"]: r for r in d["per_seed"]})
-  doc = {"produced_by": [d["produced_by"] for d in docs], "config": {**docs[0]["config"], "seeds": sorted(rows)},
-         "merged_from": [os.path.basename(f) for f in paths], "per_seed": [rows[k] for k in sorted(rows)],
-         "wall_s": [d.get("wall_s") for d in docs]}
+  from tendonsim import provenance
+  mech = docs[0]["config"]["mechanism"]
+  pkg = "jaxgripper" if mech == "gripper" else "jaxtensegrity"
+  rec = provenance.produced_by(
+      "python -m tendonsim.scripts.bench_tuners --merge " + " ".join(os.path.basename(f) for f in paths),
+      MODULES + [f"{pkg}/{m}.py" for m in ("tune", "evaluation", "uncertainty")],
+      {"runs": [{"file": os.path.basename(f), "commit": d["produced_by"]["commit"],
+                 "command": d["produced_by"]["command"], "inputs_hash": d["produced_by"]["inputs_hash"]}
+                for f, d in zip(paths, docs)]},
+      recorded="by the producer's --merge, from the runs listed in inputs (runs_produced_by: their own records)")
+  doc = {"produced_by": rec, "runs_produced_by": [d["produced_by"] for d in docs],
+         "config": {**docs[0]["config"], "seeds": sorted(rows)},
+         "per_seed": [rows[k] for k in sorted(rows)], "wall_s": [d.get("wall_s") for d in docs]}
   metric = doc["config"]["metric"]
   doc["summary"] = {b: _over_seeds(doc["per_seed"], b, metric) for b in ("equal_evaluations", "equal_wall")}
   with open(out, "w") as f:

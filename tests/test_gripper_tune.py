@@ -59,9 +59,9 @@ def test_random_search_spends_exactly_the_budget(setup, monkeypatch):
   calls = []
   inner = tune.batch_rows
 
-  def counting(z, p, mm, s, h, release):
+  def counting(z, p, mm, s, h, release, draws=None):
     calls.append(int(s.force.shape[0]))
-    return inner(z, p, mm, s, h, release)
+    return inner(z, p, mm, s, h, release, draws)
 
   monkeypatch.setattr(tune, "batch_rows", counting)
   budget = 5 * BATCH  # population 2: generations of 2 and 3 (a lone incumbent joins the one before)
