@@ -516,6 +516,11 @@ def compare(p: GripperParams, opts: tuning.TuneOptions, *, wall: bool = True, pr
   jax.block_until_ready(batch_value_and_grad(z0, base, m, _take(train, first), horizon, release,
                                              _take(draws, first)))
   common = dict(batch=opts.batch, seed=opts.seed, horizon_s=horizon, release=release, draws=draws)
+  # a process's first tuner run has one-time costs beyond the batch functions' compilation (measured: 180 s against 24 s
+  # for the next seed's gradient tuner): each tuner runs once at its least size, untimed
+  tune_gradient(base, m, train, g0, steps=starts + 2 if starts else 1, lr=lr, starts=starts, **common)
+  tune_random(base, m, train, g0, budget=2 * opts.batch, population=2, sigma=opts.sigma, **common)
+  tune_cmaes(base, m, train, g0, budget=3 * opts.batch, popsize=3, sigma=opts.sigma, **common)
   cost, t0 = {}, time.perf_counter()
   g_grad, h_grad = tune_gradient(base, m, train, g0, steps=opts.steps, lr=lr, starts=starts, **common)
   cost["gradient"] = {"seconds": time.perf_counter() - t0, "evaluations": h_grad["evaluations"][-1]}

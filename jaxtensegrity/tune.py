@@ -366,7 +366,8 @@ def compare(setup: control.ControlSetup, opts: tuning.TuneOptions, *, wall: bool
   from `start_gains(opts.start)` at steps x batch evaluations on the training scenarios of `study` (their plants
   drawn for opts.plant "uncertain"), and with `wall` random search and CMA-ES again with the evaluations that fit
   the gradient tuner's wall time (its seconds over the seconds per candidate of the equal-budget CMA-ES run, in
-  whole minibatches). Compilation is excluded: each function runs once on a minibatch first. setup: the loop the
+  whole minibatches). Compilation is excluded: each function runs once on a minibatch, and each tuner once at its
+  least size, before the timed runs. setup: the loop the
   gains will be evaluated in (`jaxtensegrity.evaluation.load_controller` runs a tuned set with the compensator).
   Returns {"equal_evaluations": tune.json-like document, "equal_wall": the same or None, "cost": seconds and
   evaluations of each run}."""
@@ -385,6 +386,11 @@ def compare(setup: control.ControlSetup, opts: tuning.TuneOptions, *, wall: bool
   jax.block_until_ready(value(z0, (_batch(train, first), _batch(draws, first))))
   budget = opts.steps * opts.batch
   common = dict(batch=opts.batch, seed=opts.seed, horizon=horizon, draws=draws)
+  # a process's first tuner run has one-time costs beyond the batch functions' compilation (measured: 180 s against 24 s
+  # for the next seed's gradient tuner): each tuner runs once at its least size, untimed
+  tune_gradient(setup, train, g0, steps=1, lr=lr, friction_velocity=fw, fn=grad, **common)
+  tune_random(setup, train, g0, budget=2 * opts.batch, sigma=opts.sigma, fn=value, **common)
+  tune_cmaes(setup, train, g0, budget=3 * opts.batch, sigma=opts.sigma, popsize=3, fn=value, **common)
   cost, t0 = {}, time.perf_counter()
   g_grad, h_grad = tune_gradient(setup, train, g0, steps=opts.steps, lr=lr, friction_velocity=fw, fn=grad, **common)
   cost["gradient"] = {"seconds": time.perf_counter() - t0, "evaluations": h_grad["evaluations"][-1]}
