@@ -419,7 +419,9 @@ LR = 0.25
 POPULATION = 4
 STARTS = 4
 GAIN_SETS = ("initial", "gradient", "random", "cmaes")
-DEFAULT_SET = "gradient"  # the tuner whose set `tendonsim evaluate --controller NAME=tune.json` takes (meta.default_set)
+DEFAULT_SET = "random"  # the set `tendonsim evaluate --controller NAME=tune.json` takes (meta.default_set): the
+# (1+lambda) search, at least as good as the gradient tuner on held-out uncertain plants at less than half its cost
+# (docs/results.md, tuning against strong baselines)
 
 
 def _bar(progress, total, desc):
