@@ -156,3 +156,26 @@ def test_tensegrity_cmaes_spends_its_budget_exactly_and_repeats():
   assert not np.array_equal(runs[0], runs[2]), "another seed gave the same gains"
   # ten generations on a minibatch-noisy stand-in: measured 0.046 (seed 1); ten-fold below the start is the bar
   assert loss(runs[0]) < 0.1, f"stand-in loss {loss(runs[0]):.3g} after 81 candidates from 1 (tolerance 0.1)"
+
+
+# --- tune.json's default set ----------------------------------------------------------------------------------------
+
+
+def test_evaluations_take_the_tune_files_default_set_and_cmaes(tmp_path):
+  import json
+  from jaxgripper import evaluation as gev
+  from jaxtensegrity import evaluation as tev
+  g = {"gradient": {"kp1": 500.0, "kp2": 1.0, "ramp_rate": 3.0}, "random": {"kp1": 400.0, "kp2": 2.0, "ramp_rate": 4.0},
+       "cmaes": {"kp1": 300.0, "kp2": 3.0, "ramp_rate": 5.0}}
+  path = tmp_path / "g.json"
+  path.write_text(json.dumps({"meta": {"mechanism": "gripper", "seed": 0, "default_set": "random"}, "gains": g}))
+  assert float(gev.load_gains("x", str(path))[0].kp1) == 400.0, "no #SET: the file's default_set (random)"
+  assert float(gev.load_gains("x", f"{path}#cmaes")[0].kp1) == 300.0, "#cmaes: the CMA-ES set"
+  path.write_text(json.dumps({"meta": {"mechanism": "gripper", "seed": 0}, "gains": g}))
+  assert float(gev.load_gains("x", str(path))[0].kp1) == 500.0, "no default_set: the gradient set, as before"
+  j = {k: {"gains": {"ki": v, "kp": 0.001, "bandwidth": 2.0, "excitation": 0.001}}
+       for k, v in (("gradient", 0.01), ("cmaes", 0.02), ("random_search", 0.03))}
+  path = tmp_path / "j.json"
+  path.write_text(json.dumps({"meta": {"mechanism": "tensegrity", "default_set": "cmaes"}, "held_out": j}))
+  assert float(tev.load_controller(str(path), None).gains.ki) == 0.02, "no #SET: the file's default_set (cmaes)"
+  assert float(tev.load_controller(f"{path}#random_search", None).gains.ki) == 0.03
