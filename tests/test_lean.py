@@ -94,7 +94,9 @@ def test_bench_step_writes_its_file(tmp_path):
                    "--impl", "lean", "--out", str(out)]) == 0
   doc = json.loads(out.read_text())
   row = doc["impls"]["lean"]
-  assert row["steps_per_s"] > 0 and row["compile_s"] > 0 and -1.0 < row["forces_share"] < 1.0, row
+  # forces_share is 1 - t(without forces) / t(with): below 1 by construction; at 4 worlds x 5 steps (~1 ms) its
+  # value is timing noise (a loaded machine gave -2.0), so only its presence and bound are checked here
+  assert row["steps_per_s"] > 0 and row["compile_s"] > 0 and np.isfinite(row["forces_share"]) and row["forces_share"] < 1.0, row
   assert list(doc["impls"]) == ["lean"] and "max_state_diff" not in doc
   assert doc["batch"] == 4 and doc["steps"] == 5 and doc["dtype"] == "float64" and doc["commit"]
   assert cli.main(["bench", "step", "--mechanism", "tensegrity", "--batch", "4", "--out", str(out)]) == 2  # exists
