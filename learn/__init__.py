@@ -1,4 +1,4 @@
-"""learn: the joint paper's two networks, the closed-loop studies that need them, and the mechanism registry.
+"""learn: the joint paper's two networks and the closed-loop studies that need them.
 
   nets, train, checkpoint - the MLP pytree, its training loop, atomic resumable orbax checkpoints
   tensegrity              - the pose map and compensator: their simulator data and training (paper §2.2-2.3)
@@ -6,9 +6,5 @@
   supervised              - `tendonsim train` of one network with resumable checkpoints
   end_to_end              - fine-tuning the compensator through the closed loop (`jax.grad` through MJX)
   control_figures         - the paper's T3-T5 figures
-  mechanisms              - the registry: both mechanisms under the same names (reproduce, sweep, tune)
+  evaluation              - `tendonsim evaluate` of the joint: its networks, then the controllers
 """
-
-from tendonsim.learn.mechanisms import REGISTRY, Mechanism, get
-
-__all__ = ["REGISTRY", "Mechanism", "get"]

@@ -1,7 +1,6 @@
 """The joint paper's closed-loop figures T3-T5 (`tendonsim reproduce`): train the two maps, run the stiffness
 controller (`jaxtensegrity.experiments`), assemble the figures against the paper's values."""
 
-import os
 import time
 
 from jaxtensegrity import experiments as ex

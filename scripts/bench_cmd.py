@@ -55,9 +55,8 @@ def run(args) -> int:
   outputs.check_files([args.out], args.force)
   from mujoco import mjx
   from tendonsim import bench, lean
-  from tendonsim.learn import mechanisms
-  mech = mechanisms.get(args.mechanism)
-  benchmark = importlib.import_module(f"{mech.package}.benchmark")
+  from tendonsim import registry
+  benchmark = importlib.import_module(f"{registry.get(args.mechanism).PACKAGE}.benchmark")
   p, name = frontend.load_params(args.params, args.mechanism)
   impls = IMPLS if args.impl == "both" else (args.impl,)
   rows, finals, steps = {}, {}, {}

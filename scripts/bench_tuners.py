@@ -14,7 +14,6 @@ and gradient - random (mean over seeds, s.e. of that mean, n seeds); rewritten a
 """
 
 import argparse
-import dataclasses
 import json
 import os
 import sys
@@ -99,7 +98,8 @@ def _gripper(args, p):
 def _tensegrity(args, p):
   from jaxtensegrity import evaluation, tune
   from tendonsim import tuning
-  from tendonsim.learn import mechanisms  # noqa: F401  (the registry's imports, as `tendonsim tune` has them)
+  from tendonsim import registry
+  registry.get("tensegrity")  # the mechanism module's imports, as `tendonsim tune` has them
   from tendonsim.learn import setup as learn_setup
   from tendonsim.evaluation import Options
   eopts = Options(plant=args.plant, n=args.n, seed=args.eval_seed, models=args.models, train_seed=0)

@@ -11,7 +11,7 @@ import dataclasses
 import os
 import sys
 
-from tendonsim import cliargs, evaluation, outputs, provenance, pytree_io
+from tendonsim import cliargs, evaluation, outputs, provenance, pytree_io, registry
 from tendonsim.scripts import frontend
 
 
@@ -20,7 +20,7 @@ def add_arguments(sub) -> None:
                      description="Run the feed-forward, the documents' feedback loops and any tuned gain set on the "
                                  "same N held-out scenarios, each on its own drawn plant, while every controller keeps "
                                  "the nominal model; paired differences with standard errors.")
-  e.add_argument("--mechanism", choices=tuple(evaluation.MODULES), required=True)
+  e.add_argument("--mechanism", choices=registry.names(), required=True)
   e.add_argument("--plant", choices=("uncertain", "nominal"), default="uncertain",
                  help="uncertain: each scenario on a plant drawn around the parameter set (docs/uncertainty.md); "
                       "nominal: the parameter set itself (default: uncertain)")
@@ -50,12 +50,12 @@ def run(args) -> int:
                       marker=os.path.join(args.out, "evaluation.json"))
   runtime.setup(x64=True)
   with runtime.quiet_stdout():
-    evaluation.parse_controllers(opts.controllers, evaluation.module(args.mechanism).BUILTIN)
+    evaluation.parse_controllers(opts.controllers, registry.get(args.mechanism).CONTROLLERS)
   p, name = frontend.load_params(args.params, args.mechanism)
   out = evaluation.run(args.mechanism, p, opts, frontend.progress(args.no_progress))
   record = provenance.produced_by(
       "tendonsim evaluate " + " ".join(sys.argv[2:] if len(sys.argv) > 2 else [f"--mechanism {args.mechanism}"]),
-      ["scripts/evaluate_cmd.py", "tendonsim/evaluation.py", *evaluation.module(args.mechanism).SOURCES],
+      ["scripts/evaluate_cmd.py", "tendonsim/evaluation.py", *registry.get(args.mechanism).EVALUATION_SOURCES],
       {"params": name, "params_hash": pytree_io.content_hash(p), **dataclasses.asdict(opts)})
   out = dataclasses.replace(out, config={**out.config, "params": name, "produced_by": record})
   s = evaluation.write(args.out, out)

@@ -4,9 +4,10 @@ import os
 import subprocess
 import sys
 
+from tendonsim import registry
 from tendonsim.errors import InputError
 
-MECHANISMS = ("tensegrity", "gripper")  # learn.mechanisms.REGISTRY's names
+MECHANISMS = registry.names()
 # Every command's parameter set unless --params says otherwise: the sets identified against the documents'
 # figures (`tendonsim sysid --target paper`). `tendonsim design` and `sysid --init` start from
 # the design set (the documents' nominal values), since they optimise or fit from it.
@@ -15,8 +16,7 @@ PARAMS_HELP = "design | calibrated | PATH to a parameter file (default: calibrat
 
 
 def params_module(mechanism: str):
-  from tendonsim.learn import mechanisms
-  return mechanisms.get(mechanism).params
+  return registry.get(mechanism).params
 
 
 def load_params(spec: str, mechanism: str = "tensegrity"):
@@ -55,8 +55,7 @@ def progress(disabled: bool):
 
 
 def model_module(mechanism: str):
-  from tendonsim.learn import mechanisms
-  return mechanisms.get(mechanism).model
+  return registry.get(mechanism).model
 
 
 def flag_error(e: ValueError) -> InputError:

@@ -1,6 +1,5 @@
 """`tendonsim params`, `export-mjcf` and `simulate`: a parameter file, the generated MJCF, a simulated bench log."""
 
-import os
 import sys
 
 from tendonsim.scripts import frontend

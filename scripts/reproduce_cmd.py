@@ -31,45 +31,6 @@ def add_arguments(sub) -> None:
       cliargs.only(action, "applies to the tensegrity's T3-T5 only", mechanism=("tensegrity", "all"))
 
 
-def _tensegrity_protocols(work, part, name, plots, report):
-  from tendonsim import targets
-  part.raw["T1"]["set"] = name
-  plots.t1_curves(os.path.join(work, "t1_force_deflection.png"), part.raw["T1"], targets.TENSEGRITY["T1"])
-  plots.t2_bode(os.path.join(work, "t2_bode.png"), part.raw["T2"], targets.TENSEGRITY["T2"])
-  return report.tensegrity_section(part.figures, part.raw, name)
-
-
-def _tensegrity_control(work, part, name, plots, report):
-  from tendonsim import targets
-  paper = targets.TENSEGRITY
-  plots.t3_control(os.path.join(work, "t3_stiffness_control.png"), part.raw["T3"], (paper["T3.mode1"], paper["T3.mode2"]))
-  plots.t5_impulse(os.path.join(work, "t5_impulse.png"), part.raw["T5"], paper["T5.rigid_over_joint"], paper["T5.joint"])
-  plots.fig9_scan(os.path.join(work, "fig9_scan.png"), part.raw["Fig9"], paper["Fig9.rc"], paper["Fig9.joint"])
-  return report.control_section(part.figures, part.raw)
-
-
-def _gripper_protocols(work, part, name, plots, report):
-  from tendonsim import targets
-  raw = part.raw
-  plots.cam(os.path.join(work, "cam_spring.png"), raw["cam"])
-  plots.g1_family(os.path.join(work, "g1_torque_deflection.png"), raw["G1"], targets.GRIPPER)
-  plots.g3_route(os.path.join(work, "g3_tension_route.png"), raw["G3"], targets.GRIPPER["G3"])
-  plots.g3_pause(os.path.join(work, "g3_pause.png"), raw["G3"]["pause"])
-  limit = lambda fid: report.CRITERIA[fid].value
-  plots.g4_traces(os.path.join(work, "g4_stiffening.png"), raw["G4"], change=limit("G4.change"),
-                  q2_dev=limit("G4.q2_dev"), factor=targets.GRIPPER["G4.k_factor"])  # a target, judged +-1 %
-  plots.g5_grasp(os.path.join(work, "g5_grasp.png"), raw["G5"], targets.GRIPPER["G5.mass"])
-  plots.g5_map(os.path.join(work, "g5_map.png"), raw["G5"])
-  plots.g5_fig21(os.path.join(work, "g5_fig21.png"), raw["G5"]["fig21"])
-  plots.g2_loops(os.path.join(work, "g2_hysteresis.png"), raw["G2"], targets.GRIPPER["G2.k2"], targets.GRIPPER["G2.k2_err"])
-  return report.gripper_section(part.figures, raw, name)
-
-
-# (mechanism, part of its reproduction) -> writes that part's plots, returns its report section
-WRITERS = {("tensegrity", "protocols"): _tensegrity_protocols, ("tensegrity", "control"): _tensegrity_control,
-           ("gripper", "protocols"): _gripper_protocols}
-
-
 def run(args) -> int:
   from tendonsim.scripts import runtime
   out = os.path.abspath(args.out)
@@ -84,8 +45,7 @@ def run(args) -> int:
   with runtime.quiet_stdout():
     import jax
 
-    from tendonsim.learn import mechanisms as registry
-    from tendonsim.scripts import plots, report
+    from tendonsim import mechanism, registry, report
     from tendonsim.sysid import crossval
     from tendonsim import __version__, pytree_io
   sets = {m: frontend.load_params(args.params, m) for m in mechanisms}  # validate every input before any work
@@ -94,11 +54,12 @@ def run(args) -> int:
   try:
     progress = frontend.progress(args.no_progress)
     figures, sections, timings, param_meta = [], [], {}, {}
-    options = registry.ReproduceOptions(paper_size=args.paper_size, pose_inputs=args.pose_inputs)
+    options = mechanism.ReproduceOptions(paper_size=args.paper_size, pose_inputs=args.pose_inputs,
+                                         models_dir=os.path.join(work, "models"))
     for mech in mechanisms:
       p, name = sets[mech]
-      for part in registry.get(mech).reproduce(p, args.seed, options, os.path.join(work, "models"), progress):
-        sections.append(WRITERS[mech, part.name](work, part, name, plots, report))
+      for part in registry.get(mech).reproduce(p, args.seed, options, progress):
+        sections.append(registry.get(mech).report_part(work, part, name))
         figures += part.figures
         timings.update(part.timings)
       param_meta[mech] = {"name": name, "hash": pytree_io.content_hash(p)}

@@ -112,12 +112,11 @@ def run(args) -> int:
   with runtime.quiet_stdout():
     import jax
 
-    from tendonsim.learn import mechanisms
-    from tendonsim.scripts import frontend, sweep_plots
-    from tendonsim import __version__, pytree_io, sweep
-  mech = mechanisms.get(args.mechanism)
+    from tendonsim.scripts import frontend
+    from tendonsim import __version__, mechanism, plots, pytree_io, registry, sweep
+  mech = registry.get(args.mechanism)
   p, name = frontend.load_params(args.params, args.mechanism)
-  opts = mechanisms.SweepOptions(n=args.n, seed=args.seed, horizon=args.horizon, release=not args.supported,
+  opts = mechanism.SweepOptions(n=args.n, seed=args.seed, horizon=args.horizon, release=not args.supported,
                                  mode="compensated" if args.mode == 2 else "model", models=args.models,
                                  pose_inputs=args.pose_inputs, float32=args.float32)
   study = mech.sweep(p, opts, frontend.progress(args.no_progress))
@@ -144,22 +143,16 @@ def run(args) -> int:
   flag, words = study.flag
   headline = f"{summ['flags'].get(flag, 0)} {words}, {summ['diverged']} diverged" + "".join(
       f", {summ['flags'][k]} {k}" for k in study.bool_rows if k not in (flag, "diverged") and k in summ["flags"])
-  sweep_plots.histograms(os.path.join(out, "histograms.png"), rows, study.histograms, study.units,
+  plots.histograms(os.path.join(out, "histograms.png"), rows, study.histograms, study.units,
                          f"{study.title}; {headline}")
   sc = study.scatter
-  sweep_plots.scatter_map(os.path.join(out, sc["file"]), {**study.columns, **rows}, sc["x"], sc["y"], sc["c"],
+  plots.scatter_map(os.path.join(out, sc["file"]), {**study.columns, **rows}, sc["x"], sc["y"], sc["c"],
                           sc["title"], **({"mark": sc["mark"]} if "mark" in sc else {}))
   if worst is not None:
-    kind, kw = study.trace(worst)
-    TRACES[kind](os.path.join(out, "worst_case.png"), kw, sweep_plots)
+    mech.sweep_trace(os.path.join(out, "worst_case.png"), study.trace(worst)[1])
   pytree_io.write_atomic(os.path.join(out, "summary.json"), pytree_io.dumps(doc), overwrite=True)  # last: complete
   print(f"wrote {out}/scenarios.csv, summary.json and plots: {args.n} scenarios ({info['computed']} computed, "
         f"{info['loaded']} loaded from finished chunks) in {wall:.1f} s"
         + (f", {rate:.1f} scenarios/s after compilation" if rate else "") + f"; {headline}", file=sys.stderr)
   return 0
 
-
-TRACES = {  # a study's worst-case record kind -> its plot
-    "grasp": lambda path, kw, sp: sp.trace(path, kw["tr"], kw["t_release"], kw["force"], kw["pulse"], kw["title"]),
-    "stiffness": lambda path, kw, sp: sp.tensegrity_trace(path, kw["rec"], kw["title"]),
-}

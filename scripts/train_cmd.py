@@ -135,7 +135,8 @@ def _end_to_end(args, p, progress) -> int:
   from tendonsim.learn import checkpoint, nets, supervised
   from tendonsim.learn import end_to_end as e2e
   from tendonsim.learn import setup as ls
-  from tendonsim.scripts import frontend, plots
+  from tendonsim import plots
+  from tendonsim.scripts import frontend
   from tendonsim import pytree_io
   start = supervised.resumable(args.out)  # a damaged newest checkpoint: the one before it, with a warning
   if start is None:

@@ -132,17 +132,16 @@ def run(args) -> int:
   with runtime.quiet_stdout():
     import jax
 
-    from tendonsim.learn import mechanisms
-    from tendonsim.scripts import frontend, tune_plots
-    from tendonsim import __version__, pytree_io, tuning
-  mech = mechanisms.get(args.mechanism)
+    from tendonsim.scripts import frontend
+    from tendonsim import __version__, mechanism, pytree_io, registry, tuning
+  mech = registry.get(args.mechanism)
   opts = tuning.TuneOptions(**{f.name: getattr(args, f.name) for f in dataclasses.fields(tuning.TuneOptions)})
   try:
     mech.check_tune(opts)
   except ValueError as e:
     raise frontend.flag_error(e) from None
   p, name = frontend.load_params(args.params, args.mechanism)
-  inputs = mechanisms.TuneInputs(models=args.models, pose_inputs=args.pose_inputs)
+  inputs = mechanism.TuneInputs(models=args.models, pose_inputs=args.pose_inputs)
   doc = mech.tune(p, opts, inputs, frontend.progress(args.no_progress))
   doc["meta"] = {"mechanism": args.mechanism, "version": __version__, "git_commit": frontend.git_commit(),
                  "params": name, "params_hash": pytree_io.content_hash(p), **doc["meta"], "dtype": "float64",
@@ -150,7 +149,7 @@ def run(args) -> int:
                  "jax": jax.__version__}
   out = os.path.abspath(args.out)
   os.makedirs(out, exist_ok=True)
-  line = tune_plots.PLOTS[args.mechanism](os.path.join(out, "tune.png"), doc)
+  line = mech.tune_plot(os.path.join(out, "tune.png"), doc)
   pytree_io.write_atomic(os.path.join(out, "tune.json"), pytree_io.dumps(doc), overwrite=True)  # last: the set is whole
   print(f"wrote {out}/tune.json and tune.png: {line}", file=sys.stderr)
   return 0

@@ -17,7 +17,7 @@ import os
 
 import numpy as np
 
-from tendonsim import pytree_io
+from tendonsim import pytree_io, registry
 from tendonsim.errors import InputError
 
 BASELINE = "feedforward"  # the controller every other is paired against: no stiffness / force feedback
@@ -226,22 +226,13 @@ class Options:
   train_seed: int = 0  # tensegrity, networks trained here: their seed (their data come from other draws)
 
 
-MODULES = {"tensegrity": "tendonsim.learn.evaluation", "gripper": "jaxgripper.evaluation"}  # name -> module (the
-# joint's study trains its networks, so it sits with the training code)
-
-
-def module(mechanism: str):
-  """The mechanism's evaluation module (each has BUILTIN, SOURCES and study(p, Options, progress) -> Outcome)."""
-  import importlib
-  if mechanism not in MODULES:
-    raise InputError(f"mechanism: expected one of {', '.join(MODULES)}, got {mechanism!r}")
-  return importlib.import_module(MODULES[mechanism])
-
-
 def run(mechanism: str, p, opts: Options, progress=None) -> Outcome:
-  """The mechanism's `study` after the checks common to both (n, plant, controller specs)."""
+  """The registered mechanism's `evaluate` after the checks common to all (n, plant, controller specs)."""
   check_n(opts.n)
   check_plant(opts.plant)
-  mod = module(mechanism)
-  parse_controllers(opts.controllers, mod.BUILTIN)
-  return mod.study(p, opts, progress)
+  try:
+    mech = registry.get(mechanism)
+  except ValueError as e:
+    raise InputError(str(e)) from None
+  parse_controllers(opts.controllers, mech.CONTROLLERS)
+  return mech.evaluate(p, opts, progress)

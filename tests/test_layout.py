@@ -1,6 +1,8 @@
-"""The house has one direction (STYLE.md §9): the import graph, read from the source with `ast`, has no cycle;
-no library package imports the command line; the mechanism packages import neither each other nor the layers
-above them."""
+"""The house has one direction: the import graph, read from the source with `ast`, has no cycle; no library
+package imports the command line; the mechanism packages import neither each other nor the layers above them,
+except their `mechanism.py` (the face each shows the studies, `tendonsim.mechanism`), which nothing in the project
+imports by name (the registry names it); `learn` imports nothing from `sysid`; nothing edits a package's
+`__path__`."""
 
 import ast
 import os
@@ -11,9 +13,11 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PACKAGES = ("tendonsim", "jaxtensegrity", "jaxgripper", "learn", "sysid", "scripts")
 # package -> the project packages it may import (its own always)
 ALLOWED = {"tendonsim": set(), "jaxtensegrity": {"tendonsim"}, "jaxgripper": {"tendonsim"},
-           "learn": {"tendonsim", "jaxtensegrity", "jaxgripper", "sysid"},
+           "learn": {"tendonsim", "jaxtensegrity", "jaxgripper"},
            "sysid": {"tendonsim", "jaxtensegrity", "jaxgripper"},
            "scripts": {"tendonsim", "jaxtensegrity", "jaxgripper", "learn", "sysid"}}
+# a mechanism package's adapter may import what its studies need: the networks (learn), the fits (sysid)
+ADAPTERS = {"jaxtensegrity.mechanism": {"tendonsim", "learn", "sysid"}, "jaxgripper.mechanism": {"tendonsim", "sysid"}}
 
 
 def _modules():
@@ -55,10 +59,30 @@ def graph():
   return {m: _imports(p, mods) - {m} for m, p in mods.items()}
 
 
+def _allowed(m: str) -> set:
+  return ADAPTERS.get(m, ALLOWED[m.split(".")[0]])
+
+
 def test_packages_import_only_below_themselves(graph):
   bad = [(m, d) for m, deps in graph.items() for d in deps
-         if d.split(".")[0] != m.split(".")[0] and d.split(".")[0] not in ALLOWED[m.split(".")[0]]]
+         if d.split(".")[0] != m.split(".")[0] and d.split(".")[0] not in _allowed(m)]
   assert not bad, f"imports against the layering (module -> module): {bad}"
+
+
+def test_no_module_imports_a_mechanism_adapter(graph):
+  """The adapters sit on top: reached only through `tendonsim.registry` (an import by string)."""
+  bad = [(m, d) for m, deps in graph.items() for d in deps if d in ADAPTERS and not m.startswith("tests")]
+  assert not bad, f"modules importing a mechanism adapter: {bad}"
+
+
+def test_nothing_edits_a_package_search_path():
+  bad = []
+  for path in _modules().values():
+    for node in ast.walk(ast.parse(open(path).read(), path)):
+      if (isinstance(node, ast.Attribute) and node.attr == "__path__") or (isinstance(node, ast.Name)
+                                                                         and node.id == "__path__"):
+        bad.append(path)
+  assert not bad, f"__path__ touched in {sorted(set(bad))}"
 
 
 def test_import_graph_has_no_cycle(graph):

@@ -7,14 +7,14 @@ import pytest
 
 
 def test_registry_answers_for_both_mechanisms_under_the_same_names():
-  from tendonsim.learn import mechanisms
+  from tendonsim import registry
   for name in ("tensegrity", "gripper"):
-    m = mechanisms.get(name)
-    assert m.name == name and callable(m.reproduce) and callable(m.sweep) and callable(m.tune)
+    m = registry.get(name)
+    assert m.NAME == name and callable(m.reproduce) and callable(m.sweep) and callable(m.tune)
     assert m.params.design() is not None and hasattr(m.model, "mjcf"), name
-  assert mechanisms.get("gripper").gain_names == ("kp1", "kp2", "ramp_rate")
+  assert registry.get("gripper").GAINS == ("kp1", "kp2", "ramp_rate")
   with pytest.raises(ValueError, match="mechanism: expected one of tensegrity, gripper, got 'hand'"):
-    mechanisms.get("hand")
+    registry.get("hand")
 
 
 def test_chunked_equals_one_call_with_and_without_padding():
@@ -80,9 +80,9 @@ def test_both_mechanisms_draw_scenarios_through_the_same_interface():
   """default_config() and scenarios(key, config) -> (batch, in_axes) as one jax.vmap takes them (no simulation)."""
   import jax
 
-  from tendonsim.learn import mechanisms
-  for name in mechanisms.REGISTRY:
-    m = mechanisms.get(name)
+  from tendonsim import registry
+  for name in registry.names():
+    m = registry.get(name)
     cfg = m.default_config()
     assert cfg.horizon > 0, name
     batch, in_axes = m.scenarios(jax.random.PRNGKey(0), dataclasses_replace(cfg, n=3))
@@ -109,9 +109,10 @@ def test_end_to_end_options_refuse_bad_values_naming_the_field():
 def test_the_tune_modules_are_symmetric():
   import importlib
 
-  from tendonsim.learn import mechanisms
-  for name, m in mechanisms.REGISTRY.items():
-    tune = importlib.import_module(f"{m.package}.tune")
+  from tendonsim import registry
+  for name in registry.names():
+    m = registry.get(name)
+    tune = importlib.import_module(f"{m.PACKAGE}.tune")
     for attr in ("Gains", "NAMES", "to_log", "from_log", "tune_gradient", "tune_random", "study", "check"):
       assert hasattr(tune, attr), f"{m.package}.tune.{attr}"
-    assert tune.NAMES == m.gain_names, name
+    assert tune.NAMES == m.GAINS, name

@@ -3,7 +3,9 @@
 import numpy as np
 import pytest
 
-from tendonsim.scripts import plots, report
+from jaxgripper import plots
+from jaxtensegrity import report as joint_report
+from tendonsim import report
 
 
 def _fig(fid, paper, sim):
@@ -64,10 +66,10 @@ def test_control_text_prints_what_the_run_measured():
     return {"tension_limits_N": [1.0, 12.0], "tension_cmd": [[cmd] * 8, [5.0] * 8],
             "per_target": [[0.30, 0.30, 0.32, 0.32], [0.3] * 4], "k_hat_mean_last_half": [k_hat, 0.3],
             "targets": [0.28, 0.30, 0.32, 0.34], "k_true_mean_last_half": [0.3, 0.3]}
-  tracking, pinned = report._t3_mode1(t3(0.25, 5.0)), report._t3_mode1(t3(0.40, 12.0))
+  tracking, pinned = joint_report._t3_mode1(t3(0.25, 5.0)), joint_report._t3_mode1(t3(0.40, 12.0))
   assert "K^ 0.250 N/mm against an achieved 0.320 N/mm (-22 %)" in tracking and "limit 0 %" in tracking, tracking
   assert "K^ 0.400" in pinned and "limit 100 %" in pinned and "pinned" in pinned, pinned
   f9 = {"setup": {"tissue_k": 1000.0, "tissue_c": 5.0, "contact_force": 1.0, "rise": 0.00345, "frequency": 0.25},
         "rc_peak_N": 4.45, "ol_peak_N": 2.725, "cl_peak_N": 3.0}
-  text = report._fig9_text(f9)[0]
+  text = joint_report._fig9_text(f9)[0]
   assert "RC 3.45 N, OL 1.73 N (-50 %), CL 2.00 N (-42 %)" in text, text

@@ -1,54 +1,11 @@
-"""PNG plots of the reproduced figures (matplotlib, headless)."""
+"""PNG plots of the gripper's studies (matplotlib, headless): the thesis's protocols (cam, G1-G5), the sweep's
+worst-case trace and the tuning curves."""
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from tendonsim.plots import plt, save  # plt with the headless backend set
 
-from tendonsim import pytree_io  # noqa: E402
-
-
-def _save(fig, path):
-  try:
-    pytree_io.replace_via(path, lambda tmp: fig.savefig(tmp, dpi=130, bbox_inches="tight"))
-  finally:
-    plt.close(fig)
-
-
-def t1_curves(path, t1, paper_k):
-  """Force-deflection at each tension with its least-squares line (paper Fig. 6b)."""
-  fig, ax = plt.subplots(figsize=(6, 4.2))
-  defl = 1e3 * np.asarray(t1["deflection"])
-  for i, tension in enumerate(t1["tensions"]):
-    force = np.asarray(t1["force"][i])
-    line, = ax.plot(defl, force, "o", ms=3, label=f"{tension:g} N: K = {t1['stiffness'][i] / 1e3:.4f} N/mm")
-    ax.plot(defl, t1["intercept"][i] + t1["stiffness"][i] / 1e3 * defl, "-", color=line.get_color(), lw=1)
-  for tension, k in paper_k.items():
-    ax.plot(defl, k * defl, "k--", lw=0.8)
-    ax.annotate(f"paper {tension:g} N: {k} N/mm", (defl[-1], k * defl[-1]), fontsize=7, ha="right", va="bottom")
-  ax.set_xlabel("deflection of the end effector (mm)")
-  ax.set_ylabel("pusher force (N)")
-  ax.set_title("T1 load-deflection (simulated, design set)" if t1.get("set") == "design" else "T1 load-deflection")
-  ax.legend(fontsize=7)
-  ax.grid(alpha=0.3)
-  _save(fig, path)
-
-
-def t2_bode(path, t2, paper_bw):
-  """Tip-position magnitude over frequency with the -3 dB line (paper Fig. 5)."""
-  fig, ax = plt.subplots(figsize=(6, 4))
-  ax.semilogx(t2["freqs"], t2["magnitude_db"], "o-", ms=3, label="simulation")
-  ax.axhline(-3.0, color="gray", ls=":", lw=1, label="-3 dB")
-  if np.isfinite(t2["bandwidth"]):
-    ax.axvline(t2["bandwidth"], color="C0", ls="--", lw=1, label=f"sim bandwidth {t2['bandwidth']:.1f} Hz")
-  ax.axvline(paper_bw, color="k", ls="--", lw=1, label=f"paper {paper_bw:g} Hz")
-  ax.set_xlabel("frequency (Hz)")
-  ax.set_ylabel("tip position magnitude (dB re 0.1 Hz)")
-  ax.set_title("T2 frequency response")
-  ax.legend(fontsize=7)
-  ax.grid(alpha=0.3, which="both")
-  _save(fig, path)
+TUNE_SETS = ("initial", "gradient", "random", "cmaes")  # the gain sets of a tune.json, jaxgripper.tune.GAIN_SETS
 
 
 def cam(path, cams):
@@ -65,7 +22,7 @@ def cam(path, cams):
   axes[1].set_title("recovered force (lines) vs desired a x^2 + c (dotted)")
   for ax in axes:
     ax.grid(alpha=0.3); ax.legend(fontsize=7)
-  _save(fig, path)
+  save(fig, path)
 
 
 def g1_family(path, g1, paper=None):
@@ -90,7 +47,7 @@ def g1_family(path, g1, paper=None):
   axes[2].set_xlabel("co-contraction tendon force (N)"); axes[2].set_ylabel("stiffness (N m/rad)")
   axes[2].set_title("G1 stiffness: simulation and thesis §VI", fontsize=10)
   axes[2].grid(alpha=0.3); axes[2].legend(fontsize=7)
-  _save(fig, path)
+  save(fig, path)
 
 
 def g3_route(path, g3, paper):
@@ -111,7 +68,7 @@ def g3_route(path, g3, paper):
   ax.set_xlabel("routing element along tendon 1 (thesis positions 2, 3, 4 at wp2, wp4 and the last pin)")
   ax.set_ylabel("tension / spring tension"); ax.set_title("G3 tension along tendon 1"); ax.grid(alpha=0.3)
   ax.legend(fontsize=7)
-  _save(fig, path)
+  save(fig, path)
 
 
 def g3_pause(path, pause):
@@ -122,7 +79,7 @@ def g3_pause(path, pause):
   ax.plot(pause["t"], pause["line"], label="line at the joint (sensor)")
   ax.set_xlabel("time (s)"); ax.set_ylabel("tension (N)"); ax.set_title("G3: tension relaxes while the motor pauses")
   ax.grid(alpha=0.3); ax.legend(fontsize=8)
-  _save(fig, path)
+  save(fig, path)
 
 
 def g4_traces(path, g4, start=15.0, end=25.0, change=0.10, q2_dev=0.025, factor=3.0):
@@ -147,7 +104,7 @@ def g4_traces(path, g4, start=15.0, end=25.0, change=0.10, q2_dev=0.025, factor=
   for ax in axes:
     ax.axvspan(start, end, color="gray", alpha=0.12); ax.grid(alpha=0.3); ax.legend(fontsize=7, loc="lower right")
   axes[0].set_title(f"G4 pinch at 10 N, co-contraction ramp {start:g}-{end:g} s (grey)")
-  _save(fig, path)
+  save(fig, path)
 
 
 def g5_grasp(path, g5, paper_mass=0.4, hold_time=3.0):
@@ -178,148 +135,7 @@ def g5_grasp(path, g5, paper_mass=0.4, hold_time=3.0):
   ax.set_title("G5: 50 mm, 120 N/m cylinder; heaviest held: "
                + (f"{1e3 * heaviest:g} g" if heaviest is not None else "none"), fontsize=9)
   ax.grid(alpha=0.3); ax.legend(fontsize=7, loc="upper right")
-  _save(fig, path)
-
-
-def t3_control(path, t3, paper_rmse=None, paper_range=(0.2510, 0.3021)):
-  """Paper Fig. 7-8: the arm's displacement and force, and the controlled stiffness per cycle, both modes;
-  every trace in full (the stiffness axis spans K^ wherever it goes), one colour per mode."""
-  fig, axes = plt.subplots(3, 1, figsize=(8, 8.5), sharex=True)
-  t = np.asarray(t3["t"])
-  colours = ("C0", "C1")
-  axes[0].plot(t, t3["push_mm"], color="k", lw=1, label="displacement")
-  axes[0].set_ylabel("displacement (mm)")
-  ax = axes[0].twinx()
-  for i in range(2):
-    ax.plot(t, t3["force"][i], lw=0.8, color=colours[i], label=f"arm force, mode {i + 1}")
-  ax.set_ylabel("arm force (N)")
-  ax.legend(fontsize=7, loc="upper right")
-  axes[0].set_title("T3: 0.25 Hz, 0-8 mm disturbance; targets 0.28-0.34 N/mm, 12 s each")
-  period = 4.0
-  centres = period * (np.arange(len(t3["cycle_target"])) + 0.25)
-  axes[1].axhspan(paper_range[0], paper_range[1], color="0.85", label=f"paper mode 1 achieved {paper_range[0]:g}-{paper_range[1]:g}")
-  for i in range(2):
-    doc = "" if paper_rmse is None else f" (paper {paper_rmse[i]:g})"
-    axes[1].plot(t, t3["k_hat"][i], lw=0.6, alpha=0.5, color=colours[i], label=f"estimate K^, mode {i + 1}")
-    axes[1].plot(centres, t3["cycles"][i], "o-", ms=4, color=colours[i], label=f"achieved, mode {i + 1}: RMSE {t3['rmse'][i]:.4f} N/mm{doc}")
-  axes[1].step(centres, t3["cycle_target"], where="mid", color="k", lw=1.2, label="target")
-  everything = np.concatenate([np.ravel(t3["k_hat"]), np.ravel(t3["cycles"]), np.ravel(t3["cycle_target"])])
-  lo, hi = float(np.nanmin(everything)), float(np.nanmax(everything))
-  pad = 0.05 * (hi - lo + 1e-9)
-  axes[1].set_ylim(min(0.0, lo - pad), hi + pad)
-  axes[1].set_ylabel("stiffness (N/mm)")
-  axes[1].legend(fontsize=7, ncol=2)
-  lim = t3.get("tension_limits_N")
-  for i in range(2):
-    axes[2].plot(t, t3["tension_cmd"][i], lw=1, color=colours[i], label=f"command, mode {i + 1}")
-    axes[2].plot(t, t3["tension"][i], lw=0.6, ls="--", color=colours[i], label=f"mean actuation tension, mode {i + 1}")
-  if lim:
-    for v in lim:
-      axes[2].axhline(v, color="0.5", lw=0.8, ls=":")
-  axes[2].set_xlabel("time (s)")
-  axes[2].set_ylabel("tension (N)")
-  axes[2].legend(fontsize=7, ncol=2)
-  for a in axes:
-    a.grid(alpha=0.3)
-  _save(fig, path)
-
-
-def t5_impulse(path, t5, paper_ratio=None, paper_joint=None):
-  """Paper Fig. 10: contact force under the impulsive disturbance through the joint, at the physics rate (the
-  largest of each control period) and per control period; the rigid peak; the paper's peaks."""
-  fig, ax = plt.subplots(figsize=(6.5, 4))
-  if "force_peak" in t5:
-    ax.plot(t5["t"], t5["force_peak"], color="C0", label=f"joint at 0.30 N/mm, physics rate: peak {t5['joint_peak_N']:.2f} N")
-  ax.plot(t5["t"], t5["force"], color="C0", lw=0.6, ls="--", label="joint, control-period samples")
-  ax.axhline(t5["rigid_peak_N"], color="C3", ls="-", lw=1, label=f"rigid, free-drive arm: peak {t5['rigid_peak_N']:.2f} N")
-  if paper_ratio is not None:
-    want = (1 + paper_ratio) * t5["joint_peak_N"]
-    ax.axhline(want, color="C3", ls=":", label=f"rigid at the paper's +{100 * paper_ratio:.1f} % of this joint: {want:.2f} N")
-  if paper_joint is not None:
-    ax.axhline(paper_joint, color="k", ls="--", lw=0.8, label=f"paper: joint {paper_joint:g} N")
-    if paper_ratio is not None:
-      ax.axhline((1 + paper_ratio) * paper_joint, color="k", ls=":", lw=0.8,
-                 label=f"paper: rigid {(1 + paper_ratio) * paper_joint:.2f} N")
-  ax.set_xlabel("time (s)")
-  ax.set_ylabel("contact force (N)")
-  ax.set_title("T5 impulsive disturbance (one-sided tissue contact)")
-  ax.legend(fontsize=7)
-  ax.grid(alpha=0.3)
-  _save(fig, path)
-
-
-def fig9_scan(path, f9, paper_rc=None, paper_joint=None):
-  """Paper Fig. 9c: contact force over the 0.25 Hz scan, rigidly held probe vs the joint open and closed loop."""
-  fig, ax = plt.subplots(figsize=(6.5, 4))
-  t = np.asarray(f9["t"])
-  s = f9["setup"]
-  w = 2 * np.pi * s["frequency"]
-  rc = s["contact_force"] + s["tissue_k"] * s["rise"] * 0.5 * (1 - np.cos(w * t)) + s["tissue_c"] * s["rise"] * 0.5 * w * np.sin(w * t)
-  ax.plot(t, np.maximum(rc, 0.0), color="C3", label=f"RC, probe rigidly held: peak {f9['rc_peak_N']:.2f} N")
-  ax.plot(t, f9["force_peak"][0], color="C0", label=f"OL, joint open loop at 0.30 N/mm: peak {f9['ol_peak_N']:.2f} N")
-  ax.plot(t, f9["force_peak"][1], color="C2", label=f"CL, joint closed loop at 0.30 N/mm: peak {f9['cl_peak_N']:.2f} N")
-  if paper_rc is not None:
-    ax.axhline(paper_rc, color="C3", ls=":", lw=0.8, label=f"paper: RC max {paper_rc:g} N")
-  if paper_joint is not None:
-    ax.axhline(paper_joint, color="k", ls="--", lw=0.8, label=f"paper: OL and CL below {paper_joint:g} N")
-  ax.set_xlabel("time (s)")
-  ax.set_ylabel("contact force (N)")
-  ax.set_title("Fig. 9 scan: balloon under pork belly, 0.25 Hz")
-  ax.legend(fontsize=7)
-  ax.grid(alpha=0.3)
-  _save(fig, path)
-
-
-def tune_curves(path, doc):
-  """Minibatch loss over closed-loop evaluations for both tuners, and the held-out result per gain set."""
-  fig, axes = plt.subplots(1, 2, figsize=(11, 3.8), layout="constrained")
-  for key, label in (("gradient", "gradient (Adam, log-gains)"), ("random_search", "random search"),
-                     ("cmaes", "CMA-ES: each candidate")):
-    if key not in doc["history"]:
-      continue
-    h = doc["history"][key]
-    axes[0].plot(h["evaluations"], h["loss"], "o-", ms=3, label=label)
-  axes[0].set_xlabel("closed-loop scenario evaluations")
-  axes[0].set_ylabel("minibatch loss")
-  axes[0].legend(fontsize=7)
-  names = list(doc["held_out"])
-  nan = lambda v: float("nan") if v is None else v  # no measurable held-out scenario: an empty bar
-  means = [nan(doc["held_out"][k]["stiffness_rel_rmse"]["mean"]) for k in names]
-  stds = [nan(doc["held_out"][k]["stiffness_rel_rmse"]["std"]) for k in names]
-  colours = ["gray", "C0", "C1", "C2", "C3", "C4", "C5"]
-  axes[1].barh(range(len(names)), means, xerr=stds, capsize=4, color=[colours[i % len(colours)] for i in range(len(names))])
-  axes[1].set_yticks(range(len(names)), [n.replace("_", " ") for n in names], fontsize=8)
-  axes[1].invert_yaxis()
-  axes[1].set_xlabel("held-out relative stiffness RMSE (mean +- std)")
-  for a in axes:
-    a.grid(alpha=0.3)
-  _save(fig, path)
-
-
-def end_to_end_curves(path, report, before, after):
-  """Training loss and validation error over the end-to-end steps; held-out errors, supervised against end to end."""
-  fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
-  h = report["history"]
-  axes[0].plot(h["step"], h["loss"], ".-", ms=3, color="0.6", label="minibatch loss")
-  axes[0].set_xlabel("end-to-end step")
-  axes[0].set_ylabel("loss")
-  if h["val_step"]:
-    ax = axes[0].twinx()
-    ax.plot(h["val_step"], h["val_rel_rmse"], "o-", ms=3, color="C0", label="validation rel. RMSE")
-    ax.axvline(h["best_step"], color="C0", ls=":", lw=1)
-    ax.set_ylabel("validation relative stiffness RMSE", color="C0")
-  axes[0].legend(fontsize=7, loc="upper left")
-  b, a = before["stiffness_rel_rmse"], after["stiffness_rel_rmse"]
-  ok = np.isfinite(b) & np.isfinite(a)
-  axes[1].scatter(b[ok], a[ok], s=6)
-  hi = float(max(b[ok].max(), a[ok].max())) if ok.any() else 1.0
-  axes[1].plot([0, hi], [0, hi], "k--", lw=0.8)
-  axes[1].set_xlabel("supervised compensator")
-  axes[1].set_ylabel("end-to-end compensator")
-  axes[1].set_title(f"held-out relative stiffness RMSE (n = {int(ok.sum())})", fontsize=9)
-  for ax_ in axes:
-    ax_.grid(alpha=0.3)
-  _save(fig, path)
+  save(fig, path)
 
 
 def g2_loops(path, g2, paper_range, paper_err):
@@ -337,7 +153,7 @@ def g2_loops(path, g2, paper_range, paper_err):
   bx2 = bx.twinx(); bx2.plot(f, 1e3 * np.asarray(g2["hysteresis"]), "^-", color="C3", label="hysteresis (sim)")
   bx2.set_ylabel("hysteresis, equivalent Coulomb torque (mN m)", color="C3")
   bx.set_xlabel("co-contraction force (N)"); bx.set_ylabel("k2 (N m/rad)"); bx.grid(alpha=0.3); bx.legend(fontsize=7, loc="upper left")
-  _save(fig, path)
+  save(fig, path)
 
 
 def g5_fig21(path, fig21):
@@ -367,7 +183,7 @@ def g5_fig21(path, fig21):
     ax.plot(t, np.degrees(c["rot_trace"]), ":", color=f"C{i}", label=f"{titles.get(name, name)}: rotation (deg)")
   ax.set_xlabel("time (s)"); ax.set_ylabel("object height change (mm), rotation (deg)"); ax.grid(alpha=0.3)
   ax.legend(fontsize=7); ax.set_title("the set-up lets go at the end of the grasp phase", fontsize=8)
-  _save(fig, path)
+  save(fig, path)
 
 
 def g5_map(path, g5):
@@ -383,4 +199,96 @@ def g5_map(path, g5):
       ax.annotate(txt, (1e3 * d, 1e3 * m), textcoords="offset points", xytext=(6, 4), fontsize=6)
   ax.set_xlabel("object diameter (mm)"); ax.set_ylabel("object mass (g)"); ax.grid(alpha=0.3)
   ax.set_title(f"G5: held {g5['hold_s']:g} s after release (o) or lost (x); drop in mm", fontsize=9)
-  _save(fig, path)
+  save(fig, path)
+
+def sweep_trace(path, tr, release_t, setpoint, pulse, title):
+  """Contact forces, object displacement and joint angles of one re-run scenario.
+
+  tr: dict of NumPy arrays t (n,), contact (n, 2), obj (n, 2), qA, qB (n, 2);
+  pulse: (start, end) s; setpoint: N.
+  """
+  t = tr["t"]
+  fig, axes = plt.subplots(3, 1, figsize=(7, 7.5), sharex=True)
+  axes[0].plot(t, tr["contact"][:, 0], label="finger A")
+  axes[0].plot(t, tr["contact"][:, 1], "--", label="finger B")
+  axes[0].axhline(setpoint, color="k", ls=":", lw=1, label=f"setpoint {setpoint:.2f} N")
+  axes[0].set_ylabel("contact force (N)")
+  i0 = int(np.argmin(np.abs(t - release_t)))
+  d = 1e3 * (tr["obj"] - tr["obj"][i0])
+  axes[1].plot(t, d[:, 0], label="x")
+  axes[1].plot(t, d[:, 1], label="y")
+  axes[1].set_ylabel("object - at release (mm)")
+  lim = max(5.0, min(50.0, float(np.nanmax(np.abs(d))) if np.isfinite(d).any() else 5.0))
+  axes[1].set_ylim(-lim, lim)
+  for key, ls in (("qA", "-"), ("qB", "--")):
+    axes[2].plot(t, tr[key][:, 0], ls, color="C0", label=f"{key[1]} q1")
+    axes[2].plot(t, tr[key][:, 1], ls, color="C1", label=f"{key[1]} q2")
+  axes[2].set_ylabel("joint angle (rad)")
+  axes[2].set_xlabel("time (s)")
+  for ax in axes:
+    ax.axvline(release_t, color="gray", lw=1)
+    ax.axvspan(pulse[0], pulse[1], color="red", alpha=0.12)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="best")
+  axes[0].set_title(title, fontsize=8)
+  save(fig, path)
+
+def gripper_curves(path, hist_grad, hist_rand, held, title, hist_cma=None) -> None:
+  """Minibatch loss over closed-loop evaluations for the tuners; held-out loss terms per gain set."""
+  import matplotlib.pyplot as plt
+
+  from jaxgripper import tune
+  fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.2), gridspec_kw={"width_ratios": [1.4, 1]})
+  sc = hist_grad.get("screen")
+  if sc:  # the screened starts, one minibatch each, before the first Adam step
+    a.plot(sc["evaluations"], sc["loss"], "s", color="C0", mfc="none", ms=5,
+           label="gradient: screened starts (the best starts the descent)")
+  a.plot(hist_grad["evaluations"], hist_grad["loss"], "o-", ms=3, label="gradient (Adam): minibatch loss at the step")
+  rl = np.asarray(hist_rand["loss"], float)
+  a.plot(hist_rand["evaluations"], np.where(np.isfinite(rl), rl, np.nan), "x", color="C1", ms=4,
+         label="random search: each candidate")
+  a.step(hist_rand["incumbent_evaluations"], hist_rand["incumbent_loss"], where="post", color="C1",
+         label="random search: incumbent")
+  if hist_cma is not None:
+    cl = np.asarray(hist_cma["loss"], float)
+    a.plot(hist_cma["evaluations"], np.where(np.isfinite(cl), cl, np.nan), "+", color="C2", ms=5,
+           label="CMA-ES: each candidate")
+  a.set_xlabel("closed-loop scenario evaluations")
+  a.set_ylabel("training loss (minibatch mean)")
+  a.grid(alpha=0.3)
+  a.legend(fontsize=7)
+  terms = (("loss_force", 1.0, "force"), ("loss_q2", tune.W_Q2, "q2 drift"), ("loss_stiffen", tune.W_ST, "stiffening"),
+           ("loss_lost", tune.W_LOST, "letting go"), ("loss_slip", tune.W_SLIP, "sliding out"))
+  names = [n for n in TUNE_SETS if n in held]
+  x = np.arange(len(names))
+  bottom = np.zeros(len(names))
+  for k, w, label in terms:
+    v = np.array([w * held[n][k]["mean"] for n in names])
+    b.bar(x, v, bottom=bottom, label=label)
+    bottom += v
+  b.errorbar(x, [held[n]["loss"]["mean"] for n in names],
+             yerr=[held[n]["loss"]["std"] / np.sqrt(held[n]["n"] - held[n]["diverged"]) for n in names],
+             fmt="none", color="k", capsize=4, label="mean +- s.e.")
+  b.set_xticks(x, names)
+  b.set_ylabel("held-out loss (mean, by term)")
+  b.legend(fontsize=7)
+  b.grid(alpha=0.3, axis="y")
+  fig.suptitle(title, fontsize=9)
+  fig.tight_layout()
+  save(fig, path)
+
+
+def tune_summary(path, doc) -> str:
+  m, held = doc["meta"], doc["held_out"]
+  budget = doc["evaluations"]["budget"]
+  gripper_curves(path, doc["history"]["gradient"], doc["history"]["random"], held,
+                 f"gripper gain tuning: {budget} training evaluations each, {m['held_out']} held-out scenarios, "
+                 f"{m['horizon_s']:g} s, object " + ("let go after the grasp" if m.get("release") else
+                                                     "held by the set-up"), doc["history"].get("cmaes"))
+  L = {n: held[n]["loss"]["mean"] for n in TUNE_SETS if n in held}
+  w = m["wall_time_s"]
+  return (f"held-out loss (mean over {m['held_out']}) initial {L['initial']:.4g}, gradient {L['gradient']:.4g}, "
+          f"random search {L['random']:.4g}" + (f", CMA-ES {L['cmaes']:.4g}" if "cmaes" in L else "") +
+          f"; {budget} evaluations each; {w['gradient_s']:.0f} s gradient, {w['random_s']:.0f} s random search, "
+          + (f"{w['cmaes_s']:.0f} s CMA-ES, " if "cmaes_s" in w else "") + f"{w['held_out_s']:.0f} s held-out")
+

@@ -1,0 +1,88 @@
+"""The gripper under `tendonsim.mechanism.Mechanism`: what the studies and the command line call."""
+
+import os
+
+from jaxgripper import evaluation as gripper_evaluation, figures, model, params, plots, report
+from jaxgripper import scenarios as gripper_scenarios, tune as gripper_tune
+from tendonsim import evaluation, targets, tuning
+from tendonsim.errors import InputError
+from tendonsim.mechanism import Part, ReproduceOptions, SweepOptions, TuneInputs
+from tendonsim.verdicts import CRITERIA
+
+__all__ = ["model", "params"]
+NAME = "gripper"
+PACKAGE = "jaxgripper"
+GAINS = gripper_tune.NAMES
+CONTROLLERS = gripper_evaluation.BUILTIN
+EVALUATION_SOURCES = gripper_evaluation.SOURCES
+
+
+def load_params(spec: str) -> tuple:
+  """design | calibrated | a path -> (GripperParams, the set's name)."""
+  if spec == "design":
+    return params.design(), "design"
+  if spec == "calibrated":
+    return params.calibrated(), "calibrated"
+  return params.load(spec), os.path.abspath(spec)
+
+
+def default_config() -> SweepOptions:
+  return SweepOptions(horizon=gripper_scenarios.HORIZON_S)
+
+
+def scenarios(key, config: SweepOptions) -> tuple:
+  """config.n pinch scenarios (`jaxgripper.scenarios.scenarios`) around the design set."""
+  horizon = gripper_scenarios.HORIZON_S if config.horizon is None else config.horizon
+  return gripper_scenarios.scenarios(key, config.n, gripper_scenarios.base_params(params.design()), horizon), gripper_scenarios.IN_AXES
+
+
+def sweep(p, options: SweepOptions, progress=None):
+  """The pinch sweep (`jaxgripper.scenarios.sweep_study`)."""
+  horizon = gripper_scenarios.HORIZON_S if options.horizon is None else options.horizon
+  return gripper_scenarios.sweep_study(p, options.n, options.seed, horizon, options.release)
+
+
+def tune(p, options: tuning.TuneOptions, inputs: TuneInputs, progress=None) -> dict:
+  """`jaxgripper.tune.study`; the inputs (networks) do not apply."""
+  return gripper_tune.study(p, options, progress)
+
+
+def check_tune(options: tuning.TuneOptions) -> None:
+  gripper_tune.check(options)
+
+
+def evaluate(p, options: evaluation.Options, progress=None) -> evaluation.Outcome:
+  """`jaxgripper.evaluation.study`: open loop and the force loop on the uncertain plant."""
+  return gripper_evaluation.study(p, options, progress)
+
+
+def reproduce(p, seed: int, options: ReproduceOptions, progress=None) -> list:
+  """The thesis's protocols (`jaxgripper.figures`); the options do not apply."""
+  return [Part("protocols", *figures.run(p, seed, progress))]
+
+
+def sweep_trace(path: str, record: dict) -> None:
+  plots.sweep_trace(path, record["tr"], record["t_release"], record["force"], record["pulse"], record["title"])
+
+
+def tune_plot(path: str, doc: dict) -> str:
+  return plots.tune_summary(path, doc)
+
+
+def report_part(out_dir: str, part: Part, params_name: str) -> str:
+  """The protocols' plots (cam, G1-G5) and the gripper's section of report.md."""
+  if part.name != "protocols":
+    raise InputError(f"reproduction part: expected protocols, got {part.name!r}")
+  raw, paper = part.raw, targets.GRIPPER
+  path = lambda name: os.path.join(out_dir, name)
+  plots.cam(path("cam_spring.png"), raw["cam"])
+  plots.g1_family(path("g1_torque_deflection.png"), raw["G1"], paper)
+  plots.g3_route(path("g3_tension_route.png"), raw["G3"], paper["G3"])
+  plots.g3_pause(path("g3_pause.png"), raw["G3"]["pause"])
+  plots.g4_traces(path("g4_stiffening.png"), raw["G4"], change=CRITERIA["G4.change"].value,
+                  q2_dev=CRITERIA["G4.q2_dev"].value, factor=paper["G4.k_factor"])  # a target, judged +-1 %
+  plots.g5_grasp(path("g5_grasp.png"), raw["G5"], paper["G5.mass"])
+  plots.g5_map(path("g5_map.png"), raw["G5"])
+  plots.g5_fig21(path("g5_fig21.png"), raw["G5"]["fig21"])
+  plots.g2_loops(path("g2_hysteresis.png"), raw["G2"], paper["G2.k2"], paper["G2.k2_err"])
+  return report.gripper_section(part.figures, raw, params_name)

@@ -1,0 +1,133 @@
+"""The joint under `tendonsim.mechanism.Mechanism`: what the studies and the command line call.
+
+The joint's closed loop needs its two networks (the pose map and the compensator), which `learn` trains; this
+module is the one place of `jaxtensegrity` that sits above `learn` (tests/test_layout.py), and nothing in the
+package imports it. The plant perturbations of the sweep and the tuning are the shipped fit's intervals
+(`sysid.paper.perturbation_sigmas`).
+"""
+
+import dataclasses
+import os
+
+import jax
+import jax.numpy as jnp
+
+from jaxtensegrity import figures, model, params, plots, report
+from jaxtensegrity import scenarios as joint_scenarios, tune as joint_tune
+from jaxtensegrity.evaluation import BUILTIN
+from tendonsim import evaluation, targets, tuning
+from tendonsim.errors import InputError
+from tendonsim.learn import (control_figures, evaluation as learn_evaluation, setup as learn_setup,
+                             tensegrity as learn_tensegrity)
+from tendonsim.mechanism import Part, ReproduceOptions, SweepOptions, TuneInputs
+from tendonsim.sysid import paper
+
+__all__ = ["model", "params"]
+NAME = "tensegrity"
+PACKAGE = "jaxtensegrity"
+GAINS = joint_tune.NAMES
+CONTROLLERS = BUILTIN
+EVALUATION_SOURCES = learn_evaluation.SOURCES
+SWEEP_HORIZON = 12.0  # s: a T3 segment's length
+
+
+def load_params(spec: str) -> tuple:
+  """design | calibrated | a path -> (JointParams, the set's name)."""
+  if spec == "design":
+    return params.design(), "design"
+  if spec == "calibrated":
+    return params.calibrated(), "calibrated"
+  return params.load(spec), os.path.abspath(spec)
+
+
+def default_config() -> SweepOptions:
+  return SweepOptions(horizon=SWEEP_HORIZON)
+
+
+def scenarios_config(config: SweepOptions) -> SweepOptions:
+  return config if config.horizon is not None else dataclasses.replace(config, horizon=SWEEP_HORIZON)
+
+
+def scenarios(key, config: SweepOptions) -> tuple:
+  """config.n held-out T3-like scenarios (`jaxtensegrity.joint_scenarios.draw`), the plant perturbed within the fit's
+  intervals."""
+  s = joint_scenarios.draw(key, config.n, scenarios_config(config).horizon,
+                     perturb_sigma=paper.perturbation_sigmas(paper.TENSEGRITY_FIT))
+  return s, joint_scenarios.in_axes(s)
+
+
+def _setup(p, models, seed, pose_inputs, mode="compensated", float32=False, progress=None):
+  pose, comp, origin = learn_setup.estimators(p, models=models, seed=seed, pose_inputs=pose_inputs,
+                                              dtype="float32" if float32 else None, progress=progress)
+  return learn_setup.control_setup(p, pose, comp, mode=mode, t1_points=11), origin
+
+
+def sweep(p, options: SweepOptions, progress=None):
+  """The stiffness-control sweep (`jaxtensegrity.joint_scenarios.sweep_study`) with the networks of `learn.setup`, the
+  plant perturbed within the shipped fit's intervals (`sysid.paper.perturbation_sigmas`)."""
+  options = scenarios_config(options)
+  setup, origin = _setup(p, options.models, options.seed, options.pose_inputs, options.mode, options.float32,
+                         progress)
+  names = paper.TENSEGRITY_FIT
+  weights = [float(jnp.sum(jnp.abs(x))) for x in jax.tree.leaves(setup.nets)]
+  study = joint_scenarios.sweep_study(setup, options.n, options.seed, options.horizon, perturb_names=names,
+                                perturb_sigma=paper.perturbation_sigmas(names),
+                                config={"estimators": origin, "weights": weights})
+  return dataclasses.replace(study, meta={**study.meta, "estimators": origin})
+
+
+def tune(p, options: tuning.TuneOptions, inputs: TuneInputs, progress=None) -> dict:
+  """`jaxtensegrity.tune.study` with the networks of `learn.setup`, perturbations from `sysid.paper`."""
+  setup, origin = _setup(p, inputs.models, options.seed, inputs.pose_inputs, progress=progress)
+  names = paper.TENSEGRITY_FIT
+  doc = joint_tune.study(setup, options, perturb_names=names,
+                         perturb_sigma=paper.perturbation_sigmas(names) if options.perturbed else (),
+                         progress=progress)
+  doc["meta"]["estimators"] = origin
+  return doc
+
+
+def check_tune(options: tuning.TuneOptions) -> None:
+  joint_tune.check(options)
+
+
+def evaluate(p, options: evaluation.Options, progress=None) -> evaluation.Outcome:
+  """`learn.evaluation.study`: the networks, then every controller on the uncertain plant."""
+  return learn_evaluation.study(p, options, progress)
+
+
+def reproduce(p, seed: int, options: ReproduceOptions, progress=None) -> list:
+  """T1-T2 (`jaxtensegrity.figures`), then T3-T5 with the networks trained here (`learn.control_figures`, their
+  checkpoints under options.models_dir)."""
+  parts = [Part("protocols", *figures.run(p, seed, progress))]
+  settings = learn_tensegrity.TrainSettings.paper() if options.paper_size else learn_tensegrity.TrainSettings()
+  parts.append(Part("control", *control_figures.run(p, seed, options.models_dir, settings, options.pose_inputs,
+                                                    progress)))
+  return parts
+
+
+def sweep_trace(path: str, record: dict) -> None:
+  plots.sweep_trace(path, record["rec"], record["title"])
+
+
+def tune_plot(path: str, doc: dict) -> str:
+  return plots.tune_summary(path, doc)
+
+
+def report_part(out_dir: str, part: Part, params_name: str) -> str:
+  """T1-T2's plots and section ("protocols"), or T3-T5's and Fig. 9's ("control")."""
+  paper_figures = targets.TENSEGRITY
+  if part.name == "protocols":
+    part.raw["T1"]["set"] = params_name
+    plots.t1_curves(os.path.join(out_dir, "t1_force_deflection.png"), part.raw["T1"], paper_figures["T1"])
+    plots.t2_bode(os.path.join(out_dir, "t2_bode.png"), part.raw["T2"], paper_figures["T2"])
+    return report.tensegrity_section(part.figures, part.raw, params_name)
+  if part.name == "control":
+    plots.t3_control(os.path.join(out_dir, "t3_stiffness_control.png"), part.raw["T3"],
+                     (paper_figures["T3.mode1"], paper_figures["T3.mode2"]))
+    plots.t5_impulse(os.path.join(out_dir, "t5_impulse.png"), part.raw["T5"], paper_figures["T5.rigid_over_joint"],
+                     paper_figures["T5.joint"])
+    plots.fig9_scan(os.path.join(out_dir, "fig9_scan.png"), part.raw["Fig9"], paper_figures["Fig9.rc"],
+                    paper_figures["Fig9.joint"])
+    return report.control_section(part.figures, part.raw)
+  raise InputError(f"reproduction part: expected protocols or control, got {part.name!r}")
