@@ -10,6 +10,7 @@ run's meta), PNG plots, and the runner's manifest.json and chunks/. Rerunning
 the same command after an interruption resumes from the finished chunks.
 """
 
+import dataclasses
 import os
 import sys
 import time
@@ -88,17 +89,18 @@ def _run_chunks(args, study, out):
   from tendonsim import sweep
   bar = tqdm(total=args.n, desc=study.title.split(":")[0], unit="scenario", disable=args.no_progress,
              file=sys.stderr, dynamic_ncols=True)
-  info, t0 = {}, time.perf_counter()
+  t0 = time.perf_counter()
   try:
-    rows = sweep.run(study.fn, study.scenarios, chunk=args.chunk, out_dir=out, config=study.config,
-                     progress=lambda done, total, elapsed: bar.update(done - bar.n), in_axes=study.in_axes,
-                     overwrite=args.force, info=info)
+    rows, stats = sweep.execute(study.fn, study.scenarios, chunk=args.chunk, out_dir=out, config=study.config,
+                                progress=lambda done, total, elapsed: bar.update(done - bar.n),
+                                in_axes=study.in_axes, overwrite=args.force)
   except KeyboardInterrupt:
     print(f"interrupted: finished chunks are kept in {out}/chunks; rerun the same command to resume", file=sys.stderr)
     raise
   finally:
     bar.close()
-  if info.get("recomputed_chunks"):
+  info = dataclasses.asdict(stats)
+  if info["recomputed_chunks"]:
     print(f"recomputed chunks {info['recomputed_chunks']} in {out}/chunks: unreadable, altered or not this sweep's "
           "(content hash mismatch)", file=sys.stderr)
   return sweep.as_read(study, rows), info, time.perf_counter() - t0

@@ -195,10 +195,90 @@ def _agree(mask: np.ndarray) -> np.ndarray:
   return np.asarray(multihost_utils.broadcast_one_to_all(mask))
 
 
-def run(fn: Callable[[Any], dict], scenarios: Any, *, chunk: int, out_dir: str | None, config: dict,
-        progress: Callable[[int, int, float], None] | None = None, in_axes: Any = 0, overwrite: bool = False,
-        info: dict | None = None) -> dict[str, np.ndarray]:
-  """Evaluates fn on every scenario; returns {metric: (N,) array} in fn's key order.
+@dataclasses.dataclass
+class Stats:
+  """How a sweep ran: its devices, the chunk as run, rows loaded from finished chunks and computed, the first
+  chunk's seconds (compilation included), the steady rows per second after it, the chunks recomputed because
+  their files were refused."""
+
+  devices: list
+  chunk: int
+  loaded: int = 0
+  computed: int = 0
+  first_chunk_s: float | None = None
+  steady_rows_per_s: float | None = None
+  recomputed_chunks: list = dataclasses.field(default_factory=list)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Plan:
+  """A sweep's batch laid out for `execute`: host leaves, which are batched, N, the chunk, the shardings."""
+
+  host: list
+  flags: list
+  treedef: Any
+  n: int
+  chunk: int
+  rows_sharding: NamedSharding
+  shared: NamedSharding
+
+  @property
+  def n_chunks(self) -> int:
+    return -(-self.n // self.chunk)
+
+  def rows(self, k: int) -> int:
+    return min(self.n, (k + 1) * self.chunk) - k * self.chunk
+
+
+def _plan(scenarios, in_axes, chunk: int) -> _Plan:
+  if chunk < 1:
+    raise InputError(f"sweep chunk: must be >= 1, got {chunk}")
+  flags = _batched_flags(scenarios, in_axes)
+  leaves, treedef = jax.tree_util.tree_flatten(scenarios)
+  if not any(flags):
+    raise ValueError("sweep: no scenario leaf is batched (in_axes 0)")
+  sizes = {np.shape(leaf)[0] if np.ndim(leaf) else None for leaf, b in zip(leaves, flags) if b}
+  if len(sizes) != 1 or None in sizes:
+    raise ValueError(f"sweep: batched scenario leaves must share one leading axis, got sizes {sorted(map(str, sizes))}")
+  n = sizes.pop()
+  if n == 0:
+    raise InputError("sweep: no scenarios (N = 0)")
+  devices = jax.devices()
+  chunk = max(-(-chunk // len(devices)), MIN_ROWS_PER_DEVICE) * len(devices)
+  mesh = Mesh(np.asarray(devices), (AXIS,))
+  return _Plan([np.asarray(leaf) for leaf in leaves], flags, treedef, n, chunk,
+               NamedSharding(mesh, PartitionSpec(AXIS)), NamedSharding(mesh, PartitionSpec()))
+
+
+def _load_finished(plan: _Plan, out_dir, binding: str, writer: bool) -> tuple[list, list]:
+  """(per chunk its finished rows or None, the chunks whose files were refused); every process agrees."""
+  results: list[dict | None] = [None] * plan.n_chunks
+  refused = []
+  if writer:
+    for k in range(plan.n_chunks):
+      results[k], bad = _load_chunk(_chunk_path(out_dir, k), plan.rows(k), f"{binding}|{k}")
+      if bad:
+        refused.append(k)
+  done_mask = _agree(np.array([r is not None for r in results]))
+  if out_dir is not None and not writer:
+    for k in map(int, np.flatnonzero(done_mask)):
+      results[k], _ = _load_chunk(_chunk_path(out_dir, k), plan.rows(k), f"{binding}|{k}")
+  return results, refused
+
+
+def _compute_chunk(plan: _Plan, batched: _Batched, k: int) -> dict:
+  """Chunk k's rows, the last chunk padded by repeating its last row and the padding dropped."""
+  lo, hi = k * plan.chunk, min(plan.n, (k + 1) * plan.chunk)
+  idx = np.minimum(np.arange(lo, lo + plan.chunk), hi - 1)
+  args = [_put(h[idx], plan.rows_sharding) if b else _put(h, plan.shared) for h, b in zip(plan.host, plan.flags)]
+  out = batched.call(*args)
+  return {name: _fetch(v)[: hi - lo] for name, v in zip(batched.names, out)}
+
+
+def execute(fn: Callable[[Any], dict], scenarios: Any, *, chunk: int, out_dir: str | None, config: dict,
+            progress: Callable[[int, int, float], None] | None = None, in_axes: Any = 0,
+            overwrite: bool = False) -> tuple[dict[str, np.ndarray], Stats]:
+  """Evaluates fn on every scenario; returns ({metric: (N,) array} in fn's key order, `Stats`).
 
   scenarios: a pytree whose batched leaves (in_axes 0) share a leading axis N;
   leaves with in_axes None are passed whole to every call. chunk: scenarios
@@ -217,15 +297,13 @@ def run(fn: Callable[[Any], dict], scenarios: Any, *, chunk: int, out_dir: str |
   manifest and its index; a rerun with the same manifest loads the finished
   chunks whose hash matches instead of computing them, and recomputes any
   other (unreadable, truncated, altered or another sweep's), listing them in
-  info["recomputed_chunks"]; a different manifest is an InputError. `overwrite` discards
+  `Stats.recomputed_chunks`; a different manifest is an InputError. `overwrite` discards
   whatever out_dir holds and starts afresh. out_dir None keeps nothing.
 
   progress(done, total, elapsed_s) is called once after finished chunks are
   loaded (if any) and after each computed chunk; an exception it raises
   (KeyboardInterrupt) stops the sweep with every finished chunk kept.
-  info, if a dict, receives: devices, chunk (as run), loaded and computed
-  row counts, first_chunk_s (includes compilation), steady_rows_per_s,
-  recomputed_chunks.
+  `execute` returns the rows with the run's `Stats`; `run` returns the rows.
 
   Several hosts: start every process with `jax.distributed.initialize()`
   before this call; `jax.devices()` then spans all hosts, each process hands
@@ -238,81 +316,47 @@ def run(fn: Callable[[Any], dict], scenarios: Any, *, chunk: int, out_dir: str |
   machine (2 CPU devices each, `jax_cpu_collectives_implementation="gloo"`):
   same rows, one writer, resume on both; not run on separate hosts.
   """
-  if chunk < 1:
-    raise InputError(f"sweep chunk: must be >= 1, got {chunk}")
-  flags = _batched_flags(scenarios, in_axes)
-  leaves, treedef = jax.tree_util.tree_flatten(scenarios)
-  if not any(flags):
-    raise ValueError("sweep: no scenario leaf is batched (in_axes 0)")
-  sizes = {np.shape(leaf)[0] if np.ndim(leaf) else None for leaf, b in zip(leaves, flags) if b}
-  if len(sizes) != 1 or None in sizes:
-    raise ValueError(f"sweep: batched scenario leaves must share one leading axis, got sizes {sorted(map(str, sizes))}")
-  n = sizes.pop()
-  if n == 0:
-    raise InputError("sweep: no scenarios (N = 0)")
-  host = [np.asarray(leaf) for leaf in leaves]
-  devices = jax.devices()
-  chunk = max(-(-chunk // len(devices)), MIN_ROWS_PER_DEVICE) * len(devices)
-  mesh = Mesh(np.asarray(devices), (AXIS,))
-  rows_sharding, shared = NamedSharding(mesh, PartitionSpec(AXIS)), NamedSharding(mesh, PartitionSpec())
-  n_chunks = -(-n // chunk)
+  plan = _plan(scenarios, in_axes, chunk)
   writer = out_dir is not None and jax.process_index() == 0
-  binding = f"{_hash(config)}|{_scenarios_hash(host)}|{n}|{chunk}"
-  bind = lambda k: f"{binding}|{k}"
+  binding = f"{_hash(config)}|{_scenarios_hash(plan.host)}|{plan.n}|{plan.chunk}"
   if writer:
-    manifest = {"format": FORMAT, "config_hash": _hash(config), "n": n, "chunk": chunk,
-                "scenarios_hash": _scenarios_hash(host), "config": config}
-    _open_store(out_dir, manifest, overwrite)
-
+    _open_store(out_dir, {"format": FORMAT, "config_hash": _hash(config), "n": plan.n, "chunk": plan.chunk,
+                          "scenarios_hash": _scenarios_hash(plan.host), "config": config}, overwrite)
   t0 = time.perf_counter()
-  results: list[dict | None] = [None] * n_chunks
-  refused = []
-  if writer:
-    for k in range(n_chunks):
-      results[k], bad = _load_chunk(_chunk_path(out_dir, k), min(n, (k + 1) * chunk) - k * chunk, bind(k))
-      if bad:
-        refused.append(k)
-  done_mask = _agree(np.array([r is not None for r in results]))
-  if out_dir is not None and not writer:
-    for k in np.flatnonzero(done_mask):
-      results[k], _ = _load_chunk(_chunk_path(out_dir, k), min(n, (k + 1) * chunk) - k * chunk, bind(int(k)))
-  loaded = int(sum(len(next(iter(r.values()))) for r in results if r is not None))
-  stats = {"devices": [str(d) for d in devices], "chunk": chunk, "loaded": loaded, "computed": 0,
-           "first_chunk_s": None, "steady_rows_per_s": None, "recomputed_chunks": refused}
-  if progress is not None and loaded:
-    progress(loaded, n, time.perf_counter() - t0)
-
-  batched = _batched(fn, treedef, tuple(flags))
-  done, steady_rows, steady_s = loaded, 0, 0.0
-  for k in map(int, np.flatnonzero(~done_mask)):
-    lo, hi = k * chunk, min(n, (k + 1) * chunk)
-    idx = np.minimum(np.arange(lo, lo + chunk), hi - 1)  # pad by repeating the last row
-    args = [_put(h[idx], rows_sharding) if b else _put(h, shared) for h, b in zip(host, flags)]
+  results, refused = _load_finished(plan, out_dir, binding, writer)
+  stats = Stats(devices=[str(d) for d in jax.devices()], chunk=plan.chunk, recomputed_chunks=refused,
+                loaded=int(sum(len(next(iter(r.values()))) for r in results if r is not None)))
+  if progress is not None and stats.loaded:
+    progress(stats.loaded, plan.n, time.perf_counter() - t0)
+  batched = _batched(fn, plan.treedef, tuple(plan.flags))
+  steady_rows, steady_s = 0, 0.0
+  for k in [k for k, r in enumerate(results) if r is None]:
     tc = time.perf_counter()
-    out = batched.call(*args)
-    res = {name: _fetch(v)[: hi - lo] for name, v in zip(batched.names, out)}
+    results[k] = _compute_chunk(plan, batched, k)
     dt = time.perf_counter() - tc
-    if stats["first_chunk_s"] is None:
-      stats["first_chunk_s"] = dt
+    if stats.first_chunk_s is None:
+      stats.first_chunk_s = dt
     else:
-      steady_rows, steady_s = steady_rows + hi - lo, steady_s + dt
+      steady_rows, steady_s = steady_rows + plan.rows(k), steady_s + dt
     if writer:
-      _save_chunk(_chunk_path(out_dir, k), res, bind(k))
-    results[k] = res
-    done += hi - lo
-    stats["computed"] += hi - lo
-    stats["steady_rows_per_s"] = steady_rows / steady_s if steady_s else None
-    if info is not None:
-      info.update(stats)
+      _save_chunk(_chunk_path(out_dir, k), results[k], f"{binding}|{k}")
+    stats.computed += plan.rows(k)
+    stats.steady_rows_per_s = steady_rows / steady_s if steady_s else None
     if progress is not None:
-      progress(done, n, time.perf_counter() - t0)
-  if info is not None:
-    info.update(stats)
+      progress(stats.loaded + stats.computed, plan.n, time.perf_counter() - t0)
   names = list(results[0])
   if any(list(r) != names for r in results):
     raise OutputExists(f"sweep directory '{out_dir}': its chunks hold other metrics than this sweep's "
                        f"({sorted(names)})", "discard them")
-  return {name: np.concatenate([r[name] for r in results]) for name in names}
+  return {name: np.concatenate([r[name] for r in results]) for name in names}, stats
+
+
+def run(fn: Callable[[Any], dict], scenarios: Any, *, chunk: int, out_dir: str | None, config: dict,
+        progress: Callable[[int, int, float], None] | None = None, in_axes: Any = 0,
+        overwrite: bool = False) -> dict[str, np.ndarray]:
+  """`execute`'s rows: {metric: (N,) array} in fn's key order."""
+  return execute(fn, scenarios, chunk=chunk, out_dir=out_dir, config=config, progress=progress, in_axes=in_axes,
+                 overwrite=overwrite)[0]
 
 
 def _cell(v) -> str:

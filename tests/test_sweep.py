@@ -41,11 +41,10 @@ horizon, n, chunk = float(sys.argv[3]), int(sys.argv[4]), int(sys.argv[5])
 base = gscen.base_params(params.design())
 m = model.put_model(base)
 scen = gscen.scenarios(jax.random.PRNGKey(0), n, base, horizon)
-info = {}
-rows = sweep.run(lambda s: gscen.run_one(base, m, s, horizon), scen, chunk=chunk, out_dir=None, config={},
-                 in_axes=gscen.IN_AXES, info=info)
+rows, info = sweep.execute(lambda s: gscen.run_one(base, m, s, horizon), scen, chunk=chunk, out_dir=None, config={},
+                           in_axes=gscen.IN_AXES)
 np.savez(sys.argv[1], **rows)
-print("INFO " + json.dumps({"devices": info["devices"], "chunk": info["chunk"], "x64": jax.config.jax_enable_x64}))
+print("INFO " + json.dumps({"devices": info.devices, "chunk": info.chunk, "x64": jax.config.jax_enable_x64}))
 """
 
 
@@ -152,10 +151,10 @@ def test_interrupted_sweep_resumes_to_the_same_table(gripper, clean, tmp_path):
   with pytest.raises(KeyboardInterrupt):
     sweep.run(fn, scen, chunk=CHUNK, out_dir=out, config=CONFIG, progress=stop, in_axes=gscen.IN_AXES)
   assert sorted(os.listdir(os.path.join(out, "chunks"))) == ["chunk_00000.npz"], "the first chunk is kept, whole"
-  seen, info = [], {}
-  resumed = sweep.run(fn, scen, chunk=CHUNK, out_dir=out, config=CONFIG, progress=lambda d, n, e: seen.append(d),
-                      in_axes=gscen.IN_AXES, info=info)
-  assert (info["loaded"], info["computed"], seen) == (CHUNK, N - CHUNK, [CHUNK, N]), "chunk 0 loaded, not recomputed"
+  seen = []
+  resumed, info = sweep.execute(fn, scen, chunk=CHUNK, out_dir=out, config=CONFIG,
+                                progress=lambda d, n, e: seen.append(d), in_axes=gscen.IN_AXES)
+  assert (info.loaded, info.computed, seen) == (CHUNK, N - CHUNK, [CHUNK, N]), "chunk 0 loaded, not recomputed"
   a, b = str(tmp_path / "uninterrupted.csv"), str(tmp_path / "resumed.csv")
   sweep.write_table(a, {"scenario": np.arange(N), **clean})
   sweep.write_table(b, {"scenario": np.arange(N), **resumed})
@@ -163,16 +162,14 @@ def test_interrupted_sweep_resumes_to_the_same_table(gripper, clean, tmp_path):
   with pytest.raises(InputError, match="exists"):
     sweep.write_table(a, clean)
 
-  info = {}
-  sweep.run(fn, scen, chunk=CHUNK, out_dir=out, config=CONFIG, in_axes=gscen.IN_AXES, info=info)
-  assert (info["loaded"], info["computed"]) == (N, 0), "a finished sweep is only loaded"
+  _, info = sweep.execute(fn, scen, chunk=CHUNK, out_dir=out, config=CONFIG, in_axes=gscen.IN_AXES)
+  assert (info.loaded, info.computed) == (N, 0), "a finished sweep is only loaded"
   with pytest.raises(InputError, match="holds a different sweep.*config_hash") as e:
     sweep.run(fn, scen, chunk=CHUNK, out_dir=out, config=dict(CONFIG, horizon_s=1.0), in_axes=gscen.IN_AXES)
   assert "\n" not in str(e.value), "one-line message"
-  info = {}
-  sweep.run(fn, scen, chunk=CHUNK, out_dir=out, config=dict(CONFIG, horizon_s=1.0), in_axes=gscen.IN_AXES,
-            overwrite=True, info=info)
-  assert (info["loaded"], info["computed"]) == (0, N), "overwrite starts afresh"
+  _, info = sweep.execute(fn, scen, chunk=CHUNK, out_dir=out, config=dict(CONFIG, horizon_s=1.0),
+                          in_axes=gscen.IN_AXES, overwrite=True)
+  assert (info.loaded, info.computed) == (0, N), "overwrite starts afresh"
 
 
 def test_altered_chunk_is_recomputed_and_said(gripper, clean, tmp_path):
@@ -186,9 +183,8 @@ def test_altered_chunk_is_recomputed_and_said(gripper, clean, tmp_path):
   doc[name] = doc[name] + 1.0  # well-formed, plausible, not this sweep's numbers; the old hash kept
   with open(path, "wb") as fh:
     np.savez(fh, **doc)
-  info = {}
-  rows = sweep.run(fn, scen, chunk=CHUNK, out_dir=out, config=CONFIG, in_axes=gscen.IN_AXES, info=info)
-  assert info["recomputed_chunks"] == [0] and (info["loaded"], info["computed"]) == (N - CHUNK, CHUNK)
+  rows, info = sweep.execute(fn, scen, chunk=CHUNK, out_dir=out, config=CONFIG, in_axes=gscen.IN_AXES)
+  assert info.recomputed_chunks == [0] and (info.loaded, info.computed) == (N - CHUNK, CHUNK)
   np.testing.assert_array_equal(rows[name], clean[name])
 
 
