@@ -77,14 +77,10 @@ def g3_rows(g3) -> list[dict]:
                "pulleys, at joint 2 (thesis Exp. 2)") for i, t in enumerate((20.0, 90.0))]
 
 
-def run(p: GripperParams, seed: int, progress=None):
-  del seed  # the gripper protocols draw no noise: the same parameters give the same numbers
-  timings, raw, figs = {}, {}, []
-  fmax = max(protocols.G1_FORCES)
-  springs.require_travel(p, jnp.array([fmax, fmax, 2 * fmax]), f"G1's {fmax:g} N co-contraction")
-  bar = progress_.bar(progress, total=7, desc="gripper protocols", unit="protocol")
-
-  t0 = time.perf_counter()
+def _cam(p: GripperParams) -> tuple[list, dict]:
+  """The cam of Eq. (23) for a = 2 and 4 N/cm^2: its contour's force against the desired quadratic.
+  Returns (figures rows, raw)."""
+  raw, figs = {}, []
   cams = {}
   for a in (2.0, 4.0):
     cam = springs.thesis_cam(a)
@@ -106,18 +102,24 @@ def run(p: GripperParams, seed: int, progress=None):
   figs.append(_fig("CAM", "cam contour (Eq. 23) force vs desired quadratic, branch 1, a = 2 N/cm^2: max relative error",
                    "1", None, b1["max_rel_err"], f"{len(cams[2.0])} branches of Eq. (23) with positive slope found; "
                    "force recovered by roller geometry and virtual work, independent of Eq. (21)"))
-  timings["CAM"] = time.perf_counter() - t0
-  bar.update(1)
+  return figs, raw
 
-  t0 = time.perf_counter()
+
+def _g1(p: GripperParams) -> tuple[list, dict]:
+  """Exp. 1 (G1): the joint stiffnesses over the co-contraction forces.
+  Returns (figures rows, raw)."""
+  raw, figs = {}, []
   g1 = g1_run(p)
   raw["G1"] = {"forces": list(protocols.G1_FORCES), **{k: np.asarray(g1[k]).tolist() for k in
                                                        ("k1", "k2", "dq", "tau1", "tau2", "eq11", "autodiff")}}
   figs += g1_rows(g1)
-  timings["G1"] = time.perf_counter() - t0
-  bar.update(1)
+  return figs, raw
 
-  t0 = time.perf_counter()
+
+def _g3(p: GripperParams) -> tuple[list, dict]:
+  """Exp. 2 (G3): tension efficiency along the route, and the line's relaxation over a motor pause (Fig. 17).
+  Returns (figures rows, raw)."""
+  raw, figs = {}, []
   g3 = np.asarray(protocols.g3(p))
   along = {t: np.asarray(friction.along_route(p, t, 0.0)).tolist() for t in (20.0, 90.0)}
   raw["G3"] = {"eta": g3.tolist(), "along": along}
@@ -130,10 +132,13 @@ def run(p: GripperParams, seed: int, progress=None):
                    float(f_line[i_stop] - f_line[-1]),
                    f"the spring (encoders) holds {f_spring[-1]:.1f} N; relax_fraction {float(p.relax_fraction):g}, "
                    f"relax_time {float(p.relax_time):g} s (assumed: the thesis shows the drop, gives no number)"))
-  timings["G3"] = time.perf_counter() - t0
-  bar.update(1)
+  return figs, raw
 
-  t0 = time.perf_counter()
+
+def _g4(p: GripperParams) -> tuple[list, dict]:
+  """Exp. 4 (G4): stiffening a pinch by co-contraction, with and without the lines' relaxation.
+  Returns (figures rows, raw)."""
+  raw, figs = {}, []
   p4 = protocols.g4_params(p)
   y4 = float(protocols.g4_object_y(p4))
   m4 = model.put_model(p4, y4)
@@ -164,10 +169,13 @@ def run(p: GripperParams, seed: int, progress=None):
                    "set from the force setpoint at 15 s so that Eq. (11) triples k2 (the operator's target)"))
   figs.append(_fig("G4.q2_dev", "largest joint-2 deviation while stiffening", "rad", PAPER["G4.q2_dev"],
                    g4["q2_deviation"], "thesis: < 0.025 rad"))
-  timings["G4"] = time.perf_counter() - t0
-  bar.update(1)
+  return figs, raw
 
-  t0 = time.perf_counter()
+
+def _g5(p: GripperParams) -> tuple[list, dict]:
+  """Exp. 5 (G5): the mass x diameter map of grasps held after release, then Fig. 21's off-centre and envelope grasps.
+  Returns (figures rows, raw)."""
+  raw, figs = {}, []
   m5 = model.put_model(p)
   diameters = G5_DIAMETERS
   grid_m, grid_d = np.meshgrid(np.asarray(protocols.G5_MASSES), np.asarray(diameters), indexing="ij")
@@ -204,8 +212,6 @@ def run(p: GripperParams, seed: int, progress=None):
   figs.append(_fig("G5.drop_400g", "drop of the 400 g, 50 mm cylinder 5 s after release", "m", 0.01,
                    float(drop50[i400]), f"held if under 10 mm; setpoint {setpoints[i400]:.2f} N; the thesis held it "
                    "(the 10 mm bound is the paper column)"))
-  timings["G5"] = time.perf_counter() - t0
-  bar.update(1)
 
   raw["G5"]["fig21"] = fig21 = fig21_grasps(p, fig21_cases, jax.tree_util.tree_map(lambda x: x[n_map:], out))
   off, env = fig21["off_centre"], fig21["envelope"]
@@ -229,8 +235,13 @@ def run(p: GripperParams, seed: int, progress=None):
                    "model has no finger-finger contact), no grasp"))
   figs.append(_fig("G5.envelope_q", "envelope grasp: q1, q2 of finger A, then B, 5 s after release", "rad",
                    [None] * 4, angles(env, "end"), f"at the grasp: {', '.join('%.3f' % v for v in angles(env, 'grasp'))}"))
+  return figs, raw
 
-  t0 = time.perf_counter()
+
+def _g2(p: GripperParams) -> tuple[list, dict]:
+  """Exp. 3 (G2): joint 2's torque-deflection loops, their slope against Eq. (11) and their hysteresis.
+  Returns (figures rows, raw)."""
+  raw, figs = {}, []
   m2 = model.put_model(p)
   t2, q2, tau2 = jax.jit(jax.vmap(lambda f: protocols.g2_loop(p, m2, f)))(jnp.asarray(protocols.G2_FORCES))
   g2m = [protocols.g2_metrics(t2[i], q2[i], tau2[i]) for i in range(len(protocols.G2_FORCES))]
@@ -250,10 +261,13 @@ def run(p: GripperParams, seed: int, progress=None):
   figs.append(_fig("G2.hysteresis", "hysteresis of joint 2 (equivalent Coulomb torque), lowest and highest F_st", "N m",
                    [None, None], [hy[0], hy[-1]], f"bushing friction grows with load (joint_mu {float(p.joint_mu):g}); "
                    "the thesis reports hysteresis growing with stiffness, without a number"))
-  timings["G2"] = time.perf_counter() - t0
-  bar.update(1)
+  return figs, raw
 
-  t0 = time.perf_counter()
+
+def _g6(p: GripperParams) -> tuple[list, dict]:
+  """Exp. 6 (G6): the remote sensing of q2 (Eqs. 12-13), slow and fast motion.
+  Returns (figures rows, raw)."""
+  raw, figs = {}, []
   g6 = {}
   for name, period in (("slow", 10.0), ("fast", 2.0)):
     t, err = protocols.g6(p, period)
@@ -270,7 +284,25 @@ def run(p: GripperParams, seed: int, progress=None):
                    g6["fast"]["max_deg"], ""))
   figs.append(_fig("G6.mean", "mean absolute q2 error, slow motion", "deg", PAPER["G6.mean"], g6["slow"]["mean_deg"],
                    "no trend with tension: " + ", ".join(f"{k:g} N {v:.2f}" for k, v in tens.items())))
-  timings["G6"] = time.perf_counter() - t0
-  bar.update(1)
+  return figs, raw
+
+
+STEPS = (("CAM", _cam), ("G1", _g1), ("G3", _g3), ("G4", _g4), ("G5", _g5), ("G2", _g2), ("G6", _g6))  # in order
+
+
+def run(p: GripperParams, seed: int, progress=None):
+  """The thesis's protocols in order -> (figures rows, raw results, wall seconds per protocol)."""
+  del seed  # the gripper protocols draw no noise: the same parameters give the same numbers
+  timings, raw, figs = {}, {}, []
+  fmax = max(protocols.G1_FORCES)
+  springs.require_travel(p, jnp.array([fmax, fmax, 2 * fmax]), f"G1's {fmax:g} N co-contraction")
+  bar = progress_.bar(progress, total=len(STEPS), desc="gripper protocols", unit="protocol")
+  for name, step in STEPS:
+    t0 = time.perf_counter()
+    rows, step_raw = step(p)
+    figs += rows
+    raw.update(step_raw)
+    timings[name] = time.perf_counter() - t0
+    bar.update(1)
   bar.close()
   return figs, raw, timings

@@ -28,12 +28,29 @@ def run(p: JointParams, seed: int, out_dir: str | None = None, settings: lt.Trai
   # the controller's stiffness model comes from T1 on the same joint, as in the paper
   setup = ls.control_setup(p, pose, comp)
   raw["T3"] = {**ex.run_t3(setup, seed), "r_distal_m": float(p.r_distal)}
-  rmse, per_target, reduction = raw["T3"]["rmse"], raw["T3"]["per_target"], raw["T3"]["reduction"]
   timings["T3"] = time.perf_counter() - t0
+  figures += _t3_figures(raw["T3"], float(setup.gains.ki))
+
+  t0 = time.perf_counter()
+  raw["T5"] = ex.run_t5(setup, seed + 1)
+  figures += _t5_figures(raw["T5"])
+  timings["T5"] = time.perf_counter() - t0
+
+  t0 = time.perf_counter()
+  raw["Fig9"] = ex.run_fig9(setup, seed + 2)
+  figures += _fig9_figures(raw["Fig9"])
+  timings["Fig9"] = time.perf_counter() - t0
+  return figures, raw, timings
+
+
+def _t3_figures(t3: dict, ki: float) -> list:
+  """T3's rows (both modes' RMSE, the reduction, time at a limit, the rise, the estimate's bias) and T4's."""
+  rmse, per_target, reduction = t3["rmse"], t3["per_target"], t3["reduction"]
+  figures = []
   params = {"disturbance": "0-8 mm at 0.25 Hz along T1's push direction, bilateral arm coupling 2e4 N/m",
-            "targets_N_per_mm": raw["T3"]["targets"], "segment_s": ex.T3_SEGMENT, "preload_N": ex.T3_PRELOAD,
+            "targets_N_per_mm": t3["targets"], "segment_s": ex.T3_SEGMENT, "preload_N": ex.T3_PRELOAD,
             "control": "20 Hz sensing, 4 s (one-breath) window for Eq. (1), 2 Hz command bandwidth, integral gain "
-                       f"{float(setup.gains.ki):g} N/(N/m)/s",
+                       f"{ki:g} N/(N/m)/s",
             "ground_truth": "least-squares slope of the arm's force over displacement in each cycle's first half"}
   for i, name in enumerate(("mode1", "mode2")):
     figures.append({"id": f"T3.{name}", "quantity": f"stiffness-control RMSE over the 12 cycles, feedback mode {i + 1}",
@@ -43,37 +60,41 @@ def run(p: JointParams, seed: int, out_dir: str | None = None, settings: lt.Trai
   figures.append({"id": "T3.reduction", "quantity": "RMSE reduction of mode 2 over mode 1", "units": "1",
                   "paper": PAPER["T3.reduction"], "sim": reduction, "rel_diff": targets.rel_diff(reduction, PAPER["T3.reduction"]),
                   "params": {}, "note": ""})
-  fn = ex.t3_function(raw["T3"])
+  fn = ex.t3_function(t3)
   lo1, hi1 = PAPER["T3.mode1_range"]
   for i in range(2):
     figures.append({"id": f"T3.limit.mode{i + 1}", "quantity": f"time at a tension limit, T3's second half, mode {i + 1}",
                     "units": "1", "paper": None, "sim": fn["at_limit"][i], "rel_diff": None, "params": {},
-                    "note": f"within 0.3 N of {raw['T3']['tension_limits_N'][0]:g} or {raw['T3']['tension_limits_N'][1]:.3g} N"})
+                    "note": f"within 0.3 N of {t3['tension_limits_N'][0]:g} or {t3['tension_limits_N'][1]:.3g} N"})
     figures.append({"id": f"T3.rise.mode{i + 1}", "quantity": f"achieved stiffness's slope over the targets, mode {i + 1}",
                     "units": "1", "paper": None, "sim": fn["rise"][i], "rel_diff": None, "params": {},
                     "note": "least squares over the four targets' achieved stiffness (1: rises as the target does); "
                             f"the paper's mode 1: {lo1:.4f} -> {hi1:.4f} N/mm over the targets, "
-                            f"{(hi1 - lo1) / (raw['T3']['targets'][-1] - raw['T3']['targets'][0]):.2f}"})
+                            f"{(hi1 - lo1) / (t3['targets'][-1] - t3['targets'][0]):.2f}"})
     figures.append({"id": f"T3.estimate.mode{i + 1}", "quantity": f"|K^ / K_true - 1|, T3's second half, mode {i + 1}",
                     "units": "1", "paper": None, "sim": abs(fn["k_hat_rel"][i]), "rel_diff": None, "params": {},
-                    "note": f"K^ {raw['T3']['k_hat_mean_last_half'][i]:.4f} against the window's true "
-                            f"{raw['T3']['k_true_mean_last_half'][i]:.4f} N/mm ({100 * fn['k_hat_rel'][i]:+.1f} %)"})
-  fmax = float(max(raw["T3"]["max_force"]))
+                    "note": f"K^ {t3['k_hat_mean_last_half'][i]:.4f} against the window's true "
+                            f"{t3['k_true_mean_last_half'][i]:.4f} N/mm ({100 * fn['k_hat_rel'][i]:+.1f} %)"})
+  fmax = float(max(t3["max_force"]))
   figures.append({"id": "T4", "quantity": "largest contact force over the T3 run (both modes)", "units": "N",
                   "paper": PAPER["T4"], "sim": fmax, "rel_diff": targets.rel_diff(fmax, PAPER["T4"]), "params": {},
                   "note": "paper: stays below 6 N; " + ("met" if fmax < PAPER["T4"] else "NOT met")})
 
-  t0 = time.perf_counter()
-  raw["T5"] = ex.run_t5(setup, seed + 1)
-  joint, rigid = raw["T5"]["joint_peak_N"], raw["T5"]["rigid_peak_N"]
+  return figures
+
+
+def _t5_figures(t5: dict) -> list:
+  """T5's rows: the rigid peak over the joint's, and each peak."""
+  figures = []
+  joint, rigid = t5["joint_peak_N"], t5["rigid_peak_N"]
   ratio = rigid / joint - 1.0
   figures.append({"id": "T5", "quantity": "rigid free-drive peak contact force over the joint's", "units": "1",
                   "paper": PAPER["T5.rigid_over_joint"], "sim": ratio, "rel_diff": targets.rel_diff(ratio, PAPER["T5.rigid_over_joint"]),
-                  "params": raw["T5"]["setup"],
+                  "params": t5["setup"],
                   "note": f"peaks at the physics rate: joint {joint:.2f} N, rigid {rigid:.2f} N (paper: joint 7.24 N, "
                           "rigid 10.39 N, with a scanning preload the paper does not give; here the pulse force alone); "
-                          f"the free-drive arm's apparent mass fitted ({raw['T5']['setup']['arm_mass']:g} kg, damping "
-                          f"{raw['T5']['setup']['arm_damping']:g} N s/m)"})
+                          f"the free-drive arm's apparent mass fitted ({t5['setup']['arm_mass']:g} kg, damping "
+                          f"{t5['setup']['arm_damping']:g} N s/m)"})
   rigid_paper = PAPER["T5.joint"] * (1.0 + PAPER["T5.rigid_over_joint"])  # paper §3.3: 43.5 % above 7.24 N
   for fid, what, sim, paper in (("T5.joint_peak", "through the joint (closed loop at 0.30 N/mm)", joint, PAPER["T5.joint"]),
                                 ("T5.rigid_peak", "rigid probe on the free-drive arm", rigid, rigid_paper)):
@@ -81,11 +102,12 @@ def run(p: JointParams, seed: int, out_dir: str | None = None, settings: lt.Trai
                     "paper": paper, "sim": sim, "rel_diff": targets.rel_diff(sim, paper), "params": {},
                     "note": "read at the physics rate; the paper's peaks include a scanning preload it does not give, "
                             "here the pulse force alone"})
-  timings["T5"] = time.perf_counter() - t0
+  return figures
 
-  t0 = time.perf_counter()
-  raw["Fig9"] = ex.run_fig9(setup, seed + 2)
-  f9 = raw["Fig9"]
+
+def _fig9_figures(f9: dict) -> list:
+  """Fig. 9's rows: the scan's peak contact force held rigid, open loop and closed loop."""
+  figures = []
   scan = {k: f9["setup"][k] for k in ("tissue_k", "tissue_c", "contact_force", "rise", "frequency")}
   for key, name, paper, what in (("rc", "RC", PAPER["Fig9.rc"], "probe rigidly held (the rise is fitted to it)"),
                                  ("ol", "OL", PAPER["Fig9.joint"], "joint, open loop at 0.30 N/mm"),
@@ -95,5 +117,4 @@ def run(p: JointParams, seed: int, out_dir: str | None = None, settings: lt.Trai
                     "units": "N", "paper": paper, "sim": v, "rel_diff": targets.rel_diff(v, paper), "params": scan,
                     "note": (f"paper {name} max 4.45 N" if key == "rc" else f"paper: {name} below 3.20 N; "
                              + ("met" if v < paper and v < f9["rc_peak_N"] else "NOT met"))})
-  timings["Fig9"] = time.perf_counter() - t0
-  return figures, raw, timings
+  return figures
