@@ -518,38 +518,30 @@ def compare(p: GripperParams, opts: tuning.TuneOptions, *, wall: bool = True, pr
   jax.block_until_ready(batch_value_and_grad(z0, base, m, _take(train, first), horizon, release,
                                              _take(draws, first)))
   common = dict(batch=opts.batch, seed=opts.seed, horizon_s=horizon, release=release, draws=draws)
-  # a process's first tuner run has one-time costs beyond the batch functions' compilation (measured: 180 s against 24 s
-  # for the next seed's gradient tuner): each tuner runs once at its least size, untimed
+  # a process's first tuner run has one-time costs beyond the batch functions' compilation (docs/results.md):
+  # each tuner runs once at its least size, untimed
   tune_gradient(base, m, train, g0, steps=starts + 2 if starts else 1, lr=lr, starts=starts, **common)
   tune_random(base, m, train, g0, budget=2 * opts.batch, population=2, sigma=opts.sigma, **common)
   tune_cmaes(base, m, train, g0, budget=3 * opts.batch, popsize=3, sigma=opts.sigma, **common)
-  cost, t0 = {}, time.perf_counter()
-  g_grad, h_grad = tune_gradient(base, m, train, g0, steps=opts.steps, lr=lr, starts=starts, **common)
-  cost["gradient"] = {"seconds": time.perf_counter() - t0, "evaluations": h_grad["evaluations"][-1]}
-  t0 = time.perf_counter()
-  g_rand, h_rand = tune_random(base, m, train, g0, budget=budget, population=population, sigma=opts.sigma, **common)
-  cost["random"] = {"seconds": time.perf_counter() - t0, "evaluations": h_rand["evaluations"][-1]}
-  t0 = time.perf_counter()
-  g_cma, h_cma = tune_cmaes(base, m, train, g0, budget=budget, popsize=popsize, sigma=opts.sigma, **common)
-  cost["cmaes"] = {"seconds": time.perf_counter() - t0, "evaluations": h_cma["evaluations"][-1]}
+  derivative_free = lambda b: {
+      "random": lambda: tune_random(base, m, train, g0, budget=b, population=population, sigma=opts.sigma, **common),
+      "cmaes": lambda: tune_cmaes(base, m, train, g0, budget=b, popsize=popsize, sigma=opts.sigma, **common)}
+  gains, _, cost = tuning.run_timed({
+      "gradient": lambda: tune_gradient(base, m, train, g0, steps=opts.steps, lr=lr, starts=starts, **common),
+      **derivative_free(budget)})
   meta = {"mechanism": "gripper", "seed": opts.seed, "horizon_s": horizon, "release": release, "plant": opts.plant,
           "train": opts.train, "batch": opts.batch, "steps": opts.steps, "lr": lr, "starts": starts,
           "population": population, "cmaes_popsize": popsize, "sigma0": opts.sigma}
-  doc = lambda gains, budgets: {"meta": {**meta, "budget_evaluations": budgets},
-                                "gains": {n: as_dict(g) for n, g in gains.items()}}
-  out = {"equal_evaluations": doc({"initial": g0, "gradient": g_grad, "random": g_rand, "cmaes": g_cma},
+  doc = lambda sets, budgets: {"meta": {**meta, "budget_evaluations": budgets},
+                               "gains": {n: as_dict(g) for n, g in sets.items()}}
+  out = {"equal_evaluations": doc({"initial": g0, **gains},
                                   {"gradient": budget, "random": budget, "cmaes": budget}),
          "equal_wall": None, "cost": cost}
   if wall:
-    per_candidate = cost["cmaes"]["seconds"] / (budget // opts.batch)
-    b_wall = opts.batch * max(3, int(round(cost["gradient"]["seconds"] / per_candidate)))
-    t0 = time.perf_counter()
-    g_rw, h_rw = tune_random(base, m, train, g0, budget=b_wall, population=population, sigma=opts.sigma, **common)
-    cost["random_wall"] = {"seconds": time.perf_counter() - t0, "evaluations": h_rw["evaluations"][-1]}
-    t0 = time.perf_counter()
-    g_cw, h_cw = tune_cmaes(base, m, train, g0, budget=b_wall, popsize=popsize, sigma=opts.sigma, **common)
-    cost["cmaes_wall"] = {"seconds": time.perf_counter() - t0, "evaluations": h_cw["evaluations"][-1]}
-    out["equal_wall"] = doc({"initial": g0, "gradient": g_grad, "random": g_rw, "cmaes": g_cw},
+    b_wall = tuning.equal_wall_budget(cost, budget, opts.batch)
+    walled, _, wall_cost = tuning.run_timed(derivative_free(b_wall))
+    cost.update({f"{k}_wall": v for k, v in wall_cost.items()})
+    out["equal_wall"] = doc({"initial": g0, "gradient": gains["gradient"], **walled},
                             {"gradient": budget, "random": b_wall, "cmaes": b_wall})
   return out
 

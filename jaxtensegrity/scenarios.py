@@ -1,4 +1,4 @@
-"""Disturbance scenarios for the stiffness-controlled joint, batched (STYLE.md §4).
+"""Disturbance scenarios for the stiffness-controlled joint, batched: a pytree with a leading axis N.
 
 A `Scenario` batch has a leading axis on every leaf; `in_axes()` says so for
 `jax.vmap`. One scenario: a respiratory displacement (amplitude 0-8 mm,

@@ -386,39 +386,31 @@ def compare(setup: control.ControlSetup, opts: tuning.TuneOptions, *, wall: bool
   jax.block_until_ready(value(z0, (_batch(train, first), _batch(draws, first))))
   budget = opts.steps * opts.batch
   common = dict(batch=opts.batch, seed=opts.seed, horizon=horizon, draws=draws)
-  # a process's first tuner run has one-time costs beyond the batch functions' compilation (measured: 180 s against 24 s
-  # for the next seed's gradient tuner): each tuner runs once at its least size, untimed
+  # a process's first tuner run has one-time costs beyond the batch functions' compilation (docs/results.md):
+  # each tuner runs once at its least size, untimed
   tune_gradient(setup, train, g0, steps=1, lr=lr, friction_velocity=fw, fn=grad, **common)
   tune_random(setup, train, g0, budget=2 * opts.batch, sigma=opts.sigma, fn=value, **common)
   tune_cmaes(setup, train, g0, budget=3 * opts.batch, sigma=opts.sigma, popsize=3, fn=value, **common)
-  cost, t0 = {}, time.perf_counter()
-  g_grad, h_grad = tune_gradient(setup, train, g0, steps=opts.steps, lr=lr, friction_velocity=fw, fn=grad, **common)
-  cost["gradient"] = {"seconds": time.perf_counter() - t0, "evaluations": h_grad["evaluations"][-1]}
-  t0 = time.perf_counter()
-  g_rand, h_rand = tune_random(setup, train, g0, budget=budget, sigma=opts.sigma, fn=value, **common)
-  cost["random"] = {"seconds": time.perf_counter() - t0, "evaluations": h_rand["evaluations"][-1]}
-  t0 = time.perf_counter()
-  g_cma, h_cma = tune_cmaes(setup, train, g0, budget=budget, sigma=opts.sigma, popsize=popsize, fn=value, **common)
-  cost["cmaes"] = {"seconds": time.perf_counter() - t0, "evaluations": h_cma["evaluations"][-1]}
+  derivative_free = lambda b: {
+      "random": lambda: tune_random(setup, train, g0, budget=b, sigma=opts.sigma, fn=value, **common),
+      "cmaes": lambda: tune_cmaes(setup, train, g0, budget=b, sigma=opts.sigma, popsize=popsize, fn=value, **common)}
+  gains, _, cost = tuning.run_timed({
+      "gradient": lambda: tune_gradient(setup, train, g0, steps=opts.steps, lr=lr, friction_velocity=fw, fn=grad,
+                                        **common), **derivative_free(budget)})
   meta = {"mechanism": "tensegrity", "seed": opts.seed, "horizon_s": horizon, "plant": opts.plant,
           "start": opts.start, "train_scenarios": int(train.amplitude.shape[0]), "batch": opts.batch, "lr": lr,
           "steps": opts.steps, "cmaes_popsize": popsize, "sigma": opts.sigma, "friction_width_m_per_s": fw}
   doc = lambda sets, budgets: {"meta": {**meta, "budget_evaluations": budgets},
                                "held_out": {k: {"gains": {n: float(getattr(g, n)) for n in NAMES}}
                                             for k, g in sets.items()}}
-  out = {"equal_evaluations": doc({"initial": as_tuned(g0), "gradient": g_grad, "random": g_rand, "cmaes": g_cma},
+  out = {"equal_evaluations": doc({"initial": as_tuned(g0), **gains},
                                   {"gradient": budget, "random": budget, "cmaes": budget}),
          "equal_wall": None, "cost": cost}
   if wall:
-    per_candidate = cost["cmaes"]["seconds"] / (budget // opts.batch)
-    b_wall = opts.batch * max(3, int(round(cost["gradient"]["seconds"] / per_candidate)))
-    t0 = time.perf_counter()
-    g_rw, h_rw = tune_random(setup, train, g0, budget=b_wall, sigma=opts.sigma, fn=value, **common)
-    cost["random_wall"] = {"seconds": time.perf_counter() - t0, "evaluations": h_rw["evaluations"][-1]}
-    t0 = time.perf_counter()
-    g_cw, h_cw = tune_cmaes(setup, train, g0, budget=b_wall, sigma=opts.sigma, popsize=popsize, fn=value, **common)
-    cost["cmaes_wall"] = {"seconds": time.perf_counter() - t0, "evaluations": h_cw["evaluations"][-1]}
-    out["equal_wall"] = doc({"initial": as_tuned(g0), "gradient": g_grad, "random": g_rw, "cmaes": g_cw},
+    b_wall = tuning.equal_wall_budget(cost, budget, opts.batch)
+    walled, _, wall_cost = tuning.run_timed(derivative_free(b_wall))
+    cost.update({f"{k}_wall": v for k, v in wall_cost.items()})
+    out["equal_wall"] = doc({"initial": as_tuned(g0), "gradient": gains["gradient"], **walled},
                             {"gradient": budget, "random": b_wall, "cmaes": b_wall})
   return out
 

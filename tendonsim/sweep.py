@@ -1,7 +1,7 @@
 """Chunked, resumable, sharded sweeps of a per-scenario metric function over a scenario batch.
 
 A sweep is `fn(scenario) -> {name: scalar}` mapped over a scenario batch (a
-pytree with a leading axis N plus an `in_axes` pytree, STYLE.md §4). `run`
+pytree with a leading axis N plus an `in_axes` pytree, as `jax.vmap` takes them). `run`
 vmaps and jits `fn` once, feeds it fixed-size chunks sharded over every
 device, saves each finished chunk atomically so that an interrupted sweep
 resumes where it stopped, and returns the rows as NumPy arrays. Rows are

@@ -240,3 +240,25 @@ class TuneOptions:
   friction_width: float | None = None  # tensegrity: friction-sign width of the smoothed plant, m/s (0: the plant)
   perturbed: bool = False  # tensegrity: each scenario's plant drawn within the sysid intervals
   supported: bool = False  # gripper: the set-up keeps holding the object after the grasp (default: let go)
+
+
+def timed(run: Callable[[], tuple]) -> tuple:
+  """run() -> (gains, history) of one tuner; returns (gains, history, its cost: wall seconds and evaluations)."""
+  t0 = time.perf_counter()
+  gains, history = run()
+  return gains, history, {"seconds": time.perf_counter() - t0, "evaluations": history["evaluations"][-1]}
+
+
+def run_timed(runs: dict) -> tuple[dict, dict, dict]:
+  """Each tuner of {name: run} once, timed (`timed`), in order -> ({name: gains}, {name: history}, {name: cost})."""
+  gains, histories, cost = {}, {}, {}
+  for name, run in runs.items():
+    gains[name], histories[name], cost[name] = timed(run)
+  return gains, histories, cost
+
+
+def equal_wall_budget(cost: dict, budget: int, batch: int) -> int:
+  """The evaluations a derivative-free tuner affords in the gradient tuner's wall time: CMA-ES's seconds per
+  minibatch of `cost` scale the gradient's seconds; at least 3 minibatches."""
+  per_candidate = cost["cmaes"]["seconds"] / (budget // batch)
+  return batch * max(3, int(round(cost["gradient"]["seconds"] / per_candidate)))

@@ -48,3 +48,14 @@ def test_evolve_spends_the_budget_and_never_loses_the_incumbent():
   assert loss(z, None) == hist["incumbent_loss"][-1] <= loss(np.zeros(2), None)
   with pytest.raises(ValueError, match="population"):
     tuning.generations(40, 4, 1)
+
+
+def test_timed_runs_keep_their_order_and_the_equal_wall_budget_scales_cmaes_to_the_gradient():
+  from tendonsim import tuning
+  hist = lambda n: {"evaluations": [n // 2, n]}
+  gains, histories, cost = tuning.run_timed({"gradient": lambda: ("g", hist(16)), "cmaes": lambda: ("c", hist(32))})
+  assert list(gains) == ["gradient", "cmaes"] and gains["cmaes"] == "c" and cost["cmaes"]["evaluations"] == 32
+  assert all(c["seconds"] >= 0 for c in cost.values()) and histories["gradient"]["evaluations"][-1] == 16
+  # CMA-ES took 4 s for 4 minibatches of 8: 1 s each; the gradient's 10 s buy 10 minibatches
+  assert tuning.equal_wall_budget({"gradient": {"seconds": 10.0}, "cmaes": {"seconds": 4.0}}, 32, 8) == 80
+  assert tuning.equal_wall_budget({"gradient": {"seconds": 0.1}, "cmaes": {"seconds": 4.0}}, 32, 8) == 24
