@@ -7,6 +7,6 @@ base = gsweep.base_params(params.design())
 m, horizon = model.put_model(base), 0.4  # s: a 0.2 s grasp, then 0.2 s held (`tendonsim tune` runs 2.5 s)
 train = gsweep.scenarios(jax.random.PRNGKey(0), 4, base, horizon)
 g0 = tune.design_gains(base)
-gains, history = tune.tune_gradient(base, m, train, g0, steps=3, batch=2, lr=0.25, seed=0, horizon_s=horizon)
+gains, history = tune.tune_gradient(tune.Problem(base, m, train, horizon), g0, tune.GradientRun(steps=3, batch=2))
 print(f"design {tune.as_dict(g0)} -> tuned {tune.as_dict(gains)}; minibatch loss before each step: "
       + ", ".join(f"{v:.4f}" for v in history["loss"]))

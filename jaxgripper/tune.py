@@ -52,7 +52,9 @@ docs/results.md.
 """
 
 
+import dataclasses
 import time
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -258,34 +260,86 @@ def _take(scen: gscen.Scenario, idx) -> gscen.Scenario:
   return jax.tree_util.tree_map(lambda x: x[idx], scen)
 
 
+LR = 0.25  # Adam's learning rate on the log-gains
+POPULATION = 4  # the random search's incumbent + candidates per generation
+STARTS = 4  # `study`'s screened starts of the gradient tuner
+
+
+@dataclasses.dataclass(frozen=True)
+class Problem:
+  """What a tuner runs on: the base set and its MJX model, the training scenarios, their horizon, whether the
+  object is let go, and the scenarios' plants (`training_draws`, row i the plant of scenario i; None: the
+  parameter set), the controller keeping p_base."""
+
+  p_base: GripperParams
+  m: Any
+  train: gscen.Scenario
+  horizon_s: float
+  release: bool = True
+  draws: uncertainty.Draw | None = None
+
+  def rows(self, z, idx) -> dict:
+    """`batch_rows` at log-gains z on the training rows idx."""
+    return batch_rows(z, self.p_base, self.m, _take(self.train, idx), self.horizon_s, self.release,
+                      _take(self.draws, idx))
+
+
+@dataclasses.dataclass(frozen=True)
+class GradientRun:
+  """The gradient tuner's options (`tune_gradient`)."""
+
+  steps: int  # minibatch evaluations in all, the screened starts' included
+  batch: int  # training scenarios per minibatch
+  lr: float = LR
+  seed: int = 0  # of the minibatches and the starts
+  outlier: float = 10.0  # `tendonsim.tuning.robust_mean`'s median factor
+  starts: int = 0  # Latin-hypercube starts screened on the first minibatch (`screen`)
+
+
+@dataclasses.dataclass(frozen=True)
+class RandomRun:
+  """The random search's options (`tune_random`)."""
+
+  budget: int  # closed-loop evaluations, a multiple of batch
+  batch: int
+  seed: int = 0
+  population: int = POPULATION
+  sigma: float = 0.5  # initial step in log-gain space
+
+
+@dataclasses.dataclass(frozen=True)
+class CmaesRun:
+  """CMA-ES's options (`tune_cmaes`)."""
+
+  budget: int  # closed-loop evaluations, a multiple of batch, >= 3 candidates
+  batch: int
+  seed: int = 0
+  popsize: int | None = None  # None: pycma's 4 + 3 ln(gains)
+  sigma: float = 0.5
+
+
 START_BOX = float(np.log(10.0))  # half-width of the starts' box in log-gain space: each gain / 10 ... x 10
 
 
-def screen(p_base: GripperParams, m, b: gscen.Scenario, z0: jax.Array, starts: int, seed: int,
-           horizon_s: float, half_width: float = START_BOX, release: bool = True, draws=None
+def screen(problem: Problem, idx, z0: jax.Array, starts: int, seed: int, half_width: float = START_BOX
            ) -> tuple[jax.Array, dict]:
   """The start of the descent: z0 and `starts` Latin-hypercube points around it (`tendonsim.starts`), each
-  evaluated on the minibatch b (on its plants `draws`); the lowest mean loss wins. Costs (starts + 1) x batch evaluations.
+  evaluated on the minibatch of training rows idx; the lowest mean loss wins. Costs (starts + 1) x batch evaluations.
   Returns (log-gains, {"log_gains": candidates, "loss": their minibatch losses, "evaluations": cumulative
   evaluations after each, "best": index})."""
   cands = np.concatenate([np.asarray(z0)[None], latin_hypercube(np.random.default_rng(seed + 2), starts,
                                                                 np.asarray(z0), half_width)])
-  cands = np.stack([project(c, p_base) for c in cands])
-  losses = [_batch_loss(batch_rows(jnp.asarray(c), p_base, m, b, horizon_s, release, draws)) for c in cands]
+  cands = np.stack([project(c, problem.p_base) for c in cands])
+  losses = [_batch_loss(problem.rows(jnp.asarray(c), idx)) for c in cands]
   best = int(np.argmin(losses))
-  evals = [(i + 1) * b.force.shape[0] for i in range(len(cands))]
+  evals = [(i + 1) * len(idx) for i in range(len(cands))]
   return jnp.asarray(cands[best]), {"log_gains": cands.tolist(), "loss": losses, "evaluations": evals, "best": best}
 
 
-def tune_gradient(p_base: GripperParams, m, train: gscen.Scenario, gains0: Gains, *, steps: int, batch: int,
-                  lr: float, seed: int, horizon_s: float, outlier: float = 10.0, starts: int = 0, progress=None,
-                  release: bool = True, draws: uncertainty.Draw | None = None):
-  """Adam on the log-gains, minibatches of `batch` training scenarios: (gains, history).
+def tune_gradient(problem: Problem, gains0: Gains, run: GradientRun, progress=None):
+  """Adam on the log-gains, minibatches of `run.batch` training scenarios: (gains, history).
 
-  draws: the training scenarios' plants (`training_draws`, row i the plant of scenario i; None: the parameter
-  set), the controller keeping p_base.
-
-  `steps` minibatch evaluations in all: with starts > 0 the first (starts + 1)
+  `run.steps` minibatch evaluations in all: with starts > 0 the first (starts + 1)
   of them screen the initial gains and `starts` Latin-hypercube points (a
   factor 10 either way per gain, `screen`) on one minibatch and the descent
   begins at the best; the remaining steps are Adam steps. Each Adam step costs
@@ -299,22 +353,23 @@ def tune_gradient(p_base: GripperParams, m, train: gscen.Scenario, gains0: Gains
   minibatch loss at the gains before each step, rows used, seconds,
   log-gains, and the screening ("screen") when starts > 0.
   """
+  starts, steps, pb = run.starts, run.steps, problem.p_base
   if starts < 0 or (starts > 0 and steps < starts + 2):
     raise ValueError(f"starts: {starts} screened starts need steps >= starts + 2 (one Adam step), got {steps}")
-  n = train.force.shape[0]
-  batches = minibatches(n, batch, steps - starts if starts else steps, seed)
-  z, spent, screened = jnp.asarray(np.asarray(project(to_log(gains0), p_base))), 0, None  # not weak-typed: the
+  n = problem.train.force.shape[0]
+  batches = minibatches(n, run.batch, steps - starts if starts else steps, run.seed)
+  z, spent, screened = jnp.asarray(np.asarray(project(to_log(gains0), pb))), 0, None  # not weak-typed: the
   # steps after the first (strong) reuse the first step's compilation
   if starts:
-    z, screened = screen(p_base, m, _take(train, batches[0]), z, starts, seed, horizon_s, release=release,
-                         draws=_take(draws, batches[0]))
-    batches, spent = batches[1:], (starts + 1) * batch
+    z, screened = screen(problem, batches[0], z, starts, run.seed)
+    batches, spent = batches[1:], (starts + 1) * run.batch
 
   def value_and_grads(z, idx):
-    v, g = batch_value_and_grad(z, p_base, m, _take(train, idx), horizon_s, release, _take(draws, idx))
+    v, g = batch_value_and_grad(z, pb, problem.m, _take(problem.train, idx), problem.horizon_s, problem.release,
+                                _take(problem.draws, idx))
     return v, jnp.isfinite(v), g
-  tx = optax.chain(tuning.robust_mean(median_factor=outlier), optax.adam(lr))
-  z, hist = tuning.descend(value_and_grads, z, batches, tx, project=lambda z: project(z, p_base), spent=spent,
+  tx = optax.chain(tuning.robust_mean(median_factor=run.outlier), optax.adam(run.lr))
+  z, hist = tuning.descend(value_and_grads, z, batches, tx, project=lambda z: project(z, pb), spent=spent,
                            progress=progress)
   if screened is not None:
     hist["screen"] = screened
@@ -331,9 +386,7 @@ def _batch_loss(rows: dict) -> float:
 generations = tuning.generations
 
 
-def tune_random(p_base: GripperParams, m, train: gscen.Scenario, gains0: Gains, *, budget: int, batch: int,
-                seed: int, horizon_s: float, population: int = 4, sigma: float = 0.5, progress=None,
-                release: bool = True, draws: uncertainty.Draw | None = None):
+def tune_random(problem: Problem, gains0: Gains, run: RandomRun, progress=None):
   """Derivative-free baseline: a (1+lambda) evolution strategy on the log-gains: (gains, history).
 
   Each generation draws a fresh minibatch of `batch` training scenarios and
@@ -343,39 +396,35 @@ def tune_random(p_base: GripperParams, m, train: gscen.Scenario, gains0: Gains, 
   candidate won and shrinks by 0.7 otherwise (a 1/5-success-style rule).
   Every candidate costs `batch` evaluations; `budget` (a multiple of `batch`)
   is spent exactly. history: cumulative evaluations and the loss of each
-  candidate, and the incumbent after each generation. draws: as `tune_gradient`'s.
+  candidate, and the incumbent after each generation.
   """
-  sizes = generations(budget, batch, population)
-  rng = np.random.default_rng(seed + 1)
-  batches = minibatches(train.force.shape[0], batch, len(sizes), seed)
-  loss = lambda c, idx: _batch_loss(batch_rows(jnp.asarray(c), p_base, m, _take(train, idx), horizon_s, release,
-                                               _take(draws, idx)))
-  z, hist = tuning.evolve(loss, to_log(gains0), sizes, batches, rng, sigma=sigma,
-                          project=lambda z: project(z, p_base), progress=progress)
+  sizes = generations(run.budget, run.batch, run.population)
+  rng = np.random.default_rng(run.seed + 1)
+  batches = minibatches(problem.train.force.shape[0], run.batch, len(sizes), run.seed)
+  loss = lambda c, idx: _batch_loss(problem.rows(jnp.asarray(c), idx))
+  z, hist = tuning.evolve(loss, to_log(gains0), sizes, batches, rng, sigma=run.sigma,
+                          project=lambda z: project(z, problem.p_base), progress=progress)
   return from_log(jnp.asarray(z)), hist
 
 
-def tune_cmaes(p_base: GripperParams, m, train: gscen.Scenario, gains0: Gains, *, budget: int, batch: int,
-               seed: int, horizon_s: float, popsize: int | None = None, sigma: float = 0.5, progress=None,
-               release: bool = True, draws: uncertainty.Draw | None = None):
+def tune_cmaes(problem: Problem, gains0: Gains, run: CmaesRun, progress=None):
   """CMA-ES on the log-gains (`tendonsim.tuning.cmaes`, pycma): (gains, history).
 
   Each generation draws a fresh minibatch of `batch` training scenarios and evaluates on it popsize candidates
   (pycma's 7 for three gains unless given; the last generation takes the rest of the budget); log Kp1 is bounded
   at log `kp1_max` by pycma's boundary handling. `budget` (a multiple of `batch`, >= 3 candidates) is spent
-  exactly. The gains returned are the distribution's final mean. draws: as `tune_gradient`'s.
+  exactly. The gains returned are the distribution's final mean.
   """
-  popsize = tuning.cma_popsize(len(NAMES)) if popsize is None else popsize
-  sizes = tuning.cma_generations(budget, batch, popsize)
-  batches = minibatches(train.force.shape[0], batch, len(sizes), seed + 3)
-  loss = lambda c, idx: _batch_loss(batch_rows(jnp.asarray(c), p_base, m, _take(train, idx), horizon_s, release,
-                                               _take(draws, idx)))
-  upper = [float(np.log(kp1_max(p_base))), np.inf, np.inf]
-  z0 = np.asarray(project(to_log(gains0), p_base))
+  popsize = tuning.cma_popsize(len(NAMES)) if run.popsize is None else run.popsize
+  sizes = tuning.cma_generations(run.budget, run.batch, popsize)
+  batches = minibatches(problem.train.force.shape[0], run.batch, len(sizes), run.seed + 3)
+  loss = lambda c, idx: _batch_loss(problem.rows(jnp.asarray(c), idx))
+  upper = [float(np.log(kp1_max(problem.p_base))), np.inf, np.inf]
+  z0 = np.asarray(project(to_log(gains0), problem.p_base))
   z0 = np.minimum(z0, np.asarray(upper) - 1e-9)  # pycma asks for a start inside its bounds
-  z, hist = tuning.cmaes(loss, z0, sizes, batches, sigma=sigma, seed=seed, bounds=([-np.inf] * 3, upper),
+  z, hist = tuning.cmaes(loss, z0, sizes, batches, sigma=run.sigma, seed=run.seed, bounds=([-np.inf] * 3, upper),
                          progress=progress)
-  return from_log(jnp.asarray(project(np.asarray(z), p_base))), hist
+  return from_log(jnp.asarray(project(np.asarray(z), problem.p_base))), hist
 
 
 def evaluate_rows(p_base: GripperParams, m, scen: gscen.Scenario, gains: Gains, horizon_s: float,
@@ -415,9 +464,6 @@ def evaluate(p_base: GripperParams, m, held_out: gscen.Scenario, gains: Gains, h
 
 
 HORIZON_S = 2.5  # s: 1.25 s grasp, 1.25 s hold
-LR = 0.25
-POPULATION = 4
-STARTS = 4
 GAIN_SETS = ("initial", "gradient", "random", "cmaes")
 DEFAULT_SET = "random"  # the set `tendonsim evaluate --controller NAME=tune.json` takes (meta.default_set): the
 # (1+lambda) search, at least as good as the gradient tuner on held-out uncertain plants at less than half its cost
@@ -453,21 +499,17 @@ def study(p: GripperParams, opts: tuning.TuneOptions, progress=None) -> dict:
   budget = opts.steps * opts.batch
   wall, t0 = {}, time.perf_counter()
   bar, cb = _bar(progress, opts.steps - (starts + 1 if starts else 0), "gradient tuning")
-  g_grad, h_grad = tune_gradient(base, m, train, g0, steps=opts.steps, batch=opts.batch, lr=lr, seed=opts.seed,
-                                 horizon_s=horizon, starts=starts, progress=cb, release=release,
-                                 draws=train_draws)
+  problem = Problem(base, m, train, horizon, release, train_draws)
+  g_grad, h_grad = tune_gradient(problem, g0, GradientRun(opts.steps, opts.batch, lr, opts.seed, starts=starts), cb)
   bar.close()
   wall["gradient_s"], t0 = time.perf_counter() - t0, time.perf_counter()
   bar, cb = _bar(progress, len(generations(budget, opts.batch, population)), "random search")
-  g_rand, h_rand = tune_random(base, m, train, g0, budget=budget, batch=opts.batch, seed=opts.seed,
-                               horizon_s=horizon, population=population, sigma=opts.sigma, progress=cb,
-                               release=release, draws=train_draws)
+  g_rand, h_rand = tune_random(problem, g0, RandomRun(budget, opts.batch, opts.seed, population, opts.sigma), cb)
   bar.close()
   wall["random_s"], t0 = time.perf_counter() - t0, time.perf_counter()
   popsize = tuning.cma_popsize(len(NAMES)) if opts.popsize is None else opts.popsize
   bar, cb = _bar(progress, len(tuning.cma_generations(budget, opts.batch, popsize)), "CMA-ES")
-  g_cma, h_cma = tune_cmaes(base, m, train, g0, budget=budget, batch=opts.batch, seed=opts.seed, horizon_s=horizon,
-                            popsize=popsize, sigma=opts.sigma, progress=cb, release=release, draws=train_draws)
+  g_cma, h_cma = tune_cmaes(problem, g0, CmaesRun(budget, opts.batch, opts.seed, popsize, opts.sigma), cb)
   bar.close()
   wall["cmaes_s"], t0 = time.perf_counter() - t0, time.perf_counter()
   gains = {"initial": g0, "gradient": g_grad, "random": g_rand, "cmaes": g_cma}
@@ -517,17 +559,17 @@ def compare(p: GripperParams, opts: tuning.TuneOptions, *, wall: bool = True, pr
   jax.block_until_ready(batch_rows(z0, base, m, _take(train, first), horizon, release, _take(draws, first)))
   jax.block_until_ready(batch_value_and_grad(z0, base, m, _take(train, first), horizon, release,
                                              _take(draws, first)))
-  common = dict(batch=opts.batch, seed=opts.seed, horizon_s=horizon, release=release, draws=draws)
+  problem, b, seed = Problem(base, m, train, horizon, release, draws), opts.batch, opts.seed
   # a process's first tuner run has one-time costs beyond the batch functions' compilation (docs/results.md):
   # each tuner runs once at its least size, untimed
-  tune_gradient(base, m, train, g0, steps=starts + 2 if starts else 1, lr=lr, starts=starts, **common)
-  tune_random(base, m, train, g0, budget=2 * opts.batch, population=2, sigma=opts.sigma, **common)
-  tune_cmaes(base, m, train, g0, budget=3 * opts.batch, popsize=3, sigma=opts.sigma, **common)
-  derivative_free = lambda b: {
-      "random": lambda: tune_random(base, m, train, g0, budget=b, population=population, sigma=opts.sigma, **common),
-      "cmaes": lambda: tune_cmaes(base, m, train, g0, budget=b, popsize=popsize, sigma=opts.sigma, **common)}
+  tune_gradient(problem, g0, GradientRun(starts + 2 if starts else 1, b, lr, seed, starts=starts))
+  tune_random(problem, g0, RandomRun(2 * b, b, seed, 2, opts.sigma))
+  tune_cmaes(problem, g0, CmaesRun(3 * b, b, seed, 3, opts.sigma))
+  derivative_free = lambda n: {
+      "random": lambda: tune_random(problem, g0, RandomRun(n, b, seed, population, opts.sigma)),
+      "cmaes": lambda: tune_cmaes(problem, g0, CmaesRun(n, b, seed, popsize, opts.sigma))}
   gains, _, cost = tuning.run_timed({
-      "gradient": lambda: tune_gradient(base, m, train, g0, steps=opts.steps, lr=lr, starts=starts, **common),
+      "gradient": lambda: tune_gradient(problem, g0, GradientRun(opts.steps, b, lr, seed, starts=starts)),
       **derivative_free(budget)})
   meta = {"mechanism": "gripper", "seed": opts.seed, "horizon_s": horizon, "release": release, "plant": opts.plant,
           "train": opts.train, "batch": opts.batch, "steps": opts.steps, "lr": lr, "starts": starts,

@@ -13,6 +13,8 @@ Each function is pure and jit-able; `t1` and `t2` are the entry points the
 command line jits.
 """
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 from flax import struct
@@ -115,8 +117,17 @@ def t2_horizon(freqs, settle: float = 1.0) -> float:
   return settle + max(1.0 / min(float(f) for f in freqs), 2.0)
 
 
-def t2_magnitude(p: JointParams, m, key, freqs, horizon: float, amplitude: float = 0.001,
-                 pretension: float = 2.0, extension: float = 0.100, settle: float = 1.0):
+@dataclasses.dataclass(frozen=True)
+class T2Drive:
+  """How T2 drives the joint: two motors pulling and releasing antagonistically (paper §3.2)."""
+
+  amplitude: float = 0.001  # m of slider motion; the paper gives none: 1 mm keeps the ~0.7 N tension swing inside
+  pretension: float = 2.0  # N, the paper's
+  extension: float = 0.100  # m, the tip extended 100 mm (paper)
+  settle: float = 1.0  # s before the cycles that are fitted
+
+
+def t2_magnitude(p: JointParams, m, key, freqs, horizon: float, drive: T2Drive = T2Drive()):
   """Tip displacement amplitude (m) at each frequency in `freqs` (traced array).
 
   horizon (static) sets the run length. Each frequency draws its EM noise from
@@ -126,10 +137,11 @@ def t2_magnitude(p: JointParams, m, key, freqs, horizon: float, amplitude: float
   dt = p.timestep
   n = int(round(horizon / dt))
   t = dt * jnp.arange(1, n + 1)
-  eq = statics.pretension(p, pretension)
+  amplitude, settle = drive.amplitude, drive.settle
+  eq = statics.pretension(p, drive.pretension)
   m = model.apply_params(m, p)
   d0 = model.make_data(p, m, eq.B_o, eq.rotvec, eq.motor_pos)
-  D_tip = geometry.D_holder(p, extension)
+  D_tip = geometry.D_holder(p, drive.extension)
 
   def observe(p, d, ts):
     k = model.kinematics(d)
@@ -161,8 +173,8 @@ def t2(p: JointParams, m, key, freqs=T2_FREQS, amplitude: float = 0.001, pretens
   1 mm keeps the tension swing (~0.7 N) inside the 2 N pretension. freqs is
   static (it sets the horizon); the lowest is the 0 dB reference.
   """
-  mag, tmin, bad = t2_magnitude(p, m, key, jnp.asarray(freqs), t2_horizon(freqs, settle), amplitude,
-                                pretension, extension, settle)
+  mag, tmin, bad = t2_magnitude(p, m, key, jnp.asarray(freqs), t2_horizon(freqs, settle),
+                                T2Drive(amplitude, pretension, extension, settle))
   return t2_result(jnp.asarray(freqs), mag, tmin, bad)
 
 

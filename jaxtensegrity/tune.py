@@ -162,61 +162,109 @@ def loss_fn(setup: control.ControlSetup, horizon, *, perturb_names=()):
                                                       draw=sd[1]), in_axes=(None, 0)))
 
 
-def tune_gradient(setup: control.ControlSetup, train, gains0, *, steps, batch, lr, seed, horizon,
-                  clip: float = 1e3, friction_velocity: float = GRADIENT_FRICTION_VELOCITY, perturb_names=(),
-                  progress=None, mode: str = "forward", draws: uncertainty.Draw | None = None, fn=None):
-  """Adam on the log-gains over `steps` random minibatches of `batch` training scenarios (`tendonsim.tuning.descend`,
-  per-scenario gradients of norm >= clip dropped), the gradient taken through `smoothed_setup(setup,
-  friction_velocity)` (0: through the plant itself), by `mode` (`value_and_grad`). draws: the training scenarios'
-  plants (row i: scenario i's; None: setup.plant), the controller keeping setup's model. fn: `gradient_fn` of the
-  same arguments, built once for several runs. Returns (gains, history)."""
-  per = fn or gradient_fn(setup, horizon, friction_velocity=friction_velocity, perturb_names=perturb_names, mode=mode)
+HORIZON = 8.0  # s per tuning scenario: two targets of 4 s
+LR = 0.1  # Adam's learning rate on the log-gains
+
+
+@dataclasses.dataclass(frozen=True)
+class Problem:
+  """What a tuner runs on: the loop, the training scenarios and their horizon, the scenarios' plants (`plant_draws`,
+  row i the plant of scenario i; None: setup.plant, the controller keeping setup's model) and the parameters the
+  scenarios perturb."""
+
+  setup: control.ControlSetup
+  train: scenarios.Scenario
+  horizon: float = HORIZON
+  draws: uncertainty.Draw | None = None
+  perturb_names: tuple = ()
+
+  def rows(self, idx) -> tuple:
+    """(scenarios, draws) of the training rows idx, as `gradient_fn` and `loss_fn` take them."""
+    return _batch(self.train, idx), _batch(self.draws, idx)
+
+
+@dataclasses.dataclass(frozen=True)
+class GradientRun:
+  """The gradient tuner's options (`tune_gradient`)."""
+
+  steps: int  # Adam steps, one minibatch each
+  batch: int  # training scenarios per minibatch
+  lr: float = LR
+  seed: int = 0  # of the minibatches
+  clip: float = 1e3  # per-scenario gradients of norm >= clip are dropped (`tendonsim.tuning.robust_mean`)
+  friction_velocity: float = GRADIENT_FRICTION_VELOCITY  # m/s, the smoothed plant's friction width (0: the plant's)
+  mode: str = "forward"  # `value_and_grad`'s mode
+
+
+@dataclasses.dataclass(frozen=True)
+class RandomRun:
+  """The (1+1) evolution strategy's options (`tune_random`)."""
+
+  budget: int  # closed-loop evaluations, spent in whole minibatches
+  batch: int
+  seed: int = 0
+  sigma: float = 0.5  # initial step in log-gain space
+
+
+@dataclasses.dataclass(frozen=True)
+class CmaesRun:
+  """CMA-ES's options (`tune_cmaes`)."""
+
+  budget: int  # closed-loop evaluations, whole minibatches, >= 3 candidates
+  batch: int
+  seed: int = 0
+  sigma: float = 0.5
+  popsize: int | None = None  # None: pycma's 4 + 3 ln(gains)
+
+
+def tune_gradient(problem: Problem, gains0, run: GradientRun, progress=None, fn=None):
+  """Adam on the log-gains over `run.steps` random minibatches of `run.batch` training scenarios
+  (`tendonsim.tuning.descend`, per-scenario gradients of norm >= run.clip dropped), the gradient taken through
+  `smoothed_setup(setup, run.friction_velocity)` (0: through the plant itself), by `run.mode` (`value_and_grad`).
+  fn: `gradient_fn` of the same arguments, built once for several runs. Returns (gains, history)."""
+  per = fn or gradient_fn(problem.setup, problem.horizon, friction_velocity=run.friction_velocity,
+                          perturb_names=problem.perturb_names, mode=run.mode)
 
   def value_and_grads(z, idx):
-    (loss, ok), g = per(z, (_batch(train, idx), _batch(draws, idx)))
+    (loss, ok), g = per(z, problem.rows(idx))
     return loss, ok, g
-  rng = np.random.default_rng(seed)
-  n = train.amplitude.shape[0]
-  batches = [rng.choice(n, batch, replace=False) for _ in range(steps)]
-  tx = optax.chain(tuning.robust_mean(max_norm=clip), optax.adam(lr))
+  rng = np.random.default_rng(run.seed)
+  n = problem.train.amplitude.shape[0]
+  batches = [rng.choice(n, run.batch, replace=False) for _ in range(run.steps)]
+  tx = optax.chain(tuning.robust_mean(max_norm=run.clip), optax.adam(run.lr))
   z0 = jnp.asarray(np.asarray(to_log(gains0)))  # not weak-typed: every step reuses the first step's compilation
   z, hist = tuning.descend(value_and_grads, z0, batches, tx, progress=progress)
   return from_log(z), hist
 
 
-def tune_random(setup: control.ControlSetup, train, gains0, *, budget, batch, seed, horizon,
-                sigma: float = 0.5, perturb_names=(), progress=None, draws: uncertainty.Draw | None = None,
-                fn=None):
+def tune_random(problem: Problem, gains0, run: RandomRun, progress=None, fn=None):
   """(1+1) evolution strategy in log-gain space on the plant itself (`tendonsim.tuning.evolve` with generations
   of two): each generation evaluates the incumbent and one candidate on the same fresh random minibatch (2 x
-  `batch` evaluations; `budget` is spent in whole minibatches). draws, fn (`loss_fn`): as `tune_gradient`'s.
+  `batch` evaluations; `budget` is spent in whole minibatches). fn (`loss_fn`): as `tune_gradient`'s.
   Returns (gains, history)."""
-  run = fn or loss_fn(setup, horizon, perturb_names=perturb_names)
-  rng = np.random.default_rng(seed + 1)  # draws the minibatches and the candidates, in turn
-  n = train.amplitude.shape[0]
-  sizes = tuning.generations(budget - budget % batch, batch, 2)
-  batches = (rng.choice(n, batch, replace=False) for _ in sizes)  # lazily: each before its candidates
-  z, hist = tuning.evolve(lambda z, idx: _mean_ok(*run(jnp.asarray(z), (_batch(train, idx), _batch(draws, idx)))),
-                          to_log(gains0), sizes, batches, rng, sigma=sigma, progress=progress)
+  loss = fn or loss_fn(problem.setup, problem.horizon, perturb_names=problem.perturb_names)
+  rng = np.random.default_rng(run.seed + 1)  # draws the minibatches and the candidates, in turn
+  n = problem.train.amplitude.shape[0]
+  sizes = tuning.generations(run.budget - run.budget % run.batch, run.batch, 2)
+  batches = (rng.choice(n, run.batch, replace=False) for _ in sizes)  # lazily: each before its candidates
+  z, hist = tuning.evolve(lambda z, idx: _mean_ok(*loss(jnp.asarray(z), problem.rows(idx))),
+                          to_log(gains0), sizes, batches, rng, sigma=run.sigma, progress=progress)
   return from_log(jnp.asarray(z)), hist
 
 
-def tune_cmaes(setup: control.ControlSetup, train, gains0, *, budget, batch, seed, horizon, sigma: float = 0.5,
-               popsize: int | None = None, perturb_names=(), progress=None, draws: uncertainty.Draw | None = None,
-               fn=None):
+def tune_cmaes(problem: Problem, gains0, run: CmaesRun, progress=None, fn=None):
   """CMA-ES in log-gain space on the plant itself (`tendonsim.tuning.cmaes`, pycma; popsize candidates a
   generation, pycma's 8 for four gains unless given), every candidate of a generation on the same fresh random
   minibatch of `batch` scenarios, its loss the mean over the minibatch's ok rows; `budget` (whole minibatches, >= 3
-  candidates) spent exactly. draws, fn (`loss_fn`): as `tune_gradient`'s. Returns (the final mean as gains,
-  history)."""
-  run = fn or loss_fn(setup, horizon, perturb_names=perturb_names)
-  popsize = tuning.cma_popsize(len(NAMES)) if popsize is None else popsize
-  sizes = tuning.cma_generations(budget - budget % batch, batch, popsize)
-  rng = np.random.default_rng(seed + 3)
-  n = train.amplitude.shape[0]
-  batches = (rng.choice(n, batch, replace=False) for _ in sizes)
-  z, hist = tuning.cmaes(lambda z, idx: _mean_ok(*run(jnp.asarray(z), (_batch(train, idx), _batch(draws, idx)))),
-                         np.asarray(to_log(gains0)), sizes, batches, sigma=sigma, seed=seed, progress=progress)
+  candidates) spent exactly. fn (`loss_fn`): as `tune_gradient`'s. Returns (the final mean as gains, history)."""
+  loss = fn or loss_fn(problem.setup, problem.horizon, perturb_names=problem.perturb_names)
+  popsize = tuning.cma_popsize(len(NAMES)) if run.popsize is None else run.popsize
+  sizes = tuning.cma_generations(run.budget - run.budget % run.batch, run.batch, popsize)
+  rng = np.random.default_rng(run.seed + 3)
+  n = problem.train.amplitude.shape[0]
+  batches = (rng.choice(n, run.batch, replace=False) for _ in sizes)
+  z, hist = tuning.cmaes(lambda z, idx: _mean_ok(*loss(jnp.asarray(z), problem.rows(idx))),
+                         np.asarray(to_log(gains0)), sizes, batches, sigma=run.sigma, seed=run.seed, progress=progress)
   return from_log(jnp.asarray(z)), hist
 
 
@@ -241,9 +289,7 @@ def held_out_sets(g0, g_grad, g_rand, g_default, g_cma=None) -> list:
           ("default", g_default)]  # for a default start too: it differs from the start by kp's floor
 
 
-HORIZON = 8.0  # s per tuning scenario: two targets of 4 s
 DEFAULT_SET = "gradient"  # the tuner whose set `tendonsim evaluate --controller NAME=tune.json` takes (meta.default_set)
-LR = 0.1
 
 
 def uncertain_loop(setup: control.ControlSetup, plant: str) -> control.ControlSetup:
@@ -309,23 +355,20 @@ def study(setup: control.ControlSetup, opts: tuning.TuneOptions, *, perturb_name
   held_draws = plant_draws(jax.random.PRNGKey(85_000 + opts.seed), setup, opts.held_out, opts.plant)
   t0 = time.perf_counter()
   bar, cb = _bar(progress, opts.steps, "gradient tuning", "step")
-  g_grad, h_grad = tune_gradient(setup, train, g0, steps=opts.steps, batch=opts.batch, lr=lr, seed=opts.seed,
-                                 horizon=horizon, friction_velocity=fw, perturb_names=names, progress=cb,
-                                 draws=train_draws)
+  problem = Problem(setup, train, horizon, train_draws, names)
+  g_grad, h_grad = tune_gradient(problem, g0, GradientRun(opts.steps, opts.batch, lr, opts.seed, friction_velocity=fw),
+                                 cb)
   bar.close()
   t_grad, t0 = time.perf_counter() - t0, time.perf_counter()
   budget = opts.steps * opts.batch
   bar, cb = _bar(progress, budget // (2 * opts.batch), "random search", "candidate")
   fn = loss_fn(setup, horizon, perturb_names=names)
-  g_rand, h_rand = tune_random(setup, train, g0, budget=budget, batch=opts.batch, seed=opts.seed, horizon=horizon,
-                               sigma=opts.sigma, perturb_names=names, progress=cb, draws=train_draws, fn=fn)
+  g_rand, h_rand = tune_random(problem, g0, RandomRun(budget, opts.batch, opts.seed, opts.sigma), cb, fn)
   bar.close()
   t_rand, t0 = time.perf_counter() - t0, time.perf_counter()
   popsize = tuning.cma_popsize(len(NAMES)) if opts.popsize is None else opts.popsize
   bar, cb = _bar(progress, len(tuning.cma_generations(budget, opts.batch, popsize)), "CMA-ES", "generation")
-  g_cma, h_cma = tune_cmaes(setup, train, g0, budget=budget, batch=opts.batch, seed=opts.seed, horizon=horizon,
-                            sigma=opts.sigma, popsize=popsize, perturb_names=names, progress=cb, draws=train_draws,
-                            fn=fn)
+  g_cma, h_cma = tune_cmaes(problem, g0, CmaesRun(budget, opts.batch, opts.seed, opts.sigma, popsize), cb, fn)
   bar.close()
   t_cma = time.perf_counter() - t0
   sets = held_out_sets(g0, g_grad, g_rand, g_default, g_cma)
@@ -385,18 +428,18 @@ def compare(setup: control.ControlSetup, opts: tuning.TuneOptions, *, wall: bool
   jax.block_until_ready(grad(z0, (_batch(train, first), _batch(draws, first))))
   jax.block_until_ready(value(z0, (_batch(train, first), _batch(draws, first))))
   budget = opts.steps * opts.batch
-  common = dict(batch=opts.batch, seed=opts.seed, horizon=horizon, draws=draws)
+  problem, b, seed = Problem(setup, train, horizon, draws), opts.batch, opts.seed
   # a process's first tuner run has one-time costs beyond the batch functions' compilation (docs/results.md):
   # each tuner runs once at its least size, untimed
-  tune_gradient(setup, train, g0, steps=1, lr=lr, friction_velocity=fw, fn=grad, **common)
-  tune_random(setup, train, g0, budget=2 * opts.batch, sigma=opts.sigma, fn=value, **common)
-  tune_cmaes(setup, train, g0, budget=3 * opts.batch, sigma=opts.sigma, popsize=3, fn=value, **common)
-  derivative_free = lambda b: {
-      "random": lambda: tune_random(setup, train, g0, budget=b, sigma=opts.sigma, fn=value, **common),
-      "cmaes": lambda: tune_cmaes(setup, train, g0, budget=b, sigma=opts.sigma, popsize=popsize, fn=value, **common)}
+  tune_gradient(problem, g0, GradientRun(1, b, lr, seed, friction_velocity=fw), fn=grad)
+  tune_random(problem, g0, RandomRun(2 * b, b, seed, opts.sigma), fn=value)
+  tune_cmaes(problem, g0, CmaesRun(3 * b, b, seed, opts.sigma, 3), fn=value)
+  derivative_free = lambda n: {
+      "random": lambda: tune_random(problem, g0, RandomRun(n, b, seed, opts.sigma), fn=value),
+      "cmaes": lambda: tune_cmaes(problem, g0, CmaesRun(n, b, seed, opts.sigma, popsize), fn=value)}
   gains, _, cost = tuning.run_timed({
-      "gradient": lambda: tune_gradient(setup, train, g0, steps=opts.steps, lr=lr, friction_velocity=fw, fn=grad,
-                                        **common), **derivative_free(budget)})
+      "gradient": lambda: tune_gradient(problem, g0, GradientRun(opts.steps, b, lr, seed, friction_velocity=fw),
+                                        fn=grad), **derivative_free(budget)})
   meta = {"mechanism": "tensegrity", "seed": opts.seed, "horizon_s": horizon, "plant": opts.plant,
           "start": opts.start, "train_scenarios": int(train.amplitude.shape[0]), "batch": opts.batch, "lr": lr,
           "steps": opts.steps, "cmaes_popsize": popsize, "sigma": opts.sigma, "friction_width_m_per_s": fw}

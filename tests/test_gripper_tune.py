@@ -65,13 +65,13 @@ def test_random_search_spends_exactly_the_budget(setup, monkeypatch):
 
   monkeypatch.setattr(tune, "batch_rows", counting)
   budget = 5 * BATCH  # population 2: generations of 2 and 3 (a lone incumbent joins the one before)
-  g, hist = tune.tune_random(base, m, scen, tune.design_gains(base), budget=budget, batch=BATCH, seed=0,
-                             horizon_s=HORIZON, population=2)
+  g, hist = tune.tune_random(tune.Problem(base, m, scen, HORIZON), tune.design_gains(base),
+                             tune.RandomRun(budget, BATCH, seed=0, population=2))
   assert sum(calls) == budget, f"closed-loop scenario evaluations: {sum(calls)} != budget {budget} ({calls})"
   assert hist["evaluations"][-1] == budget and len(hist["loss"]) == budget // BATCH
   with pytest.raises(ValueError, match="multiple of batch"):
-    tune.tune_random(base, m, scen, tune.design_gains(base), budget=budget + 1, batch=BATCH, seed=0,
-                     horizon_s=HORIZON)
+    tune.tune_random(tune.Problem(base, m, scen, HORIZON), tune.design_gains(base),
+                     tune.RandomRun(budget + 1, BATCH, seed=0))
   assert hist["incumbent_loss"] == [min(hist["loss"][:2]), min(hist["loss"][2:])], \
       "the incumbent after each generation must be that generation's best on its minibatch"
 
@@ -98,7 +98,7 @@ def test_tiny_gradient_run_lowers_the_training_loss(setup):
   # from half the design's Kp1 three steps of 0.2 end at Kp1 ~610, below `kp1_max` (1029): the bound does not
   # shape this check
   g0 = tune.design_gains(base).replace(kp1=tune.design_gains(base).kp1 / 2)
-  g, hist = tune.tune_gradient(base, m, scen, g0, steps=3, batch=BATCH, lr=0.2, seed=0, horizon_s=HORIZON)
+  g, hist = tune.tune_gradient(tune.Problem(base, m, scen, HORIZON), g0, tune.GradientRun(3, BATCH, lr=0.2, seed=0))
   assert hist["evaluations"] == [BATCH, 2 * BATCH, 3 * BATCH]
   before = _mean_loss(tune.to_log(g0), base, m, scen)
   after = _mean_loss(tune.to_log(g), base, m, scen)
@@ -114,7 +114,8 @@ def test_screened_starts_spend_their_share_of_the_budget(setup):
   step from the best of the three; the history counts 4 x BATCH evaluations in all."""
   base, m, scen = setup
   g0 = tune.design_gains(base)
-  _, hist = tune.tune_gradient(base, m, scen, g0, steps=4, batch=BATCH, lr=0.2, seed=0, horizon_s=HORIZON, starts=2)
+  _, hist = tune.tune_gradient(tune.Problem(base, m, scen, HORIZON), g0,
+                               tune.GradientRun(4, BATCH, lr=0.2, seed=0, starts=2))
   sc = hist["screen"]
   assert len(sc["loss"]) == 3 and hist["evaluations"] == [4 * BATCH], (sc["loss"], hist["evaluations"])
   assert sc["evaluations"] == [BATCH, 2 * BATCH, 3 * BATCH], sc["evaluations"]
@@ -123,7 +124,8 @@ def test_screened_starts_spend_their_share_of_the_budget(setup):
   np.testing.assert_allclose(sc["log_gains"][0], np.asarray(tune.to_log(g0)), rtol=0, atol=1e-15,
                              err_msg="the initial gains are the first screened candidate")
   with pytest.raises(ValueError, match="starts"):
-    tune.tune_gradient(base, m, scen, g0, steps=3, batch=BATCH, lr=0.2, seed=0, horizon_s=HORIZON, starts=2)
+    tune.tune_gradient(tune.Problem(base, m, scen, HORIZON), g0,
+                       tune.GradientRun(3, BATCH, lr=0.2, seed=0, starts=2))
 
 
 def test_tuners_keep_kp1_at_or_below_the_inner_loop_bound(setup):
@@ -133,9 +135,9 @@ def test_tuners_keep_kp1_at_or_below_the_inner_loop_bound(setup):
   cap = np.log(tune.kp1_max(base))
   assert tune.kp1_max(base) * float(base.r_a) * base.control_period == pytest.approx(0.25, rel=1e-12)
   g0 = tune.design_gains(base).replace(kp1=jnp.asarray(5.0 * tune.kp1_max(base)))
-  _, hg = tune.tune_gradient(base, m, scen, g0, steps=2, batch=BATCH, lr=0.2, seed=0, horizon_s=HORIZON)
-  _, hr = tune.tune_random(base, m, scen, g0, budget=4 * BATCH, batch=BATCH, seed=0, horizon_s=HORIZON,
-                           population=2, sigma=2.0)
+  _, hg = tune.tune_gradient(tune.Problem(base, m, scen, HORIZON), g0, tune.GradientRun(2, BATCH, lr=0.2, seed=0))
+  _, hr = tune.tune_random(tune.Problem(base, m, scen, HORIZON), g0,
+                           tune.RandomRun(4 * BATCH, BATCH, seed=0, population=2, sigma=2.0))
   for name, h in (("gradient", hg), ("random", hr)):
     kp1 = np.array(h["log_gains"])[:, 0]
     assert np.all(kp1 <= cap + 1e-12), f"{name}: log Kp1 {kp1} above the bound {cap:.6f}"

@@ -24,7 +24,7 @@ def test_bandwidth_of_first_order_lowpass():
 def test_t2_same_seed_same_numbers(design):
   p = protocols.t2_params(design)
   m = model.put_model(p)
-  run = jax.jit(lambda key: protocols.t2_magnitude(p, m, key, jnp.array([2.0, 9.0]), 2.0, settle=1.0))
+  run = jax.jit(lambda key: protocols.t2_magnitude(p, m, key, jnp.array([2.0, 9.0]), 2.0, protocols.T2Drive(settle=1.0)))
   a, b, c = run(jax.random.PRNGKey(3)), run(jax.random.PRNGKey(3)), run(jax.random.PRNGKey(4))
   np.testing.assert_array_equal(np.asarray(a[0]), np.asarray(b[0]), err_msg="same seed, same magnitudes")
   assert not np.array_equal(np.asarray(a[0]), np.asarray(c[0])), "another seed draws other EM noise"

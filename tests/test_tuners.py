@@ -85,18 +85,19 @@ def gripper(monkeypatch):
 @pytest.mark.parametrize("budget,batch", [(64, 8), (72, 8), (36, 4)])
 def test_gripper_cmaes_spends_its_budget_exactly(gripper, budget, batch):
   tune, base, m, train, count = gripper
-  g, hist = tune.tune_cmaes(base, m, train, tune.design_gains(base), budget=budget, batch=batch, seed=0,
-                            horizon_s=2.5)
+  g, hist = tune.tune_cmaes(tune.Problem(base, m, train, 2.5), tune.design_gains(base),
+                            tune.CmaesRun(budget, batch, seed=0))
   assert count["rows"] == budget, f"{count['rows']} scenario runs for a budget of {budget}"
   assert hist["evaluations"][-1] == budget and len(hist["loss"]) == budget // batch
   with pytest.raises(ValueError):
-    tune.tune_cmaes(base, m, train, tune.design_gains(base), budget=budget + 1, batch=batch, seed=0, horizon_s=2.5)
+    tune.tune_cmaes(tune.Problem(base, m, train, 2.5), tune.design_gains(base),
+                    tune.CmaesRun(budget + 1, batch, seed=0))
 
 
 def test_gripper_cmaes_same_seed_same_gains_and_the_kp1_bound(gripper):
   tune, base, m, train, _ = gripper
-  run = lambda seed: tune.tune_cmaes(base, m, train, tune.design_gains(base), budget=8 * 28, batch=8, seed=seed,
-                                     horizon_s=2.5)[0]
+  run = lambda seed: tune.tune_cmaes(tune.Problem(base, m, train, 2.5), tune.design_gains(base),
+                                     tune.CmaesRun(8 * 28, 8, seed=seed))[0]
   a, b, c = run(3), run(3), run(4)
   assert tune.as_dict(a) == tune.as_dict(b), "the same seed gave other gains"
   assert tune.as_dict(a) != tune.as_dict(c), "another seed gave the same gains: the seed reaches nothing"
@@ -108,7 +109,7 @@ def test_gripper_cmaes_same_seed_same_gains_and_the_kp1_bound(gripper):
   saved = _OPT.copy()
   try:
     _OPT = np.concatenate([[z_opt], saved[1:]])
-    g = tune.tune_cmaes(base, m, train, tune.design_gains(base), budget=8 * 28, batch=8, seed=0, horizon_s=2.5)[0]
+    g = tune.tune_cmaes(tune.Problem(base, m, train, 2.5), tune.design_gains(base), tune.CmaesRun(8 * 28, 8, seed=0))[0]
   finally:
     _OPT = saved
   assert float(g.kp1) <= tune.kp1_max(base) * (1 + 1e-12), f"Kp1 {float(g.kp1)} beyond kp1_max {tune.kp1_max(base)}"
@@ -149,7 +150,7 @@ def test_tensegrity_cmaes_spends_its_budget_exactly_and_repeats():
   runs = []
   for seed in (1, 1, 2):
     count["rows"] = 0
-    g, hist = tune.tune_cmaes(None, train, g0, budget=8 * 81, batch=8, seed=seed, horizon=8.0, fn=fn)
+    g, hist = tune.tune_cmaes(tune.Problem(None, train, 8.0), g0, tune.CmaesRun(8 * 81, 8, seed=seed), fn=fn)
     assert count["rows"] == 648 and hist["evaluations"][-1] == 648, f"{count['rows']} runs for a budget of 648"
     runs.append(np.asarray(tune.to_log(g)))
   np.testing.assert_array_equal(runs[0], runs[1], err_msg="the same seed gave other gains")
