@@ -7,6 +7,7 @@ from jaxgripper import scenarios as gripper_scenarios, tune as gripper_tune
 from tendonsim import evaluation, targets, tuning
 from tendonsim.errors import InputError
 from tendonsim.mechanism import Part, ReproduceOptions, SweepOptions, TuneInputs
+from tendonsim.sysid import crossval as sysid_crossval
 from tendonsim.verdicts import CRITERIA
 
 __all__ = ["model", "params"]
@@ -59,6 +60,11 @@ def evaluate(p, options: evaluation.Options, progress=None) -> evaluation.Outcom
 def reproduce(p, seed: int, options: ReproduceOptions, progress=None) -> list:
   """The thesis's protocols (`jaxgripper.figures`); the options do not apply."""
   return [Part("protocols", *figures.run(p, seed, progress))]
+
+
+def crossval(progress=None) -> dict:
+  """The calibration's leave-one-figure-out run at the shipped calibrated set (`sysid.crossval`)."""
+  return sysid_crossval.run(NAME, params.calibrated(), progress)
 
 
 def sweep_trace(path: str, record: dict) -> None:

@@ -20,7 +20,7 @@ from tendonsim.errors import InputError
 from tendonsim.learn import (control_figures, evaluation as learn_evaluation, setup as learn_setup,
                              tensegrity as learn_tensegrity)
 from tendonsim.mechanism import Part, ReproduceOptions, SweepOptions, TuneInputs
-from tendonsim.sysid import paper
+from tendonsim.sysid import crossval as sysid_crossval, paper
 
 __all__ = ["model", "params"]
 NAME = "tensegrity"
@@ -104,6 +104,11 @@ def reproduce(p, seed: int, options: ReproduceOptions, progress=None) -> list:
   parts.append(Part("control", *control_figures.run(p, seed, options.models_dir, settings, options.pose_inputs,
                                                     progress)))
   return parts
+
+
+def crossval(progress=None) -> dict:
+  """The calibration's leave-one-figure-out run at the shipped calibrated set (`sysid.crossval`)."""
+  return sysid_crossval.run(NAME, params.calibrated(), progress)
 
 
 def sweep_trace(path: str, record: dict) -> None:

@@ -94,6 +94,9 @@ class Mechanism(Protocol):
   def reproduce(self, p: Any, seed: int, options: ReproduceOptions, progress=None) -> list:
     """The documents' figures -> [Part]."""
 
+  def crossval(self, progress=None) -> dict:
+    """The calibration's hold-out run at the shipped calibrated set: crossval.json's part for the mechanism."""
+
   def sweep_trace(self, path: str, record: dict) -> None:
     """Plots the sweep's worst-case record (the second item of `SweepStudy.trace(row)`) to path."""
 

@@ -121,6 +121,10 @@ def reproduce(p, seed: int, options, progress=None) -> list:
   return []  # no document to reproduce
 
 
+def crossval(progress=None) -> dict:
+  return {}  # nothing calibrated
+
+
 def sweep_trace(path: str, record: dict) -> None:
   _not_built("a worst-case trace")
 
