@@ -1,13 +1,17 @@
 """The gripper under `tendonsim.mechanism.Mechanism`: what the studies and the command line call."""
 
+import json
 import os
 
-from jaxgripper import evaluation as gripper_evaluation, figures, model, params, plots, report
+import jax
+
+from jaxgripper import demo, evaluation as gripper_evaluation, figures, model, params, plots, report
+from jaxgripper import design_problem as gripper_design
 from jaxgripper import scenarios as gripper_scenarios, tune as gripper_tune
 from tendonsim import evaluation, targets, tuning
 from tendonsim.errors import InputError
-from tendonsim.mechanism import Part, ReproduceOptions, SweepOptions, TuneInputs
-from tendonsim.sysid import crossval as sysid_crossval
+from tendonsim.mechanism import DesignOptions, Part, ReproduceOptions, SweepOptions, TuneInputs
+from tendonsim.sysid import crossval as sysid_crossval, paper
 from tendonsim.verdicts import CRITERIA
 
 __all__ = ["model", "params"]
@@ -65,6 +69,25 @@ def reproduce(p, seed: int, options: ReproduceOptions, progress=None) -> list:
 def crossval(progress=None) -> dict:
   """The calibration's leave-one-figure-out run at the shipped calibrated set (`sysid.crossval`)."""
   return sysid_crossval.run(NAME, params.calibrated(), progress)
+
+
+def design(p, options: DesignOptions, progress=None) -> tuple:
+  """`jaxgripper.gripper_design.study` from p: the thesis's target ("thesis") or a target file; robust draws of the
+  spring law from the shipped fit's covariance (sysid/data/paper_fit.json)."""
+  target = (gripper_design.THESIS if options.target in (None, "thesis")
+            else gripper_design.load_target(options.target))
+  draws = None
+  if options.robust:
+    with open(os.path.join(os.path.dirname(paper.__file__), "data", "paper_fit.json")) as fh:
+      draws = gripper_design.law_draws_from_sysid(json.load(fh)[NAME], options.robust, options.seed)
+  return target, gripper_design.study(p, target, options.budget, draws, starts=options.starts, seed=options.seed)
+
+
+def replay_motion(p, seconds: float) -> tuple:
+  """`jaxgripper.demo.grasp_and_release`: half the time grasping, half holding; one record a control cycle."""
+  m = model.put_model(p)
+  qpos = jax.jit(lambda q: demo.grasp_and_release(q, m, grasp_time=seconds / 2, hold_time=seconds / 2))(p)
+  return model.mj_model(p, object_y=0.0), qpos, float(p.control_period)
 
 
 def sweep_trace(path: str, record: dict) -> None:

@@ -7,19 +7,21 @@ package imports it. The plant perturbations of the sweep and the tuning are the 
 """
 
 import dataclasses
+import json
 import os
 
 import jax
 import jax.numpy as jnp
 
-from jaxtensegrity import figures, model, params, plots, report
+from jaxtensegrity import demo, figures, model, params, plots, report
+from jaxtensegrity import design_problem as joint_design
 from jaxtensegrity import scenarios as joint_scenarios, tune as joint_tune
 from jaxtensegrity.evaluation import BUILTIN
 from tendonsim import evaluation, targets, tuning
 from tendonsim.errors import InputError
 from tendonsim.learn import (control_figures, evaluation as learn_evaluation, setup as learn_setup,
                              tensegrity as learn_tensegrity)
-from tendonsim.mechanism import Part, ReproduceOptions, SweepOptions, TuneInputs
+from tendonsim.mechanism import DesignOptions, Part, ReproduceOptions, SweepOptions, TuneInputs
 from tendonsim.sysid import crossval as sysid_crossval, paper
 
 __all__ = ["model", "params"]
@@ -109,6 +111,34 @@ def reproduce(p, seed: int, options: ReproduceOptions, progress=None) -> list:
 def crossval(progress=None) -> dict:
   """The calibration's leave-one-figure-out run at the shipped calibrated set (`sysid.crossval`)."""
   return sysid_crossval.run(NAME, params.calibrated(), progress)
+
+
+def _target(name: str | None):
+  """The paper's target ("paper", None), "wide", or a target file."""
+  named = {None: joint_design.PAPER, "paper": joint_design.PAPER, "wide": joint_design.WIDE}
+  return named[name] if name in named else joint_design.load_target(name)
+
+
+def design_problem(p, target: str | None):
+  return joint_design.problem(p, _target(target))
+
+
+def design(p, options: DesignOptions, progress=None) -> tuple:
+  """`jaxtensegrity.joint_design.study` from p toward `_target(options.target)`; robust draws from the shipped
+  fit's covariance (sysid/data/paper_fit.json)."""
+  target = _target(options.target)
+  draws = None
+  if options.robust:
+    with open(os.path.join(os.path.dirname(paper.__file__), "data", "paper_fit.json")) as fh:
+      draws = joint_design.draws_from_sysid(json.load(fh)[NAME], options.robust, options.seed)
+  return target, joint_design.study(p, target, options.budget, draws, starts=options.starts, seed=options.seed)
+
+
+def replay_motion(p, seconds: float) -> tuple:
+  """`jaxtensegrity.demo.motion`: the joint swung by its motors."""
+  m = model.put_model(p)
+  qpos = jax.jit(lambda q: demo.motion(q, m, seconds=seconds))(p)
+  return model.mj_model(p), qpos, float(p.timestep)
 
 
 def sweep_trace(path: str, record: dict) -> None:

@@ -17,10 +17,12 @@ import sys
 
 import numpy as np
 
+from tendonsim import registry
+
 
 def main(argv=None) -> int:
   ap = argparse.ArgumentParser(prog="python -m tendonsim.scripts.bench_design", description=__doc__.split("\n\n")[0])
-  ap.add_argument("--mechanism", choices=("gripper", "tensegrity"), default="gripper")
+  ap.add_argument("--mechanism", choices=registry.names(), default="gripper")
   ap.add_argument("--starts", type=int, default=4, help="random starts besides the design set (default: 4)")
   ap.add_argument("--budget", type=int, default=200, help="model evaluations per run (default: 200)")
   ap.add_argument("--seed", type=int, default=0)
@@ -29,12 +31,8 @@ def main(argv=None) -> int:
   from tendonsim.scripts import runtime
   runtime.setup(x64=True)
   from tendonsim import design as tdesign
-  if args.mechanism == "gripper":
-    from jaxgripper import design_problem as design, params
-    pr = design.problem(params.design(), design.THESIS)
-  else:
-    from jaxtensegrity import design_problem as design, params
-    pr = design.problem(params.design(), design.PAPER)
+  mech = registry.get(args.mechanism)
+  pr = mech.design_problem(mech.params.design(), None)
   starts = np.concatenate([pr.start[None], tdesign.random_starts(pr, args.starts, args.seed)])
   pr.value_and_grad(starts[0]), pr.value(starts[0])  # compile outside the timings
   rows = tdesign.benchmark(pr, starts, args.budget)

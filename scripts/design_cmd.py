@@ -19,11 +19,12 @@ import time
 
 import numpy as np
 
+from tendonsim import registry
 from tendonsim.errors import InputError
 
 
 def add_arguments(parser) -> None:
-  parser.add_argument("--mechanism", choices=("gripper", "tensegrity"), required=True)
+  parser.add_argument("--mechanism", choices=registry.names(), required=True)
   parser.add_argument("--target", default=None,
                       help="thesis (gripper) | paper, wide (tensegrity: T1's 0.287-0.355 N/mm, or 0.2-0.5 N/mm) | FILE, "
                            "a JSON target (default: the document's)")
@@ -40,12 +41,6 @@ def add_arguments(parser) -> None:
   parser.add_argument("--force", action="store_true", help="replace an existing output directory")
 
 
-def _sysid_fit(mechanism):
-  path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "sysid", "data", "paper_fit.json")
-  with open(path) as fh:
-    return json.load(fh)[mechanism]
-
-
 def run(args, load_params) -> int:
   from tendonsim.scripts import design_report, runtime
   runtime.setup(x64=True)
@@ -58,23 +53,17 @@ def run(args, load_params) -> int:
   out = os.path.abspath(args.out)
   if os.path.exists(out) and not args.force:
     raise InputError(f"option '--out': {out} exists (use --force to replace it)")
+  from tendonsim import mechanism, registry
+  mech = registry.get(args.mechanism)
   base, name = load_params(args.params, args.mechanism)
-  if args.mechanism == "gripper":
-    from jaxgripper import design_problem as design, params
-    target = design.THESIS if args.target in (None, "thesis") else design.load_target(args.target)
-    draws = design.law_draws_from_sysid(_sysid_fit("gripper"), args.robust, args.seed) if args.robust else None
-  else:
-    from jaxtensegrity import design_problem as design, params
-    named = {None: design.PAPER, "paper": design.PAPER, "wide": design.WIDE}
-    target = named[args.target] if args.target in named else design.load_target(args.target)
-    draws = design.draws_from_sysid(_sysid_fit("tensegrity"), args.robust, args.seed) if args.robust else None
   t0 = time.perf_counter()
-  res = design.study(base, target, args.budget, draws, starts=args.starts, seed=args.seed)
+  options = mechanism.DesignOptions(args.target, args.budget, args.robust, args.starts, args.seed)
+  target, res = mech.design(base, options)
   seconds = time.perf_counter() - t0
   if os.path.exists(out):
     shutil.rmtree(out)
   os.makedirs(out)
-  params.save(res["params"], os.path.join(out, "params.json"))
+  mech.params.save(res["params"], os.path.join(out, "params.json"))
   summary = design_report.summary(args, name, target, res, seconds)
   if "cams" in res:
     after = res["cams"]["after"]

@@ -42,21 +42,10 @@ def run(args, load_params) -> int:
   from tendonsim.scripts import runtime
   runtime.setup(x64=True)
   with runtime.quiet_stdout():
-    import jax
     import numpy as np
-    from tendonsim import replay
-    if args.mechanism == "tensegrity":
-      from jaxtensegrity import demo, model
-    else:
-      from jaxgripper import demo, model
+    from tendonsim import registry, replay
   p, _ = load_params(args.params, args.mechanism)
-  m = model.put_model(p)
-  if args.mechanism == "tensegrity":
-    qpos = jax.jit(lambda p: demo.motion(p, m, seconds=args.seconds))(p)
-    mj, dt = model.mj_model(p), p.timestep
-  else:
-    qpos = jax.jit(lambda p: demo.grasp_and_release(p, m, grasp_time=args.seconds / 2, hold_time=args.seconds / 2))(p)
-    mj, dt = model.mj_model(p, object_y=0.0), float(p.control_period)
+  mj, qpos, dt = registry.get(args.mechanism).replay_motion(p, args.seconds)
   every = max(1, round(1.0 / (args.fps * dt)))
   qpos = np.asarray(qpos)
   if args.viewer:

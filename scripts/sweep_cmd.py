@@ -17,13 +17,13 @@ import time
 
 import numpy as np
 
-from tendonsim import cliargs, limits
+from tendonsim import cliargs, limits, registry
 from tendonsim.scripts import frontend
 from tendonsim.errors import InputError
 
 def add_arguments(parser) -> None:
   """The sweep subcommand's options (the command line's `sweep` parser)."""
-  parser.add_argument("--mechanism", choices=("tensegrity", "gripper"), required=True)
+  parser.add_argument("--mechanism", choices=registry.names(), required=True)
   parser.add_argument("--n", type=int, default=4096,
                       help=f"number of scenarios (default: 4096; their table at ~{limits.SWEEP_ROW_BYTES >> 10} KiB a scenario "
                            "within half this machine's memory)")

@@ -18,7 +18,7 @@ import dataclasses
 import os
 import sys
 
-from tendonsim import cliargs
+from tendonsim import cliargs, registry
 from tendonsim.scripts import frontend
 from tendonsim.errors import InputError
 
@@ -37,7 +37,7 @@ ONLY = {  # option -> (the mechanism that reads it, why the other refuses it): `
 
 def add_arguments(parser) -> None:
   """The tune subcommand's options (the command line's `tune` parser)."""
-  parser.add_argument("--mechanism", choices=("tensegrity", "gripper"), required=True)
+  parser.add_argument("--mechanism", choices=registry.names(), required=True)
   parser.add_argument("--steps", type=int, default=15,
                       help="minibatch evaluations of the gradient tuner (its screened starts, then Adam steps); the "
                            "random search gets steps x batch evaluations too (default: 15)")

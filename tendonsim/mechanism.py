@@ -48,6 +48,17 @@ class TuneInputs:
 
 
 @dataclasses.dataclass(frozen=True)
+class DesignOptions:
+  """A design optimisation's options (`tendonsim design`)."""
+
+  target: str | None = None  # a target's name the mechanism knows, or a JSON file; None: the documents' target
+  budget: int = 200  # model evaluations
+  robust: int = 0  # parameter draws from the shipped fit's covariance the design must hold on (0: nominal only)
+  starts: int = 0  # multi-start: extra starting designs
+  seed: int = 0
+
+
+@dataclasses.dataclass(frozen=True)
 class Part:
   """One part of a mechanism's reproduction: its figures (figures.json rows), raw results and wall times."""
 
@@ -96,6 +107,15 @@ class Mechanism(Protocol):
 
   def crossval(self, progress=None) -> dict:
     """The calibration's hold-out run at the shipped calibrated set: crossval.json's part for the mechanism."""
+
+  def design_problem(self, p: Any, target: str | None) -> Any:
+    """The design problem (`tendonsim.design.Problem`) from p for a target name or file (None: the documents')."""
+
+  def design(self, p: Any, options: DesignOptions, progress=None) -> tuple:
+    """The design optimisation from p -> (its target, the study's result: params, reached, run, ...)."""
+
+  def replay_motion(self, p: Any, seconds: float) -> tuple:
+    """A demonstration motion for `tendonsim replay` -> (mujoco.MjModel, qpos per step (T, nq), seconds a step)."""
 
   def sweep_trace(self, path: str, record: dict) -> None:
     """Plots the sweep's worst-case record (the second item of `SweepStudy.trace(row)`) to path."""

@@ -125,6 +125,18 @@ def crossval(progress=None) -> dict:
   return {}  # nothing calibrated
 
 
+def design_problem(p, target):
+  _not_built("design")
+
+
+def design(p, options, progress=None) -> tuple:
+  _not_built("design")
+
+
+def replay_motion(p, seconds: float) -> tuple:
+  _not_built("replay")
+
+
 def sweep_trace(path: str, record: dict) -> None:
   _not_built("a worst-case trace")
 
