@@ -27,7 +27,6 @@ negated). A diverged scenario has NaN in both and is flagged.
 
 import json
 import os
-import subprocess
 import time
 
 import jax
@@ -35,7 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxgripper import kinematics, model, protocols, tune, uncertainty
-from jaxgripper import scenarios as gscen
+from jaxgripper import scenarios as gripper_scenarios
 from jaxgripper.params import GripperParams
 from tendonsim import provenance, evaluation, progress as progress_
 from tendonsim.errors import InputError
@@ -43,7 +42,7 @@ from tendonsim.sweep import chunked, flag_bad, labelled_ranges
 
 BUILTIN = ("feedforward", "force_loop")
 SOURCES = ("jaxgripper/evaluation.py", "jaxgripper/uncertainty.py")  # what makes its results (provenance)
-HORIZON_S = gscen.HORIZON_S  # s: 1.5 s grasp, 2 s hold with the push and the co-contraction ramp
+HORIZON_S = gripper_scenarios.HORIZON_S  # s: 1.5 s grasp, 2 s hold with the push and the co-contraction ramp
 EVAL_STREAM = 0x6576616C  # fold_in tag of the evaluation's draws ("eval"): tune draws fold_in(seed) 0 and 1
 CHUNK = 64  # scenarios per compiled call (the last padded): one shape, one compilation
 GAIN_SETS = ("gradient", "random", "cmaes", "initial")  # what a tune.json holds; the first is the default
@@ -56,7 +55,7 @@ METRICS = (
 CAUSE_FLAGS = {1: "slip", 2: "ejection", 3: "let_go"}  # scenarios.CAUSES of a lost grasp, as flags
 
 
-def run(z, feedforward, p_base: GripperParams, m, s: gscen.Scenario, draw: uncertainty.Draw, joints,
+def run(z, feedforward, p_base: GripperParams, m, s: gripper_scenarios.Scenario, draw: uncertainty.Draw, joints,
         horizon_s: float):
   """One scenario: (metrics, the joint angles at each cycle's reading (cycles, 2) rad).
 
@@ -65,15 +64,15 @@ def run(z, feedforward, p_base: GripperParams, m, s: gscen.Scenario, draw: uncer
   plant (unbatched). The controller is p_base with the scenario's object and the gains; the plant is that
   set with the draw applied (`uncertainty.plant`).
   """
-  p_task = gscen.scenario_params(p_base, s)
+  p_task = gripper_scenarios.scenario_params(p_base, s)
   ctrl, sp = tune.apply(p_task, s, tune.from_log(z), horizon_s)
   plant = uncertainty.plant(p_task, draw)
-  n, n1 = gscen.cycles(p_task, horizon_s)
+  n, n1 = gripper_scenarios.cycles(p_task, horizon_s)
   sense = uncertainty.sensing(draw, n, joints, feedforward)
   c0 = jnp.stack([s.offset, jnp.asarray(protocols.g4_object_y(p_task), s.offset.dtype)])
-  d0 = model.make_data(plant, m, gscen.start_pose(p_task), None, c0,
-                       kinematics.theta_for_cocontraction(ctrl, gscen.START_COCONTRACTION))
-  fo = gscen.pulse(p_task, s, horizon_s)
+  d0 = model.make_data(plant, m, gripper_scenarios.start_pose(p_task), None, c0,
+                       kinematics.theta_for_cocontraction(ctrl, gripper_scenarios.START_COCONTRACTION))
+  fo = gripper_scenarios.pulse(p_task, s, horizon_s)
   head, tail = slice(0, n1), slice(n1, n)
   cut = lambda sl: (lambda x: x[sl])
   d1, tr1 = protocols.closed_loop(plant, m, d0, jax.tree_util.tree_map(cut(head), sp), anchor=c0, f_object=fo[head],
@@ -82,14 +81,14 @@ def run(z, feedforward, p_base: GripperParams, m, s: gscen.Scenario, draw: uncer
                                  sensing=uncertainty.slice_sensing(sense, tail))
   tr2 = tr2.replace(t=tr2.t + p_task.control_period * n1)
   tr = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b]), tr1, tr2)
-  f_set = gscen.pinch_setpoint(p_task, s)  # the operator's: nominal mass and contact friction
+  f_set = gripper_scenarios.pinch_setpoint(p_task, s)  # the operator's: nominal mass and contact friction
   err = jnp.mean(tr.contact[n1:], axis=1) - f_set
-  rows = gscen.metrics(s, tr, n1, f_set)
+  rows = gripper_scenarios.metrics(s, tr, n1, f_set)
   out = {"contact_force_rmse": jnp.sqrt(jnp.mean(err**2)), "held": 1.0 - rows["grasp_lost"].astype(err.dtype),
          "setpoint": f_set, "cause": rows["cause"], "final_force_error": rows["final_force_error"]}
-  out = flag_bad(out, (tr.qA, tr.qB, tr.obj, tr.F, tr.contact), bound=gscen.STATE_BOUND)
+  out = flag_bad(out, (tr.qA, tr.qB, tr.obj, tr.F, tr.contact), bound=gripper_scenarios.STATE_BOUND)
   q = 0.5 * (tr.qA + tr.qB)  # at the end of each cycle: the reading at the start of the next
-  q_read = jnp.concatenate([gscen.start_pose(p_task)[None], q[:-1]])
+  q_read = jnp.concatenate([gripper_scenarios.start_pose(p_task)[None], q[:-1]])
   return out, q_read
 
 
@@ -133,9 +132,9 @@ def load_gains(name: str, spec: str) -> tuple[tune.Gains, dict]:
 
 def draws(p: GripperParams, n: int, seed: int, plant: str, horizon_s: float, u=None):
   """(scenarios, plant draws) of an evaluation: the same (seed, n, plant, horizon) give the same numbers."""
-  base = gscen.base_params(p)
+  base = gripper_scenarios.base_params(p)
   key = jax.random.fold_in(jax.random.PRNGKey(seed), EVAL_STREAM)
-  scen = gscen.scenarios(jax.random.fold_in(key, 0), n, base, horizon_s)
+  scen = gripper_scenarios.scenarios(jax.random.fold_in(key, 0), n, base, horizon_s)
   u = (uncertainty.Uncertainty() if u is None else u) if plant == "uncertain" else uncertainty.nominal()
   return scen, uncertainty.draw(jax.random.fold_in(key, 1), base, n, u), u
 
@@ -156,8 +155,8 @@ def evaluate(p: GripperParams, *, plant: str = "uncertain", n: int = 256, seed: 
   if unknown:
     raise InputError(f"controller {unknown[0]!r}: not a built-in ({', '.join(BUILTIN)}); name a gain file as "
                      "NAME=PATH")
-  base = gscen.base_params(p)
-  gscen.cycles(base, horizon)  # a bad horizon is an error before any work
+  base = gripper_scenarios.base_params(p)
+  gripper_scenarios.cycles(base, horizon)  # a bad horizon is an error before any work
   design = tune.design_gains(base)
   gains, origin = {}, {}
   for c, path in controllers.items():
@@ -173,7 +172,7 @@ def evaluate(p: GripperParams, *, plant: str = "uncertain", n: int = 256, seed: 
   t0 = time.perf_counter()
   scen, drawn, u = draws(p, n, seed, plant, horizon, uncertainty_config)
   m = model.put_model(base)
-  cyc, _ = gscen.cycles(base, horizon)
+  cyc, _ = gripper_scenarios.cycles(base, horizon)
   zeros = jnp.zeros((n, cyc, 2))
   chunks = -(-n // chunk)
   steps = chunks * (len(controllers) + ("feedforward" in controllers))
@@ -206,12 +205,12 @@ def evaluate(p: GripperParams, *, plant: str = "uncertain", n: int = 256, seed: 
                 **{name: (cause == code) & ~bad for code, name in CAUSE_FLAGS.items()}}
   bar.close()
   seconds["total_s"] = time.perf_counter() - t0
-  columns = {k: np.asarray(getattr(scen, k)) for k in gscen.RANGES}
+  columns = {k: np.asarray(getattr(scen, k)) for k in gripper_scenarios.RANGES}
   columns["setpoint"] = np.asarray(rows["setpoint"])
   columns.update(uncertainty.columns(drawn))
   config = {"mechanism": "gripper", "plant": plant, "seed": int(seed), "horizon_s": horizon,
-            "grasp_s": gscen.grasp_time(horizon), "release": True, "dtype": str(jnp.dtype(jnp.result_type(float))),
-            "commit": provenance.git_commit(), "scenario_ranges": labelled_ranges(gscen.RANGES, gscen.RANGE_UNITS),
+            "grasp_s": gripper_scenarios.grasp_time(horizon), "release": True, "dtype": str(jnp.dtype(jnp.result_type(float))),
+            "commit": provenance.git_commit(), "scenario_ranges": labelled_ranges(gripper_scenarios.RANGES, gripper_scenarios.RANGE_UNITS),
             "uncertainty": uncertainty.ranges(u), "redrawn_unholdable": drawn.redrawn,
             "controllers": origin, "stream": f"fold_in(PRNGKey(seed), {EVAL_STREAM:#x}), then 0: scenarios, 1: plants"}
   return evaluation.Outcome(metrics=METRICS, values=values, flags=flags, scenarios=columns, config=config,

@@ -287,7 +287,7 @@ def sweep_study(p: GripperParams, n: int, seed: int, horizon_s: float = HORIZON_
   """The robustness sweep of n scenarios drawn from seed on the base set of p (`run_one`), as a
   `tendonsim.sweep.SweepStudy`. release: let the object go after the grasp (Exp. 5), else held (Exp. 4)."""
   from tendonsim import __version__, pytree_io
-  from tendonsim import sweep as tsweep
+  from tendonsim import sweep
   base = base_params(p)
   cycles(base, horizon_s)  # a bad horizon is an error before any work
   scen = scenarios(jax.random.PRNGKey(seed), n, base, horizon_s)
@@ -307,7 +307,7 @@ def sweep_study(p: GripperParams, n: int, seed: int, horizon_s: float = HORIZON_
                                f"pulse {float(s.pulse_force):.2f} N at {np.degrees(float(s.pulse_angle)):.0f} deg)")
 
   mode = "released after the grasp" if release else "held by the set-up"
-  return tsweep.SweepStudy(
+  return sweep.SweepStudy(
       fn=lambda s: run_one(base, m, s, horizon_s, release), scenarios=scen, in_axes=IN_AXES, config=config,
       columns={}, units=UNITS, histograms=HISTOGRAMS,
       scatter=dict(file="map_force_diameter_mass.png", x=("diameter", 1e3, "object diameter (mm)"),
@@ -316,5 +316,5 @@ def sweep_study(p: GripperParams, n: int, seed: int, horizon_s: float = HORIZON_
       flag=("grasp_lost", "lost"), causes=CAUSES, title=f"gripper sweep: {n} scenarios, {horizon_s:g} s, object {mode}",
       meta={"horizon_s": horizon_s, "grasp_s": grasp_time(horizon_s), "release": release,
             "thresholds": {"contact_min_N": CONTACT_MIN, "displacement_max_m": DISPLACEMENT_MAX,
-                           "state_bound": STATE_BOUND}, "ranges": tsweep.labelled_ranges(RANGES, RANGE_UNITS)},
+                           "state_bound": STATE_BOUND}, "ranges": sweep.labelled_ranges(RANGES, RANGE_UNITS)},
       worst=worst_row, trace=trace)

@@ -63,7 +63,7 @@ import optax
 from flax import struct
 
 from jaxgripper import control, kinematics, model, protocols, uncertainty
-from jaxgripper import scenarios as gscen
+from jaxgripper import scenarios as gripper_scenarios
 from jaxgripper.params import GripperParams
 from tendonsim import smooth, tuning
 from tendonsim.starts import latin_hypercube
@@ -130,16 +130,16 @@ def as_dict(g: Gains) -> dict:
   return {"kp1": float(g.kp1), "kp2": float(g.kp2), "ramp_rate": float(g.ramp_rate)}
 
 
-def apply(p: GripperParams, s: gscen.Scenario, gains: Gains, horizon_s: float):
+def apply(p: GripperParams, s: gripper_scenarios.Scenario, gains: Gains, horizon_s: float):
   """(parameters with the gains, the scenario's setpoints with the ramp at gains.ramp_rate)."""
   p = p.replace(kp1=gains.kp1, kp2=gains.kp2)
-  sp = gscen.setpoints(p, s, horizon_s)
-  n, n1 = gscen.cycles(p, horizon_s)
+  sp = gripper_scenarios.setpoints(p, s, horizon_s)
+  n, n1 = gripper_scenarios.cycles(p, horizon_s)
   tau = p.control_period * (jnp.arange(n) - n1)  # time since release at the start of each cycle
   return p, sp.replace(f_st=jnp.clip(gains.ramp_rate * tau, 0.0, s.f_st_end))
 
 
-def run_setpoints(p: GripperParams, m, s: gscen.Scenario, sp: control.Setpoint, horizon_s: float,
+def run_setpoints(p: GripperParams, m, s: gripper_scenarios.Scenario, sp: control.Setpoint, horizon_s: float,
                   release: bool = True, draw: uncertainty.Draw | None = None):
   """`sweep.simulate`'s two phases with the given setpoints: (Trace, n1).
 
@@ -147,15 +147,15 @@ def run_setpoints(p: GripperParams, m, s: gscen.Scenario, sp: control.Setpoint, 
   after the grasp (else it keeps holding it); draw: the scenario's plant (unbatched, `uncertainty.draw`), which the
   loop runs on while the controller keeps p, read through the draw's sensing (None: the plant is p, read exactly).
   """
-  n, n1 = gscen.cycles(p, horizon_s)
+  n, n1 = gripper_scenarios.cycles(p, horizon_s)
   plant, sense = p, None
   if draw is not None:
     plant, sense = uncertainty.plant(p, draw), uncertainty.sensing(draw, n)
   part = lambda sl: ({} if sense is None else {"ctrl": p, "sensing": uncertainty.slice_sensing(sense, sl)})
   c0 = jnp.stack([s.offset, jnp.asarray(protocols.g4_object_y(p), s.offset.dtype)])
-  d0 = model.make_data(plant, m, gscen.start_pose(p), None, c0,
-                       kinematics.theta_for_cocontraction(p, gscen.START_COCONTRACTION))
-  fo = gscen.pulse(p, s, horizon_s)
+  d0 = model.make_data(plant, m, gripper_scenarios.start_pose(p), None, c0,
+                       kinematics.theta_for_cocontraction(p, gripper_scenarios.START_COCONTRACTION))
+  fo = gripper_scenarios.pulse(p, s, horizon_s)
   head = lambda x: x[:n1]
   tail = lambda x: x[n1:]
   d1, tr1 = protocols.closed_loop(plant, m, d0, jax.tree_util.tree_map(head, sp), anchor=c0, f_object=fo[:n1],
@@ -166,19 +166,19 @@ def run_setpoints(p: GripperParams, m, s: gscen.Scenario, sp: control.Setpoint, 
   return jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b]), tr1, tr2), n1
 
 
-def simulate(p_base: GripperParams, m, s: gscen.Scenario, gains: Gains, horizon_s: float, release: bool = True):
+def simulate(p_base: GripperParams, m, s: gripper_scenarios.Scenario, gains: Gains, horizon_s: float, release: bool = True):
   """One scenario with the tuned gains and ramp: (Trace, n1)."""
-  p, sp = apply(gscen.scenario_params(p_base, s), s, gains, horizon_s)
+  p, sp = apply(gripper_scenarios.scenario_params(p_base, s), s, gains, horizon_s)
   return run_setpoints(p, m, s, sp, horizon_s, release)
 
 
-def loss_terms(p: GripperParams, s: gscen.Scenario, tr: protocols.Trace, n1: int) -> dict:
+def loss_terms(p: GripperParams, s: gripper_scenarios.Scenario, tr: protocols.Trace, n1: int) -> dict:
   """The loss's four terms (see the module docstring), each a mean over the hold-phase cycles.
 
   p: the scenario's parameters with the gains (the setpoint F* of the shortfall uses them).
   """
   c = tr.contact[n1:]  # (nh, 2) N
-  f_set = gscen.pinch_setpoint(p, s)
+  f_set = gripper_scenarios.pinch_setpoint(p, s)
   force = jnp.mean((jnp.mean(c, axis=1) - f_set) ** 2) / f_set**2
   q2 = jnp.stack([tr.qA[:, 1], tr.qB[:, 1]], axis=1)
   v2 = ((q2[n1:] - q2[n1 - 1]) / Q2_SCALE) ** 2
@@ -190,7 +190,7 @@ def loss_terms(p: GripperParams, s: gscen.Scenario, tr: protocols.Trace, n1: int
   shortfall = (f_star - tr.F[n1:]) @ n / (n @ n)
   stiffen = jnp.mean((shortfall / F_ST_SCALE) ** 2)
   lost = jnp.mean(jnp.sum(smooth.ramp(CONTACT_HOLD - c, CONTACT_WIDTH), axis=1)) / CONTACT_HOLD
-  u2 = (smooth.ramp(tr.obj[n1 - 1, 1] - tr.obj[n1:, 1], SLIP_WIDTH) / gscen.DISPLACEMENT_MAX) ** 2
+  u2 = (smooth.ramp(tr.obj[n1 - 1, 1] - tr.obj[n1:, 1], SLIP_WIDTH) / gripper_scenarios.DISPLACEMENT_MAX) ** 2
   return {"force": force, "q2": drift, "stiffen": stiffen, "lost": lost, "slip": jnp.mean(u2 / (1.0 + u2))}
 
 
@@ -199,25 +199,25 @@ def total(terms: dict) -> jax.Array:
           + W_SLIP * terms["slip"])
 
 
-def scenario_loss(z: jax.Array, p_base: GripperParams, m, s: gscen.Scenario, horizon_s: float,
+def scenario_loss(z: jax.Array, p_base: GripperParams, m, s: gripper_scenarios.Scenario, horizon_s: float,
                   release: bool = True, draw: uncertainty.Draw | None = None) -> jax.Array:
   """The loss of one scenario at log-gains z (3,); draw: its plant (`run_setpoints`)."""
   gains = from_log(z)
-  p, sp = apply(gscen.scenario_params(p_base, s), s, gains, horizon_s)
+  p, sp = apply(gripper_scenarios.scenario_params(p_base, s), s, gains, horizon_s)
   tr, n1 = run_setpoints(p, m, s, sp, horizon_s, release, draw)
   return total(loss_terms(p, s, tr, n1))
 
 
-def scenario_rows(z: jax.Array, p_base: GripperParams, m, s: gscen.Scenario, horizon_s: float,
+def scenario_rows(z: jax.Array, p_base: GripperParams, m, s: gripper_scenarios.Scenario, horizon_s: float,
                   release: bool = True, draw: uncertainty.Draw | None = None) -> dict:
   """One scenario at log-gains z: the loss, its terms and the sweep's metrics (`sweep.metrics`, `diverged`);
   draw: its plant (`run_setpoints`)."""
-  p, sp = apply(gscen.scenario_params(p_base, s), s, from_log(z), horizon_s)
+  p, sp = apply(gripper_scenarios.scenario_params(p_base, s), s, from_log(z), horizon_s)
   tr, n1 = run_setpoints(p, m, s, sp, horizon_s, release, draw)
   terms = loss_terms(p, s, tr, n1)
   out = {"loss": total(terms), **{"loss_" + k: v for k, v in terms.items()},
-         **gscen.metrics(s, tr, n1, gscen.pinch_setpoint(p, s))}
-  out = flag_bad(out, (tr.qA, tr.qB, tr.obj, tr.F, tr.contact), bound=gscen.STATE_BOUND)
+         **gripper_scenarios.metrics(s, tr, n1, gripper_scenarios.pinch_setpoint(p, s))}
+  out = flag_bad(out, (tr.qA, tr.qB, tr.obj, tr.F, tr.contact), bound=gripper_scenarios.STATE_BOUND)
   out["cause"] = jnp.where(out["diverged"], 4, out["cause"])
   return out
 
@@ -256,7 +256,7 @@ def training_draws(key, p_base: GripperParams, n: int, plant: str) -> uncertaint
 minibatches = tuning.minibatches
 
 
-def _take(scen: gscen.Scenario, idx) -> gscen.Scenario:
+def _take(scen: gripper_scenarios.Scenario, idx) -> gripper_scenarios.Scenario:
   return jax.tree_util.tree_map(lambda x: x[idx], scen)
 
 
@@ -273,7 +273,7 @@ class Problem:
 
   p_base: GripperParams
   m: Any
-  train: gscen.Scenario
+  train: gripper_scenarios.Scenario
   horizon_s: float
   release: bool = True
   draws: uncertainty.Draw | None = None
@@ -427,7 +427,7 @@ def tune_cmaes(problem: Problem, gains0: Gains, run: CmaesRun, progress=None):
   return from_log(jnp.asarray(project(np.asarray(z), problem.p_base))), hist
 
 
-def evaluate_rows(p_base: GripperParams, m, scen: gscen.Scenario, gains: Gains, horizon_s: float,
+def evaluate_rows(p_base: GripperParams, m, scen: gripper_scenarios.Scenario, gains: Gains, horizon_s: float,
                   chunk: int, release: bool = True, draws: uncertainty.Draw | None = None) -> dict:
   """Per-scenario rows (NumPy) of `scenario_rows` under the gains, in chunks of `chunk` (the last one padded);
   draws: the scenarios' plants (None: the parameter set)."""
@@ -446,7 +446,7 @@ def spread(rows: dict) -> dict:
   ok = ~np.asarray(rows["diverged"], bool)
   out = {"n": int(ok.size), "diverged": int((~ok).sum()), "grasp_lost": int(np.asarray(rows["grasp_lost"])[ok].sum())}
   cause = np.asarray(rows["cause"])
-  out["causes"] = {name: int((cause == code).sum()) for code, name in gscen.CAUSES.items() if code}
+  out["causes"] = {name: int((cause == code).sum()) for code, name in gripper_scenarios.CAUSES.items() if code}
   for k in SPREAD:
     v = np.asarray(rows[k], float)[ok]
     out[k] = {"mean": float(v.mean()), "std": float(v.std()), "median": float(np.median(v))} if v.size else None
@@ -456,7 +456,7 @@ def spread(rows: dict) -> dict:
   return out
 
 
-def evaluate(p_base: GripperParams, m, held_out: gscen.Scenario, gains: Gains, horizon_s: float,
+def evaluate(p_base: GripperParams, m, held_out: gripper_scenarios.Scenario, gains: Gains, horizon_s: float,
              chunk: int = 8, release: bool = True, draws: uncertainty.Draw | None = None) -> dict:
   """Held-out spreads (`spread`) under the gains; chunk: scenarios per compiled call (use the tuners' batch
   to reuse their compilation); draws: the held-out scenarios' plants (None: the parameter set)."""
@@ -487,11 +487,11 @@ def study(p: GripperParams, opts: tuning.TuneOptions, progress=None) -> dict:
   lr, starts = (LR if opts.lr is None else opts.lr), (STARTS if opts.starts is None else opts.starts)
   population = POPULATION if opts.population is None else opts.population
   release = not opts.supported
-  base = gscen.base_params(p)
-  gscen.cycles(base, horizon)  # a bad horizon is an error before any work
+  base = gripper_scenarios.base_params(p)
+  gripper_scenarios.cycles(base, horizon)  # a bad horizon is an error before any work
   key = jax.random.PRNGKey(opts.seed)
-  train = gscen.scenarios(jax.random.fold_in(key, 0), opts.train, base, horizon)
-  held = gscen.scenarios(jax.random.fold_in(key, 1), opts.held_out, base, horizon)
+  train = gripper_scenarios.scenarios(jax.random.fold_in(key, 0), opts.train, base, horizon)
+  held = gripper_scenarios.scenarios(jax.random.fold_in(key, 1), opts.held_out, base, horizon)
   train_draws = training_draws(jax.random.fold_in(key, 2), base, opts.train, opts.plant)
   held_draws = training_draws(jax.random.fold_in(key, 3), base, opts.held_out, opts.plant)
   m = model.put_model(base)
@@ -520,13 +520,13 @@ def study(p: GripperParams, opts: tuning.TuneOptions, progress=None) -> dict:
   wall["gradient_step_s_steady"] = steady(h_grad["seconds"])
   wall["random_generation_s_steady"] = steady(h_rand["seconds"])
   wall["cmaes_generation_s_steady"] = steady(h_cma["seconds"])
-  meta = {"seed": opts.seed, "horizon_s": horizon, "grasp_s": gscen.grasp_time(horizon), "release": release,
+  meta = {"seed": opts.seed, "horizon_s": horizon, "grasp_s": gripper_scenarios.grasp_time(horizon), "release": release,
           "train": opts.train, "held_out": opts.held_out, "steps": opts.steps, "batch": opts.batch, "lr": lr,
           "starts": starts, "population": population, "sigma0": opts.sigma, "cmaes_popsize": popsize,
           "default_set": DEFAULT_SET, "plant": opts.plant, "wall_time_s": wall,
           "loss": {"Q2_SCALE_rad": Q2_SCALE, "Q2_CAP": Q2_CAP, "F_ST_SCALE_N": F_ST_SCALE, "W_Q2": W_Q2, "W_ST": W_ST,
                    "W_LOST": W_LOST, "CONTACT_HOLD_N": CONTACT_HOLD, "W_SLIP": W_SLIP,
-                   "DISPLACEMENT_MAX_m": gscen.DISPLACEMENT_MAX}}
+                   "DISPLACEMENT_MAX_m": gripper_scenarios.DISPLACEMENT_MAX}}
   evals = {"gradient": h_grad["evaluations"][-1], "random": h_rand["evaluations"][-1],
            "cmaes": h_cma["evaluations"][-1], "budget": budget,
            "held_out_per_gain_set": opts.held_out}
@@ -548,9 +548,9 @@ def compare(p: GripperParams, opts: tuning.TuneOptions, *, wall: bool = True, pr
   population = POPULATION if opts.population is None else opts.population
   popsize = tuning.cma_popsize(len(NAMES)) if opts.popsize is None else opts.popsize
   release = not opts.supported
-  base = gscen.base_params(p)
+  base = gripper_scenarios.base_params(p)
   key = jax.random.PRNGKey(opts.seed)
-  train = gscen.scenarios(jax.random.fold_in(key, 0), opts.train, base, horizon)
+  train = gripper_scenarios.scenarios(jax.random.fold_in(key, 0), opts.train, base, horizon)
   draws = training_draws(jax.random.fold_in(key, 2), base, opts.train, opts.plant)
   m = model.put_model(base)
   g0 = design_gains(base)

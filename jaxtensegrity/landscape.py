@@ -15,7 +15,7 @@ import numpy as np
 
 from jaxtensegrity import control, scenarios, tune
 from tendonsim import stats
-from tendonsim import sweep as tsweep
+from tendonsim import sweep
 
 GRID = [  # ki N/(N/m)/s, kp N/(N/m), bandwidth Hz, excitation m; the first is control.default_gains()
     (0.03, 0.0, 2.0, 1e-3), (0.0, 0.0, 2.0, 1e-3), (0.015, 0.0, 2.0, 1e-3), (0.06, 0.0, 2.0, 1e-3),
@@ -43,7 +43,7 @@ def gradient_spread(z, setup: control.ControlSetup, train, horizon: float, squar
     return (l if squared else jnp.sqrt(l)), ok
   grad = jax.jit(jax.vmap(jax.value_and_grad(loss, has_aux=True), in_axes=(None, 0)))
   t0 = time.perf_counter()
-  (_, ok), g = tsweep.chunked(lambda b: grad(z, b), train, chunk)
+  (_, ok), g = sweep.chunked(lambda b: grad(z, b), train, chunk)
   good = ok & np.all(np.isfinite(g), axis=1) & (np.linalg.norm(g, axis=1) < 1e3)  # tune_gradient's filter
   return {"mean": g[good].mean(0).tolist(), "se": (g[good].std(0) / np.sqrt(good.sum())).tolist(),
           "kept": int(good.sum()), "seconds": time.perf_counter() - t0}

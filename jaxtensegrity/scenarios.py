@@ -17,7 +17,7 @@ from flax import struct
 
 from jaxtensegrity import control, experiments
 from jaxtensegrity.params import JointParams
-from tendonsim import sweep as tsweep
+from tendonsim import sweep
 
 RANGES = {  # uniform draws, SI units
     "amplitude": (0.0, 0.008),  # m, paper §3.2: 0-8 mm
@@ -174,7 +174,7 @@ def evaluator(setup: control.ControlSetup, horizon: float, chunk: int = 64, pert
 
   def evaluate(nets, scen, gains=None):
     gains = setup.gains if gains is None else gains
-    return tsweep.chunked(lambda b: run1(nets, b, gains), scen, chunk)
+    return sweep.chunked(lambda b: run1(nets, b, gains), scen, chunk)
   return evaluate
 
 
@@ -231,7 +231,7 @@ def sweep_study(setup: control.ControlSetup, n: int, seed: int, horizon: float, 
                                    f"f = {float(s.frequency):.2f} Hz)")
 
   steps = int(round(horizon / p.timestep))
-  return tsweep.SweepStudy(
+  return sweep.SweepStudy(
       fn=lambda s: run(setup, s, horizon, perturb_names=perturb_names), scenarios=scen, in_axes=0, config={**base, **(config or {})}, columns=columns(scen, perturb_names),
       units=UNITS, histograms=HISTOGRAMS,
       scatter=dict(file="map_rmse_amplitude_frequency.png", x=("amplitude", 1e3, "disturbance amplitude (mm)"),
@@ -242,5 +242,5 @@ def sweep_study(setup: control.ControlSetup, n: int, seed: int, horizon: float, 
       title=f"tensegrity sweep: {n} scenarios, {horizon:g} s, mode {mode}",
       meta={"horizon_s": horizon, "feedback_mode": mode, "perturbed": dict(zip(perturb_names, perturb_sigma)),
             "steps_per_scenario": steps, "world_steps": n * steps,
-            "ranges": tsweep.labelled_ranges(RANGES, RANGE_UNITS)},
+            "ranges": sweep.labelled_ranges(RANGES, RANGE_UNITS)},
       worst=worst_row, trace=trace)

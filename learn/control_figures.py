@@ -3,41 +3,41 @@ controller (`jaxtensegrity.experiments`), assemble the figures against the paper
 
 import time
 
-from jaxtensegrity import experiments as ex
+from jaxtensegrity import experiments
 from jaxtensegrity.params import JointParams
-from tendonsim.learn import setup as ls
-from tendonsim.learn import tensegrity as lt
+from tendonsim.learn import setup as learn_setup
+from tendonsim.learn import tensegrity as learn_tensegrity
 from tendonsim import targets
 
 PAPER = targets.TENSEGRITY
 
 
-def run(p: JointParams, seed: int, out_dir: str | None = None, settings: lt.TrainSettings = lt.TrainSettings(),
+def run(p: JointParams, seed: int, out_dir: str | None = None, settings: learn_tensegrity.TrainSettings = learn_tensegrity.TrainSettings(),
         pose_inputs: str = "imu", progress=None):
   """Returns (figures, raw, timings). The maps' checkpoints go under out_dir (None: not saved).
   pose_inputs, progress: see `learn.setup.train_maps`."""
   timings, raw, figures = {}, {}, []
   t0 = time.perf_counter()
-  pose, comp, pose_rep, comp_rep = ls.train_maps(p, seed, settings, pose_inputs=pose_inputs, progress=progress)
+  pose, comp, pose_rep, comp_rep = learn_setup.train_maps(p, seed, settings, pose_inputs=pose_inputs, progress=progress)
   if out_dir is not None:
-    ls.save_maps(out_dir, settings.epochs, pose, comp, pose_rep, comp_rep)
+    learn_setup.save_maps(out_dir, settings.epochs, pose, comp, pose_rep, comp_rep)
   timings["T3.training"] = time.perf_counter() - t0
   raw["pose_map"], raw["compensator"] = pose_rep, comp_rep
 
   t0 = time.perf_counter()
   # the controller's stiffness model comes from T1 on the same joint, as in the paper
-  setup = ls.control_setup(p, pose, comp)
-  raw["T3"] = {**ex.run_t3(setup, seed), "r_distal_m": float(p.r_distal)}
+  setup = learn_setup.control_setup(p, pose, comp)
+  raw["T3"] = {**experiments.run_t3(setup, seed), "r_distal_m": float(p.r_distal)}
   timings["T3"] = time.perf_counter() - t0
   figures += _t3_figures(raw["T3"], float(setup.gains.ki))
 
   t0 = time.perf_counter()
-  raw["T5"] = ex.run_t5(setup, seed + 1)
+  raw["T5"] = experiments.run_t5(setup, seed + 1)
   figures += _t5_figures(raw["T5"])
   timings["T5"] = time.perf_counter() - t0
 
   t0 = time.perf_counter()
-  raw["Fig9"] = ex.run_fig9(setup, seed + 2)
+  raw["Fig9"] = experiments.run_fig9(setup, seed + 2)
   figures += _fig9_figures(raw["Fig9"])
   timings["Fig9"] = time.perf_counter() - t0
   return figures, raw, timings
@@ -48,7 +48,7 @@ def _t3_figures(t3: dict, ki: float) -> list:
   rmse, per_target, reduction = t3["rmse"], t3["per_target"], t3["reduction"]
   figures = []
   params = {"disturbance": "0-8 mm at 0.25 Hz along T1's push direction, bilateral arm coupling 2e4 N/m",
-            "targets_N_per_mm": t3["targets"], "segment_s": ex.T3_SEGMENT, "preload_N": ex.T3_PRELOAD,
+            "targets_N_per_mm": t3["targets"], "segment_s": experiments.T3_SEGMENT, "preload_N": experiments.T3_PRELOAD,
             "control": "20 Hz sensing, 4 s (one-breath) window for Eq. (1), 2 Hz command bandwidth, integral gain "
                        f"{ki:g} N/(N/m)/s",
             "ground_truth": "least-squares slope of the arm's force over displacement in each cycle's first half"}
@@ -60,7 +60,7 @@ def _t3_figures(t3: dict, ki: float) -> list:
   figures.append({"id": "T3.reduction", "quantity": "RMSE reduction of mode 2 over mode 1", "units": "1",
                   "paper": PAPER["T3.reduction"], "sim": reduction, "rel_diff": targets.rel_diff(reduction, PAPER["T3.reduction"]),
                   "params": {}, "note": ""})
-  fn = ex.t3_function(t3)
+  fn = experiments.t3_function(t3)
   lo1, hi1 = PAPER["T3.mode1_range"]
   for i in range(2):
     figures.append({"id": f"T3.limit.mode{i + 1}", "quantity": f"time at a tension limit, T3's second half, mode {i + 1}",

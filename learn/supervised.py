@@ -14,7 +14,7 @@ import numpy as np
 
 from jaxtensegrity.params import JointParams
 from tendonsim.learn import checkpoint, nets, train
-from tendonsim.learn import tensegrity as lt
+from tendonsim.learn import tensegrity as learn_tensegrity
 from tendonsim import progress as progress_
 from tendonsim import pytree_io
 from tendonsim.errors import InputError
@@ -27,7 +27,7 @@ class Job:
   network: str  # "pose-map" or "compensator"
   out: str  # checkpoint directory
   seed: int = 0
-  settings: lt.TrainSettings = lt.TrainSettings()
+  settings: learn_tensegrity.TrainSettings = learn_tensegrity.TrainSettings()
   inputs: str = "imu"  # pose map: "imu" or "imu+tension" (`learn.tensegrity.POSE_INPUTS`)
   pose_map: str | None = None  # compensator: the trained pose map's checkpoint directory
   save_every: int = 50  # epochs between checkpoints
@@ -37,11 +37,11 @@ class Job:
 def data(p: JointParams, job: Job):
   """(x, y, in_dim, out_dim, truth of the held-out error or None) of the job's network on plant p."""
   if job.network == "pose-map":
-    d, x, _ = lt.pose_training_data(p, job.seed, job.inputs)
-    return x[d.ok], d.z[d.ok], lt.POSE_INPUTS[job.inputs], lt.POSE_OUT, d.z_true[d.ok]
+    d, x, _ = learn_tensegrity.pose_training_data(p, job.seed, job.inputs)
+    return x[d.ok], d.z[d.ok], learn_tensegrity.POSE_INPUTS[job.inputs], learn_tensegrity.POSE_OUT, d.z_true[d.ok]
   pose, _, _ = checkpoint.restore(job.pose_map)
-  d = lt.load_dataset(p, p, pose, job.seed)
-  return d.features[d.ok], d.target[d.ok], lt.COMP_IN, lt.COMP_OUT, None
+  d = learn_tensegrity.load_dataset(p, p, pose, job.seed)
+  return d.features[d.ok], d.target[d.ok], learn_tensegrity.COMP_IN, learn_tensegrity.COMP_OUT, None
 
 
 def resumable(out: str) -> int | None:
