@@ -2,7 +2,7 @@
 
 import jax.numpy as jnp
 
-from jaxgripper import model, protocols
+from jaxgripper import protocols
 from jaxgripper.params import GripperParams
 
 

@@ -35,7 +35,6 @@ import numpy as np
 from jaxgripper import cam, control, kinematics, protocols, springs
 from jaxgripper.params import GripperParams
 from tendonsim import design as tdesign
-from tendonsim.errors import InputError
 
 NAMES = ("spring_a", "spring_b", "spring_c", "cam_k", "cam_x0", "cam_F_p", "cam_R", "r_a", "r1", "r2")
 UNITS = ("N/m^2", "N/m", "N", "N/m", "m", "N", "m", "m", "m", "m")

@@ -22,7 +22,6 @@ import jax
 import jax.numpy as jnp
 
 from jaxgripper.params import GripperParams
-from tendonsim import smooth
 
 
 def capstan_eta(mu, wrap):

@@ -37,7 +37,6 @@ import numpy as np
 from jaxtensegrity import geometry, protocols, statics
 from jaxtensegrity.params import JointParams
 from tendonsim import design as tdesign
-from tendonsim.errors import InputError
 
 NAMES = ("d_fix", "r_distal", "spring_k", "spring_travel", "central_length")
 UNITS = ("m", "m", "N/m", "m", "m")

@@ -87,49 +87,68 @@ def _act_dot(m: mjx.Model, d: mjx.Data) -> jax.Array:
   return jnp.zeros(m.na, d.act.dtype).at[adr[has]].set(rate[has].astype(d.act.dtype))
 
 
+def _velocity_inputs(m: mjx.Model, run: dict):
+  """fwd_velocity's first part: the actuators' and tendons' velocities, where their stages run."""
+  def f(d):
+    if run["actuator_force"]:
+      d = d.tree_replace({"_impl.actuator_velocity": d._impl.actuator_moment @ d.qvel})
+    if run["tendon"]:
+      d = d.tree_replace({"_impl.ten_velocity": d._impl.ten_J @ d.qvel})
+    return d
+  return f
+
+
+def _actuation(m: mjx.Model, run: dict):
+  def f(d):
+    if run["actuator_force"] or not m.na:
+      return mjx_forward.fwd_actuation(m, d)
+    if m.opt.disableflags & DisableBit.ACTUATION:
+      return d.replace(act_dot=jnp.zeros(m.na, d.act.dtype))
+    return d.replace(act_dot=_act_dot(m, d))
+  return f
+
+
+def _acceleration(m: mjx.Model, run: dict):
+  """fwd_acceleration: the applied forces gathered and M solved; d.qacc set."""
+  def f(d):
+    qfrc_applied = d.qfrc_applied + mjx_support.xfrc_accumulate(m, d)
+    qfrc_actuator = d.qfrc_actuator if run["actuator_force"] or not m.na else jnp.zeros_like(d.qfrc_applied)
+    qfrc_passive = d.qfrc_passive if run["passive"] else jnp.zeros_like(d.qfrc_applied)
+    qfrc_smooth = qfrc_passive - d.qfrc_bias + qfrc_actuator + qfrc_applied
+    qacc = mjx_smooth.solve_m(m, d, qfrc_smooth)
+    return d.replace(qfrc_smooth=qfrc_smooth, qacc_smooth=qacc, qacc=qacc)
+  return f
+
+
+def _integrate(m: mjx.Model, run: dict):
+  def f(d):
+    if run["eulerdamp"]:
+      return mjx_forward.euler(m, d)  # implicit damping: M + h D factored and solved again
+    return mjx_forward._advance(m, d, d.act_dot, d.qacc)
+  return f
+
+
+def pipeline(m: mjx.Model, run: dict) -> list:
+  """[(stage name, d -> d)] in mjx.step's order, the optional stages only where run (`stages`) says so."""
+  on = lambda name, fn: [(name, fn)] if run[name] else []
+  stage = lambda fn: (lambda d: fn(m, d))
+  return [("kinematics", stage(mjx_smooth.kinematics)), ("com_pos", stage(mjx_smooth.com_pos)),
+          *on("tendon", stage(mjx_smooth.tendon)), ("crb", stage(mjx_smooth.crb)),
+          *[("tendon_armature", stage(mjx_smooth.tendon_armature))][:run["tendon"]],
+          ("factor_m", stage(mjx_smooth.factor_m)),
+          *[("transmission", stage(mjx_smooth.transmission))][:run["actuator_force"]],
+          *[("sensor_pos", stage(mjx_sensor.sensor_pos))][:run["sensors"]],
+          ("velocity_inputs", _velocity_inputs(m, run)), ("com_vel", stage(mjx_smooth.com_vel)),
+          *on("passive", stage(mjx_passive.passive)), ("rne", stage(mjx_smooth.rne)),
+          *[("tendon_bias", stage(mjx_smooth.tendon_bias))][:run["tendon"]],
+          *[("sensor_vel", stage(mjx_sensor.sensor_vel))][:run["sensors"]],
+          ("actuation", _actuation(m, run)), ("acceleration", _acceleration(m, run)),
+          ("integrate", _integrate(m, run))]
+
+
 def step(m: mjx.Model, d: mjx.Data) -> mjx.Data:
   """One Euler step of a constraint-free model, equal to mjx.step(m, d) in the state (module docstring)."""
   check(m, d)
-  run = stages(m)
-  d = mjx_smooth.kinematics(m, d)
-  d = mjx_smooth.com_pos(m, d)
-  if run["tendon"]:
-    d = mjx_smooth.tendon(m, d)
-  d = mjx_smooth.crb(m, d)
-  if run["tendon"]:
-    d = mjx_smooth.tendon_armature(m, d)
-  d = mjx_smooth.factor_m(m, d)
-  if run["actuator_force"]:
-    d = mjx_smooth.transmission(m, d)
-  if run["sensors"]:
-    d = mjx_sensor.sensor_pos(m, d)
-  # velocity stage (forward.fwd_velocity)
-  if run["actuator_force"]:
-    d = d.tree_replace({"_impl.actuator_velocity": d._impl.actuator_moment @ d.qvel})
-  if run["tendon"]:
-    d = d.tree_replace({"_impl.ten_velocity": d._impl.ten_J @ d.qvel})
-  d = mjx_smooth.com_vel(m, d)
-  if run["passive"]:
-    d = mjx_passive.passive(m, d)
-  d = mjx_smooth.rne(m, d)
-  if run["tendon"]:
-    d = mjx_smooth.tendon_bias(m, d)
-  if run["sensors"]:
-    d = mjx_sensor.sensor_vel(m, d)
-  # actuation
-  if run["actuator_force"] or not m.na:
-    d = mjx_forward.fwd_actuation(m, d)
-  elif m.opt.disableflags & DisableBit.ACTUATION:
-    d = d.replace(act_dot=jnp.zeros(m.na, d.act.dtype))
-  else:
-    d = d.replace(act_dot=_act_dot(m, d))
-  # acceleration (forward.fwd_acceleration), then Euler (forward.euler)
-  qfrc_applied = d.qfrc_applied + mjx_support.xfrc_accumulate(m, d)
-  qfrc_actuator = d.qfrc_actuator if run["actuator_force"] or not m.na else jnp.zeros_like(d.qfrc_applied)
-  qfrc_passive = d.qfrc_passive if run["passive"] else jnp.zeros_like(d.qfrc_applied)
-  qfrc_smooth = qfrc_passive - d.qfrc_bias + qfrc_actuator + qfrc_applied
-  qacc = mjx_smooth.solve_m(m, d, qfrc_smooth)
-  d = d.replace(qfrc_smooth=qfrc_smooth, qacc_smooth=qacc, qacc=qacc)
-  if run["eulerdamp"]:
-    return mjx_forward.euler(m, d)  # implicit damping: M + h D factored and solved again
-  return mjx_forward._advance(m, d, d.act_dot, qacc)
+  for _, fn in pipeline(m, stages(m)):
+    d = fn(d)
+  return d
