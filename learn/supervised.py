@@ -19,6 +19,9 @@ from tendonsim import progress as progress_
 from tendonsim import pytree_io
 from tendonsim.errors import InputError
 
+# what a training run writes in its directory (`tendonsim train --out`): the checkpoints, their temporaries, the
+# reports of the supervised and the end-to-end runs; `--force` removes these only (`tendonsim.outputs.clear_owned`)
+OWNED = ("step_*", ".tmp*", "report.json", "end_to_end.json", "end_to_end.png")
 
 @dataclasses.dataclass(frozen=True)
 class Job:

@@ -56,9 +56,3 @@ def progress(disabled: bool):
 
 def model_module(mechanism: str):
   return registry.get(mechanism).model
-
-
-def flag_error(e: ValueError) -> InputError:
-  """A library's "field: why" as the command line's "--field: why"."""
-  field, _, why = str(e).partition(":")
-  return InputError(f"--{field.replace('_', '-')}:{why}")

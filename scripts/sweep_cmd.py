@@ -61,10 +61,7 @@ def add_arguments(parser) -> None:
 def _check(args) -> None:
   from tendonsim import sweep
   cliargs.refuse_inapplicable(args)
-  for name, v, lo in (("--n", args.n, 1), ("--chunk", args.chunk, 1)):
-    if v < lo:
-      raise InputError(f"{name}: must be >= {lo}, got {v}")
-  args.chunk = min(args.chunk, args.n)  # no chunk larger than the sweep
+  args.chunk = limits.sweep_chunk(args.n, args.chunk)  # no chunk larger than the sweep
   if args.mechanism == "tensegrity" and args.horizon is not None and not 1.0 <= args.horizon <= 600.0:
     raise InputError(f"--horizon: must be in [1, 600] s, got {args.horizon}")
   if args.horizon is not None and not args.horizon <= cliargs.FLOAT_MAX["horizon"]:

@@ -84,15 +84,13 @@ def _settings(args, lt):
   return s
 
 
-OWNED = ("step_*", ".tmp*", "report.json", "end_to_end.json", "end_to_end.png")  # what train writes in --out
-
-
 def _prepare_out(args):
   from tendonsim import outputs
+  from tendonsim.learn import supervised
   outputs.check_inputs({"--pose-map": args.pose_map, "--params": frontend.params_path(args.params)}, dirs=[args.out])
   outputs.check_dir(args.out, args.force, resume=args.resume or args.end_to_end)
   if args.force and not args.end_to_end:
-    outputs.clear_owned(args.out, OWNED)  # only what train wrote: other files in --out stay
+    outputs.clear_owned(args.out, supervised.OWNED)  # only what train wrote: other files in --out stay
   os.makedirs(args.out, exist_ok=True)
 
 
@@ -136,7 +134,6 @@ def _end_to_end(args, p, progress) -> int:
   from tendonsim.learn import end_to_end as e2e
   from tendonsim.learn import setup as ls
   from tendonsim import plots
-  from tendonsim.scripts import frontend
   from tendonsim import pytree_io
   start = supervised.resumable(args.out)  # a damaged newest checkpoint: the one before it, with a warning
   if start is None:
@@ -148,7 +145,7 @@ def _end_to_end(args, p, progress) -> int:
                        eval_every=args.eval_every, layers=args.layers, estimate_weight=args.estimate_weight,
                        networks=args.networks, seed=args.seed)
   except ValueError as e:
-    raise frontend.flag_error(e) from None
+    raise cliargs.flag_error(e) from None
   pose, _, _ = checkpoint.restore(args.pose_map)
   comp, cfg, extra = checkpoint.restore(args.out, start)
   params, report, before, after = e2e.study(ls.control_setup(p, pose, comp), opts, progress)

@@ -139,7 +139,7 @@ def run(args) -> int:
   try:
     mech.check_tune(opts)
   except ValueError as e:
-    raise frontend.flag_error(e) from None
+    raise cliargs.flag_error(e) from None
   p, name = frontend.load_params(args.params, args.mechanism)
   inputs = mechanism.TuneInputs(models=args.models, pose_inputs=args.pose_inputs)
   doc = mech.tune(p, opts, inputs, frontend.progress(args.no_progress))

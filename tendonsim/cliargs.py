@@ -179,3 +179,9 @@ def refuse_inapplicable(args) -> None:
       if actual not in allowed:
         shown = option + _shown(getattr(args, dest, None))
         raise errors.InputError(f"{shown}: {action.applies_why or _why(key, allowed, actual)}")
+
+
+def flag_error(e: ValueError) -> errors.InputError:
+  """A library's "field: why" (a ValueError of an options class) as the command line's "--field: why"."""
+  field, _, why = str(e).partition(":")
+  return errors.InputError(f"--{field.replace('_', '-')}:{why}")

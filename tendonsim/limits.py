@@ -41,6 +41,15 @@ SWEEP_TRACE_BYTES_PER_S = 16 << 10  # a scenario's records in a compiled chunk: 
 # mechanisms (one record per 20-30 Hz controller cycle), times 4 for XLA's working copies
 
 
+def sweep_chunk(n: int, chunk: int) -> int:
+  """The chunk a sweep of n scenarios runs in: n and chunk each at least 1 (a one-line InputError), the chunk cut
+  to n (no chunk larger than the sweep; `tendonsim.sweep` then rounds it up to the device count)."""
+  for name, v in (("--n", n), ("--chunk", chunk)):
+    if v < 1:
+      raise InputError(f"{name}: must be >= 1, got {v}")
+  return min(chunk, n)
+
+
 def check_sweep(n: int, chunk: int, horizon_s: float) -> None:
   """A sweep's table (n rows) and one chunk's records (chunk x horizon) each fit `check_memory`."""
   check_memory(f"--n {n}", n * SWEEP_ROW_BYTES, "--n")

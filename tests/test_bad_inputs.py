@@ -2,19 +2,19 @@
 
 Each case must end with exit status 2 and exactly one line on stderr, `error: ...`, of at most 300 characters,
 no traceback, and leave every file that existed before it unchanged (by hash) and no new file behind. The
-cases run in-process through `cli.main` (the same code path as the `tendonsim` entry point, which is
-`sys.exit(main())`); a few run as real subprocesses to prove the exit status there.
+cases run in-process through the installed `tendonsim` entry point (tests/command.py: the console script's
+`main`, which the script ends with as `sys.exit(main())`); a few run as real subprocesses of the `tendonsim` command
+to prove the exit status there.
 """
 
 import hashlib
 import json
 import os
 import subprocess
-import sys
 
 import pytest
 
-from tendonsim.scripts import cli
+from command import COMMAND, tendonsim
 from tendonsim.sysid import logs
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -347,10 +347,7 @@ def test_bad_input_is_one_line_and_changes_nothing(corpus, capsys, monkeypatch, 
   monkeypatch.chdir(corpus)
   before = _hashes(corpus)
   argv = [a.replace("{root}", corpus) for a in argv]
-  try:
-    rc = cli.main(argv)
-  except SystemExit as e:  # argparse exits itself
-    rc = e.code
+  rc = tendonsim(argv)  # argparse's own exits give their status too
   err = capsys.readouterr().err
   _check(corpus, err, rc, name)
   assert name not in NEEDLES or NEEDLES[name] in err, f"{name}: the line does not say {NEEDLES[name]!r}: {err!r}"
@@ -364,7 +361,7 @@ def test_real_process_exit_path(corpus, name):
   argv = dict(CASES)[name]
   before = _hashes(corpus)
   env = dict(os.environ, PYTHONPATH=REPO + os.pathsep + os.environ.get("PYTHONPATH", ""))
-  out = subprocess.run([sys.executable, "-m", "tendonsim.scripts.cli", *[a.replace("{root}", corpus) for a in argv]],
+  out = subprocess.run([*COMMAND, *[a.replace("{root}", corpus) for a in argv]],
                        capture_output=True, text=True, cwd=corpus, env=env, timeout=120)
   err = "\n".join(ln for ln in out.stderr.splitlines() if "warp" not in ln)  # mujoco's optional-backend notice
   _check(corpus, err, out.returncode, name)
@@ -373,11 +370,11 @@ def test_real_process_exit_path(corpus, name):
 
 def test_force_replaces_only_what_train_owns(tmp_path):
   from tendonsim import outputs
+  from tendonsim.learn import supervised
   d = tmp_path / "run"
   (d / "step_00000050").mkdir(parents=True)
   (d / "step_00000050" / "COMPLETE").write_text("")
   (d / "report.json").write_text("{}")
   (d / "notes.txt").write_text("keep me")
-  from tendonsim.scripts import train_cmd
-  gone = outputs.clear_owned(str(d), train_cmd.OWNED)
+  gone = outputs.clear_owned(str(d), supervised.OWNED)
   assert gone == ["report.json", "step_00000050"] and sorted(os.listdir(d)) == ["notes.txt"]

@@ -1,7 +1,7 @@
 """Bad inputs that need more than a file corpus (issue 29): a pipe as a parameter file, damaged and mismatched
 training checkpoints, sizes cut or stated, a fit's infinite interval, an incomplete output set.
 
-Each refusal is one line, exit status 2 through `cli.main`, with nothing written; nothing here compiles a model.
+Each refusal is one line, exit status 2 through the `tendonsim` command (tests/command.py), with nothing written; nothing here compiles a model.
 """
 
 import os
@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from tendonsim import outputs
+from command import tendonsim
 from tendonsim.errors import InputError, OutputExists
-from tendonsim.scripts import cli
 
 
 def _one_line(capsys, rc):
@@ -26,7 +26,7 @@ def test_a_pipe_as_parameter_file_is_refused_without_blocking(tmp_path, capsys):
   fifo = str(tmp_path / "p.json")
   os.mkfifo(fifo)
   result = {}
-  t = threading.Thread(target=lambda: result.update(rc=cli.main(["params", "--mechanism", "gripper", "--params", fifo])))
+  t = threading.Thread(target=lambda: result.update(rc=tendonsim(["params", "--mechanism", "gripper", "--params", fifo])))
   t.start()
   t.join(30)
   if t.is_alive():  # unblock the reader so that the test process can end, then fail
@@ -82,22 +82,27 @@ def test_a_damaged_newest_checkpoint_falls_back_to_the_one_before(checkpoints):
 def test_resume_refuses_other_settings_before_any_work(checkpoints, capsys, argv, needle):
   out, _ = checkpoints
   before = sorted((d, f, os.path.getsize(os.path.join(d, f))) for d, _, fs in os.walk(out) for f in fs)
-  rc = cli.main(["train", "pose-map", "--out", out, "--resume", "--params", "design", "--no-progress", *argv])
+  rc = tendonsim(["train", "pose-map", "--out", out, "--resume", "--params", "design", "--no-progress", *argv])
   assert needle.format(out=out) in _one_line(capsys, rc)
   after = sorted((d, f, os.path.getsize(os.path.join(d, f))) for d, _, fs in os.walk(out) for f in fs)
   assert after == before, "a refused resume leaves the checkpoints as they were"
 
 
-def test_sweep_chunk_is_cut_to_n_and_sizes_are_stated_in_help(tmp_path, capsys):
-  from tendonsim.scripts import sweep_cmd
-  args = cli._parser().parse_args(["sweep", "--mechanism", "gripper", "--n", "8", "--chunk", "60000", "--out",
-                                   str(tmp_path / "sw")])
-  sweep_cmd._check(args)
-  assert args.chunk == 8 and not (tmp_path / "sw").exists()
+def test_sweep_chunk_is_cut_to_n_and_sizes_are_stated_in_help(tmp_path, capsys, monkeypatch):
+  from tendonsim import limits
+  assert limits.sweep_chunk(8, 60000) == 8 and limits.sweep_chunk(4096, 256) == 256
+  # `tendonsim sweep` cuts the chunk before its memory check: on a machine of 8 GiB a chunk of 65536 tensegrity
+  # scenarios of 600 s (~600 GiB of records) is refused, the sweep's 8 (~75 MiB) pass, and the check after it
+  # (--float32 without --models) is the one that refuses
+  monkeypatch.setattr(limits, "memory_bytes", lambda: 8 << 30)
+  with pytest.raises(InputError, match="--chunk 65536"):
+    limits.check_sweep(8, 65536, 600.0)
+  rc = tendonsim(["sweep", "--mechanism", "tensegrity", "--n", "8", "--chunk", "65536", "--horizon", "600",
+                  "--float32", "--out", str(tmp_path / "sw")])
+  assert "--float32 for the tensegrity needs --models" in _one_line(capsys, rc) and not (tmp_path / "sw").exists()
   for argv, cap in ((["sweep"], "at most 16777216"), (["sweep"], "at most 65536"), (["sweep"], "at most 600"),
                     (["train"], "at most 100000"), (["tune"], "at most 4096"), (["design"], "at most 100000")):
-    with pytest.raises(SystemExit):
-      cli.main(argv + (["pose-map"] if argv == ["train"] else []) + ["--help"])
+    assert tendonsim(argv + (["pose-map"] if argv == ["train"] else []) + ["--help"]) == 0
     assert cap in " ".join(capsys.readouterr().out.split()), f"{argv[0]} --help does not state {cap!r}"
 
 
@@ -150,10 +155,7 @@ def test_evaluate_refuses_bad_controllers_and_counts_before_any_work(tmp_path, c
   if mechanism == "gripper" and argv[-1] == "mode1=t.json":
     argv = ["--controller", "force_loop=t.json"]
   out = tmp_path / "out"
-  try:
-    rc = cli.main(["evaluate", "--mechanism", mechanism, "--out", str(out), "--no-progress", *argv])
-  except SystemExit as e:  # argparse's own checks exit from the parser
-    rc = e.code
+  rc = tendonsim(["evaluate", "--mechanism", mechanism, "--out", str(out), "--no-progress", *argv])  # argparse's too
   err = _one_line(capsys, rc)
   assert needle in err, f"the error names the problem ({needle!r}): {err}"
   assert not out.exists(), "nothing written"

@@ -36,12 +36,16 @@ def test_rollout_rate_steps_the_native_gripper_finitely(native):
 
 
 def test_profile_summary_counts_stream_kernels_only(tmp_path):
-  """`scripts/profile_summary.py` on a made-up trace: kernels on the GPU's stream threads are counted, the derived
-  "XLA Ops" line and the host's events are not; busy time, span and per-step figures follow from them."""
+  """`tendonsim.traces` on a made-up trace: kernels on the GPU's stream threads are counted, the derived "XLA Ops"
+  line and the host's events are not; busy time, span and per-step figures follow from them. The command that prints
+  it, `python -m tendonsim.scripts.profile_summary DIR`, writes that summary and ends with 0, or with 2 where DIR
+  holds no trace."""
   import gzip
   import json
+  import subprocess
+  import sys
 
-  from tendonsim.scripts import profile_summary
+  from tendonsim import traces
   ev = [{"ph": "M", "name": "process_name", "pid": 1, "args": {"name": "/device:GPU:0"}},
         {"ph": "M", "name": "process_name", "pid": 2, "args": {"name": "/host:CPU"}},
         {"ph": "M", "name": "thread_name", "pid": 1, "tid": 7, "args": {"name": "Stream #13(Compute)"}},
@@ -54,9 +58,14 @@ def test_profile_summary_counts_stream_kernels_only(tmp_path):
   d.mkdir(parents=True)
   with gzip.open(d / "vm.trace.json.gz", "wt") as f:
     json.dump({"traceEvents": ev}, f)
-  assert profile_summary.main([str(tmp_path), "--steps", "3", "--out", str(tmp_path / "s.json")]) == 0
-  s = json.loads((tmp_path / "s.json").read_text())
+  path = traces.newest(str(tmp_path))
+  assert path == str(d / "vm.trace.json.gz") and traces.newest(str(tmp_path / "none")) is None
+  s = traces.summarise(traces.load_events(path), steps=3)
   assert s["kernels"] == 9 and s["busy_us"] == pytest.approx(36.0) and s["span_us"] == pytest.approx(84.0)
   assert s["kernels_per_step"] == pytest.approx(3.0) and s["busy_fraction"] == pytest.approx(36.0 / 84.0)
   assert s["top"][0]["name"] == "fusion_a" and s["top"][0]["count"] == 6
-  assert profile_summary.main([str(tmp_path / "none")]) == 2
+  command = [sys.executable, "-m", "tendonsim.scripts.profile_summary"]
+  r = subprocess.run([*command, str(tmp_path), "--steps", "3", "--out", str(tmp_path / "s.json")], capture_output=True,
+                     text=True, timeout=120)
+  assert r.returncode == 0 and json.loads((tmp_path / "s.json").read_text()) == {**s, "trace": path}, r.stderr
+  assert subprocess.run([*command, str(tmp_path / "none")], capture_output=True, timeout=120).returncode == 2

@@ -9,8 +9,8 @@ import mujoco
 import numpy as np
 import pytest
 
+from command import tendonsim
 from jaxgripper import contact, friction, kinematics, model, params, protocols, springs
-from tendonsim.scripts import cli
 from tendonsim.errors import InputError
 
 
@@ -253,10 +253,10 @@ def test_bad_gripper_setups(tmp_path, capsys, case, doc, needle, at_run):
   if not at_run:
     with pytest.raises(InputError, match=needle):
       params.load(str(path))
-    rc = cli.main(["export-mjcf", "--mechanism", "gripper", "--params", str(path), "--out", str(tmp_path / "g.xml")])
+    rc = tendonsim(["export-mjcf", "--mechanism", "gripper", "--params", str(path), "--out", str(tmp_path / "g.xml")])
   else:
-    rc = cli.main(["reproduce", "--mechanism", "gripper", "--params", str(path), "--out", str(tmp_path / "out"),
-                   "--no-progress"])
+    rc = tendonsim(["reproduce", "--mechanism", "gripper", "--params", str(path), "--out", str(tmp_path / "out"),
+                    "--no-progress"])
   err = capsys.readouterr().err.strip().splitlines()[-1]
   assert rc == 2 and err.startswith("error: ") and needle in err, f"one-line error naming {needle}: {err!r}"
   assert not (tmp_path / "out").exists() and not (tmp_path / "g.xml").exists(), "nothing written"
@@ -265,7 +265,7 @@ def test_bad_gripper_setups(tmp_path, capsys, case, doc, needle, at_run):
 @pytest.mark.slow
 def test_reproduce_gripper_figures(tmp_path):
   out = tmp_path / "out"
-  assert cli.main(["reproduce", "--mechanism", "gripper", "--out", str(out), "--no-progress"]) == 0
+  assert tendonsim(["reproduce", "--mechanism", "gripper", "--out", str(out), "--no-progress"]) == 0
   doc = json.loads((out / "figures.json").read_text())
   ids = {f["id"] for f in doc["figures"]}
   assert {"G1.k1", "G1.k2", "G1.ratio", "G3.20N", "G3.90N", "G4.force", "G4.k2_factor", "G5.mass", "G6.slow",

@@ -2,16 +2,16 @@
 random search's evaluation budget, a tiny gradient run's gains lowering the training loss, the CLI's overwrite
 guard."""
 
-import argparse
+import os
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from command import tendonsim
 from jaxgripper import model, params, tune
 from jaxgripper import scenarios as gscen
-from tendonsim.errors import InputError
 
 HORIZON = 0.4  # s: 0.2 s grasp, 0.2 s hold (6 controller cycles), the ramp unsaturated at these rates
 BATCH = 2  # every call below has this batch shape: one compilation per jitted entry point
@@ -154,20 +154,16 @@ def test_latin_hypercube_puts_one_start_in_every_slice_of_every_axis():
     latin_hypercube(np.random.default_rng(0), n, center, 0.0)
 
 
-def test_cli_refuses_to_overwrite_without_force(tmp_path):
-  from tendonsim.scripts import tune_cmd
-  ap = argparse.ArgumentParser()
-  tune_cmd.add_arguments(ap)
+def test_cli_refuses_to_overwrite_without_force(tmp_path, capsys):
+  def refusal(argv) -> str:
+    rc = tendonsim(["tune", *argv])
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip() and not ln.startswith("warning: ")]
+    assert rc == 2 and len(err) == 1 and err[0].startswith("error: "), (argv, rc, err)
+    return err[0]
   (tmp_path / "tune.json").write_text("{}")
-  args = ap.parse_args(["--mechanism", "gripper", "--out", str(tmp_path)])
-  with pytest.raises(InputError, match="--force"):
-    tune_cmd.run(args)
-  with pytest.raises(InputError, match="--batch"):
-    tune_cmd.run(ap.parse_args(["--mechanism", "gripper", "--out", str(tmp_path / "x"), "--batch", "9",
-                                        "--train", "8"]))
-  with pytest.raises(InputError, match="--perturbed"):
-    tune_cmd.run(ap.parse_args(["--mechanism", "gripper", "--out", str(tmp_path / "x"), "--perturbed"]))
-  with pytest.raises(InputError, match="--supported"):
-    tune_cmd.run(ap.parse_args(["--mechanism", "tensegrity", "--out", str(tmp_path / "x"), "--supported"]))
-  with pytest.raises(InputError, match="--starts"):
-    tune_cmd.run(ap.parse_args(["--mechanism", "gripper", "--out", str(tmp_path / "x"), "--starts", "14"]))
+  assert "--force" in refusal(["--mechanism", "gripper", "--out", str(tmp_path)])
+  assert "--batch" in refusal(["--mechanism", "gripper", "--out", str(tmp_path / "x"), "--batch", "9", "--train", "8"])
+  assert "--perturbed" in refusal(["--mechanism", "gripper", "--out", str(tmp_path / "x"), "--perturbed"])
+  assert "--supported" in refusal(["--mechanism", "tensegrity", "--out", str(tmp_path / "x"), "--supported"])
+  assert "--starts" in refusal(["--mechanism", "gripper", "--out", str(tmp_path / "x"), "--starts", "14"])
+  assert not (tmp_path / "x").exists() and sorted(os.listdir(tmp_path)) == ["tune.json"], "nothing written"

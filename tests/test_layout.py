@@ -137,3 +137,28 @@ def test_install_puts_nothing_generic_at_the_top_of_site_packages():
   tops = {p.split(".")[0] for p in tool["packages"]}
   assert tops == {"tendonsim", "jaxtensegrity", "jaxgripper"}, f"installed top-level packages {sorted(tops)}"
   assert tool["package-dir"] == {f"tendonsim.{n}": n for n in ("learn", "sysid", "scripts")}
+
+
+def test_tests_reach_the_command_line_only_as_a_user_does():
+  """No test imports the command line's modules (`tendonsim.scripts`, the folder scripts/): a test runs the
+  installed `tendonsim` command (tests/command.py: its console entry point, through `importlib.metadata`, or the
+  command in a subprocess) or calls the library."""
+  tests = os.path.join(ROOT, "tests")
+  bad = []
+  for f in sorted(os.listdir(tests)):
+    if not f.endswith(".py"):
+      continue
+    path = os.path.join(tests, f)
+    for node in ast.walk(ast.parse(open(path).read(), path)):
+      if isinstance(node, ast.Import):
+        names = [a.name for a in node.names]
+      elif isinstance(node, ast.ImportFrom) and node.module:
+        names = [node.module] + [f"{node.module}.{a.name}" for a in node.names]
+      elif (isinstance(node, ast.Call) and getattr(node.func, "attr", getattr(node.func, "id", None))
+            in ("import_module", "__import__") and node.args and isinstance(node.args[0], ast.Constant)):
+        names = [str(node.args[0].value)]  # importlib.import_module("tendonsim.scripts.cli") is an import too
+      else:
+        continue
+      bad += [f"{f}:{node.lineno} {n}" for n in names
+              if n.split(".")[0] == "scripts" or n == "tendonsim.scripts" or n.startswith("tendonsim.scripts.")]
+  assert not bad, f"tests importing the command line's modules (run the `tendonsim` command instead): {bad}"

@@ -88,10 +88,10 @@ def test_bench_step_writes_its_file(tmp_path):
   """`tendonsim bench step --impl lean` (4 joint worlds, 5 steps, float64): a rate, compile time and forces
   share, and the run's settings (`--impl both`'s comparison is the equivalence tests' `one_step_difference`)."""
   import json
-  from tendonsim.scripts import cli
+  from command import tendonsim
   out = tmp_path / "step.json"
-  assert cli.main(["bench", "step", "--mechanism", "tensegrity", "--params", "design", "--batch", "4", "--steps", "5",
-                   "--impl", "lean", "--out", str(out)]) == 0
+  assert tendonsim(["bench", "step", "--mechanism", "tensegrity", "--params", "design", "--batch", "4", "--steps", "5",
+                    "--impl", "lean", "--out", str(out)]) == 0
   doc = json.loads(out.read_text())
   row = doc["impls"]["lean"]
   # forces_share is 1 - t(without forces) / t(with): below 1 by construction; at 4 worlds x 5 steps (~1 ms) its
@@ -99,4 +99,4 @@ def test_bench_step_writes_its_file(tmp_path):
   assert row["steps_per_s"] > 0 and row["compile_s"] > 0 and np.isfinite(row["forces_share"]) and row["forces_share"] < 1.0, row
   assert list(doc["impls"]) == ["lean"] and "max_state_diff" not in doc
   assert doc["batch"] == 4 and doc["steps"] == 5 and doc["dtype"] == "float64" and doc["commit"]
-  assert cli.main(["bench", "step", "--mechanism", "tensegrity", "--batch", "4", "--out", str(out)]) == 2  # exists
+  assert tendonsim(["bench", "step", "--mechanism", "tensegrity", "--batch", "4", "--out", str(out)]) == 2  # exists

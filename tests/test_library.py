@@ -96,14 +96,14 @@ def dataclasses_replace(obj, **kw):
 
 
 def test_end_to_end_options_refuse_bad_values_naming_the_field():
+  from tendonsim import cliargs
   from tendonsim.learn import end_to_end as e2e
-  from tendonsim.scripts import frontend
   for kw, msg in (({"steps": 0}, "steps: must be >= 1, got 0"), ({"validation": -1}, "validation: must be >= 0"),
                   ({"horizon": 0.0}, "horizon: must be > 0 s, got 0.0"),
                   ({"estimate_weight": -1.0}, "estimate_weight: must be >= 0, got -1.0")):
     with pytest.raises(ValueError, match=msg) as e:
       e2e.Options(**kw)
-  assert str(frontend.flag_error(e.value)) == "--estimate-weight: must be >= 0, got -1.0"
+  assert str(cliargs.flag_error(e.value)) == "--estimate-weight: must be >= 0, got -1.0"
 
 
 def test_the_tune_modules_are_symmetric():

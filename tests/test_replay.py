@@ -2,12 +2,12 @@
 
 import os
 import subprocess
-import sys
 
 import mujoco
 import numpy as np
 import pytest
 
+from command import COMMAND
 from tendonsim import replay
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -35,7 +35,7 @@ def test_replay_command_writes_a_gif_of_the_run(tmp_path):
   """`tendonsim replay` on the gripper's grasp: a GIF whose frames change as the fingers close."""
   out = tmp_path / "grip.gif"
   env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"), PYTHONPATH=ROOT)
-  r = subprocess.run([sys.executable, "-m", "tendonsim.scripts.cli", "replay", "--mechanism", "gripper", "--seconds", "0.6",
+  r = subprocess.run([*COMMAND, "replay", "--mechanism", "gripper", "--seconds", "0.6",
                       "--fps", "10", "--out", str(out), "--png-dir", str(tmp_path / "png")],
                      cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
   if r.returncode == 2 and "offscreen rendering failed" in r.stderr:

@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 import scipy.optimize
 
+from command import tendonsim
 from jaxgripper import params as gparams
 from jaxgripper import protocols as gprot
 from jaxtensegrity import params as tparams
 from jaxtensegrity import protocols as tprot
-from tendonsim.scripts import cli
 from tendonsim.sysid import fit, paper
 from tendonsim.errors import InputError
 
@@ -136,13 +136,13 @@ def test_calibrated_gripper_meets_g1_g3():
 
 
 def test_params_command(tmp_path, capsys):
-  assert cli.main(["params", "--mechanism", "gripper", "--set", "spring_a=30000"]) == 0
+  assert tendonsim(["params", "--mechanism", "gripper", "--set", "spring_a=30000"]) == 0
   out = capsys.readouterr().out
   doc = json.loads(out)  # stdout is machine-readable: nothing else on it
   assert doc["params"]["spring_a"] == 30000.0 and doc["mechanism"] == "gripper"
-  assert cli.main(["params", "--mechanism", "tensegrity", "--set", "spring_k=[1, -2, 3]"]) == 2
+  assert tendonsim(["params", "--mechanism", "tensegrity", "--set", "spring_k=[1, -2, 3]"]) == 2
   assert "spring_k" in capsys.readouterr().err
   path = tmp_path / "p.json"
-  assert cli.main(["params", "--mechanism", "tensegrity", "--out", str(path)]) == 0
-  assert cli.main(["params", "--mechanism", "tensegrity", "--out", str(path)]) == 2, "no overwrite without --force"
+  assert tendonsim(["params", "--mechanism", "tensegrity", "--out", str(path)]) == 0
+  assert tendonsim(["params", "--mechanism", "tensegrity", "--out", str(path)]) == 2, "no overwrite without --force"
   assert tparams.load(str(path)) is not None

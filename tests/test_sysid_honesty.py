@@ -130,23 +130,23 @@ def test_written_log_with_validity_round_trips(tmp_path):
 def test_sysid_command_prints_the_verdict(tmp_path, capsys):
   """End to end: a log simulated with spring_c moved 33 %; fitting spring_a alone warns on the terminal and in
   .fit.json, with kp1 said to be unidentifiable; fitting spring_a and spring_c passes without a warning."""
-  from tendonsim.scripts import cli
+  from command import tendonsim
   truth = tmp_path / "truth.json"
   truth.write_text(json.dumps({"mechanism": "gripper", "base": "design", "params": {"spring_c": 1.33}}))
   log = str(tmp_path / "spring.csv")
-  assert cli.main(["simulate", "--mechanism", "gripper", "--protocol", "spring_force_deflection", "--params",
-                   str(truth), "--out", log]) == 0
+  assert tendonsim(["simulate", "--mechanism", "gripper", "--protocol", "spring_force_deflection", "--params",
+                    str(truth), "--out", log]) == 0
   capsys.readouterr()
   out = str(tmp_path / "fit1.json")
-  assert cli.main(["sysid", log, "--mechanism", "gripper", "--fit", "spring_a,kp1", "--out", out, "--no-progress"]) == 0
+  assert tendonsim(["sysid", log, "--mechanism", "gripper", "--fit", "spring_a,kp1", "--out", out, "--no-progress"]) == 0
   err = capsys.readouterr().err
   assert "warning: the model does not explain these logs (chi^2/dof " in err
   assert "consider fitting spring_c" in err and "kp1 = 666.667: not identifiable from these logs" in err
   doc = json.load(open(out + ".fit.json"))
   assert doc["test"]["rejected"] and doc["test"]["p_value"] < 0.01 and doc["ci95"][1] is None
   out = str(tmp_path / "fit2.json")
-  assert cli.main(["sysid", log, "--mechanism", "gripper", "--fit", "spring_a,spring_c", "--out", out,
-                   "--no-progress"]) == 0
+  assert tendonsim(["sysid", log, "--mechanism", "gripper", "--fit", "spring_a,spring_c", "--out", out,
+                    "--no-progress"]) == 0
   err = capsys.readouterr().err
   assert "warning" not in err and "+- " in err
   doc = json.load(open(out + ".fit.json"))

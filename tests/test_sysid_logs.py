@@ -108,11 +108,11 @@ def test_recover_tensegrity_parameters_from_logs():
 
 
 def test_interrupted_fit_keeps_last_good_file_and_resumes(tmp_path, monkeypatch, capsys):
-  from tendonsim.scripts import cli
+  from command import tendonsim
   paths = []
   for k, protocol in enumerate(("spring_force_deflection", "tension_route")):
     path = str(tmp_path / f"{protocol}.csv")
-    assert cli.main(["simulate", "--mechanism", "gripper", "--protocol", protocol, "--params", "design", "--seed", str(k), "--out", path]) == 0
+    assert tendonsim(["simulate", "--mechanism", "gripper", "--protocol", protocol, "--params", "design", "--seed", str(k), "--out", path]) == 0
     paths.append(path)
   out = str(tmp_path / "fitted.json")
   real = fit.levenberg_marquardt
@@ -128,16 +128,16 @@ def test_interrupted_fit_keeps_last_good_file_and_resumes(tmp_path, monkeypatch,
     return real(*args, callback=cb, **kw)
   monkeypatch.setattr(fit, "levenberg_marquardt", interrupted)
   args = ["sysid", "--mechanism", "gripper", *paths, "--fit", "spring_a,spring_b", "--out", out, "--no-progress"]
-  assert cli.main(args) == 130, "Ctrl-C ends with 130"
+  assert tendonsim(args) == 130, "Ctrl-C ends with 130"
   gparams.load(out)  # the last good parameters, complete and valid (load validates)
   monkeypatch.setattr(fit, "levenberg_marquardt", real)
-  assert cli.main(args[:-3] + ["--init", out, "--out", out, "--no-progress"]) == 0, "resume from the saved file"
+  assert tendonsim(args[:-3] + ["--init", out, "--out", out, "--no-progress"]) == 0, "resume from the saved file"
   p_end = gparams.load(out)
   assert abs(float(p_end.spring_a) - 2e4) / 2e4 < 0.02, "design a recovered from design-set logs"
   # the resumed fit ends where an uninterrupted one does (not judged by how far it got before the interrupt, a point
   # on the way): the same values to a thousandth of their 95 % intervals
   ref = str(tmp_path / "straight.json")
-  assert cli.main(args[:-3] + ["--out", ref, "--no-progress"]) == 0
+  assert tendonsim(args[:-3] + ["--out", ref, "--no-progress"]) == 0
   p_ref, ci = gparams.load(ref), json.load(open(ref + ".fit.json"))["ci95"]
   for name, half in zip(("spring_a", "spring_b"), ci):
     a, b = float(getattr(p_end, name)), float(getattr(p_ref, name))

@@ -1,12 +1,14 @@
 """Estimator, learned maps and the closed loop of the stiffness-controlled joint (paper §2.2-3.3)."""
 
 import os
+import re
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from command import tendonsim
 from jaxtensegrity import control, estimator, geometry, scenarios, statics
 from jaxtensegrity import experiments as st
 from tendonsim.learn import setup as ls
@@ -274,28 +276,23 @@ def test_gain_gradient_through_the_smoothed_plant_matches_central_differences(sh
                              err_msg=f"d loss / d (log ki, log bandwidth): exact gradient vs central FD, step {steps[0]}")
 
 
-def test_train_cli_refuses_pose_inputs_for_the_compensator(tmp_path):
-  import argparse
+def _one_error_line(capsys, rc) -> str:
+  """The command's refusal: exit status 2 and one line `error: ...` on stderr; returns the line."""
+  err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip() and not ln.startswith("warning: ")]
+  assert rc == 2 and len(err) == 1 and err[0].startswith("error: "), (rc, err)
+  return err[0]
 
-  from tendonsim.scripts import train_cmd
-  from tendonsim.errors import InputError
-  ap = argparse.ArgumentParser()
-  train_cmd.add_arguments(ap.add_subparsers(dest="command"))
-  args = ap.parse_args(["train", "compensator", "--out", str(tmp_path / "c"), "--pose-map", str(tmp_path / "p"),
-                        "--inputs", "imu+tension"])
-  with pytest.raises(InputError, match=r"--inputs imu\+tension"):
-    train_cmd.cmd_train(args, None, None)
+
+def test_train_cli_refuses_pose_inputs_for_the_compensator(tmp_path, capsys):
+  rc = tendonsim(["train", "compensator", "--out", str(tmp_path / "c"), "--pose-map", str(tmp_path / "p"),
+                  "--inputs", "imu+tension"])
+  line = _one_error_line(capsys, rc)
+  assert re.search(r"--inputs imu\+tension", line), line
   assert not (tmp_path / "c").exists(), "a refused command must not create its output"
 
 
-def test_train_cli_refuses_to_resume_a_checkpoint_of_other_inputs_or_size(tmp_path):
-  import argparse
-
+def test_train_cli_refuses_to_resume_a_checkpoint_of_other_inputs_or_size(tmp_path, capsys):
   from tendonsim.learn import checkpoint, nets
-  from tendonsim.scripts import train_cmd
-  from tendonsim.errors import InputError
-  ap = argparse.ArgumentParser()
-  train_cmd.add_arguments(ap.add_subparsers(dest="command"))
   x = np.zeros((4, lt.POSE_INPUTS["imu"]))
   y = np.zeros((4, lt.POSE_OUT))
   for name, (hidden, layers), argv, msg in (
@@ -304,9 +301,9 @@ def test_train_cli_refuses_to_resume_a_checkpoint_of_other_inputs_or_size(tmp_pa
     cfg = nets.NetConfig(x.shape[1], y.shape[1], hidden=hidden, layers=layers, name="pose-map")
     checkpoint.save(str(tmp_path / name), 50, nets.make(cfg, x, y, seed=0), cfg, {"epochs_done": 50, "inputs": "imu"})
     before = sorted(os.listdir(tmp_path / name))
-    args = ap.parse_args(["train", "pose-map", "--out", str(tmp_path / name), "--resume", *argv])
-    with pytest.raises(InputError, match=msg):
-      train_cmd.cmd_train(args, lambda *a: (None, "calibrated"), None)
+    rc = tendonsim(["train", "pose-map", "--out", str(tmp_path / name), "--resume", *argv])
+    line = _one_error_line(capsys, rc)
+    assert re.search(msg, line), line
     assert sorted(os.listdir(tmp_path / name)) == before, "a refused resume leaves the checkpoints as they were"
 
 
@@ -362,17 +359,11 @@ def test_tune_landscape_points_of_a_run():
 @pytest.mark.parametrize("argv, msg", [
     (["--start", "ki=-1"], "--start: ki: must be a finite number > 0, got -1"),
     (["--population", "8"], r"--population 8: the tensegrity's random search is a \(1\+1\) strategy"),
-    (["--lr", "0"], "--lr: must be > 0, got 0")])
-def test_tune_cli_refuses_bad_options_before_writing(tmp_path, argv, msg):
-  import argparse
-
-  from tendonsim.scripts import tune_cmd
-  from tendonsim.errors import InputError
-  ap = argparse.ArgumentParser()
-  tune_cmd.add_arguments(ap)
-  args = ap.parse_args(["--mechanism", "tensegrity", *argv, "--out", str(tmp_path / "t")])
-  with pytest.raises(InputError, match=msg):
-    tune_cmd.run(args)
+    (["--lr", "0"], "argument --lr: must be > 0, got '0'")])  # the parser's (cliargs.harden)
+def test_tune_cli_refuses_bad_options_before_writing(tmp_path, capsys, argv, msg):
+  rc = tendonsim(["tune", "--mechanism", "tensegrity", *argv, "--out", str(tmp_path / "t")])
+  line = _one_error_line(capsys, rc)
+  assert re.search(msg, line), line
   assert not (tmp_path / "t").exists(), "a refused command must not create its output"
 
 

@@ -6,8 +6,8 @@ import os
 import numpy as np
 import pytest
 
+from command import tendonsim
 from jaxtensegrity import params
-from tendonsim.scripts import cli
 from tendonsim import pytree_io
 from tendonsim.errors import InputError
 
@@ -60,7 +60,7 @@ def test_bad_file_gives_one_line_error(tmp_path, capsys, case, text, needle):
   with pytest.raises(InputError, match=needle):
     params.load(path)
   out = tmp_path / "out.xml"
-  rc = cli.main(["export-mjcf", "--params", path, "--out", str(out)])
+  rc = tendonsim(["export-mjcf", "--params", path, "--out", str(out)])
   err = capsys.readouterr().err.strip()
   assert rc == 2, f"exit status for a {case} parameter file"
   assert err.startswith("error: ") and "\n" not in err and needle in err, f"one-line error naming '{needle}': {err!r}"
@@ -71,12 +71,12 @@ def test_existing_output_not_overwritten(tmp_path, capsys):
   out = tmp_path / "keep"
   out.mkdir()
   (out / "mine.txt").write_text("user data")
-  rc = cli.main(["reproduce", "--mechanism", "tensegrity", "--out", str(out)])
+  rc = tendonsim(["reproduce", "--mechanism", "tensegrity", "--out", str(out)])
   assert rc == 2 and "--force" in capsys.readouterr().err, "an existing output directory needs --force"
   assert (out / "mine.txt").read_text() == "user data", "the user's file must be untouched"
   xml = tmp_path / "joint.xml"
   xml.write_text("mine")
-  assert cli.main(["export-mjcf", "--out", str(xml)]) == 2 and xml.read_text() == "mine", "export-mjcf needs --force"
+  assert tendonsim(["export-mjcf", "--out", str(xml)]) == 2 and xml.read_text() == "mine", "export-mjcf needs --force"
 
 
 def test_atomic_writes_get_a_new_files_mode_and_leave_nothing_when_they_fail(tmp_path):
@@ -100,12 +100,12 @@ def test_atomic_writes_get_a_new_files_mode_and_leave_nothing_when_they_fail(tmp
 def test_export_mjcf_loads_in_mujoco(tmp_path):
   import mujoco
   out = tmp_path / "joint.xml"
-  assert cli.main(["export-mjcf", "--out", str(out)]) == 0
+  assert tendonsim(["export-mjcf", "--out", str(out)]) == 0
   m = mujoco.MjModel.from_xml_path(str(out))
   assert (m.nbody, m.ntendon, m.nu, m.nsite) == (2, 4, 3, 9), "bodies, tendons, motors, sites of the exported joint"
   assert not any(f.startswith(".tmp-") for f in os.listdir(tmp_path)), "no temporary file left behind"
 
 
 def test_calibrated_set_is_shipped(tmp_path):
-  assert cli.main(["export-mjcf", "--params", "calibrated", "--out", str(tmp_path / "x.xml")]) == 0
-  assert cli.main(["export-mjcf", "--mechanism", "gripper", "--params", "calibrated", "--out", str(tmp_path / "g.xml")]) == 0
+  assert tendonsim(["export-mjcf", "--params", "calibrated", "--out", str(tmp_path / "x.xml")]) == 0
+  assert tendonsim(["export-mjcf", "--mechanism", "gripper", "--params", "calibrated", "--out", str(tmp_path / "g.xml")]) == 0

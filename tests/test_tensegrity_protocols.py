@@ -7,8 +7,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from command import tendonsim
 from jaxtensegrity import model, protocols
-from tendonsim.scripts import cli
 
 
 def test_bandwidth_of_first_order_lowpass():
@@ -34,8 +34,8 @@ def test_t2_same_seed_same_numbers(design):
 @pytest.fixture(scope="module")
 def reproduced(tmp_path_factory):
   out = tmp_path_factory.mktemp("rep") / "out"
-  rc = cli.main(["reproduce", "--mechanism", "tensegrity", "--params", "design", "--out", str(out), "--no-progress",
-                 "--seed", "1"])
+  rc = tendonsim(["reproduce", "--mechanism", "tensegrity", "--params", "design", "--out", str(out), "--no-progress",
+                  "--seed", "1"])
   assert rc == 0
   return out
 
@@ -71,14 +71,14 @@ def test_reproduce_writes_crossval(reproduced):
   parameters the remaining data leave at design values; the in-sample error is the one figures.json gives for the
   calibrated set (the row built by jaxtensegrity.figures.t1, as reproduce builds it), to 1e-12."""
   from jaxtensegrity import figures as tfigures
-  from tendonsim.scripts import frontend
+  from tendonsim import registry
   from tendonsim.sysid import crossval
   cv = json.loads((reproduced / "crossval.json").read_text())["tensegrity"]
   (fold,) = cv["folds"]
   assert fold["held_out"] == "T1" and fold["refit"]["data"] == {}, "T1 is the joint's only bench figure"
   assert fold["refit"]["undetermined"] == ["spring_k", "d_fix", "mu_sheath"] and fold["refit"]["fitted"] == []
   assert {r["row"] for r in cv["table"]} == {"T1", "T1.gain"}, "T1.gain rests on T1's data alone: held out with it"
-  calibrated = frontend.load_params("calibrated", "tensegrity")[0]
+  calibrated = registry.get("tensegrity").load_params("calibrated")[0]
   held_set = crossval.paper.start("tensegrity", crossval.paper.design("tensegrity"))  # design, r_distal 17.4 mm
   for k in ("spring_k", "d_fix"):
     assert fold["refit"]["parameters"][k] == float(np.mean(getattr(held_set, k))), f"T1 held out: {k} at its design value"
@@ -89,7 +89,7 @@ def test_reproduce_writes_crossval(reproduced):
       want = max(abs(d) for d in np.ravel(np.asarray(f["rel_diff"], dtype=float)) if np.isfinite(d))
       assert abs(got[f["id"]]["value"] - want) <= 1e-12, f"{where} {f['id']}: max |rel_diff| {want} vs crossval"
   doc = {f["id"]: f for f in json.loads((reproduced / "figures.json").read_text())["figures"]}
-  mine = {f["id"]: f for f in crossval.statics_rows("tensegrity", frontend.load_params("design", "tensegrity")[0])}
+  mine = {f["id"]: f for f in crossval.statics_rows("tensegrity", registry.get("tensegrity").load_params("design")[0])}
   for rid in ("T1", "T1.gain"):  # the fixture runs the design set: crossval's rows are figures.json's
     assert np.allclose(mine[rid]["sim"], doc[rid]["sim"], rtol=1e-12, atol=0), f"{rid}: crossval's row != figures.json's"
   report = (reproduced / "report.md").read_text()
