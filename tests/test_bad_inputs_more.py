@@ -1,7 +1,8 @@
 """Bad inputs that need more than a file corpus (issue 29): a pipe as a parameter file, damaged and mismatched
 training checkpoints, sizes cut or stated, a fit's infinite interval, an incomplete output set.
 
-Each refusal is one line, exit status 2 through the `tendonsim` command (tests/command.py), with nothing written; nothing here compiles a model.
+Each refusal is one line, exit status 2 through the `tendonsim` command (tests/command.py), with nothing written;
+nothing here compiles a model.
 """
 
 import os
@@ -11,8 +12,8 @@ import warnings
 import numpy as np
 import pytest
 
-from tendonsim import outputs
 from command import tendonsim
+from tendonsim import outputs
 from tendonsim.errors import InputError, OutputExists
 
 
