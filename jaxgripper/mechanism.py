@@ -41,6 +41,10 @@ def scenarios(key, config: SweepOptions) -> tuple:
   return gripper_scenarios.scenarios(key, config.n, gripper_scenarios.base_params(params.design()), horizon), gripper_scenarios.IN_AXES
 
 
+def check_sweep(options: SweepOptions) -> None:
+  """Every option the sweep takes runs (the horizon's range is the command line's)."""
+
+
 def sweep(p, options: SweepOptions, progress=None):
   """The pinch sweep (`jaxgripper.scenarios.sweep_study`)."""
   horizon = gripper_scenarios.HORIZON_S if options.horizon is None else options.horizon
@@ -71,11 +75,19 @@ def crossval(progress=None) -> dict:
   return sysid_crossval.run(NAME, params.calibrated(), progress)
 
 
+def _target(name: str | None):
+  """The thesis's target ("thesis", None) or a target file."""
+  return gripper_design.THESIS if name in (None, "thesis") else gripper_design.load_target(name)
+
+
+def design_problem(p, target: str | None):
+  return gripper_design.problem(p, _target(target))
+
+
 def design(p, options: DesignOptions, progress=None) -> tuple:
-  """`jaxgripper.gripper_design.study` from p: the thesis's target ("thesis") or a target file; robust draws of the
-  spring law from the shipped fit's covariance (sysid/data/paper_fit.json)."""
-  target = (gripper_design.THESIS if options.target in (None, "thesis")
-            else gripper_design.load_target(options.target))
+  """`jaxgripper.design_problem.study` from p toward `_target(options.target)`; robust draws of the spring law from
+  the shipped fit's covariance (sysid/data/paper_fit.json)."""
+  target = _target(options.target)
   draws = None
   if options.robust:
     with open(os.path.join(os.path.dirname(paper.__file__), "data", "paper_fit.json")) as fh:

@@ -64,6 +64,16 @@ def _setup(p, models, seed, pose_inputs, mode="compensated", float32=False, prog
   return learn_setup.control_setup(p, pose, comp, mode=mode, t1_points=11), origin
 
 
+def check_sweep(options: SweepOptions) -> None:
+  """The horizon within [1, 600] s (at least a 1 s window of Eq. 1); float32 only with networks to restore (they
+  train in float64)."""
+  if options.horizon is not None and not 1.0 <= options.horizon <= 600.0:
+    raise ValueError(f"horizon: must be in [1, 600] s, got {options.horizon}")
+  if options.float32 and not options.models:
+    raise ValueError("float32: for the tensegrity needs --models DIR (networks trained in float64, e.g. by "
+                     "`tendonsim reproduce`, under DIR/models)")
+
+
 def sweep(p, options: SweepOptions, progress=None):
   """The stiffness-control sweep (`jaxtensegrity.joint_scenarios.sweep_study`) with the networks of `learn.setup`, the
   plant perturbed within the shipped fit's intervals (`sysid.paper.perturbation_sigmas`)."""
@@ -124,7 +134,7 @@ def design_problem(p, target: str | None):
 
 
 def design(p, options: DesignOptions, progress=None) -> tuple:
-  """`jaxtensegrity.joint_design.study` from p toward `_target(options.target)`; robust draws from the shipped
+  """`jaxtensegrity.design_problem.study` from p toward `_target(options.target)`; robust draws from the shipped
   fit's covariance (sysid/data/paper_fit.json)."""
   target = _target(options.target)
   draws = None

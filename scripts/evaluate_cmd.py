@@ -32,7 +32,8 @@ def add_arguments(sub) -> None:
   e.add_argument("--params", default=frontend.DEFAULT_PARAMS, help=frontend.PARAMS_HELP)
   cliargs.only(e.add_argument("--models", default=None,
                               help="tensegrity: trained networks (pose_map/ and compensator/, or an .npz); default: "
-                                   "train them here, the compensator on drawn plants"), mechanism=("tensegrity",))
+                                   "train them here, the compensator on drawn plants"),
+               mechanism=registry.reading("evaluate", "models"))
   e.add_argument("--out", default="evaluate-out", help="output directory (default: evaluate-out)")
   e.add_argument("--force", action="store_true", help="replace an evaluation already in --out")
   e.add_argument("--no-progress", action="store_true", help="no progress lines")

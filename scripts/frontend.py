@@ -5,7 +5,6 @@ import subprocess
 import sys
 
 from tendonsim import registry
-from tendonsim.errors import InputError
 
 MECHANISMS = registry.names()
 # Every command's parameter set unless --params says otherwise: the sets identified against the documents'
@@ -19,18 +18,9 @@ def params_module(mechanism: str):
   return registry.get(mechanism).params
 
 
-def load_params(spec: str, mechanism: str = "tensegrity"):
-  """design | calibrated | a path: the mechanism's parameter set and its name."""
-  params = params_module(mechanism)
-  if spec == "design":
-    return params.design(), "design"
-  if spec == "calibrated":
-    path = os.path.join(os.path.dirname(params.__file__), "data", "calibrated.json")
-    if not os.path.exists(path):
-      raise InputError(f"parameter set 'calibrated' for the {mechanism} is not shipped yet: it comes from "
-                       "`tendonsim sysid --target paper`; use --params design or a file")
-    return params.load(path), "calibrated"
-  return params.load(spec), os.path.abspath(spec)
+def load_params(spec: str, mechanism: str):
+  """design | calibrated | a path: the mechanism's parameter set and its name (the mechanism's `load_params`)."""
+  return registry.get(mechanism).load_params(spec)
 
 
 def params_path(spec: str) -> str | None:

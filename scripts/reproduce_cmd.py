@@ -5,7 +5,7 @@ import shutil
 import sys
 import tempfile
 
-from tendonsim import cliargs
+from tendonsim import cliargs, registry
 from tendonsim.scripts import frontend
 from tendonsim.errors import InputError
 
@@ -27,7 +27,8 @@ def add_arguments(sub) -> None:
                       "readings, trained on the static loads as well (beyond the paper)")
   for action in r._actions:
     if action.dest in ("paper_size", "pose_inputs"):
-      cliargs.only(action, "applies to the tensegrity's T3-T5 only", mechanism=("tensegrity", "all"))
+      cliargs.only(action, "applies to the tensegrity's T3-T5 only",
+                   mechanism=registry.reading("reproduce", action.dest) + ("all",))
 
 
 def run(args) -> int:

@@ -39,7 +39,7 @@ def add_arguments(parser) -> None:
   parser.add_argument("--params", default=frontend.DEFAULT_PARAMS, help=frontend.PARAMS_HELP)
   cliargs.only(parser.add_argument("--supported", action="store_true",
                       help="gripper: the set-up keeps holding the object after the grasp (Exp. 4) instead of "
-                           "letting go (Exp. 5)"), mechanism=("gripper",))
+                           "letting go (Exp. 5)"), mechanism=registry.reading("sweep", "supported"))
   parser.add_argument("--force", action="store_true", help="discard a sweep already in --out and start afresh")
   parser.add_argument("--float32", action="store_true",
                       help="single precision (default: float64; rows with a finger snapping off the object differ "
@@ -47,29 +47,36 @@ def add_arguments(parser) -> None:
   cliargs.only(parser.add_argument("--models", default=None,
                       help="tensegrity: directory with pose_map/ and compensator/ checkpoints (e.g. a reproduce "
                            "output's models/) or an .npz of them (python -m tendonsim.scripts.bench_sweep --export); default: "
-                           "train the small networks first"), mechanism=("tensegrity",))
+                           "train the small networks first"), mechanism=registry.reading("sweep", "models"))
   cliargs.only(parser.add_argument("--pose-inputs", choices=("imu", "imu+tension"), default="imu",
                       help="tensegrity, networks trained here (no --models): the pose map's inputs, the IMU alone "
                            "(default: the paper's z = g(R)) or with the tension readings (beyond the paper)"),
-               mechanism=("tensegrity",), models=(None,))
+               mechanism=registry.reading("sweep", "pose_inputs"), models=(None,))
   cliargs.only(parser.add_argument("--mode", type=int, choices=(1, 2), default=2,
                                    help="tensegrity feedback mode: 1 model-based, 2 with the compensator (default: 2)"),
-               mechanism=("tensegrity",))
+               mechanism=registry.reading("sweep", "mode"))
   parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _options(args):
+  from tendonsim import mechanism
+  return mechanism.SweepOptions(n=args.n, seed=args.seed, horizon=args.horizon, release=not args.supported,
+                                mode="compensated" if args.mode == 2 else "model", models=args.models,
+                                pose_inputs=args.pose_inputs, float32=args.float32)
 
 
 def _check(args) -> None:
   from tendonsim import sweep
   cliargs.refuse_inapplicable(args)
   args.chunk = limits.sweep_chunk(args.n, args.chunk)  # no chunk larger than the sweep
-  if args.mechanism == "tensegrity" and args.horizon is not None and not 1.0 <= args.horizon <= 600.0:
-    raise InputError(f"--horizon: must be in [1, 600] s, got {args.horizon}")
   if args.horizon is not None and not args.horizon <= cliargs.FLOAT_MAX["horizon"]:
     raise InputError(f"--horizon: must be <= {cliargs.FLOAT_MAX['horizon']:g} s, got {args.horizon}")
-  limits.check_sweep(args.n, args.chunk, args.horizon or {"tensegrity": 12.0, "gripper": 3.5}[args.mechanism])
-  if args.float32 and args.mechanism == "tensegrity" and not args.models:
-    raise InputError("--float32 for the tensegrity needs --models DIR (networks trained in float64, e.g. by "
-                     "`tendonsim reproduce`, under DIR/models)")
+  mech = registry.get(args.mechanism)
+  limits.check_sweep(args.n, args.chunk, args.horizon or mech.default_config().horizon)
+  try:
+    mech.check_sweep(_options(args))
+  except ValueError as e:
+    raise cliargs.flag_error(e) from None
   from tendonsim import outputs
   outputs.check_inputs({"--params": frontend.params_path(args.params), "--models": args.models}, dirs=[args.out])
   out = os.path.abspath(args.out)
@@ -112,12 +119,10 @@ def run(args) -> int:
     import jax
 
     from tendonsim.scripts import frontend
-    from tendonsim import __version__, mechanism, plots, pytree_io, registry, sweep
+    from tendonsim import __version__, plots, pytree_io, registry, sweep
   mech = registry.get(args.mechanism)
   p, name = frontend.load_params(args.params, args.mechanism)
-  opts = mechanism.SweepOptions(n=args.n, seed=args.seed, horizon=args.horizon, release=not args.supported,
-                                 mode="compensated" if args.mode == 2 else "model", models=args.models,
-                                 pose_inputs=args.pose_inputs, float32=args.float32)
+  opts = _options(args)
   study = mech.sweep(p, opts, frontend.progress(args.no_progress))
   rows, info, wall = _run_chunks(args, study, out)
   table = sweep.table(study, rows)

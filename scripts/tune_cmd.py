@@ -23,18 +23,6 @@ from tendonsim.scripts import frontend
 from tendonsim.errors import InputError
 
 HORIZON_S = 2.5  # s: the gripper's default, jaxgripper.tune.HORIZON_S (importing it pulls JAX into --help)
-ONLY = {  # option -> (the mechanism that reads it, why the other refuses it): `cliargs.only`
-    "--start": ("tensegrity", "implemented for --mechanism tensegrity only (the gripper screens --starts)"),
-    "--friction-width": ("tensegrity", "applies to --mechanism tensegrity only"),
-    "--perturbed": ("tensegrity", "plant perturbations are implemented for --mechanism tensegrity only"),
-    "--models": ("tensegrity", "applies to --mechanism tensegrity only"),
-    "--pose-inputs": ("tensegrity", ""),
-    "--population": ("gripper", "the tensegrity's random search is a (1+1) strategy; --population is for "
-                                "--mechanism gripper"),
-    "--starts": ("gripper", "screened starts are implemented for --mechanism gripper only"),
-    "--supported": ("gripper", "applies to --mechanism gripper only (the object the set-up holds)")}
-
-
 def add_arguments(parser) -> None:
   """The tune subcommand's options (the command line's `tune` parser)."""
   parser.add_argument("--mechanism", choices=registry.names(), required=True)
@@ -93,9 +81,9 @@ def add_arguments(parser) -> None:
                            "nominal model")
   parser.add_argument("--no-progress", action="store_true", help="no progress bars")
   for action in parser._actions:
-    if action.option_strings and action.option_strings[0] in ONLY:
-      mech, why = ONLY[action.option_strings[0]]
-      cliargs.only(action, why, mechanism=(mech,), **({"models": (None,)} if action.dest == "pose_inputs" else {}))
+    readers = registry.reading("tune", action.dest)
+    if readers:  # an option some mechanisms read: refused for the others
+      cliargs.only(action, mechanism=readers, **({"models": (None,)} if action.dest == "pose_inputs" else {}))
 
 
 def _check(args) -> None:

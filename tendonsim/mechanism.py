@@ -93,6 +93,9 @@ class Mechanism(Protocol):
   def sweep(self, p: Any, options: SweepOptions, progress=None) -> sweep.SweepStudy:
     """The robustness sweep, ready for `tendonsim.sweep.run`."""
 
+  def check_sweep(self, options: SweepOptions) -> None:
+    """ValueError "field: why" for sweep options the mechanism cannot run (before any work)."""
+
   def tune(self, p: Any, options: tuning.TuneOptions, inputs: TuneInputs, progress=None) -> dict:
     """The gain tuning study -> the tune.json document."""
 

@@ -3,10 +3,23 @@
 import importlib
 
 REGISTRY = {"tensegrity": "jaxtensegrity.mechanism", "gripper": "jaxgripper.mechanism"}
+# name -> command -> the options (argparse dests) of that command it reads beyond those every mechanism reads;
+# the command line refuses them for the others (`cliargs.only`) without importing any mechanism
+READS = {
+    "tensegrity": {"sweep": ("models", "pose_inputs", "mode"), "evaluate": ("models",),
+                   "tune": ("start", "friction_width", "perturbed", "models", "pose_inputs"),
+                   "reproduce": ("paper_size", "pose_inputs")},
+    "gripper": {"sweep": ("supported",), "tune": ("population", "starts", "supported")},
+}
 
 
 def names() -> tuple:
   return tuple(REGISTRY)
+
+
+def reading(command: str, option: str) -> tuple:
+  """The mechanisms whose `command` reads `option` (`READS`)."""
+  return tuple(n for n in REGISTRY if option in READS.get(n, {}).get(command, ()))
 
 
 def get(name: str):

@@ -100,7 +100,7 @@ def test_sweep_chunk_is_cut_to_n_and_sizes_are_stated_in_help(tmp_path, capsys, 
     limits.check_sweep(8, 65536, 600.0)
   rc = tendonsim(["sweep", "--mechanism", "tensegrity", "--n", "8", "--chunk", "65536", "--horizon", "600",
                   "--float32", "--out", str(tmp_path / "sw")])
-  assert "--float32 for the tensegrity needs --models" in _one_line(capsys, rc) and not (tmp_path / "sw").exists()
+  assert "--float32: for the tensegrity needs --models" in _one_line(capsys, rc) and not (tmp_path / "sw").exists()
   for argv, cap in ((["sweep"], "at most 16777216"), (["sweep"], "at most 65536"), (["sweep"], "at most 600"),
                     (["train"], "at most 100000"), (["tune"], "at most 4096"), (["design"], "at most 100000")):
     assert tendonsim(argv + (["pose-map"] if argv == ["train"] else []) + ["--help"]) == 0

@@ -358,7 +358,7 @@ def test_tune_landscape_points_of_a_run():
 
 @pytest.mark.parametrize("argv, msg", [
     (["--start", "ki=-1"], "--start: ki: must be a finite number > 0, got -1"),
-    (["--population", "8"], r"--population 8: the tensegrity's random search is a \(1\+1\) strategy"),
+    (["--population", "8"], r"--population 8: applies with --mechanism gripper only, not --mechanism tensegrity"),
     (["--lr", "0"], "argument --lr: must be > 0, got '0'")])  # the parser's (cliargs.harden)
 def test_tune_cli_refuses_bad_options_before_writing(tmp_path, capsys, argv, msg):
   rc = tendonsim(["tune", "--mechanism", "tensegrity", *argv, "--out", str(tmp_path / "t")])

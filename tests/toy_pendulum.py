@@ -105,6 +105,10 @@ def evaluate(p, options: evaluation.Options, progress=None) -> evaluation.Outcom
                             seconds={"total": time.perf_counter() - t0})
 
 
+def check_sweep(options) -> None:
+  pass
+
+
 def _not_built(what):
   raise InputError(f"pendulum: {what} is not built for the toy mechanism")
 
