@@ -73,12 +73,17 @@ def rollout_baseline(p: GripperParams, n_batch: int, n_steps: int, threads: int)
 BENCH_CTRL = (2.0, 2.0, 1.0)  # rad/s, motor speeds of `tendonsim bench step`: the fingers close on the object
 
 
+def physics_model(p):
+  """(the MJX model with p's values written in, its data at rest): what `stepper` steps."""
+  m = model.apply_params(model.put_model(p), p)
+  return m, model.make_data(p, m)
+
+
 def stepper(p: GripperParams, physics, forces: bool = True):
   """(step d -> d, d0) of `tendonsim bench step`: the gripper from rest closing on its object at fixed motor
   speeds (BENCH_CTRL); forces=False leaves out the custom forces (springs, friction, contact: the rigid-body
   step alone, the bristle update included)."""
-  m = model.apply_params(model.put_model(p), p)
-  d0 = model.make_data(p, m)
+  m, d0 = physics_model(p)
   ctrl = jnp.asarray(BENCH_CTRL, d0.qpos.dtype)
   if forces:
     return (lambda d: model.step(p, m, d, ctrl, physics=physics)[0]), d0

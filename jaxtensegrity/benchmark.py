@@ -57,11 +57,16 @@ def rollout_baseline(p, n_batch: int, n_steps: int, threads: int):
 BENCH_CTRL = (0.004, 0.006, 0.005)  # m, slider commands of `tendonsim bench step`: every tendon taut
 
 
+def physics_model(p):
+  """(the MJX model with p's values written in, its data at rest): what `stepper` steps."""
+  m = model.apply_params(model.put_model(p), p)
+  return m, model.make_data(p, m)
+
+
 def stepper(p, physics, forces: bool = True):
   """(step d -> d, d0) of `tendonsim bench step`: the joint at its reference pose under fixed slider commands
   (BENCH_CTRL); forces=False leaves out the tendon and contact wrench (the rigid-body step alone)."""
-  m = model.apply_params(model.put_model(p), p)
-  d0 = model.make_data(p, m)
+  m, d0 = physics_model(p)
   ctrl = jnp.asarray(BENCH_CTRL, d0.qpos.dtype)
   if forces:
     return (lambda d: model.step(p, m, d, ctrl, physics=physics)[0]), d0

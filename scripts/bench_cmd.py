@@ -45,6 +45,57 @@ def add_arguments(sub) -> None:
   st.add_argument("--seed", type=int, default=0, help="seed of the worlds' initial velocity spread (default: 0)")
   st.add_argument("--out", required=True, help="the JSON file written")
   st.add_argument("--force", action="store_true", help="replace an existing --out")
+  sg = which.add_parser("stages", help="one step's time by stage, lean and with every stage mjx.step runs",
+                        description="Microseconds a world-step each physics stage takes (its pipeline's prefixes "
+                                    "timed), the lean step against the pipeline with every optional stage on and "
+                                    "mjx.step, and the mechanism's custom forces (`tendonsim.bench.stages_report`).")
+  sg.add_argument("--mechanism", choices=frontend.MECHANISMS, required=True)
+  sg.add_argument("--batch", dest="worlds", type=int, default=256, help="worlds stepped at once (default: 256)")
+  sg.add_argument("--steps", type=int, default=50, help="steps scanned in each timed call (default: 50)")
+  sg.add_argument("--reps", type=int, default=5, help="timed calls per prefix, their median taken (default: 5)")
+  sg.add_argument("--dtype", choices=("float32", "float64"), default="float64", help="precision (default: float64)")
+  sg.add_argument("--params", default=frontend.DEFAULT_PARAMS, help=frontend.PARAMS_HELP)
+  sg.add_argument("--seed", type=int, default=0, help="seed of the worlds' initial velocity spread (default: 0)")
+  sg.add_argument("--out", required=True, help="the JSON file written")
+  sg.add_argument("--force", action="store_true", help="replace an existing --out")
+
+
+def _record(args, name: str, body: dict) -> dict:
+  """The output document: the run's settings, machine and provenance, then its numbers."""
+  import jax
+
+  from tendonsim import provenance
+  command = f"tendonsim bench {args.bench} " + " ".join(
+      f"--{k.replace('_', '-')} {v}" for k, v in (("mechanism", args.mechanism), ("params", args.params),
+                                                 ("batch", args.worlds), ("dtype", args.dtype)))
+  return {"produced_by": provenance.produced_by(command, ["scripts/bench_cmd.py", "tendonsim/bench.py",
+                                                         "tendonsim/lean.py"],
+                                            {k: v for k, v in vars(args).items() if isinstance(v, (str, int, float, bool, type(None)))}
+                                            | {"params_set": name}),
+          "mechanism": args.mechanism, "params": name, "batch": args.worlds, "dtype": args.dtype,
+          "device": str(jax.devices()[0].device_kind), "host_cores": os.cpu_count(), "seed": args.seed,
+          "commit": frontend.git_commit(), "date": datetime.date.today().isoformat(), **body}
+
+
+def _write(path: str, doc: dict) -> None:
+  tmp = f"{path}.tmp"
+  with open(tmp, "w") as fh:
+    json.dump(doc, fh, indent=1, allow_nan=False)
+  os.replace(tmp, path)
+
+
+def _stages(args, benchmark, p, name) -> int:
+  from tendonsim import bench, lean
+  m, d0 = benchmark.physics_model(p)
+  step, _ = benchmark.stepper(p, lean.step)
+  bare, _ = benchmark.stepper(p, lean.step, forces=False)
+  doc = _record(args, name, bench.stages_report(m, d0, step, bare, args.worlds, args.steps, args.reps, args.seed))
+  for impl in ("lean", "all_stages"):
+    print(f"{impl}: " + ", ".join(f"{r['stage']} {r['us_per_world_step']:.2f}" for r in doc[impl]) + " us")
+  print(f"whole steps (us per world-step): mjx.step {doc['mjx_step_us']:.2f}, lean {doc['lean_step_us']:.2f}, the "
+        f"mechanism's {doc['mechanism_step_us']:.2f} ({doc['mechanism_step_without_forces_us']:.2f} without its forces)")
+  _write(args.out, doc)
+  return 0
 
 
 def run(args) -> int:
@@ -58,6 +109,8 @@ def run(args) -> int:
   from tendonsim import registry
   benchmark = importlib.import_module(f"{registry.get(args.mechanism).PACKAGE}.benchmark")
   p, name = frontend.load_params(args.params, args.mechanism)
+  if args.bench == "stages":
+    return _stages(args, benchmark, p, name)
   impls = IMPLS if args.impl == "both" else (args.impl,)
   rows, finals, steps = {}, {}, {}
   for impl in impls:
@@ -72,9 +125,7 @@ def run(args) -> int:
     rows[impl]["forces_share_cpu"] = 1.0 - rigid["cpu_seconds"] / rows[impl]["cpu_seconds"]
     print(f"{impl:5s} {rows[impl]['steps_per_s']:.4g} world-steps/s (compile {rows[impl]['compile_s']:.1f} s), "
           f"custom forces {100 * rows[impl]['forces_share']:.0f} % of the step")
-  doc = {"mechanism": args.mechanism, "params": name, "batch": args.worlds, "steps": args.steps, "dtype": args.dtype,
-         "device": str(jax.devices()[0].device_kind), "host_cores": os.cpu_count(), "seed": args.seed,
-         "commit": frontend.git_commit(), "date": datetime.date.today().isoformat(), "impls": rows}
+  doc = _record(args, name, {"steps": args.steps, "impls": rows})
   if len(impls) == 2:
     doc["speedup_lean_over_mjx"] = rows["lean"]["steps_per_s"] / rows["mjx"]["steps_per_s"]
     doc["speedup_lean_over_mjx_cpu_time"] = rows["mjx"]["cpu_seconds"] / rows["lean"]["cpu_seconds"]
@@ -85,8 +136,5 @@ def run(args) -> int:
   if args.baseline == "rollout":
     doc["rollout"] = benchmark.rollout_baseline(p, args.worlds, args.steps, os.cpu_count())
     print(f"mujoco.rollout ({os.cpu_count()} threads): {doc['rollout']['world_steps_per_s']:.4g} world-steps/s")
-  tmp = f"{args.out}.tmp"
-  with open(tmp, "w") as fh:
-    json.dump(doc, fh, indent=1, allow_nan=False)
-  os.replace(tmp, args.out)
+  _write(args.out, doc)
   return 0

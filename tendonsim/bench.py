@@ -102,3 +102,62 @@ def state_difference(a, b) -> float:
   """Largest absolute difference of the state (qpos, qvel, act) between two data of the same shape."""
   return float(max(np.max(np.abs(np.asarray(getattr(a, f)) - np.asarray(getattr(b, f))), initial=0.0)
                    for f in ("qpos", "qvel", "act")))
+
+
+def _median_seconds(fn, x, reps: int) -> float:
+  """Median wall seconds of fn(x) over reps calls, after one call that compiles it."""
+  jax.block_until_ready(fn(x))
+  times = []
+  for _ in range(reps):
+    t0 = time.perf_counter()
+    jax.block_until_ready(fn(x))
+    times.append(time.perf_counter() - t0)
+  return float(np.median(times))
+
+
+def _per_world_step_us(fn, ws, batch: int, steps: int, reps: int) -> float:
+  """Microseconds a world-step of fn (d -> d, one world) vmapped over ws and scanned `steps` times in one jitted
+  call (so that the call's dispatch is spread over the steps): the median of reps calls."""
+  run = jax.jit(lambda ds: jax.lax.scan(lambda dd, _: (jax.vmap(fn)(dd), None), ds, None, length=steps)[0])
+  return _median_seconds(run, ws, reps) / (batch * steps) * 1e6
+
+
+def stage_profile(pipeline: list, d0, batch: int, steps: int = 50, reps: int = 5, seed: int = 0) -> list[dict]:
+  """Microseconds a world-step each stage of `pipeline` ([(name, d -> d)], `tendonsim.lean.pipeline`) takes on
+  `batch` worlds (`worlds`): each of the pipeline's prefixes jitted, vmapped and scanned whole
+  (`_per_world_step_us`), a stage's time the difference of the prefixes that end at it and before it (so that XLA
+  fuses as in the full step). Rows {"stage", "us_per_world_step", "cumulative_us"}; a stage cheaper than the
+  timing's noise can come out slightly negative."""
+  ws = worlds(d0, batch, seed)
+  rows, before = [], 0.0
+  for k in range(1, len(pipeline) + 1):
+    stages_ = [fn for _, fn in pipeline[:k]]
+
+    def prefix(d, stages_=stages_):
+      for fn in stages_:
+        d = fn(d)
+      return d
+    t = _per_world_step_us(prefix, ws, batch, steps, reps)
+    rows.append({"stage": pipeline[k - 1][0], "us_per_world_step": t - before, "cumulative_us": t})
+    before = t
+  return rows
+
+
+def stages_report(m, d0, step, bare_step, batch: int, steps: int = 50, reps: int = 5, seed: int = 0) -> dict:
+  """One step's time by stage (`stage_profile`) on `batch` worlds: the lean pipeline (`tendonsim.lean.pipeline` at
+  m's own stages), the same pipeline with every optional stage on (what mjx.step runs at nefc = 0), mjx.step
+  whole, and the mechanism's custom forces (its step less the same step without them: step, bare_step)."""
+  from mujoco import mjx
+
+  from tendonsim import lean
+  lean.check(m, d0)
+  ws = worlds(d0, batch, seed)
+  per_step = lambda fn: _per_world_step_us(fn, ws, batch, steps, reps)
+  run = lean.stages(m)
+  everything = {k: True for k in run} | {"sensors": run["sensors"]}
+  return {"batch": batch, "steps_per_call": steps, "reps": reps,
+          "skipped_by_lean": sorted(k for k, v in run.items() if not v),
+          "lean": stage_profile(lean.pipeline(m, run), d0, batch, steps, reps, seed),
+          "all_stages": stage_profile(lean.pipeline(m, everything), d0, batch, steps, reps, seed),
+          "mjx_step_us": per_step(lambda d: mjx.step(m, d)), "lean_step_us": per_step(lambda d: lean.step(m, d)),
+          "mechanism_step_us": per_step(step), "mechanism_step_without_forces_us": per_step(bare_step)}

@@ -69,3 +69,32 @@ def test_profile_summary_counts_stream_kernels_only(tmp_path):
                      text=True, timeout=120)
   assert r.returncode == 0 and json.loads((tmp_path / "s.json").read_text()) == {**s, "trace": path}, r.stderr
   assert subprocess.run([*command, str(tmp_path / "none")], capture_output=True, timeout=120).returncode == 2
+
+
+def test_stage_profile_splits_a_pipeline_into_prefix_differences():
+  """`bench stages`' arithmetic on a two-stage stand-in (no MJX): one row per stage in order, the increments adding
+  up to the whole pipeline's time, each stage's work done (the pipeline's output equals the composed stages')."""
+  import flax.struct
+  import jax.numpy as jnp
+
+  from tendonsim import bench
+  D = flax.struct.dataclass(type("D", (), {"__annotations__": {"qvel": jnp.ndarray}}))  # `worlds` reads qvel
+  d0 = D(qvel=jnp.arange(3.0))
+  pipeline = [("double", lambda d: d.replace(qvel=2.0 * d.qvel)), ("sine", lambda d: d.replace(qvel=jnp.sin(d.qvel)))]
+  rows = bench.stage_profile(pipeline, d0, batch=4, steps=3, reps=2)
+  assert [r["stage"] for r in rows] == ["double", "sine"]
+  assert abs(sum(r["us_per_world_step"] for r in rows) - rows[-1]["cumulative_us"]) < 1e-9
+  assert all(r["cumulative_us"] > 0 for r in rows)
+
+
+def test_the_lean_pipeline_runs_mjx_steps_stages_in_order_less_the_unused():
+  from jaxtensegrity import model, params
+  from tendonsim import lean
+  p = params.design()
+  m = model.apply_params(model.put_model(p), p)
+  lean_names = [n for n, _ in lean.pipeline(m, lean.stages(m))]
+  every = [n for n, _ in lean.pipeline(m, {k: True for k in lean.stages(m)} | {"sensors": False})]
+  assert lean_names == ["kinematics", "com_pos", "crb", "factor_m", "velocity_inputs", "com_vel", "rne", "actuation",
+                        "acceleration", "integrate"]
+  assert [n for n in every if n in lean_names] == lean_names, "the same order"
+  assert set(every) - set(lean_names) == {"tendon", "tendon_armature", "transmission", "passive", "tendon_bias"}

@@ -2,6 +2,7 @@
 contact torques (Eq. 16-19), the MJX model, and gradients through the closed loop."""
 
 import json
+import pathlib
 
 import jax
 import jax.numpy as jnp
@@ -285,3 +286,8 @@ def test_reproduce_gripper_figures(tmp_path):
               "g5_fig21.png"):
     assert (out / png).stat().st_size > 10_000, png
   assert "Eq. (11) gives the same numbers" in (out / "report.md").read_text()
+  # issue 32: the refactored interface reproduces the figures of 1572211 value for value (tests/data)
+  from tendonsim import compare
+  before = json.loads((pathlib.Path(__file__).parent / "data" / "figures_1572211_gripper_calibrated_seed0.json")
+                      .read_text())
+  assert compare.differences(before, doc, rtol=1e-9) == [], "figures.json differs from 1572211's"

@@ -1,6 +1,7 @@
 """The paper's protocols: T2's bandwidth read-off, determinism by seed, and `tendonsim reproduce`."""
 
 import json
+import pathlib
 
 import jax
 import jax.numpy as jnp
@@ -63,6 +64,16 @@ def test_reproduce_writes_figures(reproduced):
     assert (reproduced / png).stat().st_size > 10_000, png
   report = (reproduced / "report.md").read_text()
   assert "0.2873" in report and "11 Hz" in report and "Why the gap" in report
+
+
+@pytest.mark.slow
+def test_reproduce_writes_the_figures_of_before_the_interface_refactor(reproduced):
+  """Issue 32: `tendonsim reproduce` at this seed writes 1572211's figures value for value (tests/data)."""
+  from tendonsim import compare
+  before = json.loads((pathlib.Path(__file__).parent / "data" / "figures_1572211_tensegrity_design_seed1.json")
+                      .read_text())
+  now = json.loads((reproduced / "figures.json").read_text())
+  assert compare.differences(before, now, rtol=1e-9) == [], "figures.json differs from 1572211's"
 
 
 @pytest.mark.slow
