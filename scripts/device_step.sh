@@ -12,7 +12,7 @@ rm -rf /tmp/pkg && mkdir -p /tmp/pkg && cp -r tendonsim /tmp/pkg/ && for d in le
 export PYTHONPATH=/tmp/site:/tmp/pkg:$PWD
 export PYTHONUNBUFFERED=1 MPLBACKEND=Agg
 nvidia-smi --query-gpu=name --format=csv,noheader
-B="python3 -m tendonsim.scripts.cli bench"
+B="python3 -P -m tendonsim.scripts.cli bench"  # -P: the laid-out package, not the checkout's tendonsim/ first
 t0=$(date +%s)
 for mech in tensegrity gripper; do
   $B step --mechanism $mech --params design --steps 1000 --impl both --force --batch 4096 --dtype float32 --baseline rollout --out $OUT/step_${mech}_4096_f32.json 2>&1 | grep -v warp
