@@ -35,7 +35,7 @@ def fig21_grasps(p: GripperParams, cases: dict, out: dict) -> dict:
   for i, (name, case) in enumerate(cases.items()):
     r = {k: (np.asarray(v[i], float).tolist() if np.ndim(v[i]) else float(v[i])) for k, v in out.items()}
     r["held"] = bool(out["held"][i])
-    r["case"] = {k: float(getattr(case, k)) for k in ("diameter", "mass", "offset", "height", "proximal_force",
+    r["case"] = {k: float(getattr(case, k)) for k in ("diameter", "mass", "object_b", "offset", "height", "proximal_force",
                                                       "distal_force", "q2", "q1_start")}
     for when, tr in (("grasp", tr1), ("end", tr2)):
       r["obj_" + when] = np.asarray(tr.obj[i, -1]).tolist()
@@ -222,20 +222,37 @@ def _g5(p: GripperParams) -> tuple[list, dict]:
                    f"the object turned {np.degrees(off['rotation']):.1f} deg after release"))
   figs.append(_fig("G5.offcentre_q", "off-centre pinch: q1, q2 of finger A, then B, 5 s after release", "rad",
                    [None] * 4, angles(off, "end"), f"at the grasp: {', '.join('%.3f' % v for v in angles(off, 'grasp'))}"))
-  figs.append(_fig("G5.envelope_drop", f"drop of a {1e3 * env['case']['diameter']:.0f} mm, 200 g firm object in an "
-                   "envelope grasp, 5 s after release", "m", 0.01, env["drop"],
-                   "thesis §IV, Fig. 21: desired force on both phalanges; negative: drawn towards the palm; "
-                   f"fingertips {1e3 * env['tip_gap'][1]:.1f} mm apart"))
-  figs.append(_fig("G5.envelope_contact", "envelope grasp: smallest normal force of the four phalanx contacts, "
-                   "5 s after release", "N", None, float(min(env["normals_end"])),
-                   "both phalanges of both fingers in contact (A proximal, A tip, B proximal, B tip: "
-                   + ", ".join("%.2f" % v for v in env["normals_end"]) + " N)"))
-  figs.append(_fig("G5.envelope_gap", "envelope grasp: gap between the fingertips across the centre line, 5 s after "
-                   "release", "m", None, env["tip_gap"][1], "negative: the fingers passed through each other (the "
-                   "model has no finger-finger contact), no grasp"))
-  figs.append(_fig("G5.envelope_q", "envelope grasp: q1, q2 of finger A, then B, 5 s after release", "rad",
-                   [None] * 4, angles(env, "end"), f"at the grasp: {', '.join('%.3f' % v for v in angles(env, 'grasp'))}"))
+  figs += _envelope_figures(env)
   return figs, raw
+
+
+def _envelope_figures(env: dict) -> list:
+  """Fig. 21's envelope rows from one `fig21_grasps` result."""
+  angles = lambda c, when: c["qA_" + when] + c["qB_" + when]
+  return [
+      _fig("G5.envelope_drop", f"drop of a {1e3 * env['case']['diameter']:.0f} mm, 200 g object (contact b {env['case']['object_b']:g} N/m) in an "
+           "envelope grasp, 5 s after release", "m", 0.01, env["drop"],
+           "thesis §IV, Fig. 21: desired force on both phalanges; negative: drawn towards the palm; "
+           f"fingertips {1e3 * env['tip_gap'][1]:.1f} mm apart"),
+      _fig("G5.envelope_contact", "envelope grasp: smallest normal force of the four phalanx contacts, "
+           "5 s after release", "N", None, float(min(env["normals_end"])),
+           "both phalanges of both fingers in contact (A proximal, A tip, B proximal, B tip: "
+           + ", ".join("%.2f" % v for v in env["normals_end"]) + " N)"),
+      _fig("G5.envelope_gap", "envelope grasp: gap between the fingertips across the centre line, 5 s after "
+           "release", "m", None, env["tip_gap"][1], "negative: the fingers passed through each other (the "
+           "model has no finger-finger contact), no grasp"),
+      _fig("G5.envelope_q", "envelope grasp: q1, q2 of finger A, then B, 5 s after release", "rad",
+           [None] * 4, angles(env, "end"), f"at the grasp: {', '.join('%.3f' % v for v in angles(env, 'grasp'))}")]
+
+
+def envelope_run(p: GripperParams, case: protocols.GraspCase) -> tuple[list, dict]:
+  """Fig. 21's envelope rows (G5.envelope_drop, _contact, _gap, _q) for one grasp case alone, as `_g5` builds
+  them. Returns (figures rows, the grasp's `fig21_grasps` result)."""
+  m5 = model.put_model(p)
+  batched = jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None], case)
+  out = jax.jit(jax.vmap(lambda c: protocols.grasp_release(p, m5, c)))(batched)
+  env = fig21_grasps(p, {"envelope": case}, out)["envelope"]
+  return _envelope_figures(env), env
 
 
 def _g2(p: GripperParams) -> tuple[list, dict]:

@@ -319,6 +319,17 @@ def fig21_cases(p: GripperParams) -> dict:
                         opened)}
 
 
+def fig21_envelope_first(p: GripperParams) -> GraspCase:
+  """The envelope case as first set (before b567e14), which the case of `fig21_cases` replaced after it failed:
+  G5's 50 mm ECOFLEX cylinder (thesis Exp. 5's object) centred 0.8 L1 below the palm, between the proximal
+  phalanges, the pinch force asked on both phalanges, joint 2 closed to 1 rad, the fingers from their opening stop.
+  The hold-out run of that choice (`sysid.crossval`)."""
+  pinch = control.pinch_force(p, FIG21_MASS)
+  f = lambda *v: GraspCase(*(jnp.asarray(x, jnp.result_type(float)) for x in v))
+  return f(0.05, FIG21_MASS, G5_OBJECT["object_a"], G5_OBJECT["object_b"], 0.0, -0.8 * p.L1, pinch, pinch, 1.0,
+           jnp.asarray(p.q_min)[0])
+
+
 ENVELOPE_DIAMETER = 0.055  # m
 ENVELOPE_HEIGHT = 1.1  # x L1: the envelope object's centre, just below joint 2
 ENVELOPE_Q2 = 0.6  # rad, joint 2 closed round the object

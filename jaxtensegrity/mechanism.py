@@ -8,19 +8,20 @@ package imports it. The plant perturbations of the sweep and the tuning are the 
 
 import dataclasses
 import os
+import time
 
 import jax
 import jax.numpy as jnp
 
-from jaxtensegrity import figures, model, params, plots, report
+from jaxtensegrity import experiments, figures, model, params, plots, report
 from jaxtensegrity import scenarios as joint_scenarios, tune as joint_tune
 from jaxtensegrity.evaluation import BUILTIN
-from tendonsim import evaluation, targets, tuning
+from tendonsim import criteria, evaluation, targets, tuning
 from tendonsim.errors import InputError
 from tendonsim.learn import (control_figures, evaluation as learn_evaluation, setup as learn_setup,
                              tensegrity as learn_tensegrity)
 from tendonsim.mechanism import Part, ReproduceOptions, SweepOptions, TuneInputs
-from tendonsim.sysid import paper
+from tendonsim.sysid import crossval, paper
 
 __all__ = ["model", "params"]
 NAME = "tensegrity"
@@ -104,6 +105,41 @@ def reproduce(p, seed: int, options: ReproduceOptions, progress=None) -> list:
   parts.append(Part("control", *control_figures.run(p, seed, options.models_dir, settings, options.pose_inputs,
                                                     progress)))
   return parts
+
+
+def _t3_held_out(seed: int, options: ReproduceOptions, progress=None) -> dict:
+  """T3 with the fixation radius at its held-out value: T1's calibration refitted from the design set there, both
+  maps trained on that joint, T3 once (`learn.control_figures.t3_run`)."""
+  t0 = time.perf_counter()
+  q, fit = crossval.refit_open(NAME, crossval.held_out_spec(NAME, "r_distal")["value"])
+  settings = learn_tensegrity.TrainSettings.paper() if options.paper_size else learn_tensegrity.TrainSettings()
+  rows, _, timings, _ = control_figures.t3_run(q, seed, settings, options.pose_inputs, progress)
+  return {"figures": rows, "seconds": time.perf_counter() - t0, "set": fit, "timings": timings}
+
+
+def _t5_held_out(p, reproduced: list) -> dict:
+  """T5 with the free-drive arm at its held-out value: the rigid probe's peak rerun, the joint's peak (which the
+  arm does not enter) taken from the reproduction's T5.joint_peak row."""
+  t0 = time.perf_counter()
+  impulse = experiments.impulse_setup()
+  value = crossval.held_out_spec(NAME, "arm_mass")["value"]
+  impulse = impulse.replace(**{k: jnp.full_like(getattr(impulse, k), v) for k, v in value.items()})
+  joint = next(f["sim"] for f in reproduced if f["id"] == "T5.joint_peak")
+  t5 = {"joint_peak_N": joint, "rigid_peak_N": float(experiments.rigid_peak(impulse, p.timestep)),
+        "setup": {k: float(getattr(impulse, k)) for k in ("arm_mass", "arm_damping")}}
+  return {"figures": control_figures.t5_figures(t5), "seconds": time.perf_counter() - t0, "set": t5["setup"]}
+
+
+def held_out(params_name: str, reproduced: list, seed: int, options: ReproduceOptions, progress=None) -> dict:
+  """T3 with the fixation radius held out (`_t3_held_out`) and T5 with the arm held out (`_t5_held_out`), beside
+  the calibrated set's figures; for another set, nothing is run (the fitted errors are the calibrated set's)."""
+  if params_name != "calibrated":
+    return {"figures": None, "runs": {}, "not_run": f"reproduce ran the set {params_name!r}: the fitted errors are "
+            "the calibrated set's, so the hold-out runs are made beside `tendonsim reproduce --params calibrated` "
+            "(the default) only"}
+  runs = {"r_distal": _t3_held_out(seed, options, progress), "arm_mass": _t5_held_out(params.calibrated(), reproduced)}
+  mine = criteria.load(criteria.path(NAME)).rows
+  return {"figures": [f for f in reproduced if f["id"] in mine], "runs": runs, "not_run": None}
 
 
 def sweep_trace(path: str, record: dict) -> None:

@@ -12,11 +12,11 @@ from tendonsim import targets
 PAPER = targets.TENSEGRITY
 
 
-def run(p: JointParams, seed: int, out_dir: str | None = None, settings: lt.TrainSettings = lt.TrainSettings(),
-        pose_inputs: str = "imu", progress=None):
-  """Returns (figures, raw, timings). The maps' checkpoints go under out_dir (None: not saved).
-  pose_inputs, progress: see `learn.setup.train_maps`."""
-  timings, raw, figures = {}, {}, []
+def t3_run(p: JointParams, seed: int, settings: lt.TrainSettings = lt.TrainSettings(), pose_inputs: str = "imu",
+           progress=None, out_dir: str | None = None):
+  """The two maps trained on p, then T3 in both feedback modes and T4. Returns (figures, raw, timings, the loop's
+  setup). The maps' checkpoints go under out_dir (None: not saved)."""
+  timings, raw = {}, {}
   t0 = time.perf_counter()
   pose, comp, pose_rep, comp_rep = ls.train_maps(p, seed, settings, pose_inputs=pose_inputs, progress=progress)
   if out_dir is not None:
@@ -29,11 +29,37 @@ def run(p: JointParams, seed: int, out_dir: str | None = None, settings: lt.Trai
   setup = ls.control_setup(p, pose, comp)
   raw["T3"] = {**ex.run_t3(setup, seed), "r_distal_m": float(p.r_distal)}
   timings["T3"] = time.perf_counter() - t0
-  figures += _t3_figures(raw["T3"], float(setup.gains.ki))
+  return _t3_figures(raw["T3"], float(setup.gains.ki)), raw, timings, setup
+
+
+def t3_seeds(p: JointParams, seeds, settings: lt.TrainSettings = lt.TrainSettings(), pose_inputs: str = "imu",
+             progress=None) -> dict:
+  """T3 over several seeds, each training its own pair of maps and drawing its own sensor noise (`t3_run`): per
+  seed both modes' RMSE (N/mm) and the reduction; per figure the median, quartiles and range over the seeds; the
+  process CPU seconds and the wall seconds."""
+  import numpy as np
+  cpu, wall, per = time.process_time(), time.perf_counter(), []
+  for s in seeds:
+    rows, _, _, _ = t3_run(p, int(s), settings, pose_inputs, progress)
+    per.append({"seed": int(s), **{f["id"]: f["sim"] for f in rows if f["id"] in ("T3.mode1", "T3.mode2", "T3.reduction")}})
+  stats = {}
+  for k in ("T3.mode1", "T3.mode2", "T3.reduction"):
+    v = np.asarray([r[k] for r in per], dtype=float)
+    q25, q50, q75 = np.percentile(v, [25, 50, 75])
+    stats[k] = {"median": float(q50), "q25": float(q25), "q75": float(q75), "min": float(v.min()), "max": float(v.max())}
+  return {"seeds": per, "stats": stats, "cpu_s": time.process_time() - cpu, "wall_s": time.perf_counter() - wall,
+          "r_distal_m": float(p.r_distal)}
+
+
+def run(p: JointParams, seed: int, out_dir: str | None = None, settings: lt.TrainSettings = lt.TrainSettings(),
+        pose_inputs: str = "imu", progress=None):
+  """Returns (figures, raw, timings). The maps' checkpoints go under out_dir (None: not saved).
+  pose_inputs, progress: see `learn.setup.train_maps`."""
+  figures, raw, timings, setup = t3_run(p, seed, settings, pose_inputs, progress, out_dir)
 
   t0 = time.perf_counter()
   raw["T5"] = ex.run_t5(setup, seed + 1)
-  figures += _t5_figures(raw["T5"])
+  figures += t5_figures(raw["T5"])
   timings["T5"] = time.perf_counter() - t0
 
   t0 = time.perf_counter()
@@ -83,7 +109,7 @@ def _t3_figures(t3: dict, ki: float) -> list:
   return figures
 
 
-def _t5_figures(t5: dict) -> list:
+def t5_figures(t5: dict) -> list:
   """T5's rows: the rigid peak over the joint's, and each peak."""
   figures = []
   joint, rigid = t5["joint_peak_N"], t5["rigid_peak_N"]

@@ -75,7 +75,8 @@ def run(args) -> int:
     cv = {}
     for m in mechanisms:
       t0 = time.perf_counter()
-      cv[m] = crossval.run(m, frontend.load_params("calibrated", m)[0], progress)
+      cv[m] = crossval.run(m, frontend.load_params("calibrated", m)[0], progress,
+                           registry.get(m).held_out(param_meta[m]["name"], figures, args.seed, options, progress))
       timings[f"crossval.{m}"] = time.perf_counter() - t0
     meta["calibration_lines"] = report.calibration_lines(cv)
     sections.append(report.crossval_section(cv))

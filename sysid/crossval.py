@@ -8,9 +8,12 @@ design value, and the fold says so. The error of a row is the one its criterion 
 max |sim - doc| / |doc| for a relative tolerance, max |sim - doc| for an absolute one, over the elements the
 document gives.
 
-Only the statics figures take part (T1, T1.gain; G1.k1, G1.k2, G1.ratio, G3.20N, G3.90N): the dynamic ones
-(T2-T5, Fig. 9, G2, G4-G6) are not evaluated at the refits. The open parameters (`paper.OPEN`: the joint's
-r_distal, scanned on T3) are set before every fit and are not cross-validated.
+Only the statics figures take part in the refits (T1, T1.gain; G1.k1, G1.k2, G1.ratio, G3.20N, G3.90N). The
+other calibration entries of the criteria files (the joint's r_distal scanned on T3, T5's arm; the gripper's G6
+error sources, Fig. 21's envelope case, ...) are fitted on one figure each, so leaving that figure out leaves no
+data to fit them: each entry's `held_out` names the value its rows are predicted at instead (the documents' value,
+or the design set's where they give none) with its source, or why there is none. The mechanism runs those figures
+once at that value (its `held_out`); `dynamic` sets the held-out error beside the fitted one, row by row.
 """
 
 import jax
@@ -24,8 +27,10 @@ from tendonsim import progress as progress_
 from tendonsim.sysid import fit, paper
 
 NULL_COLUMN = 1e-9  # a parameter's scaled Jacobian column below this fraction of the largest: not determined
-DYNAMIC = {"tensegrity": "T2-T5 and Fig. 9 (closed-loop and dynamic runs): not evaluated at the refits",
-           "gripper": "G2, G3.relax, G4-G6 (dynamic runs): not evaluated at the refits"}
+DYNAMIC = {"tensegrity": "T2-T5 and Fig. 9 (closed-loop and dynamic runs): not evaluated at the bench refits; the "
+                         "closed-loop figures' own fits are held out under `held_out`",
+           "gripper": "G2, G3.relax, G4-G6 (dynamic runs): not evaluated at the bench refits; the dynamic figures' own "
+                      "fits are held out under `held_out`"}
 
 
 # mechanism -> p -> its statics figures, as reproduce builds them
@@ -38,18 +43,34 @@ def statics_rows(mechanism: str, p) -> list[dict]:
   return STATICS[mechanism](p)
 
 
+def _finite(v) -> bool:
+  return v is not None and bool(np.isfinite(v))
+
+
 def error(f) -> dict:
-  """A row's error under its criterion: {"value", "quantity", "tolerance", "kind", "verdict"}."""
+  """A row's error under its criterion: {"value", "quantity", "tolerance", "kind", "verdict"}. rel: max |sim - doc|
+  / |doc|; abs: max |sim - doc|; factor: max(sim / doc, doc / sim); max and min: the simulated value against the
+  bound (the largest element for max, the smallest for min). value None where a simulated element is missing or
+  not finite."""
   c = verdicts.CRITERIA[f["id"]]
-  ps = verdicts.pairs(f)
-  if c.kind == "rel":
-    value, quantity = max(abs(s - d) / abs(d) for s, d in ps), "max |sim - doc| / |doc|"
-  elif c.kind == "abs":
-    value, quantity = max(abs(s - d) for s, d in ps), "max |sim - doc|"
+  if c.kind in ("max", "min"):
+    sims = f["sim"] if isinstance(f["sim"], (list, tuple)) else [f["sim"]]
+    ok = all(_finite(s) for s in sims) and bool(sims)
+    value = (max(sims) if c.kind == "max" else min(sims)) if ok else None
+    quantity = f"sim ({'<' if c.kind == 'max' else '>='} {c.value:g})"
   else:
-    raise ValueError(f"{f['id']}: a {c.kind} criterion has no error to cross-validate")
-  return {"value": float(value), "quantity": quantity, "kind": c.kind, "tolerance": c.value,
-          "verdict": verdicts.verdict(f, c)}
+    ps = verdicts.pairs(f)
+    ok = bool(ps) and all(_finite(s) for s, _ in ps)
+    if c.kind == "rel":
+      value, quantity = (max(abs(s - d) / abs(d) for s, d in ps) if ok else None), "max |sim - doc| / |doc|"
+    elif c.kind == "abs":
+      value, quantity = (max(abs(s - d) for s, d in ps) if ok else None), "max |sim - doc|"
+    else:
+      value = max(max(s / d, d / s) if s * d > 0 else float("inf") for s, d in ps) if ok else None
+      value = None if value is not None and not np.isfinite(value) else value
+      quantity = "max(sim / doc, doc / sim)"
+  return {"value": None if value is None else float(value), "quantity": quantity, "kind": c.kind,
+          "tolerance": c.value, "verdict": verdicts.verdict(f, c)}
 
 
 def _held_with(c: criteria.Criteria, held: tuple, data: dict, evaluated) -> list[str]:
@@ -117,14 +138,14 @@ def shipped_fit(mechanism: str) -> dict:
           "at_bound": at_bound, "chi2": s["chi2"], "dof": s["dof"], "p_value": s["p_value"]}
 
 
-def run(mechanism: str, calibrated, progress=None) -> dict:
+def run(mechanism: str, calibrated, progress=None, held_out: dict | None = None) -> dict:
   """The leave-one-figure-out run of `mechanism`'s calibration. calibrated: the full calibration's set (the
   shipped calibrated.json), where the in-sample errors are taken. progress: a bar factory
-  (`tendonsim.progress`).
+  (`tendonsim.progress`). held_out: the mechanism's hold-out runs of its other calibration entries (`dynamic`).
 
   Returns {"bench": {figure: rows}, "fitted_rows": {row: in-sample error}, "folds": [{"held_out", "level",
   "rows" (held-out rows), "refit" (`refit`, without its set), "errors" {row: held-out error}}], "table": one line
-  per (fold, held-out row) with both errors, "not_in_crossval"}."""
+  per (fold, held-out row) with both errors, "held_out" (`dynamic`), "not_in_crossval"}."""
   c = criteria.load(criteria.path(mechanism))
   inside = {f["id"]: f for f in statics_rows(mechanism, calibrated)}
   fitted_rows = {rid: {**error(f), "sim": f["sim"], "basis": criteria.basis(c, rid)["basis"]}
@@ -149,4 +170,70 @@ def run(mechanism: str, calibrated, progress=None) -> dict:
   return {"mechanism": mechanism, "bench": {k: list(v) for k, v in paper.BENCH[mechanism].items()},
           "open": {k: v for k, v in paper.OPEN[mechanism].items()}, "full_fit": shipped_fit(mechanism),
           "fitted_rows": fitted_rows,
-          "folds": out_folds, "table": table, "not_in_crossval": DYNAMIC[mechanism]}
+          "folds": out_folds, "table": table, "held_out": dynamic(mechanism, held_out),
+          "not_in_crossval": DYNAMIC[mechanism]}
+
+
+def held_out_entries(mechanism: str) -> list[dict]:
+  """The criteria file's calibration entries with their `held_out` and the judged rows fitted on each (a row
+  sharing the entry's data included, construction rows not): [{"parameters", "held_out", "rows"}]."""
+  c = criteria.load(criteria.path(mechanism))
+  out = []
+  for e in c.calibration:
+    rows = [rid for rid in c.rows if rid in c.judged and criteria.basis(c, rid)["basis"] == "fitted"
+            and any(f["parameters"] == list(e["parameters"]) for f in criteria.fitted_on(c, rid))]
+    out.append({"parameters": list(e["parameters"]), "held_out": dict(e.get("held_out") or {}), "rows": rows})
+  return out
+
+
+def held_out_spec(mechanism: str, fold: str) -> dict:
+  """The `held_out` of the calibration entry whose run is named `fold` (its `value`, `source`, ...)."""
+  for e in held_out_entries(mechanism):
+    if e["held_out"].get("fold") == fold:
+      return e["held_out"]
+  raise KeyError(f"{mechanism}: no calibration entry is held out as {fold!r}")
+
+
+def refit_open(mechanism: str, values: dict):
+  """The calibration fitted on all its bench data (`paper.bench_data`) from the design set with the open
+  parameters at `values` in place of `paper.OPEN`'s. Returns (the set, {"fitted": {name: value}, "open": values,
+  "chi2", "p_value"})."""
+  names, bounds = paper.FITS[mechanism]
+  p0 = paper.design(mechanism)
+  p0 = p0.replace(**{k: np.full_like(getattr(p0, k), v) for k, v in values.items()})
+  data = paper.bench_data(mechanism)
+  summary, q = paper.fit_target(mechanism, p0, names, bounds, lambda p, its: paper.residual(mechanism, p, its, data))
+  return q, {"fitted": dict(zip(summary["names"], summary["fitted"])), "open": dict(values),
+             "chi2": summary["chi2"], "p_value": summary["p_value"]}
+
+
+def _row_errors(rid, fitted: dict, held: dict) -> dict:
+  out = {}
+  for key, rows in (("fitted", fitted), ("held_out", held)):
+    if rid in rows:
+      out[key] = {**error(rows[rid]), "sim": rows[rid]["sim"]}
+  return out
+
+
+def dynamic(mechanism: str, held_out: dict | None) -> list[dict]:
+  """Every calibration entry beside what its rows give when it is left out. held_out: the mechanism's
+  `held_out` result ({"figures": the calibrated set's figures.json rows or None, "runs": {fold: {"figures",
+  "seconds", "set"}}, "not_run": why none ran or None}). An entry held out by "refit" points to the bench folds;
+  one by "none" says why; one by "run" gives, per fitted row, the error at the fit (fitted) and at the held-out
+  value (held_out), each under the row's criterion (`error`)."""
+  held_out = held_out or {"figures": None, "runs": {}, "not_run": "no hold-out runs were asked for"}
+  fitted = {f["id"]: f for f in held_out.get("figures") or []}
+  out = []
+  for e in held_out_entries(mechanism):
+    h = e["held_out"]
+    rec = {"parameters": e["parameters"], **h, "rows": {}}
+    run = held_out.get("runs", {}).get(h.get("fold")) if h.get("how") == "run" else None
+    if h.get("how") == "run" and run is None:
+      rec["not_run"] = held_out.get("not_run") or "not run"
+    held = {f["id"]: f for f in (run or {}).get("figures", [])}
+    if h.get("how") != "refit":
+      rec["rows"] = {rid: _row_errors(rid, fitted, held) for rid in e["rows"]}
+    if run is not None:
+      rec.update(seconds=run.get("seconds"), set=run.get("set", {}))
+    out.append(rec)
+  return out

@@ -4,7 +4,8 @@
 A file holds `rows` (per figure id: the document's `target`, the tolerance's `kind` and `value`, `why`, the
 `source` in the document or the rule used, the `data` it is compared with as `tendonsim.targets` keys, and
 `construction` where it holds for any parameters), `calibration` (each fit or scan: its `parameters`, the
-`figures` whose data it was fitted to, `how` and `where`) and `history` (a dated line per tolerance change).
+`figures` whose data it was fitted to, `how`, `where` and `held_out`, the value its rows are predicted at when the
+fit is left out) and `history` (a dated line per tolerance change).
 
 A row's basis: "construction" where it says so; else "fitted" where a calibration entry names it or names a row
 whose data it shares; else "predicted".
@@ -93,6 +94,26 @@ def _row(where, rid, row) -> Criterion | None:
   return Criterion(kind, float(value), _text(where, rid, row, "why"), row["source"], row.get("target"))
 
 
+HELD_OUT = ("refit", "run", "none")
+
+
+def _held_out(where, name, h):
+  """A calibration entry's `held_out`: how its rows are predicted with the fit left out ("refit": the bench
+  folds of `sysid.crossval`; "run": one run at `value`, named `fold`; "none": `why` there is nothing to hold out
+  to), and the value's `source`. Optional."""
+  if h is None:
+    return
+  if not isinstance(h, dict) or h.get("how") not in HELD_OUT:
+    raise InputError(f"{where}: {name}: `held_out.how` must be one of {', '.join(HELD_OUT)}, got "
+                     f"{(h.get('how') if isinstance(h, dict) else h)!r:.40}")
+  need = {"refit": ("source",), "run": ("source", "fold"), "none": ("source", "why")}[h["how"]]
+  for field in need:
+    if not isinstance(h.get(field), str) or not h[field].strip():
+      raise InputError(f"{where}: {name}: `held_out.{field}` missing or empty")
+  if h["how"] == "run" and not isinstance(h.get("value"), dict):
+    raise InputError(f"{where}: {name}: `held_out.value` must map each held-out parameter to its value")
+
+
 def _calibration(where, entries, rows):
   if not isinstance(entries, list):
     raise InputError(f"{where}: `calibration` must be a list")
@@ -103,6 +124,7 @@ def _calibration(where, entries, rows):
     for field in ("how", "where"):
       if not isinstance(e.get(field), str) or not e[field].strip():
         raise InputError(f"{where}: {name}: `{field}` missing or empty")
+    _held_out(where, name, e.get("held_out"))
     missing = [f for f in e.get("figures", []) if f not in rows]
     if not e.get("figures") or missing:
       raise InputError(f"{where}: {name}: `figures` must name rows of this file, got {missing or e.get('figures')!r:.80}")

@@ -94,6 +94,11 @@ class Mechanism(Protocol):
   def reproduce(self, p: Any, seed: int, options: ReproduceOptions, progress=None) -> list:
     """The documents' figures -> [Part]."""
 
+  def held_out(self, params_name: str, reproduced: list, seed: int, options: ReproduceOptions, progress=None) -> dict:
+    """The runs at the held-out values of the calibration entries fitted on one figure each, beside the
+    reproduction's figures.json rows (reproduced): {"figures", "runs" {fold: {"figures", "seconds", "set"}}, "not_run"}
+    (`sysid.crossval.dynamic`)."""
+
   def sweep_trace(self, path: str, record: dict) -> None:
     """Plots the sweep's worst-case record (the second item of `SweepStudy.trace(row)`) to path."""
 

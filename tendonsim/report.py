@@ -84,7 +84,27 @@ def calibration_lines(crossval: dict) -> list[str]:
                               for fig, rows in cv["bench"].items()) + ")" if rejected else "")
                + f"; leave-one-figure-out, {len(missed)} of {len({r['row'] for r in cv['table']})} rows missed when held out"
                + (f" ({', '.join(missed)})" if missed else "") + " (crossval.json)")
+    line = _held_out_line(mech, cv.get("held_out", []))
+    if line:
+      out.append(line)
   return out
+
+
+def _held_out_line(mech: str, entries: list) -> str:
+  """The summary's line on the entries fitted on one figure each: how many of their rows the held-out value
+  meets, and the entries with no held-out value."""
+  runs = [e for e in entries if e.get("how") == "run"]
+  if not runs:
+    return ""
+  pairs = [(rid, r) for e in runs for rid, r in e["rows"].items()]
+  ran = [(rid, r) for rid, r in pairs if "held_out" in r]
+  missed = [rid for rid, r in ran if r["held_out"]["verdict"] == "missed"]
+  none = [", ".join(e["parameters"]) for e in entries if e.get("how") == "none" and e["rows"]]
+  if not ran:
+    return f"- {mech} hold-out of its other fits: not run ({runs[0].get('not_run', '-')})"
+  return (f"- {mech} hold-out of its other fits (each at its documented or design value, crossval.json `held_out`): "
+          f"{len(ran) - len(missed)} of {len(ran)} rows met" + (f", missed: {', '.join(missed)}" if missed else "")
+          + (f"; no held-out value: {'; '.join(none)}" if none else ""))
 
 
 def crossval_section(crossval: dict) -> str:
@@ -111,5 +131,46 @@ def crossval_section(crossval: dict) -> str:
       out.append(f"{mech}: " + ", ".join(f"{k} = {v:g}" for k, v in cv["open"].items())
                  + " is set before every fit (not from the bench data) and is not cross-validated.")
     out.append(f"{mech}: {cv['not_in_crossval']}.")
-  return "\n".join(out + [""])
+  return "\n".join(out + [""] + held_out_table(crossval))
+
+
+def _held_err(r: dict | None) -> str:
+  if r is None:
+    return "-"
+  v, kind = r["value"], r["kind"]
+  text = "-" if v is None else (f"{100 * v:.1f} %" if kind == "rel" else f"x{v:.3g}" if kind == "factor" else f"{v:.4g}")
+  return f"{text} ({r['verdict']})"
+
+
+def held_out_table(crossval: dict) -> list[str]:
+  """The other calibration entries: per fitted row, its error at the fit and at the held-out value (the
+  criterion's quantity: relative rows max |sim - doc| / |doc|, absolute rows max |sim - doc|, factor rows the
+  largest factor, bounds the simulated value), the held-out value and its source; the entries without one and
+  why."""
+  out = ["### The other fits held out (crossval.json `held_out`)", "",
+         "Each of these parameters is fitted on one figure, so leaving that figure out leaves no data to fit it: its "
+         "rows are run once at the value the documents give, or the design set's where they give none (the source "
+         "column), and judged by the row's own criterion.", "",
+         "| mechanism | held out | row | tolerance | fitted | held out | held-out value |",
+         "|---|---|---|---|---|---|---|"]
+  notes = []
+  for mech, cv in crossval.items():
+    for e in cv.get("held_out", []):
+      name = ", ".join(e["parameters"])
+      if e.get("how") == "none" and e["rows"]:
+        notes.append(f"- {mech} {name} ({', '.join(e['rows'])}): no held-out value: {e['why']}")
+      if e.get("how") != "run":
+        continue
+      value = ", ".join([f"{k} {v:g}" for k, v in e.get("value", {}).items()]
+                        + [f"{k} = the set's {v}" for k, v in e.get("from", {}).items()])
+      notes.append(f"- {mech} {name} held out at {value}: {e['source']}"
+                   + (f". Not run: {e['not_run']}" if e.get("not_run") else
+                      f". Cost {e['seconds']:.0f} s" if e.get("seconds") is not None else ""))
+      for rid, r in e["rows"].items():
+        c = CRITERIA[rid]
+        tol = {"rel": f"+-{100 * c.value:g} %", "abs": f"+-{c.value:g}", "factor": f"x{c.value:g}",
+               "max": f"< {c.value:g}", "min": f">= {c.value:g}"}[c.kind]
+        out.append(f"| {mech} | {name} | {rid} | {tol} | {_held_err(r.get('fitted'))} | {_held_err(r.get('held_out'))} "
+                   f"| {value} |")
+  return out + [""] + notes + [""]
 

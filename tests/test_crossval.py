@@ -69,3 +69,56 @@ def test_error_is_the_criterion_s_quantity():
   g3 = {"id": "G3.20N", "paper": [0.72, 0.61, 0.54], "sim": [0.70, 0.67, 0.54]}
   assert crossval.error(g3)["value"] == pytest.approx(0.06, abs=1e-12), "G3: max |sim - doc| (abs tolerance)"
   assert crossval.error(g3)["verdict"] == "missed", "0.06 beyond G3's +-0.05"
+
+
+@pytest.mark.parametrize("mechanism", ["tensegrity", "gripper"])
+def test_every_fitted_row_has_a_held_out_answer(mechanism):
+  """Each calibration entry says how its rows are predicted with the fit left out (a bench refit, one run at a
+  sourced value, or why there is none); every judged fitted row rests on such entries; each run has its own fold."""
+  c = criteria.load(criteria.path(mechanism))
+  entries = crossval.held_out_entries(mechanism)
+  assert all(e["held_out"].get("how") in criteria.HELD_OUT for e in entries), "an entry without `held_out`"
+  covered = {r for e in entries for r in e["rows"]}
+  fitted = {r for r in c.judged if criteria.basis(c, r)["basis"] == "fitted"}
+  assert fitted == covered, f"fitted rows on no calibration entry: {sorted(fitted - covered)}"
+  folds = [e["held_out"]["fold"] for e in entries if e["held_out"]["how"] == "run"]
+  assert len(folds) == len(set(folds)) and all(crossval.held_out_spec(mechanism, f)["value"] for f in folds)
+
+
+def test_a_held_out_entry_without_its_source_is_one_line(tmp_path):
+  import json
+  doc = json.loads(open(criteria.path("tensegrity"), encoding="utf-8").read())
+  doc["calibration"][1]["held_out"].pop("source")
+  path = tmp_path / "criteria_tensegrity.json"
+  path.write_text(json.dumps(doc))
+  with pytest.raises(criteria.InputError, match=r"calibration\[1\]: `held_out.source` missing") as e:
+    criteria.load(str(path))
+  assert "\n" not in str(e.value)
+
+
+def test_errors_of_bounds_and_factors():
+  """crossval.error for the kinds beyond rel/abs: a factor row's largest factor either way, a bound's simulated
+  value (largest against a max, smallest against a min), None for a missing value, with figures.json's verdict."""
+  g6 = {"id": "G6.fast", "paper": 10.0, "sim": 3.5}
+  assert crossval.error(g6)["value"] == pytest.approx(10.0 / 3.5, rel=1e-12) and crossval.error(g6)["verdict"] == "missed"
+  gap = {"id": "G5.envelope_gap", "paper": None, "sim": -0.076}
+  assert crossval.error(gap)["value"] == -0.076 and crossval.error(gap)["verdict"] == "missed"
+  drop = {"id": "G5.envelope_drop", "paper": 0.01, "sim": None}
+  assert crossval.error(drop)["value"] is None and crossval.error(drop)["verdict"] == "missed"
+
+
+def test_dynamic_sets_each_runs_rows_beside_the_fitted_ones():
+  """crossval.dynamic on stub runs: a run entry's rows carry the criterion's error at the fit and at the held-out
+  value; an entry whose run is absent says why; a refit entry points to the bench folds; a none entry keeps why."""
+  fitted = [{"id": "T5", "paper": 0.435, "sim": 0.438}, {"id": "T5.rigid_peak", "paper": 10.3894, "sim": 6.12}]
+  runs = {"arm_mass": {"figures": [{"id": "T5", "paper": 0.435, "sim": 0.86},
+                                   {"id": "T5.rigid_peak", "paper": 10.3894, "sim": 7.94}], "seconds": 1.0}}
+  out = {tuple(e["parameters"]): e for e in crossval.dynamic("tensegrity", {"figures": fitted, "runs": runs,
+                                                                           "not_run": None})}
+  arm = out[("impulse_setup.arm_mass",)]
+  assert arm["rows"]["T5"]["fitted"]["value"] == pytest.approx(0.003 / 0.435, rel=1e-9)
+  assert arm["rows"]["T5"]["held_out"]["value"] == pytest.approx(0.425 / 0.435, rel=1e-9)
+  assert arm["rows"]["T5"]["held_out"]["verdict"] == "missed" and arm["source"]
+  assert out[("r_distal",)]["not_run"] == "not run", "no run given for the r_distal fold"
+  assert out[("spring_k", "d_fix", "mu_sheath")]["rows"] == {}, "the bench fit is held out by the refits"
+  assert out[("scan_setup.rise",)]["why"], "an entry with nothing to hold out says why"

@@ -94,3 +94,6 @@ def test_reproduce_writes_crossval(reproduced):
     assert np.allclose(mine[rid]["sim"], doc[rid]["sim"], rtol=1e-12, atol=0), f"{rid}: crossval's row != figures.json's"
   report = (reproduced / "report.md").read_text()
   assert "## Calibration hold-out" in report and "| tensegrity | T1 (figure) | T1 |" in report
+  held = {e.get("fold"): e for e in cv["held_out"] if e["how"] == "run"}
+  assert set(held) == {"r_distal", "arm_mass"} and all("design" in e["not_run"] for e in held.values()), \
+      "the hold-out runs are made beside the calibrated set only: a design-set reproduction says so"

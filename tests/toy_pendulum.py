@@ -121,6 +121,10 @@ def reproduce(p, seed: int, options, progress=None) -> list:
   return []  # no document to reproduce
 
 
+def held_out(params_name: str, reproduced: list, seed: int, options, progress=None) -> dict:
+  return {"figures": None, "runs": {}, "not_run": "no calibration to hold out"}
+
+
 def sweep_trace(path: str, record: dict) -> None:
   _not_built("a worst-case trace")
 
