@@ -37,18 +37,25 @@ def t3_seeds(p: JointParams, seeds, settings: lt.TrainSettings = lt.TrainSetting
   """T3 over several seeds, each training its own pair of maps and drawing its own sensor noise (`t3_run`): per
   seed both modes' RMSE (N/mm) and the reduction; per figure the median, quartiles and range over the seeds; the
   process CPU seconds and the wall seconds."""
-  import numpy as np
   cpu, wall, per = time.process_time(), time.perf_counter(), []
   for s in seeds:
     rows, _, _, _ = t3_run(p, int(s), settings, pose_inputs, progress)
     per.append({"seed": int(s), **{f["id"]: f["sim"] for f in rows if f["id"] in ("T3.mode1", "T3.mode2", "T3.reduction")}})
+  return {"seeds": per, "stats": seed_stats(per), "cpu_s": time.process_time() - cpu,
+          "wall_s": time.perf_counter() - wall, "r_distal_m": float(p.r_distal)}
+
+
+def seed_stats(per: list) -> dict:
+  """Per T3 figure (T3.mode1, T3.mode2, T3.reduction) over the seeds' rows ([{figure id: value}]): median,
+  quartiles (linear interpolation), range and the number of seeds."""
+  import numpy as np
   stats = {}
   for k in ("T3.mode1", "T3.mode2", "T3.reduction"):
     v = np.asarray([r[k] for r in per], dtype=float)
     q25, q50, q75 = np.percentile(v, [25, 50, 75])
-    stats[k] = {"median": float(q50), "q25": float(q25), "q75": float(q75), "min": float(v.min()), "max": float(v.max())}
-  return {"seeds": per, "stats": stats, "cpu_s": time.process_time() - cpu, "wall_s": time.perf_counter() - wall,
-          "r_distal_m": float(p.r_distal)}
+    stats[k] = {"median": float(q50), "q25": float(q25), "q75": float(q75), "min": float(v.min()),
+                "max": float(v.max()), "n": int(v.size)}
+  return stats
 
 
 def run(p: JointParams, seed: int, out_dir: str | None = None, settings: lt.TrainSettings = lt.TrainSettings(),

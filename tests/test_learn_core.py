@@ -269,3 +269,12 @@ def test_restored_networks_say_when_they_were_trained_on_another_plant(tmp_path)
   with pytest.warns(ls.OtherPlant, match="another parameter set"):
     _, _, origin = ls.restore_maps(str(tmp_path), p=calibrated)
   assert pytree_io.content_hash(calibrated) in origin and rep["plant_hash"] in origin, origin
+
+
+def test_t3_seed_stats_are_the_median_and_quartiles():
+  """learn.control_figures.seed_stats against numbers worked by hand (five seeds: 1..5 N/mm)."""
+  from tendonsim.learn import control_figures
+  per = [{"T3.mode1": v, "T3.mode2": v / 2, "T3.reduction": 0.5} for v in (5.0, 1.0, 4.0, 2.0, 3.0)]
+  s = control_figures.seed_stats(per)
+  assert s["T3.mode1"] == {"median": 3.0, "q25": 2.0, "q75": 4.0, "min": 1.0, "max": 5.0, "n": 5}, s["T3.mode1"]
+  assert s["T3.mode2"]["median"] == 1.5 and s["T3.reduction"]["q75"] == 0.5
