@@ -149,8 +149,8 @@ def held_out_table(crossval: dict) -> list[str]:
   why."""
   out = ["### The other fits held out (crossval.json `held_out`)", "",
          "Each of these parameters is fitted on one figure, so leaving that figure out leaves no data to fit it: its "
-         "rows are run once at the value the documents give, or the design set's where they give none (the source "
-         "column), and judged by the row's own criterion.", "",
+         "rows are run once at the value the documents give, or the design set's where they give none (each "
+         "value's source below the table), and judged by the row's own criterion.", "",
          "| mechanism | held out | row | tolerance | fitted | held out | held-out value |",
          "|---|---|---|---|---|---|---|"]
   notes = []

@@ -73,3 +73,18 @@ def test_control_text_prints_what_the_run_measured():
         "rc_peak_N": 4.45, "ol_peak_N": 2.725, "cl_peak_N": 3.0}
   text = joint_report._fig9_text(f9)[0]
   assert "RC 3.45 N, OL 1.73 N (-50 %), CL 2.00 N (-42 %)" in text, text
+
+
+def test_the_held_out_table_shows_both_errors_and_the_entries_without_a_value():
+  """report.held_out_table and the summary line on crossval.dynamic's entries: a run row with its fitted and held-out
+  error under its criterion, the value's source, and an entry with no held-out value with its reason."""
+  from tendonsim import report
+  from tendonsim.sysid import crossval
+  fitted = [{"id": "T5", "paper": 0.435, "sim": 0.438}]
+  runs = {"arm_mass": {"figures": [{"id": "T5", "paper": 0.435, "sim": 0.866}], "seconds": 2.0}}
+  cv = {"tensegrity": {"held_out": crossval.dynamic("tensegrity", {"figures": fitted, "runs": runs, "not_run": None})}}
+  text = "\n".join(report.held_out_table(cv))
+  assert "| tensegrity | impulse_setup.arm_mass | T5 | +-30 % | 0.7 % (met) | 99.1 % (missed) | arm_mass 6, arm_damping 30 |" in text
+  assert "884eedd" in text and "no held-out value" in text and "Not run" in text, "sources, reasons, the absent run"
+  line = report._held_out_line("tensegrity", cv["tensegrity"]["held_out"])
+  assert "0 of 1 rows met, missed: T5" in line, line
