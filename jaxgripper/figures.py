@@ -281,7 +281,7 @@ def _g2(p: GripperParams) -> tuple[list, dict]:
   return figs, raw
 
 
-def _g6(p: GripperParams) -> tuple[list, dict]:
+def g6(p: GripperParams) -> tuple[list, dict]:
   """Exp. 6 (G6): the remote sensing of q2 (Eqs. 12-13), slow and fast motion.
   Returns (figures rows, raw)."""
   raw, figs = {}, []
@@ -304,7 +304,7 @@ def _g6(p: GripperParams) -> tuple[list, dict]:
   return figs, raw
 
 
-STEPS = (("CAM", _cam), ("G1", _g1), ("G3", _g3), ("G4", _g4), ("G5", _g5), ("G2", _g2), ("G6", _g6))  # in order
+STEPS = (("CAM", _cam), ("G1", _g1), ("G3", _g3), ("G4", _g4), ("G5", _g5), ("G2", _g2), ("G6", g6))  # in order
 
 
 def run(p: GripperParams, seed: int, progress=None):

@@ -68,24 +68,24 @@ def reproduce(p, seed: int, options: ReproduceOptions, progress=None) -> list:
 def held_out(params_name: str, reproduced: list, seed: int, options: ReproduceOptions, progress=None) -> dict:
   """G6 with its hand-set error sources held out, and Fig. 21's envelope grasp at its first case
   (`sysid.crossval.held_out_spec`), on the calibrated set; the seed and options do not apply."""
-  if params_name != "calibrated":
-    return {"figures": None, "runs": {}, "not_run": f"reproduce ran the set {params_name!r}: the fitted errors are "
-            "the calibrated set's, so the hold-out runs are made beside `tendonsim reproduce --params calibrated` "
-            "(the default) only"}
+  skipped = crossval.not_calibrated(params_name)
+  if skipped is not None:
+    return skipped
   p = params.calibrated()
   spec = crossval.held_out_spec(NAME, "G6.sources")
   q = p.replace(**{k: jnp.full_like(getattr(p, k), v) for k, v in spec["value"].items()},
                 **{k: getattr(p, v) for k, v in spec.get("from", {}).items()})
   runs = {}
   t0 = time.perf_counter()
-  rows, _ = figures._g6(q)
+  rows, _ = figures.g6(q)
   runs["G6.sources"] = {"figures": rows, "seconds": time.perf_counter() - t0,
                         "set": {k: float(getattr(q, k)) for k in ("knot_slip", "plate_k", "diff_mu")}}
   t0 = time.perf_counter()
   case = protocols.fig21_envelope_first(p)
   rows, env = figures.envelope_run(p, case)
   runs["Fig21.envelope"] = {"figures": rows, "seconds": time.perf_counter() - t0, "set": env["case"]}
-  return {"figures": [f for f in reproduced if f["id"] in criteria.load(criteria.path(NAME)).rows], "runs": runs, "not_run": None}
+  mine = criteria.load(criteria.path(NAME)).rows
+  return {"figures": [f for f in reproduced if f["id"] in mine], "runs": runs, "not_run": None}
 
 
 def sweep_trace(path: str, record: dict) -> None:

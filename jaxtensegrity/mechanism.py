@@ -133,10 +133,9 @@ def _t5_held_out(p, reproduced: list) -> dict:
 def held_out(params_name: str, reproduced: list, seed: int, options: ReproduceOptions, progress=None) -> dict:
   """T3 with the fixation radius held out (`_t3_held_out`) and T5 with the arm held out (`_t5_held_out`), beside
   the calibrated set's figures; for another set, nothing is run (the fitted errors are the calibrated set's)."""
-  if params_name != "calibrated":
-    return {"figures": None, "runs": {}, "not_run": f"reproduce ran the set {params_name!r}: the fitted errors are "
-            "the calibrated set's, so the hold-out runs are made beside `tendonsim reproduce --params calibrated` "
-            "(the default) only"}
+  skipped = crossval.not_calibrated(params_name)
+  if skipped is not None:
+    return skipped
   runs = {"r_distal": _t3_held_out(seed, options, progress), "arm_mass": _t5_held_out(params.calibrated(), reproduced)}
   mine = criteria.load(criteria.path(NAME)).rows
   return {"figures": [f for f in reproduced if f["id"] in mine], "runs": runs, "not_run": None}

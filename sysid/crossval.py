@@ -174,6 +174,16 @@ def run(mechanism: str, calibrated, progress=None, held_out: dict | None = None)
           "not_in_crossval": DYNAMIC[mechanism]}
 
 
+def not_calibrated(params_name: str) -> dict | None:
+  """A mechanism's `held_out` result for a reproduction of the set params_name other than the calibrated one (the
+  fitted errors are the calibrated set's, so nothing is run), or None for the calibrated set."""
+  if params_name == "calibrated":
+    return None
+  return {"figures": None, "runs": {}, "not_run": f"reproduce ran the set {params_name!r}: the fitted errors are the "
+          "calibrated set's, so the hold-out runs are made beside `tendonsim reproduce --params calibrated` (the "
+          "default) only"}
+
+
 def held_out_entries(mechanism: str) -> list[dict]:
   """The criteria file's calibration entries with their `held_out` and the judged rows fitted on each (a row
   sharing the entry's data included, construction rows not): [{"parameters", "held_out", "rows"}]."""

@@ -122,3 +122,16 @@ def test_dynamic_sets_each_runs_rows_beside_the_fitted_ones():
   assert out[("r_distal",)]["not_run"] == "not run", "no run given for the r_distal fold"
   assert out[("spring_k", "d_fix", "mu_sheath")]["rows"] == {}, "the bench fit is held out by the refits"
   assert out[("scan_setup.rise",)]["why"], "an entry with nothing to hold out says why"
+
+
+@pytest.mark.parametrize("mechanism", ["tensegrity", "gripper"])
+def test_hold_out_runs_only_beside_the_calibrated_set(mechanism):
+  """A reproduction of another set runs none of the hold-out runs (their fitted errors are the calibrated set's)
+  and says so, in every run entry of crossval.json's held_out."""
+  from tendonsim import registry
+  from tendonsim.mechanism import ReproduceOptions
+  assert crossval.not_calibrated("calibrated") is None
+  got = registry.get(mechanism).held_out("design", [], 0, ReproduceOptions())
+  assert got["runs"] == {} and "'design'" in got["not_run"]
+  runs = [e for e in crossval.dynamic(mechanism, got) if e["how"] == "run"]
+  assert runs and all(e["not_run"] == got["not_run"] and "held_out" not in str(e["rows"]) for e in runs)
