@@ -2,13 +2,16 @@
 
 import json
 import os
+import time
+
+import jax.numpy as jnp
 
 import jax
 
-from jaxgripper import demo, evaluation as gripper_evaluation, figures, model, params, plots, report
+from jaxgripper import demo, evaluation as gripper_evaluation, figures, model, params, plots, protocols, report
 from jaxgripper import design_problem as gripper_design
 from jaxgripper import scenarios as gripper_scenarios, tune as gripper_tune
-from tendonsim import evaluation, targets, tuning
+from tendonsim import criteria, evaluation, targets, tuning
 from tendonsim.errors import InputError
 from tendonsim.mechanism import DesignOptions, Part, ReproduceOptions, SweepOptions, TuneInputs
 from tendonsim.sysid import crossval as sysid_crossval, paper
@@ -70,9 +73,11 @@ def reproduce(p, seed: int, options: ReproduceOptions, progress=None) -> list:
   return [Part("protocols", *figures.run(p, seed, progress))]
 
 
-def crossval(progress=None) -> dict:
-  """The calibration's leave-one-figure-out run at the shipped calibrated set (`sysid.crossval`)."""
-  return sysid_crossval.run(NAME, params.calibrated(), progress)
+def crossval(params_name: str, reproduced: list, seed: int, options: ReproduceOptions, progress=None) -> dict:
+  """The calibration's leave-one-figure-out run at the shipped calibrated set (`sysid.crossval`), with the runs
+  at the held-out values of the entries fitted on one figure each (`held_out`)."""
+  return sysid_crossval.run(NAME, params.calibrated(), progress,
+                            held_out(params_name, reproduced, seed, options, progress))
 
 
 def _target(name: str | None):
@@ -100,6 +105,29 @@ def replay_motion(p, seconds: float) -> tuple:
   m = model.put_model(p)
   qpos = jax.jit(lambda q: demo.grasp_and_release(q, m, grasp_time=seconds / 2, hold_time=seconds / 2))(p)
   return model.mj_model(p, object_y=0.0), qpos, float(p.control_period)
+
+
+def held_out(params_name: str, reproduced: list, seed: int, options: ReproduceOptions, progress=None) -> dict:
+  """G6 with its hand-set error sources held out, and Fig. 21's envelope grasp at its first case
+  (`sysid.crossval.held_out_spec`), on the calibrated set; the seed and options do not apply."""
+  skipped = sysid_crossval.not_calibrated(params_name)
+  if skipped is not None:
+    return skipped
+  p = params.calibrated()
+  spec = sysid_crossval.held_out_spec(NAME, "G6.sources")
+  q = p.replace(**{k: jnp.full_like(getattr(p, k), v) for k, v in spec["value"].items()},
+                **{k: getattr(p, v) for k, v in spec.get("from", {}).items()})
+  runs = {}
+  t0 = time.perf_counter()
+  rows, _ = figures.g6(q)
+  runs["G6.sources"] = {"figures": rows, "seconds": time.perf_counter() - t0,
+                        "set": {k: float(getattr(q, k)) for k in ("knot_slip", "plate_k", "diff_mu")}}
+  t0 = time.perf_counter()
+  case = protocols.fig21_envelope_first(p)
+  rows, env = figures.envelope_run(p, case)
+  runs["Fig21.envelope"] = {"figures": rows, "seconds": time.perf_counter() - t0, "set": env["case"]}
+  mine = criteria.load(criteria.path(NAME)).rows
+  return {"figures": [f for f in reproduced if f["id"] in mine], "runs": runs, "not_run": None}
 
 
 def sweep_trace(path: str, record: dict) -> None:

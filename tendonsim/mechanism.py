@@ -108,8 +108,9 @@ class Mechanism(Protocol):
   def reproduce(self, p: Any, seed: int, options: ReproduceOptions, progress=None) -> list:
     """The documents' figures -> [Part]."""
 
-  def crossval(self, progress=None) -> dict:
-    """The calibration's hold-out run at the shipped calibrated set: crossval.json's part for the mechanism."""
+  def crossval(self, params_name: str, reproduced: list, seed: int, options: ReproduceOptions, progress=None) -> dict:
+    """The calibration's hold-out run at the shipped calibrated set, with `held_out`'s runs beside the
+    reproduction's judged rows (reproduced): crossval.json's part for the mechanism."""
 
   def design_problem(self, p: Any, target: str | None) -> Any:
     """The design problem (`tendonsim.design.Problem`) from p for a target name or file (None: the documents')."""
@@ -119,6 +120,11 @@ class Mechanism(Protocol):
 
   def replay_motion(self, p: Any, seconds: float) -> tuple:
     """A demonstration motion for `tendonsim replay` -> (mujoco.MjModel, qpos per step (T, nq), seconds a step)."""
+
+  def held_out(self, params_name: str, reproduced: list, seed: int, options: ReproduceOptions, progress=None) -> dict:
+    """The runs at the held-out values of the calibration entries fitted on one figure each, beside the
+    reproduction's figures.json rows (reproduced): {"figures", "runs" {fold: {"figures", "seconds", "set"}}, "not_run"}
+    (`sysid.crossval.dynamic`)."""
 
   def sweep_trace(self, path: str, record: dict) -> None:
     """Plots the sweep's worst-case record (the second item of `SweepStudy.trace(row)`) to path."""

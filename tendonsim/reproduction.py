@@ -49,7 +49,7 @@ def run(sets: dict, seed: int, options: ReproduceOptions, out_dir: str, commit: 
   cv = {}
   for m in sets:
     t0 = time.perf_counter()
-    cv[m] = registry.get(m).crossval(progress)
+    cv[m] = registry.get(m).crossval(sets[m][1], figures, seed, options, progress)
     timings[f"crossval.{m}"] = time.perf_counter() - t0
   meta["calibration_lines"] = report.calibration_lines(cv)
   sections.append(report.crossval_section(cv))

@@ -125,7 +125,7 @@ def reproduce(p, seed: int, options, progress=None) -> list:
   return []  # no document to reproduce
 
 
-def crossval(progress=None) -> dict:
+def crossval(params_name: str, reproduced: list, seed: int, options, progress=None) -> dict:
   return {}  # nothing calibrated
 
 
@@ -139,6 +139,10 @@ def design(p, options, progress=None) -> tuple:
 
 def replay_motion(p, seconds: float) -> tuple:
   _not_built("replay")
+
+
+def held_out(params_name: str, reproduced: list, seed: int, options, progress=None) -> dict:
+  return {"figures": None, "runs": {}, "not_run": "no calibration to hold out"}
 
 
 def sweep_trace(path: str, record: dict) -> None:
