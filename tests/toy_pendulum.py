@@ -105,53 +105,21 @@ def evaluate(p, options: evaluation.Options, progress=None) -> evaluation.Outcom
                             seconds={"total": time.perf_counter() - t0})
 
 
-def check_sweep(options) -> None:
-  pass
-
-
+# What the toy does not build refuses with a one-line error; what it has nothing for returns empty.
 def _not_built(what):
   raise InputError(f"pendulum: {what} is not built for the toy mechanism")
 
 
-def tune(p, options, inputs, progress=None) -> dict:
-  _not_built("tune")
-
-
-def check_tune(options) -> None:
-  _not_built("tune")
-
-
-def reproduce(p, seed: int, options, progress=None) -> list:
-  return []  # no document to reproduce
-
-
-def crossval(params_name: str, reproduced: list, seed: int, options, progress=None) -> dict:
-  return {}  # nothing calibrated
-
-
-def design_problem(p, target):
-  _not_built("design")
-
-
-def design(p, options, progress=None) -> tuple:
-  _not_built("design")
-
-
-def replay_motion(p, seconds: float) -> tuple:
-  _not_built("replay")
-
-
+def check_sweep(options) -> None: pass
+def tune(p, options, inputs, progress=None) -> dict: _not_built("tune")
+def check_tune(options) -> None: _not_built("tune")
+def reproduce(p, seed: int, options, progress=None) -> list: return []  # no document to reproduce
+def crossval(params_name: str, reproduced: list, seed: int, options, progress=None) -> dict: return {}
 def held_out(params_name: str, reproduced: list, seed: int, options, progress=None) -> dict:
   return {"figures": None, "runs": {}, "not_run": "no calibration to hold out"}
-
-
-def sweep_trace(path: str, record: dict) -> None:
-  _not_built("a worst-case trace")
-
-
-def tune_plot(path: str, doc: dict) -> str:
-  _not_built("tune")
-
-
-def report_part(out_dir: str, part, params_name: str) -> str:
-  return ""
+def design_problem(p, target): _not_built("design")
+def design(p, options, progress=None) -> tuple: _not_built("design")
+def replay_motion(p, seconds: float) -> tuple: _not_built("replay")
+def sweep_trace(path: str, record: dict) -> None: _not_built("a worst-case trace")
+def tune_plot(path: str, doc: dict) -> str: _not_built("tune")
+def report_part(out_dir: str, part, params_name: str) -> str: return ""
