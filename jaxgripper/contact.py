@@ -23,6 +23,8 @@ speed the bristles see includes the object surface's speed from that
 rotation.
 """
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 
@@ -179,14 +181,23 @@ def relative_velocity(p: GripperParams, q, side: int, centre, qdot, centre_vel, 
   return pts, vel - centre_vel - omega * jnp.stack([-r[:, 1], r[:, 0]], axis=1)
 
 
-def finger_object(p: GripperParams, q, side: int, centre, qdot, centre_vel, z, dt, omega=0.0):
+class ObjectMotion(NamedTuple):
+  """Where the object is and how it moves: centre (2,) m, centre velocity (2,) m/s, angular speed rad/s
+  (counter-clockwise)."""
+
+  centre: jax.Array
+  velocity: jax.Array
+  omega: jax.Array | float = 0.0
+
+
+def finger_object(p: GripperParams, q, side: int, qdot, z, obj: ObjectMotion, dt):
   """Contact of one finger: (joint torques (2,), force (2,) and moment about its centre () on the object,
   squeezes (2,)).
 
-  z: (2,) bristle deflections of its proximal and tip contacts; omega: the
-  object's angular speed (rad/s, counter-clockwise).
+  z: (2,) bristle deflections of its proximal and tip contacts; obj: the object's motion.
   """
-  pts, rel_vel = relative_velocity(p, q, side, centre, qdot, centre_vel, omega)
+  centre = obj.centre
+  pts, rel_vel = relative_velocity(p, q, side, centre, qdot, obj.velocity, obj.omega)
   f, sq = contact_forces(p, pts, centre, rel_vel, z, dt)
   joints, _, _ = frames(p, q, side)
   _, inward = finger_frame(p, side)

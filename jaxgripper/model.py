@@ -205,7 +205,8 @@ def generalized_forces(p: GripperParams, d: mjx.Data, anchor=None, f_object=None
   direction = line_direction(p, d.act[Z_LINE])
   q, v = jnp.stack([qA, qB]), jnp.stack([vA, vB])  # both fingers at once: one batched op where there were two
   t = jax.vmap(lambda qi, vi, zi: finger_torques(p, F, qi, vi, direction, zi, dt))(q, v, d.act[Z_JOINT].reshape(2, 2))
-  cf, f, mo, sq = jax.vmap(lambda qi, side, vi, zi: contact.finger_object(p, qi, side, c, vi, vc, zi, dt, omega))(
+  obj = contact.ObjectMotion(c, vc, omega)
+  cf, f, mo, sq = jax.vmap(lambda qi, side, vi, zi: contact.finger_object(p, qi, side, vi, zi, obj, dt))(
       q, SIDES.astype(q.dtype), v, d.act[Z_CONTACT].reshape(2, 2))
   (tA, tB), (cA, cB), (fA, fB), (mA, mB), (sqA, sqB) = t, cf, f, mo, sq
   f_obj = fA + fB + contact.palm_force(p, c)  # the palm is frictionless: its force points through the centre

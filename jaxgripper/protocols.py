@@ -408,19 +408,16 @@ def g5_verdict(out: dict):
   return held, sag, contact_f, lost_after
 
 
-def g5_hold(p: GripperParams, m, mass, grasp_time: float = 3.0, hold_time: float = G5_HOLD_S, force=None,
-            object_y: float | None = None, q2: float = jnp.nan, safety: float = control.GRASP_SAFETY,
-            diameter=None):
-  """Fingertip grasp of the object (held by the set-up for grasp_time), then let go: does it stay?
+def g5_hold(p: GripperParams, m, case, grasp_time: float = 3.0, hold_time: float = G5_HOLD_S):
+  """Fingertip grasp of the object of `case` (`g5_case`: its mass, the operator's force setpoint, placement and
+  size), held by the set-up for grasp_time, then let go: does it stay?
 
   Contact friction (`contact_mu`) carries the weight; with the thesis's
-  frictionless model only geometry could. force: the distal contact-force
-  setpoint; None sets it as the operator would for this mass
-  (`control.pinch_force`). Held: it drops less than 10 mm in hold_time and
-  stays in contact. diameter: the object's (traced; default G5's 50 mm).
+  frictionless model only geometry could. Held: it drops less than 10 mm in hold_time and
+  stays in contact.
   Returns (held, drop in m, final contact force in N, time to loss in s (inf if kept), traces).
   """
-  out = grasp_release(p, m, g5_case(p, mass, force, object_y, q2, safety, diameter), grasp_time, hold_time)
+  out = grasp_release(p, m, case, grasp_time, hold_time)
   return (*g5_verdict(out), out["traces"])
 
 

@@ -137,14 +137,15 @@ def test_contact_power_balances_on_the_turning_object(gp):
     q = jnp.array([0.1, 0.45])
     z = jnp.asarray(rng.uniform(-1e-4, 1e-4, 2))
     qd, vc, om = jnp.asarray(rng.normal(size=2)), jnp.asarray(0.05 * rng.normal(size=2)), float(rng.normal())
-    tau, f_obj, moment, sq = contact.finger_object(p, q, side, c, qd, vc, z, 6e-4, om)
+    tau, f_obj, moment, sq = contact.finger_object(p, q, side, qd, z, contact.ObjectMotion(c, vc, om), 6e-4)
     assert float(jnp.max(sq)) > 1e-3, "the test needs real contact"
     pts, rel = contact.relative_velocity(p, q, side, c, qd, vc, om)
     f, _ = contact.contact_forces(p, pts, c, rel, z, 6e-4)
     power = float(tau @ qd + f_obj @ vc + moment * om)
     np.testing.assert_allclose(power, float(jnp.sum(f * rel)), rtol=1e-10, err_msg=f"side {side}")
     assert abs(float(moment)) > 1e-5, "friction must turn the object"
-    _, _, m_spin, _ = contact.finger_object(p, q, side, c, jnp.zeros(2), jnp.zeros(2), jnp.zeros(2), 6e-4, 2.0)
+    _, _, m_spin, _ = contact.finger_object(p, q, side, jnp.zeros(2), jnp.zeros(2),
+                                          contact.ObjectMotion(c, jnp.zeros(2), 2.0), 6e-4)
     assert float(m_spin) < 0, f"turning counter-clockwise, friction's moment must brake it: {float(m_spin):.3g} N m"
 
 
