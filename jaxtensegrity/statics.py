@@ -14,6 +14,7 @@ from typing import Callable
 import jax
 import jax.numpy as jnp
 from flax import struct
+from jax.custom_derivatives import SymbolicZero
 
 from jaxtensegrity import forces, geometry
 from jaxtensegrity.params import JointParams
@@ -88,6 +89,20 @@ def _merit(r):
   return jnp.sqrt(jnp.sum((r * scale) ** 2))
 
 
+def _newton_step(f, x, r, J):
+  """`newton_root`'s step from x (residual r, Jacobian J): the Newton step with its best-of line search, or x
+  itself where no trial lowers the merit. (`newton_root` keeps its own copy of these lines, so that its
+  compiled programs, and the closed loop's figures, stay bit for bit as they were.)"""
+  alphas = jnp.array([1.0, 0.5, 0.25, 0.1, 0.03, 0.01])
+  dx = jnp.linalg.solve(J, -r)
+  dx = jnp.where(jnp.all(jnp.isfinite(dx)), dx, jnp.zeros_like(dx))
+  trial = x[None] + alphas[:, None] * dx[None]
+  merits = jax.vmap(lambda y: _merit(f(y)))(trial)
+  merits = jnp.where(jnp.isfinite(merits), merits, jnp.inf)
+  best = jnp.argmin(merits)
+  return jnp.where(merits[best] < _merit(r), trial[best], x)
+
+
 def newton_root(f: Callable, x0: jax.Array, iterations: int = 40) -> jax.Array:
   """Root of f by Newton steps with a best-of line search; implicit gradients."""
   alphas = jnp.array([1.0, 0.5, 0.25, 0.1, 0.03, 0.01])
@@ -111,12 +126,78 @@ def newton_root(f: Callable, x0: jax.Array, iterations: int = 40) -> jax.Array:
   return jax.lax.custom_root(f, x0, solve, tangent_solve)
 
 
+def newton_root_fwd(f: Callable, x0: jax.Array, iterations: int = 40):
+  """`newton_root`'s iteration for programs that differentiate many solves in forward mode (a fit's Jacobian),
+  with what the caller reads off the root carried along: f(x) -> (residual, aux); returns (root, aux at it).
+
+  Each evaluation takes the residual, aux and their Jacobians in x from one `jax.jacfwd(has_aux=True)` pass
+  (the values as the jvp's primal, which may round apart from f(x) in the last bit): at x0, then after each of
+  the `iterations` steps (the same steps as `newton_root`). The tangents of root and aux come from the implicit
+  function theorem at the root, dx = -J^-1 (df/dc . dc) and d aux = (d aux/dc . dc) + (d aux/dx) dx, with J and
+  d aux/dx those of the last evaluation, and the jvp only through the inputs whose tangents are not zero: so a
+  differentiated solve adds one jvp of f to its program, where
+  `newton_root` followed by a call of f at the root adds three. Converged roots equal `newton_root`'s to solver
+  tolerance. Linear in the tangents, so reverse mode works too.
+  """
+  fc, consts = jax.closure_convert(f, x0)
+
+  def loop(x0, consts):
+    g = lambda x: fc(x, *consts)
+
+    def both(x):
+      out = g(x)
+      return out, out
+
+    def evaluate(x):
+      (J, J_aux), (r, aux) = jax.jacfwd(both, has_aux=True)(x)
+      return r, J, aux, J_aux
+
+    def body(k, carry):
+      x, r, J, _, _ = carry
+      x = jnp.where(k == 0, x, _newton_step(lambda y: g(y)[0], x, r, J))  # the first pass only evaluates x0
+      return (x, *evaluate(x))
+    shapes = jax.eval_shape(evaluate, x0)
+    zeros = jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype), shapes)
+    return jax.lax.fori_loop(0, iterations + 1, body, (x0, *zeros))
+
+  @jax.custom_jvp
+  def solve(x0, *consts):
+    x, _, _, aux, _ = loop(x0, consts)
+    return x, aux
+
+  def solve_jvp(primals, tangents):
+    x0, *cs = primals
+    _, *dcs = tangents
+    x, _, J, aux, J_aux = loop(x0, cs)
+    moved = [k for k, t in enumerate(dcs) if not isinstance(t, SymbolicZero)]  # the rest stay constants
+
+    def f_moved(*c_moved):
+      c = list(cs)
+      for k, v in zip(moved, c_moved):
+        c[k] = v
+      return fc(x, *c)
+    if not moved:
+      zero = lambda a: jnp.zeros(a.shape, a.dtype)
+      return (x, aux), (zero(x), jax.tree_util.tree_map(zero, aux))
+    _, (rhs, daux) = jax.jvp(f_moved, tuple(cs[k] for k in moved), tuple(dcs[k] for k in moved))
+    dx = -jnp.linalg.solve(J, rhs)
+    return (x, aux), (dx, jax.tree_util.tree_map(lambda d, Jx: d + Jx @ dx, daux, J_aux))
+  solve.defjvp(solve_jvp, symbolic_zeros=True)  # a constant's zero tangent adds no jvp code
+
+  return solve(x0, *consts)
+
+
 def initial_guess(p: JointParams) -> jax.Array:
   return jnp.concatenate([geometry.reference_origin(p), jnp.zeros(3)])
 
 
 def _package(p, x, motor_pos, f_ext, D_point, slide) -> Equilibrium:
   r, ts = net_wrench(p, x[:6], motor_pos, f_ext, D_point, slide)
+  return _package_state(p, x, r, ts, motor_pos, f_ext)
+
+
+def _package_state(p, x, r, ts, motor_pos, f_ext) -> Equilibrium:
+  """The Equilibrium at pose x from its net wrench r and tendon state ts (`net_wrench`'s outputs there)."""
   B_o, R = pose(x)
   bend = jnp.arccos(jnp.clip(R[2, 2], -1.0, 1.0))
   res = _merit(r)
@@ -149,8 +230,11 @@ def equilibrium(p: JointParams, motor_pos, f_ext=None, D_point=None, slide=None,
   return _package(p, x, motor_pos, f_ext, D_point, slide)
 
 
-def pretension(p: JointParams, target, f_ext=None, D_point=None, iterations: int = 40) -> Equilibrium:
-  """Equilibrium with the motor positions that give joint-side tensions `target` (3,) N."""
+def pretension(p: JointParams, target, f_ext=None, D_point=None, iterations: int = 40,
+               root: Callable | None = None) -> Equilibrium:
+  """Equilibrium with the motor positions that give joint-side tensions `target` (3,) N.
+
+  root: None (`newton_root`), or `newton_root_fwd` where a fit differentiates the solve in forward mode."""
   f_ext, D_point, slide = _defaults(p, f_ext, D_point, None)
   target = jnp.broadcast_to(jnp.asarray(target), (3,))
 
@@ -158,6 +242,12 @@ def pretension(p: JointParams, target, f_ext=None, D_point=None, iterations: int
     r, ts = net_wrench(p, y[:6], y[6:9], f_ext, D_point, slide)
     return jnp.concatenate([r, ts.tension[:3] - target])
   y0 = jnp.concatenate([initial_guess(p), jnp.zeros(3)])
+  if root is not None:
+    def f_state(y):
+      r, ts = net_wrench(p, y[:6], y[6:9], f_ext, D_point, slide)
+      return jnp.concatenate([r, ts.tension[:3] - target]), (r, ts)
+    y, (r, ts) = root(f_state, y0, iterations)
+    return _package_state(p, y[:6], r, ts, y[6:9], f_ext)
   y = newton_root(f, y0, iterations)
   return _package(p, y[:6], y[6:9], f_ext, D_point, slide)
 
@@ -180,6 +270,42 @@ def pushed(p: JointParams, motor_pos, direction, delta, B_start, D_point=None, s
   y0 = jnp.concatenate([initial_guess(p) if x0 is None else x0, jnp.zeros(1)])
   y = newton_root(f, y0, iterations)
   return _package(p, y[:6], motor_pos, y[6] * d, D_point, slide), y[6]
+
+
+@struct.dataclass
+class Hold:
+  """A static problem of the joint held at fixed motor positions: an external force and, with `push`, a
+  frictionless pusher moving D_point by `delta` along `direction` from B_start (`pushed`); without it the
+  loaded equilibrium (`equilibrium`). One solver serves both, so a batch of either or both (leaves with a
+  leading axis) is one vmapped `held`."""
+
+  motor_pos: jax.Array  # (3,) m
+  f_ext: jax.Array  # (3,) N, base frame, applied at D_point
+  direction: jax.Array  # (3,) unit push direction, base frame; zero without a pusher
+  delta: jax.Array  # () m, the pusher's displacement along direction
+  B_start: jax.Array  # (3,) m, where the pushed point starts
+  D_point: jax.Array  # (3,) m, distal frame: where f_ext and the pusher act
+  slide: jax.Array  # (4,) in [-1, 1], mobilised friction (see `net_wrench`)
+  x0: jax.Array  # (6,) initial pose (B_o, rotation vector)
+  push: jax.Array  # () 1.0 with the pusher, 0.0 without (a float: `newton_root_fwd` hoists float closures only)
+
+
+def held(p: JointParams, h: Hold, iterations: int = 40, root: Callable = newton_root_fwd):
+  """The joint at rest under h: (Equilibrium, pusher force along h.direction in N, 0 without a pusher).
+
+  Unknowns: the pose and the pusher force. Without the pusher its row is the force itself (zero from the
+  start), so the Jacobian is block-diagonal and the Newton steps on the pose are those of `equilibrium`; with
+  it they are those of `pushed` (the same residual rows, equal to rounding). root: `newton_root_fwd`, or any
+  root finder of its signature (f(y) -> (residual, aux); returns (y, aux)).
+  """
+  def f(y):
+    f_ext = h.f_ext + y[6] * h.direction
+    r, ts = net_wrench(p, y[:6], h.motor_pos, f_ext, h.D_point, h.slide)
+    B_o, R = pose(y)
+    gap = jnp.dot(h.direction, B_o + R @ h.D_point - h.B_start) - h.delta
+    return jnp.concatenate([r, jnp.where(h.push > 0.5, PUSH_SCALE * gap, y[6])[None]]), (r, ts)
+  y, (r, ts) = root(f, jnp.concatenate([h.x0, jnp.zeros(1, h.x0.dtype)]), iterations)
+  return _package_state(p, y[:6], r, ts, h.motor_pos, h.f_ext + y[6] * h.direction), y[6]
 
 
 def estimate_force(L: jax.Array, F_t: jax.Array) -> jax.Array:

@@ -1,4 +1,5 @@
-"""`tendonsim bench step`: world-steps per second of a mechanism's step, lean against mjx.step.
+"""`tendonsim bench step`: world-steps per second of a mechanism's step, lean against mjx.step;
+`tendonsim bench sysid`: a gradient fit against a finite-difference fit, compilation counted.
 
   tendonsim bench step --mechanism M [--batch 256] [--steps 1000] [--impl lean|mjx|both] [--dtype float64]
                        [--baseline rollout] [--seed 0] --out F.json [--force]
@@ -45,9 +46,65 @@ def add_arguments(sub) -> None:
   st.add_argument("--seed", type=int, default=0, help="seed of the worlds' initial velocity spread (default: 0)")
   st.add_argument("--out", required=True, help="the JSON file written")
   st.add_argument("--force", action="store_true", help="replace an existing --out")
+  sy = which.add_parser("sysid", help="gradient against finite-difference system identification, compile included",
+                        description=SYSID_DOC)
+  sy.add_argument("--mechanism", choices=frontend.MECHANISMS, default="tensegrity",
+                  help="whose recovery problem (default: tensegrity: 6 parameters, 113 equilibria)")
+  sy.add_argument("--cold", action="store_true",
+                  help="each fit in a fresh process with an empty compilation cache (else both in this process)")
+  sy.add_argument("--target", type=float, default=0.02,
+                  help="largest relative parameter error to reach (default: 0.02, the recovery tests' 2 %%)")
+  sy.add_argument("--fd", choices=("lm", "trf"), default="lm", help="SciPy least_squares method (default: lm)")
+  sy.add_argument("--repeats", type=int, default=1, help="runs of each side, alternating; medians (default: 1)")
+  sy.add_argument("--out", required=True, help="the JSON file written")
+  sy.add_argument("--force", action="store_true", help="replace an existing --out")
+
+
+SYSID_DOC = """Fits the mechanism's recovery problem (`sysid.benchmark.problems`) by Levenberg-Marquardt on the
+JAX Jacobian and by SciPy least_squares on 2-point finite differences, from the same start through the same
+residual, until the largest relative parameter error falls below --target. With --cold each side runs in a fresh
+process with an empty JAX compilation cache, so its time counts tracing and compiling. Writes --out: per side
+compile_s, fit_s, cold_s (their sum) and warm_s (the fit again, compiled), the cold and warm ratios (fd /
+gradient), device, load average, commit and produced_by."""
 
 
 def run(args) -> int:
+  return run_sysid(args) if args.bench == "sysid" else run_step(args)
+
+
+def run_sysid(args) -> int:
+  import jax
+  jax.config.update("jax_enable_x64", True)
+  outputs.check_files([args.out], args.force)
+  from tendonsim import provenance
+  from tendonsim.sysid import cold_bench
+  doc = cold_bench.compare(args.mechanism, args.target, args.fd, args.repeats, args.cold)
+  inputs = {"mechanism": args.mechanism, "target": args.target, "fd": args.fd, "repeats": args.repeats,
+            "cold": args.cold}
+  doc.update(device=str(jax.devices()[0].device_kind), host_cores=os.cpu_count(), commit=provenance.git_commit(),
+             date=datetime.date.today().isoformat(),
+             produced_by=provenance.produced_by(
+                 "tendonsim bench sysid" + (" --cold" if args.cold else "") + f" --mechanism {args.mechanism}"
+                 f" --target {args.target:g} --fd {args.fd} --repeats {args.repeats}",
+                 ["scripts/bench_cmd.py", "sysid/cold_bench.py", "sysid/benchmark.py", "sysid/fit.py",
+                  "sysid/experiments.py"], inputs))
+  if args.cold:
+    print(f"cold: fd / gradient {doc['cold_ratio']:.2f}x ({doc['cold_cpu_ratio']:.2f}x in CPU time); "
+          f"warm {doc['warm_ratio']:.2f}x")
+  else:
+    print(f"warm: fd / gradient {doc['warm_ratio']:.2f}x (not cold: add --cold)")
+  _write(args.out, doc)
+  return 0
+
+
+def _write(path, doc) -> None:
+  tmp = f"{path}.tmp"
+  with open(tmp, "w") as fh:
+    json.dump(doc, fh, indent=1, allow_nan=False)
+  os.replace(tmp, path)
+
+
+def run_step(args) -> int:
   import jax
   jax.config.update("jax_enable_x64", args.dtype == "float64")
   if args.worlds < 1 or args.steps < 1:
@@ -86,8 +143,5 @@ def run(args) -> int:
   if args.baseline == "rollout":
     doc["rollout"] = benchmark.rollout_baseline(p, args.worlds, args.steps, os.cpu_count())
     print(f"mujoco.rollout ({os.cpu_count()} threads): {doc['rollout']['world_steps_per_s']:.4g} world-steps/s")
-  tmp = f"{args.out}.tmp"
-  with open(tmp, "w") as fh:
-    json.dump(doc, fh, indent=1, allow_nan=False)
-  os.replace(tmp, args.out)
+  _write(args.out, doc)
   return 0

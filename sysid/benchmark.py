@@ -60,25 +60,44 @@ def _first_below(stamps, err, target):
   return None, None
 
 
-def build(spec):
-  """The problem's residual in z, start, truth and the error measure."""
+def simulated_logs(spec):
+  """The problem's logs, simulated at its truth (the slow part of `build`, eager)."""
   import jax
   import jax.numpy as jnp
-  import numpy as np
 
   from tendonsim.sysid import experiments, fit, logs
   base, mech, protocols, names, factors, bounds, overrides, key0 = spec
-  items = fit.parse(type(base), list(names), bounds)
-  b0 = fit.values(base, items)
-  for k, v in overrides.items():
-    b0[k] = v
-  base = fit.apply(base, items, jnp.asarray(b0))
-  truth = b0 * np.array(factors)
+  items, base, b0, truth = _start(spec)
   p_true = fit.apply(base, items, jnp.asarray(truth))
   loaded = []
   for k, protocol in enumerate(protocols):
     cols, noise = experiments.simulate(p_true, mech, protocol, jax.random.PRNGKey(key0 + k))
     loaded.append(logs.Log(f"<{protocol}>", {"mechanism": mech, "protocol": protocol, "noise": noise}, cols))
+  return loaded
+
+
+def _start(spec):
+  """(items, base params with the start overrides, start values, truth) of a problem."""
+  import jax.numpy as jnp
+  import numpy as np
+
+  from tendonsim.sysid import fit
+  base, mech, protocols, names, factors, bounds, overrides, key0 = spec
+  items = fit.parse(type(base), list(names), bounds)
+  b0 = fit.values(base, items)
+  for k, v in overrides.items():
+    b0[k] = v
+  return items, fit.apply(base, items, jnp.asarray(b0)), b0, b0 * np.array(factors)
+
+
+def build(spec, loaded=None):
+  """The problem's residual in z, start, truth and the error measure; loaded: its logs (default: simulated)."""
+  import jax.numpy as jnp
+  import numpy as np
+
+  from tendonsim.sysid import experiments, fit
+  loaded = simulated_logs(spec) if loaded is None else loaded
+  items, base, b0, truth = _start(spec)
   res = experiments.log_residual(base, loaded, items, fit.apply)
   rz = lambda z: res(fit.decode(items, z))
   z0 = np.asarray(fit.encode(items, jnp.asarray(fit.start_inside(items, b0))))

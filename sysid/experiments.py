@@ -66,32 +66,104 @@ def predict(p, protocol, inputs):
       theta = gkin.theta_for_cocontraction(p, f)
       return -gkin.actuation_torque(p, theta, jnp.stack([0.0 * q2, q2]))[1]
     return {"torque": jax.vmap(one)(jnp.asarray(inputs["f_st"]), jnp.asarray(inputs["q2"]))}
-  if protocol == "static_loads":
-    t, e, _, _ = _static_loads(p, inputs)
-    return {"t1": t[:, 0], "t2": t[:, 1], "t3": t[:, 2], "t4": t[:, 3], "roll": e[:, 0], "pitch": e[:, 1], "yaw": e[:, 2]}
-  if protocol == "load_deflection":
-    t_in, d_in = np.asarray(inputs["tension_set"]), np.asarray(inputs["deflection"])
-    tensions, defl = np.unique(t_in), np.unique(d_in)
-    ti, di = np.searchsorted(tensions, t_in), np.searchsorted(defl, d_in)
-    d = jnp.array([1.0, 0.0, 0.0])
-    force = jax.vmap(lambda t: tprot.t1_push(p, t, d, jnp.asarray(defl))[0])(jnp.asarray(tensions))  # (n_t, n_d)
-    return {"force": force[ti, di]}
+  if protocol in EQUILIBRIA:
+    out = predict_many(p, [(protocol, inputs)])[0]
+    return {k: v for k, v in out.items() if not k.startswith("_")}
   raise KeyError(protocol)
 
 
-def _static_loads(p, inputs):
-  """Tension readings, Euler angles, collapse flags and solve residuals (N) of the static-load equilibria."""
-  eq0 = tstat.pretension(p, STATIC_PRETENSION)
-  x0 = jnp.concatenate([eq0.B_o, eq0.rotvec])
-  loads = jnp.stack([jnp.asarray(inputs[c]) for c in ("fx", "fy", "fz")], axis=1)
+EQUILIBRIA = ("load_deflection", "static_loads")  # protocols whose predictions solve the joint's statics
 
-  def one(f):
-    eq = tstat.equilibrium(p, eq0.motor_pos, f_ext=f, x0=x0)
-    clean = p.replace(tension_noise=jnp.zeros_like(jnp.asarray(p.tension_noise)))  # the log's noise is added by `simulate`
-    t = tsens.tensions(clean, eq.tension, jnp.zeros(4), jax.random.PRNGKey(0), quantize=False)
-    e = tgeom.matrix_to_euler_zyx(eq.B_R_D) + p.imu_bias
-    return t, e, eq.collapsed | eq0.collapsed, eq.residual_norm
-  return jax.vmap(one)(loads)
+
+def predict_many(p, requests, root=tstat.newton_root_fwd):
+  """`predict` of each (protocol, inputs) of requests (protocols in EQUILIBRIA), in order, solved together.
+
+  Every pretension (the load-deflection tensions, the static-load runs' `STATIC_PRETENSION`) is one vmapped
+  `statics.pretension`, and every push and every loaded pose one vmapped `statics.held`, run twice in a
+  `lax.scan`: the frictionless pass gives the tendon lengths along each push, the second mobilises friction by
+  the sliding since the push began (as `protocols.t1_push`; the loaded poses, which do not slide, solve the same
+  problem twice). So however many logs and rows, the residual traces two Newton solves. root: the root finder
+  (`statics.newton_root_fwd`, whose forward-mode Jacobian adds one jvp of each solve's residual, or one of
+  its signature; equal to `statics.newton_root` to solver tolerance). Static-load predictions also carry "_collapsed" and "_residual"
+  (see `validity`).
+  """
+  plan = _Plan(root)
+  for protocol, inputs in requests:
+    plan.add(protocol, inputs)
+  return plan.solve(p)
+
+
+class _Plan:
+  """The equilibria of a set of requests: pretension targets, and the held cases (`statics.Hold`) that start
+  from them. Built from the inputs' values (NumPy), solved for traced parameters."""
+
+  FIELDS = ("base", "f_ext", "direction", "delta", "push", "ref")  # ref: the case sliding is counted from
+
+  def __init__(self, root):
+    self.root = root  # the root finder of every solve
+    self.targets, self.outputs = [], []
+    self.cases = {k: [] for k in self.FIELDS}
+
+  def _case(self, *values):
+    for k, v in zip(self.FIELDS, values):
+      self.cases[k].append(v)
+
+  def add(self, protocol, inputs):
+    base, first = len(self.targets), len(self.cases["base"])
+    if protocol == "load_deflection":  # paper §3.1: a curve per set tension, pushed along +x
+      t_in, d_in = np.asarray(inputs["tension_set"]), np.asarray(inputs["deflection"])
+      tensions, defl = np.unique(t_in), np.unique(d_in)
+      self.targets += [float(t) for t in tensions]
+      for i in range(tensions.size):
+        for d in defl:
+          self._case(base + i, np.zeros(3), np.array([1.0, 0.0, 0.0]), d, True, first + i * defl.size)
+      self.outputs.append((protocol, first, (tensions.size, defl.size),
+                           (np.searchsorted(tensions, t_in), np.searchsorted(defl, d_in))))
+    elif protocol == "static_loads":
+      loads = np.stack([np.asarray(inputs[c], dtype=np.float64) for c in ("fx", "fy", "fz")], axis=1)
+      self.targets.append(STATIC_PRETENSION)
+      for k, f in enumerate(loads):
+        self._case(base, f, np.zeros(3), 0.0, False, first + k)
+      self.outputs.append((protocol, first, (loads.shape[0],), base))
+    else:
+      raise KeyError(protocol)
+
+  def solve(self, p):
+    if not self.outputs:
+      return []
+    eq0 = jax.vmap(lambda t: tstat.pretension(p, t, root=self.root))(jnp.asarray(self.targets, dtype=float))
+    c = {k: np.asarray(v) for k, v in self.cases.items()}
+    base, ref, push = c["base"], c["ref"], c["push"]
+    at = jax.tree_util.tree_map(lambda a: a[base], eq0)  # each case's pretensioned start
+    start = jax.vmap(lambda e: tstat.holder_position(p, e))(at)
+    h = tstat.Hold(motor_pos=at.motor_pos, f_ext=jnp.asarray(c["f_ext"]), direction=jnp.asarray(c["direction"]),
+                   delta=jnp.asarray(c["delta"]), B_start=start,
+                   D_point=jnp.broadcast_to(tgeom.D_holder(p), start.shape), slide=jnp.zeros((base.size, 4)),
+                   x0=jnp.concatenate([at.B_o, at.rotvec], axis=1), push=jnp.asarray(push, float))
+
+    def one_pass(slide, _):
+      eq, force = jax.vmap(lambda hh: tstat.held(p, hh, root=self.root))(h.replace(slide=slide))
+      lengths = jnp.linalg.norm(eq.L, axis=1)  # (n, 4)
+      s = jax.vmap(lambda e, dl: tstat.presliding(p, e, dl))(at, lengths - lengths[ref])
+      return jnp.where(push[:, None], jnp.concatenate([s, jnp.zeros_like(s[:, :1])], axis=1), 0.0), (eq, force)
+    _, (eq, force) = jax.lax.scan(one_pass, h.slide, None, length=2)
+    eq, force = jax.tree_util.tree_map(lambda a: a[-1], (eq, force))
+    clean = p.replace(tension_noise=jnp.zeros_like(jnp.asarray(p.tension_noise)))  # `simulate` adds the log's noise
+    out = []
+    for protocol, first, shape, extra in self.outputs:
+      rows = slice(first, first + int(np.prod(shape)))
+      if protocol == "load_deflection":
+        ti, di = extra
+        out.append({"force": force[rows].reshape(shape)[ti, di]})
+        continue
+      e_rows = jax.tree_util.tree_map(lambda a: a[rows], eq)
+      t = jax.vmap(lambda tj: tsens.tensions(clean, tj, jnp.zeros(4), jax.random.PRNGKey(0), quantize=False))(
+          e_rows.tension)
+      e = jax.vmap(tgeom.matrix_to_euler_zyx)(e_rows.B_R_D) + p.imu_bias
+      out.append({"t1": t[:, 0], "t2": t[:, 1], "t3": t[:, 2], "t4": t[:, 3], "roll": e[:, 0], "pitch": e[:, 1],
+                  "yaw": e[:, 2], "_collapsed": e_rows.collapsed | eq0.collapsed[extra],
+                  "_residual": e_rows.residual_norm})
+    return out
 
 
 def validity(p, protocol, inputs):
@@ -104,8 +176,8 @@ def validity(p, protocol, inputs):
   """
   if protocol != "static_loads":
     return None
-  _, _, collapsed, res = _static_loads(p, inputs)
-  return ~np.asarray(collapsed), np.asarray(res)
+  out = predict_many(p, [(protocol, inputs)])[0]
+  return ~np.asarray(out["_collapsed"]), np.asarray(out["_residual"])
 
 
 def simulate(p, mechanism, protocol, key, inputs=None, noise=None):
@@ -149,7 +221,8 @@ def split_residual(logs, r) -> list[dict]:
 
 
 def log_residual(p, logs, items, apply):
-  """theta -> residuals of all logs, each measured column divided by its noise."""
+  """theta -> residuals of all logs, each measured column divided by its noise (the equilibria of all logs
+  solved together, `predict_many`)."""
   from tendonsim.sysid import logs as logmod
   prepared = []
   for lg in logs:
@@ -159,9 +232,10 @@ def log_residual(p, logs, items, apply):
 
   def res(theta):
     q = apply(p, items, theta)
+    solved = iter(predict_many(q, [(pr, ins) for pr, ins, _, _ in prepared if pr in EQUILIBRIA]))
     out = []
     for protocol, ins, meas, noise in prepared:
-      pred = predict(q, protocol, ins)
+      pred = next(solved) if protocol in EQUILIBRIA else predict(q, protocol, ins)
       out += [(pred[c] - meas[c]) / noise[c] for c in meas]
     return jnp.concatenate([jnp.ravel(r) for r in out])
   return res

@@ -23,7 +23,7 @@ from tendonsim import errors
 
 POSITIVE_FLOATS = {"horizon", "lr", "sigma", "friction_width"}
 POSITIVE_INTS = {"epochs", "save_every", "steps", "batch", "held_out", "eval_every", "n", "chunk", "train",
-                 "population", "starts"}
+                 "population", "starts", "repeats"}
 NONNEGATIVE_INTS = {"validation"}
 SEED_RANGE = (-2**63, 2**63)  # what jax.random.PRNGKey accepts
 INT_MAX = {  # size option -> its cap: far beyond any run in the documents, short of what one machine can hold
@@ -36,6 +36,7 @@ INT_MAX = {  # size option -> its cap: far beyond any run in the documents, shor
     "budget": 100_000,  # model evaluations of an optimiser
     "worlds": 1 << 20,  # worlds stepped at once by `bench step` (an MJX data is ~10 KiB a world)
     "save_every": 100_000, "eval_every": 100_000,
+    "repeats": 100,  # fresh processes of `bench sysid`, each compiling its fit from nothing
 }
 INT_CAP = 10**9  # any other integer option (not --seed)
 FLOAT_MAX = {  # float option -> its cap
