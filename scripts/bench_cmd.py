@@ -49,7 +49,7 @@ def add_arguments(sub) -> None:
   sy = which.add_parser("sysid", help="gradient against finite-difference system identification, compile included",
                         description=SYSID_DOC)
   sy.add_argument("--mechanism", choices=frontend.MECHANISMS, default="tensegrity",
-                  help="whose recovery problem (default: tensegrity: 6 parameters, 113 equilibria)")
+                  help="whose recovery problem (default: tensegrity: 6 parameters from 2 logs of 68 equilibria)")
   sy.add_argument("--cold", action="store_true",
                   help="each fit in a fresh process with an empty compilation cache (else both in this process)")
   sy.add_argument("--target", type=float, default=0.02,

@@ -4,8 +4,9 @@ Both sides fit the same simulator to the same simulated logs, from the same
 start, in the same unconstrained coordinates, through the same jitted residual
 (noise-weighted, all logs concatenated); they differ only in where the
 Jacobian comes from. The problems are the recovery cases of the tests: six
-tensegrity parameters from a load-deflection and a static-load log (113
-implicit equilibrium solves per evaluation), six gripper parameters from the
+tensegrity parameters from a load-deflection and a static-load log (5
+pretensions, 44 pushes in two passes and 24 loaded poses: implicit equilibrium
+solves, batched into two traced Newton solves), six gripper parameters from the
 spring and tension-route logs (closed-form laws: a residual takes
 microseconds, so there the figures measure overheads); and the tensegrity
 case with every load-cell gain and IMU bias of the static-load log freed as
