@@ -87,7 +87,7 @@ def run_sysid(args) -> int:
                  "tendonsim bench sysid" + (" --cold" if args.cold else "") + f" --mechanism {args.mechanism}"
                  f" --target {args.target:g} --fd {args.fd} --repeats {args.repeats}",
                  ["scripts/bench_cmd.py", "sysid/cold_bench.py", "sysid/benchmark.py", "sysid/fit.py",
-                  "sysid/experiments.py"], inputs))
+                  "sysid/experiments.py", "jaxtensegrity/statics.py"], inputs))
   if args.cold:
     print(f"cold: fd / gradient {doc['cold_ratio']:.2f}x ({doc['cold_cpu_ratio']:.2f}x in CPU time); "
           f"warm {doc['warm_ratio']:.2f}x")
