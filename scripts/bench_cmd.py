@@ -1,4 +1,5 @@
-"""`tendonsim bench step`: world-steps per second of a mechanism's step, lean against mjx.step.
+"""`tendonsim bench step`: world-steps per second of a mechanism's step, lean against mjx.step;
+`tendonsim bench sysid`: a gradient fit against a finite-difference fit, compilation counted.
 
   tendonsim bench step --mechanism M [--batch 256] [--steps 1000] [--impl lean|mjx|both] [--dtype float64]
                        [--baseline rollout] [--seed 0] --out F.json [--force]
@@ -14,11 +15,16 @@ same worlds and after the run (a state that amplifies rounding, as the
 joint's stick-slip does, grows the second from the first). --baseline rollout adds MuJoCo's C
 engine (`mujoco.rollout`, every host core) on the mechanism's MJCF with native
 stand-ins for the custom forces.
+
+`bench sysid` fits the mechanism's recovery problem (`sysid.benchmark.problems`) by Levenberg-Marquardt on the JAX
+Jacobian and by SciPy least_squares on 2-point finite differences, from the same start through the same residual,
+until the largest relative parameter error falls below --target; with --cold each side in a fresh process with an
+empty JAX compilation cache, so that its time counts tracing and compiling. --out gets per side compile_s, fit_s,
+cold_s and warm_s, the cold and warm ratios (fd / gradient), device, load average, commit and produced_by.
 """
 
 import datetime
 import importlib
-import json
 import os
 
 from tendonsim import outputs
@@ -46,9 +52,7 @@ def add_arguments(sub) -> None:
   st.add_argument("--out", required=True, help="the JSON file written")
   st.add_argument("--force", action="store_true", help="replace an existing --out")
   sg = which.add_parser("stages", help="one step's time by stage, lean and with every stage mjx.step runs",
-                        description="Microseconds a world-step each physics stage takes (its pipeline's prefixes "
-                                    "timed), the lean step against the pipeline with every optional stage on and "
-                                    "mjx.step, and the mechanism's custom forces (`tendonsim.bench.stages_report`).")
+                        description="Microseconds a world-step each stage takes (`tendonsim.bench.stages_report`).")
   sg.add_argument("--mechanism", choices=frontend.MECHANISMS, required=True)
   sg.add_argument("--batch", dest="worlds", type=int, default=256, help="worlds stepped at once (default: 256)")
   sg.add_argument("--steps", type=int, default=50, help="steps scanned in each timed call (default: 50)")
@@ -58,30 +62,27 @@ def add_arguments(sub) -> None:
   sg.add_argument("--seed", type=int, default=0, help="seed of the worlds' initial velocity spread (default: 0)")
   sg.add_argument("--out", required=True, help="the JSON file written")
   sg.add_argument("--force", action="store_true", help="replace an existing --out")
+  sy = which.add_parser("sysid", help="gradient against finite-difference system identification, compile included",
+                        description=__doc__.split("\n\n")[3])
+  sy.add_argument("--mechanism", choices=frontend.MECHANISMS, default="tensegrity",
+                  help="whose recovery problem (default: tensegrity: 6 parameters from 2 logs of 68 equilibria)")
+  sy.add_argument("--cold", action="store_true",
+                  help="each fit in a fresh process with an empty compilation cache (else both in this process)")
+  sy.add_argument("--target", type=float, default=0.02,
+                  help="largest relative parameter error to reach (default: 0.02, the recovery tests' 2 %%)")
+  sy.add_argument("--fd", choices=("lm", "trf"), default="lm", help="SciPy least_squares method (default: lm)")
+  sy.add_argument("--repeats", type=int, default=1, help="runs of each side, alternating; medians (default: 1)")
+  sy.add_argument("--out", required=True, help="the JSON file written")
+  sy.add_argument("--force", action="store_true", help="replace an existing --out")
 
 
 def _record(args, name: str, body: dict) -> dict:
-  """The output document: the run's settings, machine and provenance, then its numbers."""
-  import jax
-
-  from tendonsim import provenance
+  from tendonsim import bench
+  settings = {"mechanism": args.mechanism, "params": name, "batch": args.worlds, "dtype": args.dtype, "seed": args.seed}
   command = f"tendonsim bench {args.bench} " + " ".join(
-      f"--{k.replace('_', '-')} {v}" for k, v in (("mechanism", args.mechanism), ("params", args.params),
-                                                 ("batch", args.worlds), ("dtype", args.dtype)))
-  return {"produced_by": provenance.produced_by(command, ["scripts/bench_cmd.py", "tendonsim/bench.py",
-                                                         "tendonsim/lean.py"],
-                                            {k: v for k, v in vars(args).items() if isinstance(v, (str, int, float, bool, type(None)))}
-                                            | {"params_set": name}),
-          "mechanism": args.mechanism, "params": name, "batch": args.worlds, "dtype": args.dtype,
-          "device": str(jax.devices()[0].device_kind), "host_cores": os.cpu_count(), "seed": args.seed,
-          "commit": frontend.git_commit(), "date": datetime.date.today().isoformat(), **body}
-
-
-def _write(path: str, doc: dict) -> None:
-  tmp = f"{path}.tmp"
-  with open(tmp, "w") as fh:
-    json.dump(doc, fh, indent=1, allow_nan=False)
-  os.replace(tmp, path)
+      f"--{k} {v}" for k, v in (("mechanism", args.mechanism), ("params", args.params), ("batch", args.worlds),
+                                ("dtype", args.dtype)))
+  return bench.document(command, settings, body)
 
 
 def _stages(args, benchmark, p, name) -> int:
@@ -94,11 +95,40 @@ def _stages(args, benchmark, p, name) -> int:
     print(f"{impl}: " + ", ".join(f"{r['stage']} {r['us_per_world_step']:.2f}" for r in doc[impl]) + " us")
   print(f"whole steps (us per world-step): mjx.step {doc['mjx_step_us']:.2f}, lean {doc['lean_step_us']:.2f}, the "
         f"mechanism's {doc['mechanism_step_us']:.2f} ({doc['mechanism_step_without_forces_us']:.2f} without its forces)")
-  _write(args.out, doc)
+  bench.write(args.out, doc)
   return 0
 
 
 def run(args) -> int:
+  return run_sysid(args) if args.bench == "sysid" else run_step(args)
+
+
+def run_sysid(args) -> int:
+  import jax
+  jax.config.update("jax_enable_x64", True)
+  outputs.check_files([args.out], args.force)
+  from tendonsim import bench, provenance
+  from tendonsim.sysid import cold_bench
+  doc = cold_bench.compare(args.mechanism, args.target, args.fd, args.repeats, args.cold)
+  inputs = {"mechanism": args.mechanism, "target": args.target, "fd": args.fd, "repeats": args.repeats,
+            "cold": args.cold}
+  doc.update(device=str(jax.devices()[0].device_kind), host_cores=os.cpu_count(), commit=provenance.git_commit(),
+             date=datetime.date.today().isoformat(),
+             produced_by=provenance.produced_by(
+                 "tendonsim bench sysid" + (" --cold" if args.cold else "") + f" --mechanism {args.mechanism}"
+                 f" --target {args.target:g} --fd {args.fd} --repeats {args.repeats}",
+                 ["scripts/bench_cmd.py", "sysid/cold_bench.py", "sysid/benchmark.py", "sysid/fit.py",
+                  "sysid/experiments.py", "jaxtensegrity/statics.py"], inputs))
+  if args.cold:
+    print(f"cold: fd / gradient {doc['cold_ratio']:.2f}x ({doc['cold_cpu_ratio']:.2f}x in CPU time); "
+          f"warm {doc['warm_ratio']:.2f}x")
+  else:
+    print(f"warm: fd / gradient {doc['warm_ratio']:.2f}x (not cold: add --cold)")
+  bench.write(args.out, doc)
+  return 0
+
+
+def run_step(args) -> int:
   import jax
   jax.config.update("jax_enable_x64", args.dtype == "float64")
   if args.worlds < 1 or args.steps < 1:
@@ -136,5 +166,5 @@ def run(args) -> int:
   if args.baseline == "rollout":
     doc["rollout"] = benchmark.rollout_baseline(p, args.worlds, args.steps, os.cpu_count())
     print(f"mujoco.rollout ({os.cpu_count()} threads): {doc['rollout']['world_steps_per_s']:.4g} world-steps/s")
-  _write(args.out, doc)
+  bench.write(args.out, doc)
   return 0

@@ -1,6 +1,8 @@
 """Benchmark timing both mechanisms share (`scripts/bench_sweep.py`): a jitted batched run's world-steps per second,
 and the MuJoCo C engine's `mujoco.rollout` of an MjModel on host threads as its baseline."""
 
+import json
+import os
 import time
 
 import jax
@@ -161,3 +163,21 @@ def stages_report(m, d0, step, bare_step, batch: int, steps: int = 50, reps: int
           "all_stages": stage_profile(lean.pipeline(m, everything), d0, batch, steps, reps, seed),
           "mjx_step_us": per_step(lambda d: mjx.step(m, d)), "lean_step_us": per_step(lambda d: lean.step(m, d)),
           "mechanism_step_us": per_step(step), "mechanism_step_without_forces_us": per_step(bare_step)}
+
+
+def document(command: str, settings: dict, body: dict, modules=("scripts/bench_cmd.py", "tendonsim/bench.py",
+                                                               "tendonsim/lean.py")) -> dict:
+  """A benchmark's output: `produced_by` (the command, its modules, the settings as inputs), the settings, the
+  machine (device, host cores), commit and date, then the numbers (body)."""
+  import datetime
+
+  from tendonsim import provenance
+  return {"produced_by": provenance.produced_by(command, list(modules), settings), **settings,
+          "device": str(jax.devices()[0].device_kind), "host_cores": os.cpu_count(), "commit": provenance.git_commit(),
+          "date": datetime.date.today().isoformat(), **body}
+
+
+def write(path: str, doc: dict) -> None:
+  """doc as JSON at path, atomically (NaN refused: a benchmark that produced one is a bug)."""
+  from tendonsim import pytree_io
+  pytree_io.write_atomic(path, json.dumps(doc, indent=1, allow_nan=False), overwrite=True)
