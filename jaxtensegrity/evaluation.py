@@ -111,9 +111,10 @@ def start_angles(p: JointParams) -> jax.Array:
   return geometry.matrix_to_euler_zyx(control._holder(p, d0)[2]) + p.imu_bias
 
 
-def runner(setup: control.ControlSetup, horizon: float, tare: bool = True):
+def runner(setup: control.ControlSetup, horizon: float, tare: bool = True, nets_axis: int | None = None):
   """run(controller fields, scenario batch, draw batch) -> metrics: one compilation for every controller.
-  tare: the loop tares the IMU at the start pose against the nominal joint's angles (`control.ControlSetup`)."""
+  tare: the loop tares the IMU at the start pose against the nominal joint's angles (`control.ControlSetup`).
+  nets_axis: None, one set of networks for every scenario; 0, each scenario's own (leading axis)."""
   zero = start_angles(setup.ctrl) if tare else None
 
   def one(nets, gains, comp, oracle, s, q, delay, coupling):
@@ -124,30 +125,66 @@ def runner(setup: control.ControlSetup, horizon: float, tare: bool = True):
     m = scenarios.run_on(st, s, dist, horizon)
     m["measurable"] = (m["cycles"] > 0).astype(m["stiffness_rel_rmse"].dtype)
     return m
-  return jax.jit(jax.vmap(one, in_axes=(None, None, None, None, 0, 0, 0, 0)))
+  return jax.jit(jax.vmap(one, in_axes=(nets_axis, None, None, None, 0, 0, 0, 0)))
+
+
+def check_plants(plants, n: int) -> None:
+  """InputError unless plants is None or an integer in 1..n."""
+  if plants is not None and (isinstance(plants, bool) or not isinstance(plants, int) or not 1 <= plants <= n):
+    raise InputError(f"--plants: expected an integer in 1..{n} (the scenarios), got {plants!r}")
+
+
+def plant_draws(key, p: JointParams, n: int, u: uncertainty.Uncertainty, plants: int | None = None):
+  """(draw of n scenarios, plant index (n,), the distinct plants' draw): each scenario on its own plant (plants
+  None), or the n scenarios grouped on `plants` drawn plants, scenario i on plant i % plants (its springs, lines,
+  friction, sensors, servos and delay), each scenario with its own arm coupling (the arm or tissue, not the
+  joint). InputError for plants outside 1..n."""
+  if plants is None:
+    d = uncertainty.draw(jax.random.fold_in(key, 2), p, n, u)
+    return d, np.arange(n), d
+  check_plants(plants, n)
+  distinct = uncertainty.draw(jax.random.fold_in(key, 2), p, plants, u)
+  idx = np.arange(n) % plants
+  coupling = uncertainty.draw(jax.random.fold_in(key, 3), p, n, u).coupling
+  d = uncertainty.Draw(plant=jax.tree.map(lambda a: a[idx], distinct.plant), delay=distinct.delay[idx],
+                       coupling=coupling)
+  return d, idx, distinct
 
 
 def evaluate(setup: control.ControlSetup, controllers: dict, *, plant: str = "uncertain", n: int = 256,
              seed: int = 0, u: uncertainty.Uncertainty = uncertainty.Uncertainty(), horizon: float = HORIZON,
-             chunk: int = 64, tare: bool = True, progress=None) -> evaluation.Outcome:
+             chunk: int = 64, tare: bool = True, plants: int | None = None, calibrate=None,
+             progress=None) -> evaluation.Outcome:
   """Every controller ({name: Controller}) on the same n scenarios of seed's draws. setup: the nominal joint's
   closed loop (`learn.setup.control_setup`), whose plant, stiffness model and networks are the nominal ones.
-  tare: the feedback loops tare the IMU at the start (`runner`)."""
+  tare: the feedback loops tare the IMU at the start (`runner`). plants: the scenarios grouped on this many drawn
+  plants (`plant_draws`; None: one plant each). calibrate: None, every controller runs its own networks; or
+  calibrate(plants (P, ...)) -> (networks stacked (P, ...), report), each plant's own networks, which every
+  controller then runs on that plant's scenarios (the estimator's geometry, the feed-forward and the gains stay
+  nominal); the report goes into the config."""
   n = evaluation.check_n(n)
   evaluation.check_plant(plant)
   key = jax.random.PRNGKey(seed)
   scen = scenarios_for(jax.random.fold_in(key, 1), n, setup.sm, horizon)
-  draw = uncertainty.draw(jax.random.fold_in(key, 2), setup.plant, n, u if plant == "uncertain" else uncertainty.NOMINAL)
-  run = runner(setup, horizon, tare)
+  draw, plant_of, distinct = plant_draws(key, setup.plant, n, u if plant == "uncertain" else uncertainty.NOMINAL,
+                                         plants)
+  per_plant, calibration = None, None
+  if calibrate is not None:
+    t0 = time.perf_counter()
+    stacked, calibration = calibrate(distinct.plant)
+    calibration = {**calibration, "seconds": time.perf_counter() - t0}
+    per_plant = jax.tree.map(lambda a: a[plant_of], stacked)
+  run = runner(setup, horizon, tare, None if per_plant is None else 0)
   chunk = min(chunk, n)
   bar = progress_.bar(progress, total=len(controllers) * -(-n // chunk), desc="evaluate tensegrity", unit="chunk")
   values, flags, seconds = {}, {}, {}
   for name, c in controllers.items():
     t0 = time.perf_counter()
-    batch = (scen, draw.plant, draw.delay, draw.coupling)
+    batch = (per_plant, (scen, draw.plant, draw.delay, draw.coupling))
 
-    def chunk_run(b, c=c):
-      out = run(c.nets, c.gains, jnp.asarray(c.compensation), jnp.asarray(c.oracle), *b)
+    def chunk_run(b, c=c):  # the networks: the controller's (broadcast) or each scenario's plant's (in the batch)
+      out = run(c.nets if per_plant is None else b[0], c.gains, jnp.asarray(c.compensation), jnp.asarray(c.oracle),
+                *b[1])
       bar.update(1)
       return out
     rows = sweep.chunked(chunk_run, batch, chunk, pad=True)
@@ -155,13 +192,15 @@ def evaluate(setup: control.ControlSetup, controllers: dict, *, plant: str = "un
     values[name] = {m.name: np.asarray(rows[m.name], float) for m in METRICS}
     flags[name] = {f: np.asarray(rows[f], bool) for f in FLAGS}
   bar.close()
-  cols = {**scenarios.columns(scen), **uncertainty.columns(draw)}
+  cols = {**scenarios.columns(scen), "plant": plant_of, **uncertainty.columns(draw)}
   config = {"mechanism": "tensegrity", "plant": plant, "seed": seed, "horizon_s": horizon,
             "commit": provenance.git_commit(), "dtype": str(jnp.dtype(jnp.result_type(float))),
             "protocol": f"T3: amplitude {AMPLITUDE[0] * 1e3:g}-{AMPLITUDE[1] * 1e3:g} mm, 0.15-0.4 Hz, two targets "
                         f"in {TARGETS[0]:g}-{TARGETS[1]:g} N/m", "nominal_params": pytree_io.content_hash(setup.plant),
             "uncertainty": uncertainty.ranges(u) if plant == "uncertain" else "none",
             "controllers": {k: c.origin for k, c in controllers.items()}, "imu_tare": tare,
+            "plants": n if plants is None else plants,
+            "networks_per_plant": calibrate is not None, **({"calibration": calibration} if calibration else {}),
             "controller_gains": {k: {g: float(getattr(c.gains, g)) for g in ("ki", "kp", "bandwidth", "excitation")}
                                  for k, c in controllers.items()}}
   return evaluation.Outcome(metrics=METRICS, values=values, flags=flags, scenarios=cols, config=config,

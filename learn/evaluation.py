@@ -9,12 +9,13 @@ import dataclasses
 import jax
 
 from jaxtensegrity import uncertainty
-from jaxtensegrity.evaluation import BUILTIN, HORIZON, controllers_from, evaluate
+from jaxtensegrity.evaluation import BUILTIN, HORIZON, check_plants, controllers_from, evaluate
 from jaxtensegrity.params import JointParams
 from tendonsim import evaluation
+from tendonsim.errors import InputError
 from tendonsim.learn import setup as learn_setup, tensegrity as learn_tensegrity
 
-__all__ = ["BUILTIN", "SOURCES", "networks", "study"]
+__all__ = ["BUILTIN", "CALIBRATIONS", "SOURCES", "networks", "per_plant", "study"]
 SOURCES = ("learn/evaluation.py", "jaxtensegrity/evaluation.py", "jaxtensegrity/uncertainty.py")  # what makes its results
 
 
@@ -34,13 +35,41 @@ def networks(p: JointParams, opts: evaluation.Options, progress=None):
                       f"{'16 drawn plants' if data is not None else 'the nominal joint'}")
 
 
+CALIBRATIONS = ("nominal", "per-plant")
+
+
+def per_plant(p: JointParams, opts: evaluation.Options):
+  """calibrate(plants) -> (stacked networks, report) for `evaluate`: each drawn plant's own pose map and
+  compensator (`learn.tensegrity.calibrate`, seed train_seed), the estimator's geometry the nominal p."""
+  def calibrate(plants):
+    poses, comps, report = learn_tensegrity.calibrate(p, plants, opts.train_seed)
+    return learn_tensegrity.stacked_nets(poses, comps), report
+  return calibrate
+
+
+def check_calibration(opts: evaluation.Options) -> None:
+  """InputError for an unknown calibration, per-plant with restored networks, or a plant count outside 1..n."""
+  check_plants(opts.plants, opts.n)
+  if opts.calibration not in CALIBRATIONS:
+    raise InputError(f"--calibration: expected one of {', '.join(CALIBRATIONS)}, got {opts.calibration!r}")
+  if opts.calibration == "per-plant" and opts.models:
+    raise InputError("--calibration per-plant trains each plant's networks here: it takes no --models")
+
+
 def study(p: JointParams, opts: evaluation.Options, progress=None) -> evaluation.Outcome:
-  """`evaluate` for the command line: the networks (`networks`), the nominal closed loop, the controllers."""
+  """`evaluate` for the command line: the networks (`networks`), the nominal closed loop, the controllers; with
+  calibration "per-plant", each drawn plant's own networks (`per_plant`) in the loop instead."""
+  check_calibration(opts)
   specs = evaluation.parse_controllers(opts.controllers, BUILTIN)
   controllers_from(specs, None)  # a bad gain file is an error before the networks are trained
   pose, comp, origin = networks(p, opts, progress)
   setup = learn_setup.control_setup(p, pose, comp, mode="model")
   ctrl = controllers_from(specs, setup.nets)
-  out = evaluate(setup, ctrl, plant=opts.plant, n=opts.n, seed=opts.seed,
+  calibrate = per_plant(p, opts) if opts.calibration == "per-plant" else None
+  if calibrate is not None:
+    origin = (f"per plant (seed {opts.train_seed}): each drawn plant's own pose map on its locked-spring poses and "
+              "compensator on its static loads, the estimator's geometry nominal (the nominal networks build the "
+              "setup only)")
+  out = evaluate(setup, ctrl, plant=opts.plant, n=opts.n, seed=opts.seed, plants=opts.plants, calibrate=calibrate,
                  horizon=HORIZON if opts.horizon is None else opts.horizon, progress=progress)
-  return dataclasses.replace(out, config={**out.config, "networks": origin})
+  return dataclasses.replace(out, config={**out.config, "networks": origin, "calibration_mode": opts.calibration})

@@ -181,3 +181,82 @@ def uncertain_load_dataset(p: JointParams, pose_model, plants: JointParams, seed
   parts = [jax.tree.map(np.asarray, one(jax.tree.map(lambda x: x[i], plants), keys[i], pose_params))
            for i in range(n)]
   return jax.tree.map(lambda *xs: np.concatenate(xs), *parts)
+
+
+def _filled(ok: np.ndarray) -> np.ndarray:
+  """(n,) row indices: every equilibrium that was found, in order, then the found ones again until n rows (so
+  that plants with different collapsed counts share one shape); ValueError if none was found."""
+  rows = np.flatnonzero(ok)
+  if rows.size == 0:
+    raise ValueError("a plant's calibration found no equilibrium")
+  return np.resize(rows, ok.shape[0])
+
+
+def _net(name: str, x, y, settings: TrainSettings, seed: int):
+  """A fresh network of the settings' size, normalised on (x, y) (`fit_map` without the training)."""
+  cfg = nets.NetConfig(in_dim=x.shape[1], out_dim=y.shape[1], hidden=settings.hidden, layers=settings.layers,
+                       activation=settings.activation, name=name)
+  return nets.make(cfg, x, y, seed=seed)
+
+
+def calibrate(p_ctrl: JointParams, plants: JointParams, seed: int, settings: TrainSettings = TrainSettings(),
+              tensions=datasets.LOAD_TENSIONS, repeats: int = 4, n_pose: int = datasets.POSE_SAMPLES):
+  """Each of a batch of plants (leading axis P on every leaf) calibrated as a user calibrates their own joint
+  (paper §2.2-2.3): its own pose map z = g(R) on its n_pose locked-spring samples, then its own compensator on its static
+  loads (`load_dataset`'s grid, `repeats` noise draws), the estimator's geometry p_ctrl (nominal). Data one plant
+  at a time through one compiled program each; both maps trained for all plants at once (`train.fit_stacked`).
+  Collapsed samples are replaced by repeats of found ones (`_filled`). Returns (pose models, comp models, report)
+  with per-plant lists in the report: the pose map's held-out error against the true holder position, its error on
+  the static-load equilibria (which it never saw), Eq. (3)'s and Eq. (4)'s held-out force error."""
+  n = jax.tree.leaves(plants)[0].shape[0]
+  at = lambda i: jax.tree.map(lambda a: a[i], plants)
+  key = jax.random.PRNGKey(seed)
+  pose_run = jax.jit(lambda q, k: datasets.pose_samples(q, k, n_pose))
+  T, F = datasets.load_grid(tensions, repeats=repeats)
+  T1, F1 = datasets.load_grid(tensions, repeats=1)
+  loaded_run = jax.jit(lambda q, k: datasets.loaded_pose_samples(q, k, T1, F1))
+  pdata = [jax.tree.map(np.asarray, pose_run(at(i), jax.random.fold_in(key, 3 * i))) for i in range(n)]
+  rows = [_filled(d.ok) for d in pdata]
+  xs = np.stack([d.euler[r] for d, r in zip(pdata, rows)])
+  ys = np.stack([d.z[r] for d, r in zip(pdata, rows)])
+  poses = [_net("pose_map", x, y, settings, seed) for x, y in zip(xs, ys)]
+  hist = train.fit_stacked(poses, xs, ys, epochs=settings.epochs, batch_size=settings.batch_size, lr=settings.lr,
+                           seed=seed, weight_decay=settings.weight_decay)
+  val = np.asarray(hist["val_indices"], int)
+  rep = {"plants": n, "seed": seed, "settings": dataclasses.asdict(settings), "pose_collapsed": [],
+         "pose_held_out_rmse_3d_m": [], "pose_loaded_rmse_3d_m": [], "pose_loaded_lateral_rmse_m": [],
+         "eq3_force_error_rms_N": [], "eq4_force_error_rms_N": [], "load_collapsed": []}
+  pose_fn = pose_fn_of(poses[0])[0]  # one graphdef for all: each plant's weights are an argument
+  load_run = jax.jit(lambda q, k, prm: datasets.load_samples(q, p_ctrl, k, lambda e, f: pose_fn(prm, e, f), T, F))
+  cdata = []
+  for i, (m, d, r) in enumerate(zip(poses, pdata, rows)):
+    q = at(i)
+    err = np.linalg.norm(np.asarray(m(jnp.asarray(d.euler[r][val]))) - d.z_true[r][val], axis=1)
+    lp = jax.tree.map(np.asarray, loaded_run(q, jax.random.fold_in(key, 3 * i + 1)))
+    le = np.asarray(m(jnp.asarray(lp.euler[lp.ok]))) - lp.z_true[lp.ok]
+    ld = jax.tree.map(np.asarray, load_run(q, jax.random.fold_in(key, 3 * i + 2), pose_fn_of(m)[1]))
+    cdata.append(ld)
+    rep["pose_collapsed"].append(int((~d.ok).sum()))
+    rep["pose_held_out_rmse_3d_m"].append(float(np.sqrt(np.mean(err ** 2))))
+    rep["pose_loaded_rmse_3d_m"].append(float(np.sqrt(np.mean(np.sum(le ** 2, axis=1)))))
+    rep["pose_loaded_lateral_rmse_m"].append(float(np.sqrt(np.mean(np.sum(le[:, :2] ** 2, axis=1)))))
+    rep["load_collapsed"].append(int((~ld.ok).sum()))
+  rows = [_filled(d.ok) for d in cdata]
+  xs = np.stack([d.features[r] for d, r in zip(cdata, rows)])
+  ys = np.stack([d.target[r] for d, r in zip(cdata, rows)])
+  comps = [_net("compensator", x, y, settings, seed) for x, y in zip(xs, ys)]
+  hist = train.fit_stacked(comps, xs, ys, epochs=settings.epochs, batch_size=settings.batch_size, lr=settings.lr,
+                           seed=seed, weight_decay=settings.weight_decay)
+  val = np.asarray(hist["val_indices"], int)
+  for m, x, y in zip(comps, xs, ys):
+    rep["eq3_force_error_rms_N"].append(float(np.sqrt(np.mean(np.sum(y[val] ** 2, axis=1)))))
+    left = np.asarray(m(jnp.asarray(x[val]))) - y[val]
+    rep["eq4_force_error_rms_N"].append(float(np.sqrt(np.mean(np.sum(left ** 2, axis=1)))))
+  return poses, comps, rep
+
+
+def stacked_nets(poses: list, comps: list):
+  """The closed loop's network parameters ({"pose", "comp"}, `estimator_fns`) of each plant, stacked on a leading
+  axis (P, ...) for a vmap over plants."""
+  parts = [estimator_fns(a, b)[0] for a, b in zip(poses, comps)]
+  return jax.tree.map(lambda *a: jnp.stack(a), *parts)

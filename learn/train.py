@@ -38,11 +38,11 @@ def _loss(graphdef, params, rest, x, yn):
 
 
 @functools.lru_cache(maxsize=16)
-def _programs(graphdef, lr: float, weight_decay: float, total_steps: int):
-  """The optimiser and the jitted epoch and loss, shared by fits of the same network and settings."""
+def _programs(graphdef, lr: float, weight_decay: float, total_steps: int, stacked: bool = False):
+  """The optimiser and the jitted epoch and loss, shared by fits of the same network and settings. stacked: the
+  epoch and loss vmapped over a leading axis of networks (params, opt_state, rest, x, yn), one shuffle for all."""
   tx = optimizer(lr, total_steps, weight_decay)
 
-  @jax.jit
   def epoch(params, opt_state, rest, x, yn, order):  # order: (steps, batch) int32 rows of x
     def step(carry, rows):
       params, opt_state = carry
@@ -52,8 +52,10 @@ def _programs(graphdef, lr: float, weight_decay: float, total_steps: int):
     (params, opt_state), losses = jax.lax.scan(step, (params, opt_state), order)
     return params, opt_state, jnp.mean(losses)
 
-  loss = jax.jit(functools.partial(_loss, graphdef))
-  return tx, epoch, loss
+  loss = functools.partial(_loss, graphdef)
+  if stacked:
+    return tx, jax.jit(jax.vmap(epoch, in_axes=(0, 0, 0, 0, 0, None))), jax.jit(jax.vmap(loss))
+  return tx, jax.jit(epoch), jax.jit(loss)
 
 
 def _check(name: str, value, ok: bool, want: str):
@@ -142,3 +144,60 @@ def evaluate(model: nets.MLP, x, y) -> dict:
               max_abs=float(np.max(np.abs(err))),
               max_abs_per_dim=[float(v) for v in np.max(np.abs(err), axis=0)],
               n=int(x.shape[0]))
+
+
+def fit_stacked(models: list, x, y, *, epochs: int, batch_size: int, lr: float, seed: int,
+                val_fraction: float = 0.1, weight_decay: float = 0.0) -> dict:
+  """Trains each of `models` (networks of one config, each normalised on its own data) in place on its own data,
+  x (P, n, in_dim) -> y (P, n, out_dim), in one program vmapped over the P networks: per network what `fit` does
+  with the same seed (the same held-out rows, shuffles and steps for all), up to the last bits that vmap moves.
+  Returns the history: per epoch the (P,) train and held-out losses."""
+  if not models:
+    raise InputError("training: fit_stacked needs at least one network")
+  cfg = models[0].config
+  x, y = np.asarray(x, np.float64), np.asarray(y, np.float64)
+  if x.ndim != 3 or y.ndim != 3 or x.shape[0] != len(models) or y.shape[:2] != x.shape[:2]:
+    raise InputError(f"training: expected x (P, n, in_dim) and y (P, n, out_dim) for P = {len(models)} networks, "
+                     f"got {list(x.shape)} and {list(y.shape)}")
+  for m, xi, yi in zip(models, x, y):
+    if m.config != cfg:
+      raise InputError(f"training: fit_stacked takes networks of one config, got {m.config} and {cfg}")
+    nets.check_data(cfg, xi, yi)
+  _check("epochs", epochs, isinstance(epochs, int) and epochs >= 1, "an integer >= 1")
+  _check("batch_size", batch_size, isinstance(batch_size, int) and batch_size >= 1, "an integer >= 1")
+  _check("seed", seed, isinstance(seed, int) and seed >= 0, "an integer >= 0")
+  _check("val_fraction", val_fraction, 0 <= val_fraction < 1, "a number in [0, 1)")
+
+  n = x.shape[1]
+  perm = np.random.default_rng([seed, 0]).permutation(n)  # as `fit`
+  n_val = 0 if val_fraction == 0 else min(max(1, round(val_fraction * n)), n - 1)
+  val_idx, train_idx = np.sort(perm[:n_val]), np.sort(perm[n_val:])
+  bs = min(batch_size, train_idx.size)
+  steps = train_idx.size // bs
+
+  dt = models[0].x_mean[...].dtype
+  y_mean = np.stack([np.asarray(m.y_mean[...], np.float64) for m in models])[:, None]
+  y_std = np.stack([np.asarray(m.y_std[...], np.float64) for m in models])[:, None]
+  yn = (y - y_mean) / y_std
+  xt, yt = jnp.asarray(x[:, train_idx], dt), jnp.asarray(yn[:, train_idx], dt)
+  xv, yv = jnp.asarray(x[:, val_idx], dt), jnp.asarray(yn[:, val_idx], dt)
+
+  parts = [nnx.split(m, nnx.Param, ...) for m in models]
+  graphdef = parts[0][0]
+  params = jax.tree.map(lambda *a: jnp.stack(a), *[q[1] for q in parts])
+  rest = jax.tree.map(lambda *a: jnp.stack(a), *[q[2] for q in parts])
+  tx, run_epoch, loss = _programs(graphdef, float(lr), float(weight_decay), epochs * steps, stacked=True)
+  opt_state = jax.vmap(tx.init)(params)
+  history = dict(epoch=[], train_loss=[], val_loss=[], val_indices=val_idx.tolist(), n_train=int(train_idx.size),
+                 n_val=int(n_val), batch_size=int(bs), steps_per_epoch=int(steps), lr=float(lr),
+                 weight_decay=float(weight_decay), seed=int(seed))
+  for epoch in range(epochs):
+    order = np.random.default_rng([seed, 1, epoch]).permutation(train_idx.size)[:steps * bs]
+    params, opt_state, train_loss = run_epoch(params, opt_state, rest, xt, yt,
+                                              jnp.asarray(order.reshape(steps, bs), jnp.int32))
+    history["epoch"].append(epoch)
+    history["train_loss"].append(np.asarray(train_loss, float).tolist())
+    history["val_loss"].append(np.asarray(loss(params, rest, xv, yv), float).tolist() if n_val else None)
+  for i, m in enumerate(models):
+    nnx.update(m, jax.tree.map(lambda a: a[i], params))
+  return history

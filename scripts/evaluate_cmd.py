@@ -33,6 +33,14 @@ def add_arguments(sub) -> None:
   cliargs.only(e.add_argument("--models", default=None,
                               help="tensegrity: trained networks (pose_map/ and compensator/, or an .npz); default: "
                                    "train them here, the compensator on drawn plants"), mechanism=("tensegrity",))
+  cliargs.only(e.add_argument("--plants", type=int, default=None,
+                              help="tensegrity: group the N scenarios on this many drawn plants, scenario i on plant "
+                                   "i %% PLANTS (default: one plant per scenario)"), mechanism=("tensegrity",))
+  cliargs.only(e.add_argument("--calibration", choices=("nominal", "per-plant"), default="nominal",
+                              help="tensegrity: nominal: one pose map (nominal joint) and compensator for every "
+                                   "plant; per-plant: each drawn plant's own, trained on its own locked-spring poses "
+                                   "and static loads, as a user calibrates their joint (default: nominal)"),
+               mechanism=("tensegrity",))
   e.add_argument("--out", default="evaluate-out", help="output directory (default: evaluate-out)")
   e.add_argument("--force", action="store_true", help="replace an evaluation already in --out")
   e.add_argument("--no-progress", action="store_true", help="no progress lines")
@@ -41,7 +49,8 @@ def add_arguments(sub) -> None:
 def run(args) -> int:
   from tendonsim.scripts import runtime
   opts = evaluation.Options(plant=args.plant, n=args.n, seed=args.seed, controllers=tuple(args.controller),
-                            horizon=args.horizon, models=args.models)
+                            horizon=args.horizon, models=args.models, plants=args.plants,
+                            calibration=args.calibration)
   evaluation.check_n(opts.n)
   outputs.check_inputs({"--params": frontend.params_path(args.params), "--models": args.models,
                         **{f"--controller {c}": c.partition("=")[2].partition("#")[0] for c in args.controller}},

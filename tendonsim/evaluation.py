@@ -224,6 +224,9 @@ class Options:
   horizon: float | None = None  # s per scenario; None: the mechanism's default
   models: str | None = None  # tensegrity: trained networks (a directory or .npz); None: trained here
   train_seed: int = 0  # tensegrity, networks trained here: their seed (their data come from other draws)
+  plants: int | None = None  # tensegrity: the n scenarios grouped on this many drawn plants; None: one plant each
+  calibration: str = "nominal"  # tensegrity, networks trained here: "nominal" (one set for every plant) or
+  # "per-plant" (each drawn plant's own pose map and compensator, from its own locked-spring poses and static loads)
 
 
 MODULES = {"tensegrity": "tendonsim.learn.evaluation", "gripper": "jaxgripper.evaluation"}  # name -> module (the
