@@ -65,6 +65,29 @@ def test_same_seed_same_weights(trained):
   assert not np.array_equal(_leaves(other)[0], _leaves(again)[0]), "the shuffle seed changed nothing"
 
 
+STACKED_RTOL = 1e-9  # vmap reorders float64 sums; 5 epochs of Adam on 360 rows stay far inside this
+
+
+def test_fit_stacked_trains_each_network_as_fit_does_alone():
+  """train.fit_stacked on two networks, each normalised on its own data: each ends where `fit` with the same seed
+  takes it alone (to STACKED_RTOL), and the two differ (each saw its own data)."""
+  run = dict(epochs=5, batch_size=32, lr=1e-2, seed=3)
+  data = [_data(seed=s) for s in (0, 1)]
+  data[1] = (data[1][0], 2.0 * data[1][1] + 1.0)
+  alone = [nets.make(CFG, x, y, seed=0) for x, y in data]
+  for m, (x, y) in zip(alone, data):
+    train.fit(m, x, y, **run)
+  stacked = [nets.make(CFG, x, y, seed=0) for x, y in data]
+  h = train.fit_stacked(stacked, np.stack([d[0] for d in data]), np.stack([d[1] for d in data]), **run)
+  assert len(h["train_loss"]) == 5 and len(h["train_loss"][0]) == 2
+  for i, (a, b) in enumerate(zip(alone, stacked)):
+    for u, v in zip(_leaves(a, ...), _leaves(b, ...)):
+      np.testing.assert_allclose(v, u, rtol=STACKED_RTOL, atol=1e-12, err_msg=f"network {i}: stacked != alone")
+  assert not np.allclose(_leaves(stacked[0])[0], _leaves(stacked[1])[0]), "both networks ended alike"
+  with pytest.raises(InputError, match="P = 2"):
+    train.fit_stacked(stacked, data[0][0], data[0][1], **run)
+
+
 def test_restore_is_bit_identical(trained, tmp_path):
   model, _, x, _ = trained
   checkpoint.save(str(tmp_path), 40, model, CFG, extra={"val_rmse": 0.01, "seed": 3})

@@ -473,3 +473,33 @@ def test_evaluation_is_paired_and_repeatable(base_setup):
   assert np.array_equal(np.isfinite(rmse), meas == 1.0) and meas.any(), f"measurable iff an RMSE: {rmse}, {meas}"
   assert not np.array_equal(a.values["mode1"]["estimate_rel_error"], a.values["feedforward"]["estimate_rel_error"])
   assert len(set(np.round(a.scenarios["spring_k_0"], 12))) == 3, "each scenario has its own plant"
+
+
+GROUPED_RTOL = 1e-5
+
+
+@pytest.mark.slow
+def test_evaluation_grouped_on_plants_runs_each_plants_own_networks(base_setup):
+  """3 scenarios grouped on 2 drawn plants (scenario i on plant i % 2), each plant's networks from `calibrate`:
+  plant 0 given the nominal networks reproduces the run with the nominal networks broadcast (scenarios 0 and 2),
+  plant 1 given a pose map whose deflection reads 10 % large does not (scenario 1); paired n = N; the plants'
+  parameters repeat. GROUPED_RTOL: the stacked weights are another XLA program than the broadcast ones, and 8 s of
+  closed loop grows its rounding to ~1e-7 (measured 1.1e-7)."""
+  from jaxtensegrity import evaluation as te
+  from tendonsim import evaluation
+  setup = base_setup.with_mode("model")
+  ctrl = te.controllers_from({"feedforward": None, "mode1": None}, setup.nets)
+  prm, rest = setup.nets["pose"]
+  shifted = jax.tree_util.tree_map_with_path(lambda path, x: x * 1.1 if "y_std" in str(path) else x, rest)
+  both = {"pose": jax.tree.map(lambda a, b: jnp.stack([a, b]), (prm, rest), (prm, shifted)),
+          "comp": jax.tree.map(lambda a: jnp.stack([a, a]), setup.nets["comp"])}
+  kw = dict(plant="uncertain", n=3, seed=5, horizon=8.0, plants=2)
+  own = te.evaluate(setup, ctrl, calibrate=lambda q: (both, {"plants": q.spring_k.shape[0]}), **kw)
+  shared = te.evaluate(setup, ctrl, **kw)
+  assert list(own.scenarios["plant"]) == [0, 1, 0] and own.config["calibration"]["plants"] == 2
+  k0 = own.scenarios["spring_k_0"]
+  assert k0[0] == k0[2] != k0[1], f"scenario i on plant i % 2: spring_k_0 {k0}"
+  a, b = own.values["mode1"]["estimate_rel_error"], shared.values["mode1"]["estimate_rel_error"]
+  np.testing.assert_allclose(a[[0, 2]], b[[0, 2]], rtol=GROUPED_RTOL, err_msg="plant 0's networks are the nominal")
+  assert abs(a[1] - b[1]) > 100 * GROUPED_RTOL * abs(b[1]), f"plant 1's scaled pose map: {a[1]} vs {b[1]}"
+  assert evaluation.summarise(own)["paired"]["mode1_vs_feedforward"]["measurable"]["n"] == 3
