@@ -70,6 +70,9 @@ def study(p: JointParams, opts: evaluation.Options, progress=None) -> evaluation
     origin = (f"per plant (seed {opts.train_seed}): each drawn plant's own pose map on its locked-spring poses and "
               "compensator on its static loads, the estimator's geometry nominal (the nominal networks build the "
               "setup only)")
+  # the IMU tare maps a reading onto the nominal joint's angles, which the nominal pose map was trained on; a
+  # plant's own pose map was trained on that plant's own IMU, mounting bias and start pose included: no tare
   out = evaluate(setup, ctrl, plant=opts.plant, n=opts.n, seed=opts.seed, plants=opts.plants, calibrate=calibrate,
-                 horizon=HORIZON if opts.horizon is None else opts.horizon, progress=progress)
+                 horizon=HORIZON if opts.horizon is None else opts.horizon, tare=calibrate is None,
+                 progress=progress)
   return dataclasses.replace(out, config={**out.config, "networks": origin, "calibration_mode": opts.calibration})
