@@ -199,6 +199,16 @@ def _net(name: str, x, y, settings: TrainSettings, seed: int):
   return nets.make(cfg, x, y, seed=seed)
 
 
+def _deflection_ratio(est, true, ok, blocks: int) -> float:
+  """The least-squares slope of est's change over true's change from the unloaded sample of each block of the load
+  grid (`datasets.load_grid`: per tension the unloaded sample first): what Eq. (1)'s deltas see of a bias in est,
+  e.g. the pose map's loaded deflection against the true one (> 1: it overstates it). Rows not ok are left out."""
+  est, true, ok = (np.asarray(a).reshape(blocks, -1, *np.shape(a)[1:]) for a in (est, true, ok))
+  keep = (ok & ok[:, :1])[..., None]
+  de, dt = (est - est[:, :1]) * keep, (true - true[:, :1]) * keep
+  return float(np.sum(de * dt) / np.sum(dt * dt))
+
+
 def calibrate(p_ctrl: JointParams, plants: JointParams, seed: int, settings: TrainSettings = TrainSettings(),
               tensions=datasets.LOAD_TENSIONS, repeats: int = 4, n_pose: int = datasets.POSE_SAMPLES):
   """Each of a batch of plants (leading axis P on every leaf) calibrated as a user calibrates their own joint
@@ -225,7 +235,8 @@ def calibrate(p_ctrl: JointParams, plants: JointParams, seed: int, settings: Tra
   val = np.asarray(hist["val_indices"], int)
   rep = {"plants": n, "seed": seed, "settings": dataclasses.asdict(settings), "pose_collapsed": [],
          "pose_held_out_rmse_3d_m": [], "pose_loaded_rmse_3d_m": [], "pose_loaded_lateral_rmse_m": [],
-         "eq3_force_error_rms_N": [], "eq4_force_error_rms_N": [], "load_collapsed": []}
+         "eq3_force_error_rms_N": [], "eq4_force_error_rms_N": [], "load_collapsed": [],
+         "pose_loaded_deflection_ratio": [], "eq3_force_ratio": [], "eq4_force_ratio": []}
   pose_fn = pose_fn_of(poses[0])[0]  # one graphdef for all: each plant's weights are an argument
   load_run = jax.jit(lambda q, k, prm: datasets.load_samples(q, p_ctrl, k, lambda e, f: pose_fn(prm, e, f), T, F))
   cdata = []
@@ -241,6 +252,9 @@ def calibrate(p_ctrl: JointParams, plants: JointParams, seed: int, settings: Tra
     rep["pose_loaded_rmse_3d_m"].append(float(np.sqrt(np.mean(np.sum(le ** 2, axis=1)))))
     rep["pose_loaded_lateral_rmse_m"].append(float(np.sqrt(np.mean(np.sum(le[:, :2] ** 2, axis=1)))))
     rep["load_collapsed"].append(int((~ld.ok).sum()))
+    rep["pose_loaded_deflection_ratio"].append(_deflection_ratio(np.asarray(m(jnp.asarray(lp.euler))), lp.z_true,
+                                                                 lp.ok, len(tensions)))
+    rep["eq3_force_ratio"].append(_deflection_ratio(ld.F_hat, ld.F_e, ld.ok, len(tensions) * repeats))
   rows = [_filled(d.ok) for d in cdata]
   xs = np.stack([d.features[r] for d, r in zip(cdata, rows)])
   ys = np.stack([d.target[r] for d, r in zip(cdata, rows)])
@@ -248,10 +262,12 @@ def calibrate(p_ctrl: JointParams, plants: JointParams, seed: int, settings: Tra
   hist = train.fit_stacked(comps, xs, ys, epochs=settings.epochs, batch_size=settings.batch_size, lr=settings.lr,
                            seed=seed, weight_decay=settings.weight_decay)
   val = np.asarray(hist["val_indices"], int)
-  for m, x, y in zip(comps, xs, ys):
+  for m, x, y, d in zip(comps, xs, ys, cdata):
     rep["eq3_force_error_rms_N"].append(float(np.sqrt(np.mean(np.sum(y[val] ** 2, axis=1)))))
     left = np.asarray(m(jnp.asarray(x[val]))) - y[val]
     rep["eq4_force_error_rms_N"].append(float(np.sqrt(np.mean(np.sum(left ** 2, axis=1)))))
+    F_e = d.F_hat + np.asarray(m(jnp.asarray(d.features)))
+    rep["eq4_force_ratio"].append(_deflection_ratio(F_e, d.F_e, d.ok, len(tensions) * repeats))
   return poses, comps, rep
 
 
