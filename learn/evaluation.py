@@ -16,7 +16,8 @@ from tendonsim.errors import InputError
 from tendonsim.learn import setup as learn_setup, tensegrity as learn_tensegrity
 
 __all__ = ["BUILTIN", "CALIBRATIONS", "SOURCES", "networks", "per_plant", "study"]
-SOURCES = ("learn/evaluation.py", "jaxtensegrity/evaluation.py", "jaxtensegrity/uncertainty.py")  # what makes its results
+SOURCES = ("learn/evaluation.py", "learn/tensegrity.py", "learn/train.py", "jaxtensegrity/evaluation.py",
+           "jaxtensegrity/uncertainty.py")  # what makes its results (the networks trained here included)
 
 
 def networks(p: JointParams, opts: evaluation.Options, progress=None):
