@@ -157,3 +157,21 @@ def test_evaluate_refuses_bad_controllers_and_counts_before_any_work(tmp_path, c
   err = _one_line(capsys, rc)
   assert needle in err, f"the error names the problem ({needle!r}): {err}"
   assert not out.exists(), "nothing written"
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--n", "4", "--plants", "0"], "--plants"),
+    (["--n", "4", "--plants", "5"], "--plants"),
+    (["--calibration", "per-plant", "--models", "MODELS"], "--models"),
+])
+def test_evaluate_refuses_bad_plant_grouping_before_any_work(tmp_path, capsys, argv, needle):
+  """`tendonsim evaluate --mechanism tensegrity`: a plant count outside 1..N, or per-plant calibration with restored
+  networks: one line naming it, exit 2, nothing written."""
+  models = tmp_path / "models"
+  models.mkdir()
+  argv = [a.replace("MODELS", str(models)) for a in argv]
+  out = tmp_path / "out"
+  rc = cli.main(["evaluate", "--mechanism", "tensegrity", "--out", str(out), "--no-progress", *argv])
+  err = _one_line(capsys, rc)
+  assert needle in err, f"the error names the problem ({needle!r}): {err}"
+  assert not out.exists(), "nothing written"
