@@ -212,12 +212,15 @@ def _deflection_ratio(est, true, ok, blocks: int) -> float:
 def calibrate(p_ctrl: JointParams, plants: JointParams, seed: int, settings: TrainSettings = TrainSettings(),
               tensions=datasets.LOAD_TENSIONS, repeats: int = 4, n_pose: int = datasets.POSE_SAMPLES):
   """Each of a batch of plants (leading axis P on every leaf) calibrated as a user calibrates their own joint
-  (paper §2.2-2.3): its own pose map z = g(R) on its n_pose locked-spring samples, then its own compensator on its static
-  loads (`load_dataset`'s grid, `repeats` noise draws), the estimator's geometry p_ctrl (nominal). Data one plant
-  at a time through one compiled program each; both maps trained for all plants at once (`train.fit_stacked`).
-  Collapsed samples are replaced by repeats of found ones (`_filled`). Returns (pose models, comp models, report)
-  with per-plant lists in the report: the pose map's held-out error against the true holder position, its error on
-  the static-load equilibria (which it never saw), Eq. (3)'s and Eq. (4)'s held-out force error."""
+  (paper §2.2-2.3): its own pose map z = g(R) on its n_pose locked-spring samples, then its own compensator on its
+  static loads (`load_dataset`'s grid, `repeats` noise draws), the estimator's geometry p_ctrl (nominal). Data one
+  plant at a time through one compiled program each; both maps trained for all plants at once (`train.fit_stacked`:
+  one seed, so one initialisation and one shuffle for all). Collapsed samples are replaced by repeats of found ones
+  (`_filled`), which weighs those rows twice and can put a copy of a training row among the held-out ones.
+  Returns (pose models, comp models, report), the report's lists one entry per plant: the pose map's held-out error
+  against the true holder position; its error and its deflection ratio (`_deflection_ratio`) on the static-load
+  equilibria, which it never saw; Eq. (3)'s and Eq. (4)'s held-out force error; Eq. (3)'s and Eq. (4)'s force
+  ratios on the compensator's own grid (Eq. (4)'s in-sample)."""
   n = jax.tree.leaves(plants)[0].shape[0]
   at = lambda i: jax.tree.map(lambda a: a[i], plants)
   key = jax.random.PRNGKey(seed)
