@@ -113,8 +113,8 @@ def run(p: JointParams, job: Job, meta: dict, progress=None):
 
   bar = progress_.bar(progress, total=s.epochs, initial=start, desc=f"train {job.network}", unit="epoch")
   try:
-    hist = train.fit(model, x, y, epochs=s.epochs, batch_size=s.batch_size, lr=s.lr, seed=job.seed,
-                     weight_decay=s.weight_decay, opt_state=opt_state, start_epoch=start, on_epoch=on_epoch,
+    hist = train.fit(model, x, y, train.FitOptions(s.epochs, s.batch_size, s.lr, job.seed, weight_decay=s.weight_decay),
+                     opt_state=opt_state, start_epoch=start, on_epoch=on_epoch,
                      progress=lambda e, tl, vl: (bar.set_postfix(loss=f"{tl:.4g}", val=f"{vl:.4g}"), bar.update(1)))
   finally:
     bar.close()

@@ -26,6 +26,7 @@ cold_s and warm_s, the cold and warm ratios (fd / gradient), device, load averag
 import datetime
 import importlib
 import os
+import sys
 
 from tendonsim import outputs
 from tendonsim.errors import InputError
@@ -79,10 +80,7 @@ def add_arguments(sub) -> None:
 def _record(args, name: str, body: dict) -> dict:
   from tendonsim import bench
   settings = {"mechanism": args.mechanism, "params": name, "batch": args.worlds, "dtype": args.dtype, "seed": args.seed}
-  command = f"tendonsim bench {args.bench} " + " ".join(
-      f"--{k} {v}" for k, v in (("mechanism", args.mechanism), ("params", args.params), ("batch", args.worlds),
-                                ("dtype", args.dtype)))
-  return bench.document(command, settings, body)
+  return bench.document("tendonsim " + " ".join(sys.argv[1:]), settings, body)
 
 
 def _stages(args, benchmark, p, name) -> int:

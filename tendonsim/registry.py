@@ -6,7 +6,7 @@ REGISTRY = {"tensegrity": "jaxtensegrity.mechanism", "gripper": "jaxgripper.mech
 # name -> command -> the options (argparse dests) of that command it reads beyond those every mechanism reads;
 # the command line refuses them for the others (`cliargs.only`) without importing any mechanism
 READS = {
-    "tensegrity": {"sweep": ("models", "pose_inputs", "mode"), "evaluate": ("models",),
+    "tensegrity": {"sweep": ("models", "pose_inputs", "mode"), "evaluate": ("models", "plants", "calibration"),
                    "tune": ("start", "friction_width", "perturbed", "models", "pose_inputs"),
                    "reproduce": ("paper_size", "pose_inputs")},
     "gripper": {"sweep": ("supported",), "tune": ("population", "starts", "supported")},

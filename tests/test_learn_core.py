@@ -33,7 +33,7 @@ def _leaves(model, filt=nnx.Param):
 def trained():
   x, y = _data()
   model = nets.make(CFG, x, y, seed=0)
-  history = train.fit(model, x, y, **FIT)
+  history = train.fit(model, x, y, train.FitOptions(**FIT))
   return model, history, x, y
 
 
@@ -56,13 +56,36 @@ def test_fit_reduces_loss_and_generalises(trained):
 def test_same_seed_same_weights(trained):
   model, h, x, y = trained
   again = nets.make(CFG, x, y, seed=0)
-  h2 = train.fit(again, x, y, **FIT)
+  h2 = train.fit(again, x, y, train.FitOptions(**FIT))
   for a, b in zip(_leaves(model), _leaves(again)):
     np.testing.assert_array_equal(a, b, err_msg="same seed, different weights")
   assert h2["train_loss"] == h["train_loss"] and h2["val_indices"] == h["val_indices"]
   other = nets.make(CFG, x, y, seed=0)
-  train.fit(other, x, y, **dict(FIT, seed=4, epochs=1))
+  train.fit(other, x, y, train.FitOptions(**dict(FIT, seed=4, epochs=1)))
   assert not np.array_equal(_leaves(other)[0], _leaves(again)[0]), "the shuffle seed changed nothing"
+
+
+STACKED_RTOL = 1e-9  # vmap reorders float64 sums; 5 epochs of Adam on 360 rows stay far inside this
+
+
+def test_fit_stacked_trains_each_network_as_fit_does_alone():
+  """train.fit_stacked on two networks, each normalised on its own data: each ends where `fit` with the same seed
+  takes it alone (to STACKED_RTOL), and the two differ (each saw its own data)."""
+  run = dict(epochs=5, batch_size=32, lr=1e-2, seed=3)
+  data = [_data(seed=s) for s in (0, 1)]
+  data[1] = (data[1][0], 2.0 * data[1][1] + 1.0)
+  alone = [nets.make(CFG, x, y, seed=0) for x, y in data]
+  for m, (x, y) in zip(alone, data):
+    train.fit(m, x, y, train.FitOptions(**run))
+  stacked = [nets.make(CFG, x, y, seed=0) for x, y in data]
+  h = train.fit_stacked(stacked, np.stack([d[0] for d in data]), np.stack([d[1] for d in data]), train.FitOptions(**run))
+  assert len(h["train_loss"]) == 5 and len(h["train_loss"][0]) == 2
+  for i, (a, b) in enumerate(zip(alone, stacked)):
+    for u, v in zip(_leaves(a, ...), _leaves(b, ...)):
+      np.testing.assert_allclose(v, u, rtol=STACKED_RTOL, atol=1e-12, err_msg=f"network {i}: stacked != alone")
+  assert not np.allclose(_leaves(stacked[0])[0], _leaves(stacked[1])[0]), "both networks ended alike"
+  with pytest.raises(InputError, match="P = 2"):
+    train.fit_stacked(stacked, data[0][0], data[0][1], train.FitOptions(**run))
 
 
 def test_restore_is_bit_identical(trained, tmp_path):
@@ -98,7 +121,7 @@ def test_resume_from_checkpoint_continues_bit_for_bit(tmp_path):
   cfg = nets.NetConfig(3, 3, hidden=16, layers=2, name="resume")
   run = dict(epochs=6, batch_size=16, lr=5e-3, seed=7)
   straight = nets.make(cfg, x, y, seed=1)
-  train.fit(straight, x, y, **run)
+  train.fit(straight, x, y, train.FitOptions(**run))
 
   class Killed(Exception):
     pass
@@ -111,11 +134,11 @@ def test_resume_from_checkpoint_continues_bit_for_bit(tmp_path):
       raise Killed
 
   with pytest.raises(Killed):
-    train.fit(interrupted, x, y, **run, on_epoch=on_epoch)
+    train.fit(interrupted, x, y, train.FitOptions(**run), on_epoch=on_epoch)
   assert checkpoint.steps(str(tmp_path)) == [1, 2, 3]
   model, _, extra = checkpoint.restore(str(tmp_path))
   opt_state = checkpoint.restore_opt_state(str(tmp_path))
-  train.fit(model, x, y, **run, opt_state=opt_state, start_epoch=extra["epochs_done"])
+  train.fit(model, x, y, train.FitOptions(**run), opt_state=opt_state, start_epoch=extra["epochs_done"])
   for a, b in zip(_leaves(straight), _leaves(model)):
     np.testing.assert_array_equal(a, b, err_msg="resumed run differs from the uninterrupted one")
 
@@ -166,7 +189,7 @@ def test_normalisation_is_not_trained(trained):
   stats_before, params_before = _leaves(model, nets.Stat), _leaves(model)
   _, params, rest = nnx.split(model, nnx.Param, ...)
   assert set(params) == {"hidden", "out"} and set(rest) == {"x_mean", "x_std", "y_mean", "y_std"}
-  train.fit(model, x, y, epochs=1, batch_size=64, lr=1e-2, seed=0)
+  train.fit(model, x, y, train.FitOptions(epochs=1, batch_size=64, lr=1e-2, seed=0))
   for a, b in zip(stats_before, _leaves(model, nets.Stat)):
     np.testing.assert_array_equal(a, b, err_msg="a normalisation statistic moved in training")
   assert not np.array_equal(params_before[0], _leaves(model)[0]), "training moved no weight"

@@ -13,7 +13,7 @@ from jaxtensegrity import geometry as tgeom
 from jaxtensegrity import protocols as tprot
 from jaxtensegrity import sensors as tsens
 from jaxtensegrity import statics as tstat
-from tendonsim.scripts import cli
+from command import tendonsim
 from tendonsim.sysid import experiments, fit
 
 REQUESTS = [("load_deflection", {"tension_set": np.repeat([3.0, 9.0], 3), "deflection": np.tile([0.0, 0.002, 0.005], 2)}),
@@ -102,7 +102,7 @@ def test_forward_mode_jacobian_of_the_batched_solves_is_the_derivative(design):
 ])
 def test_bench_sysid_bad_inputs(tmp_path, capsys, argv, needle):
   try:
-    rc = cli.main(["bench", "sysid", *argv, "--out", str(tmp_path / "s.json")])
+    rc = tendonsim(["bench", "sysid", *argv, "--out", str(tmp_path / "s.json")])
   except SystemExit as e:  # refused by the argument parser
     rc = e.code
   err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
@@ -115,11 +115,11 @@ def test_bench_sysid_cold_writes_its_file(tmp_path):
   """`tendonsim bench sysid --cold --mechanism gripper`: both sides in fresh processes reach 2 %; the file says
   what ran, where, and from which commit."""
   out = tmp_path / "s.json"
-  assert cli.main(["bench", "sysid", "--cold", "--mechanism", "gripper", "--out", str(out)]) == 0
+  assert tendonsim(["bench", "sysid", "--cold", "--mechanism", "gripper", "--out", str(out)]) == 0
   doc = json.loads(out.read_text())
   for side in ("gradient", "fd"):
     assert doc[side]["reached"] and doc[side]["compile_s"] > 0 and doc[side]["cold_s"] >= doc[side]["compile_s"]
     assert len({row["pid"] for row in doc[side]["runs"]}) == len(doc[side]["runs"]), "a fresh process per run"
   assert doc["cold_ratio"] > 0 and doc["warm_ratio"] > 0 and doc["commit"] and doc["device"]
   assert doc["produced_by"]["command"].startswith("tendonsim bench sysid --cold")
-  assert cli.main(["bench", "sysid", "--mechanism", "gripper", "--out", str(out)]) == 2  # exists
+  assert tendonsim(["bench", "sysid", "--mechanism", "gripper", "--out", str(out)]) == 2  # exists
