@@ -1,6 +1,5 @@
 """The gripper under `tendonsim.mechanism.Mechanism`: what the studies and the command line call."""
 
-import json
 import os
 import time
 
@@ -13,7 +12,7 @@ from jaxgripper import design_problem as gripper_design
 from jaxgripper import scenarios as gripper_scenarios, tune as gripper_tune
 from tendonsim import criteria, evaluation, targets, tuning
 from tendonsim.errors import InputError
-from tendonsim.mechanism import DesignOptions, Part, ReproduceOptions, SweepOptions, TuneInputs
+from tendonsim.mechanism import DesignOptions, Part, load_named, ReproduceOptions, SweepOptions, TuneInputs
 from tendonsim.sysid import crossval as sysid_crossval, paper
 from tendonsim.verdicts import CRITERIA
 
@@ -27,11 +26,7 @@ EVALUATION_SOURCES = gripper_evaluation.SOURCES
 
 def load_params(spec: str) -> tuple:
   """design | calibrated | a path -> (GripperParams, the set's name)."""
-  if spec == "design":
-    return params.design(), "design"
-  if spec == "calibrated":
-    return params.calibrated(), "calibrated"
-  return params.load(spec), os.path.abspath(spec)
+  return load_named(params, spec)
 
 
 def default_config() -> SweepOptions:
@@ -95,8 +90,7 @@ def design(p, options: DesignOptions, progress=None) -> tuple:
   target = _target(options.target)
   draws = None
   if options.robust:
-    with open(os.path.join(os.path.dirname(paper.__file__), "data", "paper_fit.json")) as fh:
-      draws = gripper_design.law_draws_from_sysid(json.load(fh)[NAME], options.robust, options.seed)
+    draws = gripper_design.law_draws_from_sysid(paper.shipped_fit(NAME), options.robust, options.seed)
   return target, gripper_design.study(p, target, options.budget, draws, starts=options.starts, seed=options.seed)
 
 

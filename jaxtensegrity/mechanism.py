@@ -7,7 +7,6 @@ package imports it. The plant perturbations of the sweep and the tuning are the 
 """
 
 import dataclasses
-import json
 import os
 import time
 
@@ -22,7 +21,7 @@ from tendonsim import criteria, evaluation, targets, tuning
 from tendonsim.errors import InputError
 from tendonsim.learn import (control_figures, evaluation as learn_evaluation, setup as learn_setup,
                              tensegrity as learn_tensegrity)
-from tendonsim.mechanism import DesignOptions, Part, ReproduceOptions, SweepOptions, TuneInputs
+from tendonsim.mechanism import DesignOptions, Part, load_named, ReproduceOptions, SweepOptions, TuneInputs
 from tendonsim.sysid import crossval as sysid_crossval, paper
 
 __all__ = ["model", "params"]
@@ -36,11 +35,7 @@ SWEEP_HORIZON = 12.0  # s: a T3 segment's length
 
 def load_params(spec: str) -> tuple:
   """design | calibrated | a path -> (JointParams, the set's name)."""
-  if spec == "design":
-    return params.design(), "design"
-  if spec == "calibrated":
-    return params.calibrated(), "calibrated"
-  return params.load(spec), os.path.abspath(spec)
+  return load_named(params, spec)
 
 
 def default_config() -> SweepOptions:
@@ -142,8 +137,7 @@ def design(p, options: DesignOptions, progress=None) -> tuple:
   target = _target(options.target)
   draws = None
   if options.robust:
-    with open(os.path.join(os.path.dirname(paper.__file__), "data", "paper_fit.json")) as fh:
-      draws = joint_design.draws_from_sysid(json.load(fh)[NAME], options.robust, options.seed)
+    draws = joint_design.draws_from_sysid(paper.shipped_fit(NAME), options.robust, options.seed)
   return target, joint_design.study(p, target, options.budget, draws, starts=options.starts, seed=options.seed)
 
 

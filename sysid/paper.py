@@ -10,6 +10,9 @@ The bench data are declared once, in BENCH (document figure -> figures.json rows
 (BLOCKS); a fit sees only the rows it is given (`residual`), which `sysid.crossval` uses to hold each out.
 """
 
+import json
+import os
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -118,13 +121,17 @@ def gripper_residual(p, items):
   return residual("gripper", p, items, bench_data("gripper"))
 
 
+def shipped_fit(mechanism: str) -> dict:
+  """The shipped fit of `mechanism` to the documents (data/paper_fit.json): names, fitted values, intervals,
+  covariance."""
+  with open(os.path.join(os.path.dirname(__file__), "data", "paper_fit.json")) as f:
+    return json.load(f)[mechanism]
+
+
 def perturbation_sigmas(names=TENSEGRITY_FIT):
   """Relative 1-sigma of each fitted tensegrity parameter from the shipped fit's 95 % intervals
   (data/paper_fit.json; independent draws), for `jaxtensegrity.scenarios.draw`'s perturb_sigma."""
-  import json
-  import os
-  with open(os.path.join(os.path.dirname(__file__), "data", "paper_fit.json")) as f:
-    fit_ = json.load(f)["tensegrity"]
+  fit_ = shipped_fit("tensegrity")
   sig = []
   for n in names:
     i = fit_["names"].index(n)

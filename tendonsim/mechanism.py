@@ -10,6 +10,7 @@ Options shared by the studies live here as frozen dataclasses with their default
 """
 
 import dataclasses
+import os
 from types import ModuleType
 from typing import Any, Protocol, runtime_checkable
 
@@ -134,6 +135,16 @@ class Mechanism(Protocol):
 
   def report_part(self, out_dir: str, part: Part, params_name: str) -> str:
     """Writes one reproduction part's plots under out_dir; returns its section of report.md."""
+
+
+def load_named(params: ModuleType, spec: str) -> tuple:
+  """A mechanism's `load_params` from its parameter module (design(), calibrated(), load(path)): design |
+  calibrated | a path -> (p, the set's name: the path made absolute)."""
+  if spec == "design":
+    return params.design(), "design"
+  if spec == "calibrated":
+    return params.calibrated(), "calibrated"
+  return params.load(spec), os.path.abspath(spec)
 
 
 NAMES = tuple(Mechanism.__annotations__)  # the constants and modules every mechanism holds
