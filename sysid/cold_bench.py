@@ -17,6 +17,8 @@ other jobs on a shared machine inflate less than the wall time. The ratios are f
 their logs are simulated once, in the calling process, and written where the children read them.
 """
 
+import contextlib
+import io
 import json
 import os
 import subprocess
@@ -97,9 +99,11 @@ def fit_side(side: str, rz, z0, err, target: float, fd_method: str = "lm", itera
 
 def child(config: dict) -> dict:
   """One side of a cold comparison, in this (fresh) process: the logs read from config["logdir"]."""
-  from tendonsim.scripts import runtime
-  runtime.setup(x64=True)  # the cache in $JAX_COMPILATION_CACHE_DIR: the parent hands each child an empty one
-  with runtime.quiet_stdout():
+  import jax
+  jax.config.update("jax_enable_x64", True)
+  jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])  # the parent's empty one
+  jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+  with contextlib.redirect_stdout(io.StringIO()):  # MJX prints 'Failed to import warp' at import
     from tendonsim.sysid import benchmark, logs
     spec = benchmark.problems()[config["problem"]]
   loaded = [logs.load(os.path.join(config["logdir"], name)) for name in config["logs"]]
