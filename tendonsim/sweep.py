@@ -423,7 +423,7 @@ class SweepStudy:
   columns: dict  # scenario parameters as (N,) NumPy columns for the table, beyond those fn echoes
   units: dict  # column -> SI unit
   histograms: tuple  # metrics to histogram
-  scatter: dict  # sweep_plots.scatter_map's x, y, c specs, title, file and optional mark
+  scatter: dict  # tendonsim.plots.scatter_map's x, y, c specs, title, file and optional mark
   flag: tuple  # (row flag counted in the headline, its words), e.g. ("grasp_lost", "lost")
   title: str  # one line describing the sweep (plot titles)
   meta: dict  # the mechanism's part of summary.json's meta
